@@ -1,0 +1,1 @@
+"""Rerun logging and blueprint, shared by the Rerun node and the batch exporter. No rclpy."""
