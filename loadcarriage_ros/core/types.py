@@ -146,3 +146,38 @@ class SegmentStates:
             com_acc=pick(self.com_acc), angle=pick(self.angle), omega=pick(self.omega),
             alpha=pick(self.alpha), valid=pick(self.valid), filled=pick(self.filled),
             floor_y=self.floor_y)
+
+
+@dataclass
+class ContactState:
+    """Per-frame foot contact, the input of the ground-reaction split (MODEL.md, double support).
+
+    stance:      (N, 2) bool, foot (right, left) on the ground.
+    ds_progress: (N,) float, in double support the progress from the leading foot's heel strike
+                 (0) to the trailing foot's toe-off (1); NaN outside double support.
+    leading:     (N,) int, in double support the foot (0 = right, 1 = left) that struck last;
+                 -1 outside double support.
+    ds_duration: (N,) float, the double-support duration (s) the progress is based on: measured
+                 in hindsight in batch, predicted from earlier cycles when streaming; NaN outside.
+    """
+
+    stance: np.ndarray
+    ds_progress: np.ndarray
+    leading: np.ndarray
+    ds_duration: np.ndarray
+
+    def __len__(self) -> int:
+        return int(np.asarray(self.stance).shape[0])
+
+
+@dataclass
+class BodyWrench:
+    """External wrench on one segment, expressed at that segment's COM in the global frame.
+
+    force (N, 2) newtons, moment (N,) N*m about the segment COM (counter-clockwise positive).
+    Used for the pack's load on the trunk (eq. 9) as an input of the inverse dynamics.
+    """
+
+    segment: str
+    force: np.ndarray
+    moment: np.ndarray
