@@ -1,0 +1,869 @@
+"""Segment kinematics: gap filling, Butterworth low-pass, derivatives; batch and fixed-lag streaming.
+
+This is the paper's kinematic pre-processing (MODEL.md, "Experiment": gaps up to 15 frames filled,
+4th-order Butterworth low-pass at 6 Hz) followed by the derivatives the inverse dynamics (eqs 1a,
+1b) needs: segment COM position, velocity, acceleration, and segment angle, angular velocity and
+angular acceleration.
+
+Pipeline, identical in batch and streaming (every step below is a documented, counted treatment):
+
+1. **Time base.** Frames sit on a uniform grid of period ``dt = 1/rate``. An interval that is
+   ``m * dt`` (within ``time_tol * dt``) means ``m - 1`` dropped frames: they are inserted as
+   unseen (NaN) frames, at most ``max_gap + 2`` of them (more makes no difference: the gap is too
+   long anyway). An interval that is not close to a multiple of ``dt`` is refused (DataError).
+   Streaming also drops and counts duplicate (interval < ``time_tol * dt``) and out-of-order
+   stamps; batch input cannot have them (``SegmentFrames`` refuses them).
+2. **Gap filling**, per coordinate (x or y of one endpoint of one segment): an interior gap of at
+   most ``max_gap`` frames is filled by a **cubic Hermite** curve between the last sample before
+   and the first sample after the gap. Its end slopes are one-sided differences with the next
+   measured sample outwards (``x[g-1]-x[g-2]`` and ``x[e+1]-x[e]``), or the secant across the gap
+   when that neighbour is not measured. A gap longer than ``max_gap``, or one at the start or end
+   of the data (leading/trailing: never extrapolated), is not filled: every frame in it is
+   ``valid=False``, and the gap is reported (segment, endpoint, coordinate, frames). This rule
+   is local (it needs one measured sample after the gap), so streaming can apply it exactly.
+3. **Runs.** Maximal stretches of valid frames are filtered independently (a long gap restarts
+   the filter, so it never corrupts later frames). Runs shorter than ``min_run`` (3) frames are
+   marked invalid (the 5-point derivative stencil needs them).
+4. **Zero-phase Butterworth** (``order`` 4, ``cutoff_hz`` 6) of the endpoint coordinates of a run,
+   forward then backward (``filtfilt``); the cutoff is that of the single-pass design, so the
+   zero-phase gain is ``|H(f)|^2`` (0.5 at the cutoff). Edge treatment as scipy's
+   ``filtfilt(padtype='odd')``: each end is extended by ``P = min(padlen, n - 1)`` samples of odd
+   reflection about the end sample, and each pass starts from the filter's steady state for its
+   first sample. ``padlen`` defaults to :func:`edge_frames` (the frames for the slowest filter pole
+   to decay to 1 %: 21 at 60 Hz, 39 at 120 Hz for 6 Hz); the same number of frames at each run
+   end is flagged less trustworthy in the report (``KinematicsReport.edge``).
+5. **Derived quantities** from the filtered endpoints p, d of each segment: COM
+   ``c = p + f (d - p)`` (f = ``com_fraction``, Table 1 COM %), angle ``atan2(d - p)`` unwrapped
+   along the run (starting on the principal branch at the first frame the run emits), and first and
+   second derivatives by **5-point central differences** (4th-order accurate) on the filtered,
+   padded signal, e.g. ``v_j = (x_{j-2} - 8 x_{j-1} + 8 x_{j+1} - x_{j+2}) / (12 dt)``; at the run
+   ends the stencil reaches into the filtered padding, exactly as filtfilt produces it.
+
+**Fixed-lag streaming** (:class:`FixedLagKinematics`): when grid frame k arrives, the state of
+frame ``j = k - L`` is emitted, and it is *exactly* the zero-phase result of step 4-5 applied to the
+run truncated at the newest resolved frame m (normally m = k). The forward IIR pass is carried
+frame by frame (exact: it equals the batch forward pass, start padding included, once the run has
+``P + 1`` frames; before that the short run is recomputed from scratch); each emission extends the
+run end by its odd-reflection pad, runs the forward filter through the pad, and runs the backward
+pass from the pad end (steady-state start) down to ``j - 2``. The only difference from the
+whole-trial result is the end effect of the truncation, which decays like the filter's impulse
+response as L grows (see test_kinematics for measured values). Frames whose gap is still open when
+they fall due (possible only when ``L < max_gap + 2``) are emitted ``valid=False`` and counted
+(``stats['late']``); the filter still uses them once the gap is filled. ``segment_states(...,
+lag=L)`` runs this very class over a trial (and flushes the last L frames at the end of the data
+with the complete-run result), so it equals streaming to the last bit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.signal import butter, lfilter, lfilter_zi
+
+from .errors import ConfigError, DataError
+from .types import SEGMENTS, SegmentFrames, SegmentStates
+
+__all__ = [
+    "Gap", "KinematicsReport", "FixedLagKinematics", "butter_coefficients", "edge_frames",
+    "zero_phase_filter", "fill_gaps", "segment_states", "estimate_rate",
+]
+
+_ENDPOINTS = ("proximal", "distal")
+_AXES = ("x", "y")
+
+
+# ----------------------------------------------------------------------------- filter design
+def _check_filter(rate_hz: float, cutoff_hz: float, order: int) -> None:
+    if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
+        raise ConfigError(f"kinematics: rate_hz={rate_hz!r}, expected a positive frame rate")
+    if not (isinstance(cutoff_hz, (int, float)) and 0 < cutoff_hz < rate_hz / 2):
+        raise ConfigError(f"kinematics: cutoff_hz={cutoff_hz!r}, expected 0 < cutoff < "
+                          f"Nyquist = {rate_hz / 2:g} Hz")
+    if not (isinstance(order, (int, np.integer)) and 1 <= order <= 10):
+        raise ConfigError(f"kinematics: order={order!r}, expected an integer 1..10")
+
+
+def butter_coefficients(rate_hz: float, cutoff_hz: float = 6.0, order: int = 4):
+    """Digital Butterworth low-pass (b, a), bilinear design, -3 dB at ``cutoff_hz`` per pass.
+
+    The paper's 4th-order, 6 Hz low-pass (MODEL.md, Experiment). Applied forward and backward the
+    gain is ``|H|^2 = 1 / (1 + (tan(pi f/rate) / tan(pi fc/rate))^(2 order))``.
+    """
+    _check_filter(rate_hz, cutoff_hz, order)
+    b, a = butter(int(order), cutoff_hz / (rate_hz / 2.0))
+    return np.asarray(b, float), np.asarray(a, float)
+
+
+def edge_frames(rate_hz: float, cutoff_hz: float = 6.0, order: int = 4, tol: float = 0.01) -> int:
+    """Frames for the filter's slowest pole to decay to ``tol``: how far edge effects reach.
+
+    Used as the default odd-reflection pad length and as the width of the less-trustworthy band at
+    each run end (21 frames at 60 Hz, 39 at 120 Hz for the paper's 6 Hz, 4th order).
+    """
+    _, a = butter_coefficients(rate_hz, cutoff_hz, order)
+    r = float(np.max(np.abs(np.roots(a))))
+    return int(math.ceil(math.log(tol) / math.log(r)))
+
+
+def _odd_pad_start(x: np.ndarray, p: int) -> np.ndarray:
+    return 2.0 * x[0] - x[p:0:-1]
+
+
+def _odd_pad_end(x: np.ndarray, p: int) -> np.ndarray:
+    return 2.0 * x[-1] - x[-2:-p - 2:-1]
+
+
+def zero_phase_filter(x: np.ndarray, b: np.ndarray, a: np.ndarray, padlen: int,
+                      keep_pad: bool = False) -> np.ndarray:
+    """Forward-backward filtering of ``x`` (n, C) along axis 0, odd-reflection padding.
+
+    Same result as ``scipy.signal.filtfilt(b, a, x, axis=0, padtype='odd', padlen=P)`` with
+    ``P = min(padlen, n - 1)``; with ``keep_pad`` the (n + 2P, C) padded output is returned (the
+    derivative stencil reaches into it at the run ends).
+    """
+    x = np.asarray(x, float)
+    n = x.shape[0]
+    p = min(int(padlen), n - 1)
+    zi = lfilter_zi(b, a)[:, None]
+    if p > 0:
+        ext = np.concatenate([_odd_pad_start(x, p), x, _odd_pad_end(x, p)], axis=0)
+    else:
+        ext = x.copy()
+    yf, _ = lfilter(b, a, ext, axis=0, zi=zi * ext[0])
+    yb, _ = lfilter(b, a, yf[::-1], axis=0, zi=zi * yf[-1])
+    y = yb[::-1]
+    return y if keep_pad else y[p:p + n]
+
+
+# ----------------------------------------------------------------------------- gap filling
+@dataclass
+class Gap:
+    """One unfilled gap of one coordinate: frames ``first..last`` (grid frame indices) of
+    ``segment``'s ``endpoint`` coordinate ``axis``; ``kind`` is 'long', 'leading' or 'trailing'."""
+
+    segment: str
+    endpoint: str
+    axis: str
+    first: int
+    last: int
+    kind: str
+
+    @property
+    def length(self) -> int:
+        return self.last - self.first + 1
+
+    def __str__(self) -> str:
+        return (f"{self.segment}.{self.endpoint}.{self.axis}: {self.kind} gap of {self.length} "
+                f"frames ({self.first}..{self.last})")
+
+
+def _coord_label(c: int, names: tuple[str, ...]):
+    s = len(names)
+    ep, rest = divmod(c, 2 * s)
+    seg, ax = divmod(rest, 2)
+    return names[seg], _ENDPOINTS[ep], _AXES[ax]
+
+
+def _hermite(p0: float, p1: float, m0: float, m1: float, h: int) -> np.ndarray:
+    """Cubic Hermite values at 1..h-1 frames after p0 (p1 is h frames after p0; slopes per frame)."""
+    s = np.arange(1, h) / h
+    h00 = 2 * s ** 3 - 3 * s ** 2 + 1
+    h10 = s ** 3 - 2 * s ** 2 + s
+    h01 = -2 * s ** 3 + 3 * s ** 2
+    h11 = s ** 3 - s ** 2
+    return h00 * p0 + h10 * h * m0 + h01 * p1 + h11 * h * m1
+
+
+def fill_gaps(x: np.ndarray, max_gap: int = 15):
+    """Fill interior gaps of at most ``max_gap`` frames in each column of ``x`` (n, C).
+
+    Cubic Hermite rule of the module docstring (step 2). Returns ``(filled, was_filled, bad,
+    gaps)``: the filled array (NaN where not filled), a bool mask of the filled entries, a bool
+    mask of entries in unfilled gaps, and a list of ``(column, first, last, kind)`` per unfilled gap.
+    """
+    x = np.asarray(x, float)
+    n, ncol = x.shape
+    out = x.copy()
+    was_filled = np.zeros_like(x, dtype=bool)
+    bad = np.zeros_like(x, dtype=bool)
+    gaps = []
+    for c in range(ncol):
+        col = x[:, c]
+        meas = np.isfinite(col)
+        if meas.all():
+            continue
+        d = np.diff(np.concatenate([[0], (~meas).astype(np.int8), [0]]))
+        starts = np.flatnonzero(d == 1)
+        ends = np.flatnonzero(d == -1)  # first measured frame after the gap (or n)
+        for g, e in zip(starts, ends):
+            if g == 0:
+                kind = "leading"
+            elif e == n:
+                kind = "trailing"
+            elif e - g > max_gap:
+                kind = "long"
+            else:
+                p0, p1 = col[g - 1], col[e]
+                h = e - (g - 1)
+                sec = (p1 - p0) / h
+                m0 = p0 - col[g - 2] if g >= 2 and meas[g - 2] else sec
+                m1 = col[e + 1] - p1 if e + 1 < n and meas[e + 1] else sec
+                out[g:e, c] = _hermite(p0, p1, m0, m1, h)
+                was_filled[g:e, c] = True
+                continue
+            bad[g:e, c] = True
+            gaps.append((c, int(g), int(e - 1), kind))
+    return out, was_filled, bad, gaps
+
+
+# ----------------------------------------------------------------------------- time base
+def estimate_rate(t: np.ndarray) -> float:
+    """Frame rate from time stamps: median interval, refined over the whole trial.
+
+    Each interval counts as ``round(dt / median)`` frames and the rate is the number of frames over
+    the elapsed time, so stamps rounded to the millisecond (0.016/0.017 s at 60 Hz) give 60 Hz.
+    """
+    t = np.asarray(t, float)
+    if t.shape[0] < 2:
+        raise DataError("kinematics: need at least 2 frames to estimate the frame rate")
+    dt = np.diff(t)
+    med = float(np.median(dt))
+    if not med > 0:
+        raise DataError("kinematics: time stamps do not increase")
+    m = np.maximum(np.round(dt / med), 1)
+    return float(m.sum() / (t[-1] - t[0]))
+
+
+def _grid_steps(dt: float, period: float, time_tol: float, max_gap: int, where: str) -> int:
+    """Grid frames advanced by an interval dt (>= 1), or raise DataError when off-grid."""
+    m = int(round(dt / period))
+    if m < 1 or abs(dt - m * period) > time_tol * period:
+        raise DataError(f"{where}: frame interval {dt:.6g} s is not a multiple of the frame period "
+                        f"{period:.6g} s (tolerance {time_tol:g} periods); resample the data or "
+                        f"give the right rate_hz")
+    return min(m, max_gap + 3)
+
+
+# ----------------------------------------------------------------------------- report
+@dataclass
+class KinematicsReport:
+    """What the kinematics did to a trial (all counts in frames unless stated)."""
+
+    rate_hz: float
+    cutoff_hz: float
+    order: int
+    padlen: int
+    edge_frames: int
+    lag: int | None
+    max_gap: int
+    n_frames: int
+    n_invalid: int
+    n_filled_coords: int
+    gaps: list = field(default_factory=list)
+    edge: np.ndarray | None = None
+    stats: dict = field(default_factory=dict)
+
+    def summary(self) -> str:
+        lines = [f"{self.n_frames} frames at {self.rate_hz:.4g} Hz, Butterworth order {self.order} "
+                 f"at {self.cutoff_hz:g} Hz, pad {self.padlen}, lag {self.lag}: "
+                 f"{self.n_invalid} invalid frames, {self.n_filled_coords} coordinates gap-filled"]
+        lines += [f"  {g}" for g in self.gaps]
+        return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------- derivatives
+_D1 = np.array([1.0, -8.0, 0.0, 8.0, -1.0]) / 12.0
+_D2 = np.array([-1.0, 16.0, -30.0, 16.0, -1.0]) / 12.0
+
+
+def _wrap(a):
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def _derive(win: np.ndarray, com_fraction: np.ndarray, dt: float):
+    """Kinematics at the centres of 5-point windows.
+
+    win: (M + 4, C) filtered coordinates, consecutive frames; returns per centre frame (M of them)
+    proximal, distal, com, com_vel, com_acc (M, S, 2) and raw angle, omega, alpha (M, S).
+    """
+    mm = win.shape[0] - 4
+    s = win.shape[1] // 4
+    prox = win[:, :2 * s].reshape(-1, s, 2)
+    dist = win[:, 2 * s:].reshape(-1, s, 2)
+    com = prox + com_fraction[None, :, None] * (dist - prox)
+    ax = dist - prox
+    ang = np.arctan2(ax[..., 1], ax[..., 0])
+    idx = np.arange(mm)[:, None] + np.arange(5)[None, :]  # (M, 5)
+    cw = com[idx]                                          # (M, 5, S, 2)
+    com_vel = np.tensordot(cw, _D1, axes=([1], [0])) / dt
+    com_acc = np.tensordot(cw, _D2, axes=([1], [0])) / dt ** 2
+    aw = ang[idx]                                          # (M, 5, S)
+    centre = aw[:, 2:3, :]
+    aw = centre + _wrap(aw - centre)
+    omega = np.tensordot(aw, _D1, axes=([1], [0])) / dt
+    alpha = np.tensordot(aw, _D2, axes=([1], [0])) / dt ** 2
+    c = slice(2, 2 + mm)
+    return prox[c], dist[c], com[c], com_vel, com_acc, ang[c], omega, alpha
+
+
+def _check_com_fraction(com_fraction, s: int) -> np.ndarray:
+    f = np.asarray(com_fraction, float).reshape(-1)
+    if f.shape != (s,) or not np.all(np.isfinite(f)):
+        raise ConfigError(f"kinematics: com_fraction has shape {np.shape(com_fraction)}, expected "
+                          f"({s},) finite values (one per segment)")
+    return f
+
+
+def _empty_states(t, names, s, floor_y) -> SegmentStates:
+    n = len(t)
+    nan2 = np.full((n, s, 2), np.nan)
+    nan1 = np.full((n, s), np.nan)
+    return SegmentStates(t=np.asarray(t, float), names=names, proximal=nan2.copy(),
+                         distal=nan2.copy(), com=nan2.copy(), com_vel=nan2.copy(),
+                         com_acc=nan2.copy(), angle=nan1.copy(), omega=nan1.copy(),
+                         alpha=nan1.copy(), valid=np.zeros(n, bool), filled=np.zeros(n, int),
+                         floor_y=floor_y)
+
+
+# ----------------------------------------------------------------------------- streaming
+class _Run:
+    """One run of valid frames in the streaming filter stage."""
+
+    def __init__(self, start: int, b, a, padlen: int, keep: int):
+        self.start = start          # grid index of the first frame
+        self.n = 0
+        self.b, self.a = b, a
+        self.padlen = padlen
+        self.keep = keep
+        self.x: list[np.ndarray] = []    # raw (filled) samples, trimmed to the last `keep`
+        self.yf: list[np.ndarray] = []   # forward output (committed runs), aligned with x
+        self.zf = None                   # forward state after the last sample
+        self.committed = False
+        self.pad_yf = None               # forward output of the last 2 start-pad samples
+        self.offset = 0                  # grid index of x[0] minus start
+        self.last_angle = None           # last emitted unwrapped angle (S,)
+        self.zi = lfilter_zi(b, a)
+
+    def append(self, xk: np.ndarray) -> None:
+        self.x.append(xk)
+        self.n += 1
+        if self.committed:
+            y, self.zf = lfilter(self.b, self.a, xk[None, :], axis=0, zi=self.zf)
+            self.yf.append(y[0])
+        elif self.n >= self.padlen + 1:
+            xa = np.asarray(self.x)
+            p = self.padlen
+            ext = np.concatenate([_odd_pad_start(xa, p), xa], axis=0)
+            y, self.zf = lfilter(self.b, self.a, ext, axis=0, zi=self.zi[:, None] * ext[0])
+            self.pad_yf = y[p - 2:p] if p >= 2 else None
+            self.yf = list(y[p:])
+            self.committed = True
+        if len(self.x) > self.keep and self.committed:
+            drop = len(self.x) - self.keep
+            del self.x[:drop]
+            del self.yf[:drop]
+            self.offset += drop
+
+    def window(self, j0: int, j1: int) -> np.ndarray:
+        """Filtered values (zero-phase, data up to the newest sample) at grid frames
+        j0-2 .. j1+2, for start <= j0 <= j1 <= newest frame."""
+        if not self.committed:
+            xa = np.asarray(self.x)
+            y = zero_phase_filter(xa, self.b, self.a, self.padlen, keep_pad=True)
+            p = min(self.padlen, self.n - 1)
+            lo = p + (j0 - self.start) - 2
+            return y[lo:p + (j1 - self.start) + 3]
+        p = self.padlen  # n >= padlen + 1 here
+        xa = np.asarray(self.x[-(p + 1):])
+        pad = _odd_pad_end(xa, p)
+        ypad, _ = lfilter(self.b, self.a, pad, axis=0, zi=self.zf)
+        lo_rel = (j0 - self.start) - 2 - self.offset   # index into self.yf of frame j0-2
+        if lo_rel >= 0:
+            seq = np.asarray(self.yf[lo_rel:])
+        else:
+            if lo_rel < -2 or self.pad_yf is None or self.offset > 0:
+                raise AssertionError("kinematics: streaming window outside the kept buffer")
+            seq = np.concatenate([self.pad_yf[lo_rel:], np.asarray(self.yf)], axis=0)
+        full = np.concatenate([seq, ypad], axis=0)
+        yb, _ = lfilter(self.b, self.a, full[::-1], axis=0, zi=self.zi[:, None] * full[-1])
+        y = yb[::-1]
+        return y[: (j1 - j0) + 5]
+
+
+class FixedLagKinematics:
+    """Streaming segment kinematics with a fixed lag of ``lag_frames`` frames.
+
+    ``step(t, proximal (S, 2), distal (S, 2))`` takes one mocap frame and returns the
+    :class:`SegmentStates` of the frame ``lag_frames`` grid frames earlier (N = 1; N = 0 -> None,
+    N > 1 only right after dropped frames, whose own inserted rows are never emitted). The emitted
+    state is the zero-phase Butterworth result (module docstring, steps 1-5) of the data up to the
+    newest frame; it converges to the whole-trial result as the lag grows. ``flush()`` emits the
+    frames still held at the end of the data (the complete-run result). Counters in ``stats``;
+    unfilled gaps in ``gaps`` (grid frame indices).
+    """
+
+    def __init__(self, com_fraction, rate_hz: float, cutoff_hz: float = 6.0, order: int = 4,
+                 lag_frames: int = 20, max_gap: int = 15, *, names=None, floor_y: float = 0.0,
+                 padlen: int | None = None, min_run: int = 3, time_tol: float = 0.25):
+        _check_filter(rate_hz, cutoff_hz, order)
+        if not (isinstance(lag_frames, (int, np.integer)) and lag_frames >= 0):
+            raise ConfigError(f"FixedLagKinematics: lag_frames={lag_frames!r}, expected an "
+                              f"integer >= 0")
+        if not (isinstance(max_gap, (int, np.integer)) and max_gap >= 0):
+            raise ConfigError(f"FixedLagKinematics: max_gap={max_gap!r}, expected an integer >= 0")
+        if not (isinstance(min_run, (int, np.integer)) and min_run >= 3):
+            raise ConfigError(f"FixedLagKinematics: min_run={min_run!r}, expected an integer >= 3")
+        if not (0 < time_tol < 0.5):
+            raise ConfigError(f"FixedLagKinematics: time_tol={time_tol!r}, expected 0 < tol < 0.5")
+        self.com_fraction = np.asarray(com_fraction, float).reshape(-1)
+        s = self.com_fraction.shape[0]
+        if names is None:
+            if s != len(SEGMENTS):
+                raise ConfigError(f"FixedLagKinematics: {s} segments but no names given")
+            names = SEGMENTS
+        self.names = tuple(names)
+        if len(self.names) != s:
+            raise ConfigError(f"FixedLagKinematics: {len(self.names)} names for {s} segments")
+        _check_com_fraction(self.com_fraction, s)
+        self.S = s
+        self.C = 4 * s
+        self.rate_hz = float(rate_hz)
+        self.dt = 1.0 / self.rate_hz
+        self.cutoff_hz, self.order = float(cutoff_hz), int(order)
+        self.lag = int(lag_frames)
+        self.max_gap = int(max_gap)
+        self.min_run = int(min_run)
+        self.time_tol = float(time_tol)
+        self.floor_y = float(floor_y)
+        self.b, self.a = butter_coefficients(rate_hz, cutoff_hz, order)
+        self.edge_frames = edge_frames(rate_hz, cutoff_hz, order)
+        self.padlen = max(2, int(padlen) if padlen is not None else self.edge_frames)
+        self.stats = {"frames": 0, "emitted": 0, "invalid": 0, "late": 0, "short_run": 0,
+                      "filled_coords": 0, "dropped_frames": 0, "duplicates": 0,
+                      "out_of_order": 0, "long_gaps": 0}
+        self.gaps: list[Gap] = []
+        # time base
+        self._t_last = None
+        self._k = -1                      # grid index of the newest frame
+        # per-frame records, grid index -> dict
+        self._frames: dict[int, dict] = {}
+        self._next_resolve = 0            # first grid frame not yet passed to the filter stage
+        self._next_emit = 0               # first grid frame not yet emitted / skipped
+        # gap stage, per coordinate
+        c = self.C
+        self._last_val = np.full(c, np.nan)    # last measured value
+        self._last_idx = np.full(c, -1)
+        self._prev_meas = np.zeros(c, bool)    # was frame last_idx-1 measured?
+        self._prev_val = np.full(c, np.nan)
+        self._gap_start = np.full(c, -1)       # open (short so far) gap start, -1 = none
+        self._long = np.zeros(c, bool)         # in a long/leading gap (frames bad on arrival)
+        self._long_start = np.full(c, -1)
+        self._closing = np.full(c, -1)         # first measured frame after an open gap
+        self._m0 = np.full(c, np.nan)          # left slope for the open gap
+        self._long_kind: dict[int, str] = {}
+        # filter stage
+        self._run: _Run | None = None
+        self._final: dict[int, tuple] = {}     # grid index -> finished-run state row
+        self._keep = self.lag + self.max_gap + self.padlen + 8
+
+    # -- public -------------------------------------------------------------------------------
+    @property
+    def delay_s(self) -> float:
+        """Output delay in seconds (lag frames / rate)."""
+        return self.lag * self.dt
+
+    def step(self, t: float, proximal, distal) -> SegmentStates | None:
+        """Feed one frame; return the states that fell due (usually the frame k - lag), or None."""
+        prox = np.asarray(proximal, float).reshape(self.S, 2) if np.size(proximal) == 2 * self.S \
+            else None
+        dist = np.asarray(distal, float).reshape(self.S, 2) if np.size(distal) == 2 * self.S \
+            else None
+        if prox is None or dist is None:
+            raise DataError(f"FixedLagKinematics.step(t={t}): proximal/distal shapes "
+                            f"{np.shape(proximal)}, {np.shape(distal)}, expected ({self.S}, 2)")
+        t = float(t)
+        if not math.isfinite(t):
+            raise DataError(f"FixedLagKinematics.step: time stamp {t} is not finite")
+        if self._t_last is None:
+            m = 1
+        else:
+            dt = t - self._t_last
+            if dt < 0:
+                self.stats["out_of_order"] += 1
+                return None
+            if dt < self.time_tol * self.dt:
+                self.stats["duplicates"] += 1
+                return None
+            m = _grid_steps(dt, self.dt, self.time_tol, self.max_gap,
+                            f"FixedLagKinematics.step(t={t:.6g})")
+        self._t_last = t
+        for i in range(m - 1):
+            self.stats["dropped_frames"] += 1
+            self._arrive(np.full(self.C, np.nan), None)
+        self._arrive(np.concatenate([prox.reshape(-1), dist.reshape(-1)]), t)
+        return self._emit_due(self._k - self.lag)
+
+    def flush(self) -> SegmentStates | None:
+        """End of data: resolve open gaps as trailing, finish the run, emit every held frame."""
+        c_open = np.flatnonzero(self._closing >= 0)
+        for c in c_open:
+            self._resolve_gap(c, self._closing[c], None)
+        for c in np.flatnonzero(self._gap_start >= 0):
+            self._mark_bad(c, self._gap_start[c], self._k, "trailing")
+            self._gap_start[c] = -1
+        for c in np.flatnonzero(self._long):
+            self._record_long(c, at_end=True)
+        self._advance_resolved()
+        self._finish_run()
+        return self._emit_due(self._k)
+
+    # -- gap stage ----------------------------------------------------------------------------
+    def _arrive(self, x: np.ndarray, t) -> None:
+        self._k += 1
+        k = self._k
+        self.stats["frames"] += int(t is not None)
+        meas = np.isfinite(x)
+        rec = {"t": t, "x": x.copy(), "status": np.where(meas, 0, 3).astype(np.int8)}
+        self._frames[k] = rec   # status: 0 measured, 1 filled, 2 bad, 3 pending
+        if meas.all() and not (self._closing >= 0).any() and not (self._gap_start >= 0).any() \
+                and not self._long.any():
+            self._prev_meas = self._last_idx == k - 1
+            self._prev_val = self._last_val.copy()
+            self._last_val = x.copy()
+            self._last_idx[:] = k
+        else:
+            for c in range(self.C):
+                self._arrive_coord(c, k, x[c], meas[c])
+        self._advance_resolved()
+
+    def _arrive_coord(self, c: int, k: int, v: float, measured: bool) -> None:
+        if self._closing[c] >= 0:               # an open gap waits for this sample's slope
+            self._resolve_gap(c, self._closing[c], v if measured else None)
+        if measured:
+            if self._long[c]:
+                self._record_long(c)
+            if self._gap_start[c] >= 0:
+                self._closing[c] = k            # fill when the next frame arrives
+            self._prev_meas[c] = self._last_idx[c] == k - 1
+            self._prev_val[c] = self._last_val[c]
+            self._last_val[c] = v
+            self._last_idx[c] = k
+            return
+        # not measured
+        if self._long[c]:
+            self._frames[k]["status"][c] = 2
+            return
+        if self._last_idx[c] < 0:               # never seen since the start: leading gap
+            self._long[c] = True
+            self._long_start[c] = k
+            self._long_kind[c] = "leading"
+            self._frames[k]["status"][c] = 2
+            return
+        if self._gap_start[c] < 0:              # a new gap; left slope if x[g-2] was measured
+            self._gap_start[c] = k
+            p0 = self._last_val[c]
+            self._m0[c] = (p0 - self._prev_val[c]) if self._prev_meas[c] else np.nan
+        length = k - self._gap_start[c] + 1
+        if length > self.max_gap:               # too long: every frame of it is bad
+            g = self._gap_start[c]
+            self._gap_start[c] = -1
+            self._long[c] = True
+            self._long_start[c] = g
+            self._long_kind[c] = "long"
+            for i in range(g, k + 1):
+                if i in self._frames:
+                    self._frames[i]["status"][c] = 2
+
+    def _record_long(self, c: int, at_end: bool = False) -> None:
+        first = int(self._long_start[c])
+        last = self._k - 1 if self._frames[self._k]["status"][c] != 2 else self._k
+        kind = self._long_kind.get(c, "long")
+        if at_end and kind == "long":
+            kind = "trailing"
+        self._add_gap(c, first, last, kind)
+        self._long[c] = False
+        self._long_start[c] = -1
+
+    def _add_gap(self, c: int, first: int, last: int, kind: str) -> None:
+        seg, ep, ax = _coord_label(c, self.names)
+        self.gaps.append(Gap(seg, ep, ax, first, last, kind))
+        self.stats["long_gaps"] += 1
+
+    def _mark_bad(self, c: int, first: int, last: int, kind: str) -> None:
+        for i in range(first, last + 1):
+            if i in self._frames:
+                self._frames[i]["status"][c] = 2
+        self._add_gap(c, int(first), int(last), kind)
+
+    def _resolve_gap(self, c: int, e: int, v_after) -> None:
+        g = int(self._gap_start[c])
+        p0 = self._last_val_before_gap(c, g)
+        p1 = self._frames[e]["x"][c]
+        h = e - (g - 1)
+        sec = (p1 - p0) / h
+        m0 = self._m0[c] if np.isfinite(self._m0[c]) else sec
+        m1 = (v_after - p1) if v_after is not None else sec
+        vals = _hermite(p0, p1, m0, m1, h)
+        for i, val in zip(range(g, e), vals):
+            rec = self._frames[i]
+            rec["x"][c] = val
+            rec["status"][c] = 1
+        self._gap_start[c] = -1
+        self._closing[c] = -1
+
+    def _last_val_before_gap(self, c: int, g: int) -> float:
+        return float(self._frames[g - 1]["x"][c])
+
+    # -- filter stage -------------------------------------------------------------------------
+    def _advance_resolved(self) -> None:
+        while self._next_resolve <= self._k:
+            j = self._next_resolve
+            st = self._frames[j]["status"]
+            if (st == 3).any():
+                break
+            rec = self._frames[j]
+            rec["filled"] = int((st == 1).sum())
+            if (st == 2).any():
+                rec["valid_in"] = False
+                self._finish_run()
+            else:
+                rec["valid_in"] = True
+                if self._run is None:
+                    self._run = _Run(j, self.b, self.a, self.padlen, self._keep)
+                self._run.append(rec["x"].copy())
+                rec["run"] = self._run
+            self._next_resolve += 1
+
+    def _finish_run(self) -> None:
+        run = self._run
+        if run is None:
+            return
+        self._run = None
+        last = run.start + run.n - 1
+        first = max(self._next_emit, run.start)
+        if first <= last:
+            rows = self._rows_from_run(run, first, last)
+            for j, row in zip(range(first, last + 1), rows):
+                self._final[j] = row
+
+    def _rows_from_run(self, run: _Run, j0: int, j1: int):
+        """State rows (dicts) for frames j0..j1 of a run, from its current data."""
+        if run.n < self.min_run:
+            return [None] * (j1 - j0 + 1)
+        win = run.window(j0, j1)
+        prox, dist, com, cv, ca, ang, om, al = _derive(win, self.com_fraction, self.dt)
+        rows = []
+        for i in range(j1 - j0 + 1):
+            rows.append((prox[i], dist[i], com[i], cv[i], ca[i], ang[i], om[i], al[i], run))
+        return rows
+
+    # -- emission -----------------------------------------------------------------------------
+    def _emit_due(self, upto: int) -> SegmentStates | None:
+        if upto < self._next_emit:
+            return None
+        js = [j for j in range(self._next_emit, upto + 1)]
+        out_rows = []
+        cur = self._run
+        cur_last = cur.start + cur.n - 1 if cur is not None else -1
+        in_cur = [j for j in js if cur is not None and cur.start <= j <= cur_last
+                  and j not in self._final]
+        cur_rows = {}
+        if in_cur:
+            rows = self._rows_from_run(cur, in_cur[0], in_cur[-1])
+            cur_rows = dict(zip(range(in_cur[0], in_cur[-1] + 1), rows))
+        for j in js:
+            rec = self._frames.get(j)
+            if rec is None or rec["t"] is None:     # inserted frame: never emitted
+                self._final.pop(j, None)
+                continue
+            if j in self._final:
+                row = self._final.pop(j)
+                if row is None:
+                    self.stats["short_run"] += 1
+            elif j in cur_rows:
+                row = cur_rows[j]
+                if row is None:
+                    self.stats["short_run"] += 1
+            elif "valid_in" not in rec:
+                row = None
+                self.stats["late"] += 1
+            else:
+                row = None
+            out_rows.append((j, rec, row))
+        self._next_emit = upto + 1
+        # forget records no longer needed (emitted and resolved, outside the gap-fill reach)
+        horizon = min(self._next_emit, self._next_resolve) - 2
+        for j in [j for j in self._frames if j < horizon]:
+            if j < self._k - self.max_gap - 3:
+                del self._frames[j]
+        if not out_rows:
+            return None
+        return self._states(out_rows)
+
+    def _states(self, out_rows) -> SegmentStates:
+        t = [rec["t"] for _, rec, _ in out_rows]
+        st = _empty_states(t, self.names, self.S, self.floor_y)
+        for i, (j, rec, row) in enumerate(out_rows):
+            st.filled[i] = rec.get("filled", int((rec["status"] == 1).sum()))
+            if row is None:
+                self.stats["invalid"] += 1
+                continue
+            prox, dist, com, cv, ca, ang, om, al, run = row
+            if run.last_angle is None:
+                angle = ang
+            else:
+                angle = run.last_angle + _wrap(ang - run.last_angle)
+            run.last_angle = angle
+            st.proximal[i], st.distal[i], st.com[i] = prox, dist, com
+            st.com_vel[i], st.com_acc[i] = cv, ca
+            st.angle[i], st.omega[i], st.alpha[i] = angle, om, al
+            st.valid[i] = True
+        self.stats["emitted"] += len(out_rows)
+        self.stats["filled_coords"] += int(st.filled.sum())
+        return st
+
+
+# ----------------------------------------------------------------------------- batch
+def _frames_to_grid(frames: SegmentFrames, rate_hz: float, max_gap: int, time_tol: float):
+    n = len(frames)
+    period = 1.0 / rate_hz
+    steps = np.ones(n, dtype=int)
+    for i in range(1, n):
+        steps[i] = _grid_steps(float(frames.t[i] - frames.t[i - 1]), period, time_tol, max_gap,
+                               f"SegmentFrames frame {i} (t={frames.t[i]:.6g} s)")
+    gidx = np.cumsum(steps) - 1
+    ng = int(gidx[-1]) + 1 if n else 0
+    s = len(frames.names)
+    x = np.full((ng, 4 * s), np.nan)
+    x[gidx, :2 * s] = frames.proximal.reshape(n, -1)
+    x[gidx, 2 * s:] = frames.distal.reshape(n, -1)
+    return gidx, x
+
+
+def segment_states(frames: SegmentFrames, com_fraction, cutoff_hz: float = 6.0, order: int = 4,
+                   max_gap: int = 15, lag: int | None = None, *, rate_hz: float | None = None,
+                   padlen: int | None = None, min_run: int = 3, strict: bool = False,
+                   time_tol: float = 0.25, return_report: bool = False):
+    """Filtered segment states of a whole trial (module docstring, steps 1-5).
+
+    Implements the kinematic inputs of eqs 1a/1b (COM acceleration a_i, angular acceleration
+    alpha_i) with the paper's pre-processing. ``lag=None``: zero-phase (whole-run filtfilt);
+    ``lag=L``: exactly the output of :class:`FixedLagKinematics` with ``lag_frames=L`` fed frame by
+    frame (the last L frames from its ``flush``). ``rate_hz`` defaults to :func:`estimate_rate`.
+    ``strict=True`` raises DataError on the first gap that cannot be filled; otherwise its frames
+    are ``valid=False`` and listed in the report. Returns SegmentStates, or (states,
+    KinematicsReport) with ``return_report``.
+    """
+    if not isinstance(frames, SegmentFrames):
+        raise DataError(f"segment_states: expected SegmentFrames, got {type(frames).__name__}")
+    n, s = len(frames), len(frames.names)
+    f = _check_com_fraction(com_fraction, s)
+    if n < 2:
+        raise DataError(f"segment_states: {n} frame(s); need at least {max(min_run, 2)}")
+    rate = float(rate_hz) if rate_hz is not None else estimate_rate(frames.t)
+    _check_filter(rate, cutoff_hz, order)
+    if not (isinstance(max_gap, (int, np.integer)) and max_gap >= 0):
+        raise ConfigError(f"segment_states: max_gap={max_gap!r}, expected an integer >= 0")
+    ef = edge_frames(rate, cutoff_hz, order)
+    p = max(2, int(padlen) if padlen is not None else ef)
+    all_nan = [i for i in range(s) for arr in (frames.proximal, frames.distal)
+               if not np.isfinite(arr[:, i, :]).any()]
+    if all_nan:
+        raise DataError(f"segment_states: segment(s) {sorted({frames.names[i] for i in all_nan})} "
+                        f"never seen in {n} frames; drop them from SegmentFrames.names")
+    gidx, xg = _frames_to_grid(frames, rate, int(max_gap), time_tol)
+    if lag is not None:
+        kin = FixedLagKinematics(f, rate, cutoff_hz, order, lag_frames=lag, max_gap=max_gap,
+                                 names=frames.names, floor_y=frames.floor_y, padlen=p,
+                                 min_run=min_run, time_tol=time_tol)
+        parts = []
+        for i in range(n):
+            out = kin.step(frames.t[i], frames.proximal[i], frames.distal[i])
+            if out is not None:
+                parts.append(out)
+        out = kin.flush()
+        if out is not None:
+            parts.append(out)
+        states = _concat(parts, frames)
+        gaps = kin.gaps
+        stats = dict(kin.stats)
+    else:
+        states, gaps, stats = _zero_phase_states(frames, f, rate, cutoff_hz, order, int(max_gap),
+                                                 p, min_run, gidx, xg)
+    if strict and gaps:
+        raise DataError(f"segment_states: {len(gaps)} gap(s) cannot be filled (max_gap={max_gap}),"
+                        f" first: {gaps[0]}; grid frame = row when no frames were dropped")
+    if not return_report:
+        return states
+    edge = _edge_mask(states.valid, ef)
+    report = KinematicsReport(rate_hz=rate, cutoff_hz=float(cutoff_hz), order=int(order),
+                              padlen=p, edge_frames=ef, lag=lag, max_gap=int(max_gap),
+                              n_frames=n, n_invalid=int((~states.valid).sum()),
+                              n_filled_coords=int(states.filled.sum()), gaps=gaps, edge=edge,
+                              stats=stats)
+    return states, report
+
+
+def _edge_mask(valid: np.ndarray, width: int) -> np.ndarray:
+    """True for valid frames within ``width`` frames of a run boundary."""
+    n = valid.shape[0]
+    edge = np.zeros(n, bool)
+    d = np.diff(np.concatenate([[0], valid.astype(np.int8), [0]]))
+    for a0, a1 in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)):
+        edge[a0:min(a0 + width, a1)] = True
+        edge[max(a1 - width, a0):a1] = True
+    return edge
+
+
+def _concat(parts, frames: SegmentFrames) -> SegmentStates:
+    def cat(key):
+        return np.concatenate([getattr(p, key) for p in parts], axis=0)
+    st = SegmentStates(t=cat("t"), names=frames.names, proximal=cat("proximal"),
+                       distal=cat("distal"), com=cat("com"), com_vel=cat("com_vel"),
+                       com_acc=cat("com_acc"), angle=cat("angle"), omega=cat("omega"),
+                       alpha=cat("alpha"), valid=cat("valid"), filled=cat("filled"),
+                       floor_y=frames.floor_y)
+    if len(st) != len(frames):
+        raise AssertionError(f"kinematics: streaming emitted {len(st)} of {len(frames)} frames")
+    return st
+
+
+def _zero_phase_states(frames, f, rate, cutoff_hz, order, max_gap, padlen, min_run, gidx, xg):
+    names = frames.names
+    s = len(names)
+    dt = 1.0 / rate
+    b, a = butter_coefficients(rate, cutoff_hz, order)
+    filled, was_filled, bad, raw_gaps = fill_gaps(xg, max_gap)
+    gaps = []
+    for c, g0, g1, kind in raw_gaps:
+        seg, ep, ax = _coord_label(c, names)
+        gaps.append(Gap(seg, ep, ax, g0, g1, kind))
+    ng = xg.shape[0]
+    valid_in = ~bad.any(axis=1)
+    out = _empty_states(np.full(ng, np.nan), names, s, frames.floor_y)
+    out.filled = was_filled.sum(axis=1).astype(int)
+    d = np.diff(np.concatenate([[0], valid_in.astype(np.int8), [0]]))
+    short = 0
+    for r0, r1 in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)):
+        if r1 - r0 < min_run:
+            short += r1 - r0
+            continue
+        y = zero_phase_filter(filled[r0:r1], b, a, padlen, keep_pad=True)
+        pp = min(padlen, r1 - r0 - 1)
+        win = y[pp - 2:pp + (r1 - r0) + 2]
+        prox, dist, com, cv, ca, ang, om, al = _derive(win, f, dt)
+        sl = slice(r0, r1)
+        out.proximal[sl], out.distal[sl], out.com[sl] = prox, dist, com
+        out.com_vel[sl], out.com_acc[sl] = cv, ca
+        out.angle[sl] = np.unwrap(ang, axis=0)
+        out.omega[sl], out.alpha[sl] = om, al
+        out.valid[sl] = True
+    st = out.take(gidx)
+    st.t = frames.t.copy()
+    stats = {"frames": len(frames), "invalid": int((~st.valid).sum()),
+             "short_run": int((~st.valid & valid_in[gidx]).sum()),
+             "filled_coords": int(st.filled.sum()),
+             "dropped_frames": int(ng - len(frames)), "long_gaps": len(gaps)}
+    return st, gaps, stats
