@@ -1,0 +1,420 @@
+"""Whole-body sagittal inverse dynamics driven by kinematics only (MODEL.md eqs 1a, 1b, 3a, 3b).
+
+Conventions (docs/design.md): X forward, Y up, moments CCW (+Z) positive, ``a x b = ax by - ay bx``.
+Joint loads are those of the PARENT ON THE CHILD at the joint point; joint power
+P_j = M_j (omega_child - omega_parent). Gravity g = (0, -g).
+
+Sequence per frame (MODEL.md "Sequence per frame"):
+1. the pack wrench (``BodyWrench`` on a present segment, force at that segment's ``states.com``
+   point, moment about it) is an input;
+2.-3. total ground force (3a)  F_g = sum_i m_i (a_i - g) - F_p  and total ground moment (3b), here
+   about the global origin, M_g,O = sum_i [I_i alpha_i + c_i x m_i (a_i - g)] - (M_p + c_t x F_p)
+   (the same whole-body balance as (3b); reported as ``total_ground_moment`` about the floor point
+   (0, floor_y));
+   single support: all of it on the stance foot; double support: split by the transfer rules;
+4.-7. joint forces (1a) and net moments (1b) from the loaded feet and the free ends (head,
+   forearms, swing foot) inwards to the pelvis. ``method="subtree"`` (default) evaluates the
+   recursion in closed form: the load at joint j equals the sum of (1a)/(1b) over the segments
+   distal to j, F_j = sum_T [m_s (a_s - g) - F_ext,s] and M_j = sum_T [I_s alpha_s + c_s x m_s
+   (a_s - g) - M_ext,s,O] - p_j x F_j (two matrix products with a precomputed (J, S) subtree
+   matrix); ``method="recursion"`` runs the explicit segment-by-segment recursion; both give the
+   same numbers (tested). The pelvis (root) is the last segment: its own (1a)/(1b), evaluated with
+   the loads of its child joints, is the residual (force, and moment about the pelvis COM), zero to
+   rounding when the ground totals are consistent.
+
+Double-support transfer rules (paper p. 9, Fig. 2; progress p = ``contact.ds_progress`` from the
+leading foot's heel strike (0) to the trailing foot's toe-off (1)):
+* vertical: leading share Fy_lead / Fy = p (``transfer="linear"``) or, Ren et al. 2008,
+  trailing share exp(-(2 p)^3) (``transfer="smooth"``);
+* horizontal: the trailing foot's Fx/Fy goes linearly in p from its value at heel strike, r_HS, to
+  ``r_to`` at toe-off; r_HS is the total Fx/Fy at the first frame of the double-support episode
+  (at heel strike the trailing foot carries everything). Fx_lead = Fx - Fx_trail. ``r_to``
+  defaults to 0.35 (read off the gait2354 force plates, Fx/Fy of the toe-off foot at Fy ~ 100 N;
+  a provisional value to be fitted on data); it assumes walking towards +X;
+* centre of pressure, with CoP_i = M_i / Fy_i (ground moment about that foot's ankle over its
+  vertical force, Fig. 2 caption). ``cop_rule="cop"`` (default) reads the text literally:
+  CoP_lead / (CoP_lead + CoP_trail) = p, so CoP_lead = p S, CoP_trail = (1 - p) S with S fixed by
+  the moment balance  sum_i M_i = M_g,O - sum_i ankle_i x F_i.
+  ``cop_rule="moment"``: the ankle moments themselves split, M_lead = p (sum_i M_i).
+  Both leave the trailing foot with everything at p = 0 and nothing at p = 1.
+The per-foot centre of pressure on the floor follows from the moment about the ankle:
+M_i = (cop_x - ank_x) Fy_i - (floor_y - ank_y) Fx_i; it is NaN where the foot carries no vertical
+load (Fy_i <= 0).
+
+Frames that cannot be solved are rejected: every output of such a frame is NaN and ``flags``
+says why (bit 1: ``states.valid`` False or non-finite kinematics; 2: no foot in stance (flight);
+4: inconsistent contact (double support without a leading foot 0/1 or a finite progress; single
+support with a leading foot); 8: non-finite pack wrench). ``counts`` holds the number of frames
+per reason. Double-support progress outside [0, 1] is clipped (counted as ``clipped_progress``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .body import BodyModel, ResolvedBody
+from .errors import ConfigError, DataError
+from .types import BodyWrench, ContactState, SegmentStates
+
+FLAG_STATES = 1
+FLAG_NO_STANCE = 2
+FLAG_CONTACT = 4
+FLAG_PACK = 8
+
+FEET_SEGMENTS = ("foot_r", "foot_l")
+
+
+@dataclass
+class IDResult:
+    """Output of ``inverse_dynamics`` (N frames, J present joints in types.JOINTS order).
+
+    ground_force (N,2,2) [frame, foot (r,l), xy] force of the ground on each foot, N;
+    cop (N,2,2) centre of pressure on the floor (y = floor_y), NaN where a foot is unloaded;
+    ground_moment (N,2) ground moment about each foot's ankle joint, N*m;
+    joint_force (N,J,2), joint_moment (N,J): loads of the parent on the child at each joint;
+    joint_position (N,J,2): where each joint sits; joint_power (N,J) = M (omega_c - omega_p), W;
+    residual_force (N,2), residual_moment (N,): pelvis (1a)/(1b) residual (moment about its COM);
+    total_ground_force (N,2) (3a); total_ground_moment (N,) (3b) about (0, floor_y);
+    hs_ratio (N,): r_HS used in double support (NaN elsewhere);
+    flags (N,) int: rejection reasons (module doc), 0 = solved; counts: frames per reason.
+    ds_memory: state to pass to the next call when streaming (``InverseDynamicsStream``).
+    """
+
+    t: np.ndarray
+    joint_names: tuple[str, ...]
+    ground_force: np.ndarray
+    cop: np.ndarray
+    ground_moment: np.ndarray
+    joint_force: np.ndarray
+    joint_moment: np.ndarray
+    joint_position: np.ndarray
+    joint_power: np.ndarray
+    residual_force: np.ndarray
+    residual_moment: np.ndarray
+    total_ground_force: np.ndarray
+    total_ground_moment: np.ndarray
+    hs_ratio: np.ndarray
+    flags: np.ndarray
+    counts: dict = field(default_factory=dict)
+    ds_memory: tuple | None = None
+
+    def __len__(self) -> int:
+        return int(self.flags.shape[0])
+
+    @property
+    def rejected(self) -> np.ndarray:
+        return self.flags != 0
+
+    def joint(self, name: str) -> int:
+        return self.joint_names.index(name)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+class _Plan:
+    """Precomputed index arrays for one ResolvedBody (cached on it by names)."""
+
+    def __init__(self, rb: ResolvedBody):
+        self.rb = rb
+        names = rb.names
+        for f in FEET_SEGMENTS:
+            if f not in names:
+                raise DataError(f"inverse_dynamics: segment {f!r} is required (ground contact) "
+                                f"but absent from states.names {names}")
+        self.feet = np.array([names.index(f) for f in FEET_SEGMENTS])
+        J = len(rb.joints)
+        self.jp = np.array([j[1] for j in rb.joints], dtype=int)
+        self.jc = np.array([j[2] for j in rb.joints], dtype=int)
+        self.jseg = np.array([j[2] if j[3].startswith("child") else j[1] for j in rb.joints],
+                             dtype=int)
+        self.jend = np.array([0 if j[3].endswith("proximal") else 1 for j in rb.joints], dtype=int)
+        self.ankle = np.array([int(rb.parent_joint[f]) for f in self.feet])
+        self.subtree = np.array(rb.subtree)
+        self.subtree_T = np.ascontiguousarray(self.subtree.T)
+        self.root = rb.root
+        self.root_children = np.array([k for k in range(J) if self.jp[k] == rb.root], dtype=int)
+        self.child_joints = {s: [k for k in range(J) if self.jp[k] == s] for s in range(len(names))}
+        self.mass = np.array(rb.mass)
+        self.icoef = np.array(rb.inertia_coef)
+        self.along = np.array(rb.com_along)
+        self.normal = np.array(rb.com_normal)
+        self.has_normal = bool(np.any(self.normal != 0))
+
+
+def _plan(rb: ResolvedBody) -> _Plan:
+    cache = _PLANS.get(id(rb))
+    if cache is not None and cache.rb is rb:
+        return cache
+    p = _Plan(rb)
+    _PLANS[id(rb)] = p
+    return p
+
+
+_PLANS: dict[int, _Plan] = {}
+
+
+def inverse_dynamics(body: BodyModel, states: SegmentStates, contact: ContactState,
+                     pack: BodyWrench | None = None, transfer: str = "linear",
+                     r_to: float = 0.35, cop_rule: str = "cop", g: float = 9.81,
+                     method: str = "subtree", ds_memory: tuple | None = None,
+                     com_tolerance: float = 1e-3) -> IDResult:
+    """Whole-body inverse dynamics (MODEL.md eqs 3a, 3b, transfer rules, 1a, 1b), vectorised.
+
+    body: BodyModel; states: SegmentStates (N frames; COMs must sit at ``body.com_fractions``,
+    checked to ``com_tolerance`` m); contact: ContactState (N); pack: optional BodyWrench;
+    transfer: "linear" | "smooth"; r_to: trailing-foot Fx/Fy at toe-off; cop_rule: "cop" |
+    "moment"; method: "subtree" | "recursion"; ds_memory: from the previous call's result when
+    streaming frame by frame. See the module docstring for the conventions and rules.
+    """
+    if transfer not in ("linear", "smooth"):
+        raise ConfigError(f"inverse_dynamics: transfer={transfer!r}, expected 'linear' or 'smooth'")
+    if cop_rule not in ("cop", "moment"):
+        raise ConfigError(f"inverse_dynamics: cop_rule={cop_rule!r}, expected 'cop' or 'moment'")
+    if method not in ("subtree", "recursion"):
+        raise ConfigError(f"inverse_dynamics: method={method!r}, expected 'subtree' or 'recursion'")
+    if not np.isfinite(r_to):
+        raise ConfigError(f"inverse_dynamics: r_to must be finite, got {r_to}")
+    if not (np.isfinite(g) and g > 0):
+        raise ConfigError(f"inverse_dynamics: g must be a positive number, got {g}")
+
+    rb = body.resolve(states.names)
+    pl = _plan(rb)
+    N = len(states)
+    S = len(rb.names)
+    prox = np.asarray(states.proximal, float)
+    dist = np.asarray(states.distal, float)
+    com = np.asarray(states.com, float)
+    acc = np.asarray(states.com_acc, float)
+    om = np.asarray(states.omega, float)
+    al = np.asarray(states.alpha, float)
+    for key, arr, shp in (("proximal", prox, (N, S, 2)), ("distal", dist, (N, S, 2)),
+                          ("com", com, (N, S, 2)), ("com_acc", acc, (N, S, 2)),
+                          ("omega", om, (N, S)), ("alpha", al, (N, S))):
+        if arr.shape != shp:
+            raise DataError(f"inverse_dynamics: states.{key} has shape {arr.shape}, expected {shp}")
+    stance = np.asarray(contact.stance)
+    prog = np.asarray(contact.ds_progress, float)
+    lead = np.asarray(contact.leading)
+    if stance.shape != (N, 2) or prog.shape != (N,) or lead.shape != (N,):
+        raise DataError(f"inverse_dynamics: contact arrays have shapes stance {stance.shape}, "
+                        f"ds_progress {prog.shape}, leading {lead.shape}; expected (N,2), (N,), "
+                        f"(N,) with N = {N}")
+    stance = stance.astype(bool)
+    lead = lead.astype(int)
+    floor_y = float(states.floor_y)
+
+    # ---- per-frame validity
+    flags = np.zeros(N, dtype=np.int64)
+    fin = (np.isfinite(prox).all(axis=(1, 2)) & np.isfinite(dist).all(axis=(1, 2))
+           & np.isfinite(com).all(axis=(1, 2)) & np.isfinite(acc).all(axis=(1, 2))
+           & np.isfinite(om).all(axis=1) & np.isfinite(al).all(axis=1))
+    valid = np.asarray(states.valid, bool) & fin
+    flags[~valid] |= FLAG_STATES
+    nst = stance.sum(axis=1)
+    flags[nst == 0] |= FLAG_NO_STANCE
+    ds = nst == 2
+    single = nst == 1
+    bad_c = (ds & (~np.isin(lead, (0, 1)) | ~np.isfinite(prog))) | (single & (lead != -1))
+    flags[bad_c] |= FLAG_CONTACT
+    if pack is not None:
+        if pack.segment not in rb.names:
+            raise DataError(f"inverse_dynamics: pack wrench acts on {pack.segment!r}, which is not "
+                            f"a present segment ({rb.names})")
+        Fp = np.asarray(pack.force, float)
+        Mp = np.asarray(pack.moment, float)
+        if Fp.shape != (N, 2) or Mp.shape != (N,):
+            raise DataError(f"inverse_dynamics: pack force/moment shapes {Fp.shape}/{Mp.shape}, "
+                            f"expected {(N, 2)}/{(N,)}")
+        flags[~(np.isfinite(Fp).all(axis=1) & np.isfinite(Mp))] |= FLAG_PACK
+    ok = flags == 0
+
+    # ---- COM placement check (kinematics must have used body.com_fractions)
+    if com_tolerance is not None and ok.any():
+        expect = prox + pl.along[None, :, None] * (dist - prox)
+        err = np.abs(com[ok] - expect[ok]).max(axis=(0, 2))
+        worst = int(np.argmax(err))
+        if err[worst] > com_tolerance:
+            raise DataError(
+                f"inverse_dynamics: states.com of {rb.names[worst]!r} is {err[worst]:.4g} m from "
+                f"proximal + {pl.along[worst]:.4f} (distal - proximal); compute the COMs with "
+                f"body.com_fractions(states.names)")
+
+    with np.errstate(invalid="ignore", divide="ignore"):
+        d = dist - prox
+        L2 = (d * d).sum(-1)                                    # (N,S)
+        if pl.has_normal:
+            rn = pl.normal[None, :, None] * np.stack([-d[..., 1], d[..., 0]], -1)
+            c = com + rn
+            a = acc + al[..., None] * np.stack([-rn[..., 1], rn[..., 0]], -1) - (om ** 2)[..., None] * rn
+        else:
+            c, a = com, acc
+        I = pl.icoef[None, :] * L2                              # (N,S)
+        m = pl.mass
+        W = m[None, :, None] * a
+        W[..., 1] += m[None, :] * g                             # m (a - g), g = (0, -g)
+        H = I * al + _cross(c, W)                               # about the origin
+
+        # ---- totals (3a), (3b)
+        Fg = W.sum(axis=1)
+        Mg = H.sum(axis=1)
+        if pack is not None:
+            ti = rb.names.index(pack.segment)
+            Mp_O = Mp + _cross(com[:, ti], Fp)
+            Fg = Fg - Fp
+            Mg = Mg - Mp_O
+
+        # ---- split between the feet
+        endpoints = np.stack([prox, dist], axis=2)              # (N,S,2 ends,2)
+        P = endpoints[:, pl.jseg, pl.jend]                      # (N,J,2) joint positions
+        ank = P[:, pl.ankle]                                    # (N,2 feet,2)
+        p = np.clip(np.where(ds, prog, 0.0), 0.0, 1.0)
+        clipped = int(np.count_nonzero(ok & ds & ((prog < 0) | (prog > 1))))
+        dsv = ds & ok
+        leadc = np.where(dsv, lead, 0)
+        rows = np.nonzero(dsv)[0]
+        li = leadc[rows]
+        ti_ = 1 - li
+        pr = p[rows]
+        if transfer == "linear":
+            s_lead = pr
+        else:
+            s_lead = 1.0 - np.exp(-(2.0 * pr) ** 3)
+        share = stance.astype(float) * (single & ok)[:, None]
+        share[rows, li] = s_lead
+        share[rows, ti_] = 1.0 - s_lead
+        GF = np.zeros((N, 2, 2))
+        GF[..., 1] = share * Fg[:, None, 1]
+        # horizontal
+        GF[..., 0] = share * Fg[:, None, 0] * (single & ok)[:, None]  # single support: all of Fx
+        ratio = Fg[:, 0] / Fg[:, 1]
+        rhs_all = np.full(N, np.nan)
+        rhs, ds_memory_out = _hs_ratios(dsv, lead, p, ratio, ds_memory)
+        rhs_all[rows] = rhs[rows]
+        r = (1.0 - pr) * rhs[rows] + pr * r_to
+        fx_trail = r * GF[rows, ti_, 1]
+        GF[rows, ti_, 0] = fx_trail
+        GF[rows, li, 0] = Fg[rows, 0] - fx_trail
+        # moments about the ankles
+        B = Mg - _cross(ank, GF).sum(axis=1)                    # = sum_i M_i
+        GM = share * B[:, None] * (single & ok)[:, None]
+        if cop_rule == "cop":
+            fyl = GF[rows, li, 1]
+            fyt = GF[rows, ti_, 1]
+            Ssum = B[rows] / (pr * fyl + (1.0 - pr) * fyt)
+            GM[rows, li] = pr * Ssum * fyl
+            GM[rows, ti_] = (1.0 - pr) * Ssum * fyt
+        else:
+            GM[rows, li] = pr * B[rows]
+            GM[rows, ti_] = (1.0 - pr) * B[rows]
+        fy = GF[..., 1]
+        cop = np.empty((N, 2, 2))
+        cop[..., 0] = np.where(fy > 0, ank[..., 0] + (GM + (floor_y - ank[..., 1]) * GF[..., 0]) / fy,
+                               np.nan)
+        cop[..., 1] = np.where(fy > 0, floor_y, np.nan)
+
+        # ---- external loads per segment (about the origin)
+        EF = np.zeros((N, S, 2))
+        EM = np.zeros((N, S))
+        EF[:, pl.feet] = GF
+        EM[:, pl.feet] = GM + _cross(ank, GF)
+        if pack is not None:
+            EF[:, ti] += Fp
+            EM[:, ti] += Mp_O
+        X = W - EF
+        Y = H - EM
+        if method == "subtree":
+            JF = np.matmul(pl.subtree, X)                       # (N,J,2)
+            JM = Y @ pl.subtree_T - _cross(P, JF)               # (N,J)
+        else:
+            J = len(pl.jp)
+            JF = np.zeros((N, J, 2))
+            JM = np.zeros((N, J))
+            for s in rb.order:
+                if s == pl.root:
+                    continue
+                j = int(rb.parent_joint[s])
+                f = X[:, s].copy()
+                mom = I[:, s] * al[:, s] - (EM[:, s] - _cross(c[:, s], EF[:, s]))
+                for k in pl.child_joints[s]:
+                    f += JF[:, k]
+                    mom += JM[:, k] + _cross(P[:, k] - c[:, s], JF[:, k])
+                JF[:, j] = f
+                JM[:, j] = mom - _cross(P[:, j] - c[:, s], f)
+        # ---- residual at the root (pelvis): its own (1a)/(1b) with its child joints' loads
+        rt = pl.root
+        kk = pl.root_children
+        cr = c[:, rt]
+        RF = X[:, rt] + JF[:, kk].sum(axis=1)
+        RM = (I[:, rt] * al[:, rt] + (JM[:, kk] + _cross(P[:, kk] - cr[:, None], JF[:, kk])).sum(axis=1)
+              - (EM[:, rt] - _cross(cr, EF[:, rt])))
+        JP = JM * (om[:, pl.jc] - om[:, pl.jp])
+        TGM = Mg + floor_y * Fg[:, 0]        # about (0, floor_y): M_O - (0, floor_y) x F
+
+    bad = ~ok
+    if bad.any():
+        for arr in (GF, cop, GM, JF, JM, P, JP, RF, RM, Fg, TGM, rhs_all):
+            arr[bad] = np.nan
+    counts = {
+        "frames": N,
+        "rejected": int(np.count_nonzero(bad)),
+        "invalid_states": int(np.count_nonzero(flags & FLAG_STATES)),
+        "no_stance": int(np.count_nonzero(flags & FLAG_NO_STANCE)),
+        "bad_contact": int(np.count_nonzero(flags & FLAG_CONTACT)),
+        "bad_pack": int(np.count_nonzero(flags & FLAG_PACK)),
+        "clipped_progress": clipped,
+        "unloaded_stance": int(np.count_nonzero(ok & (Fg[:, 1] <= 0))),
+    }
+    return IDResult(np.asarray(states.t, float), rb.joint_names, GF, cop, GM, JF, JM, P, JP,
+                    RF, RM, Fg, TGM, rhs_all, flags, counts, ds_memory_out)
+
+
+def _hs_ratios(dsv, lead, p, ratio, memory):
+    """r_HS per frame: the total Fx/Fy at the first frame of each double-support episode.
+
+    An episode starts at a double-support frame whose previous frame was not a solved
+    double-support frame with the same leading foot and a progress not larger than this one.
+    ``memory`` = (prev_ds, prev_lead, prev_p, prev_rhs) carries the episode over calls.
+    """
+    N = dsv.shape[0]
+    if memory is None:
+        memory = (False, -1, np.nan, np.nan)
+    m_ds, m_lead, m_p, m_r = memory
+    prev_ds = np.concatenate([[m_ds], dsv[:-1]])
+    prev_lead = np.concatenate([[m_lead], lead[:-1]])
+    prev_p = np.concatenate([[m_p], p[:-1]])
+    with np.errstate(invalid="ignore"):
+        cont = prev_ds & (prev_lead == lead) & (prev_p <= p)
+    start = dsv & ~cont
+    idx = np.where(start, np.arange(N), -1)
+    last = np.maximum.accumulate(idx) if N else idx
+    rhs = np.where(last >= 0, ratio[np.maximum(last, 0)], m_r)
+    rhs = np.where(dsv, rhs, np.nan)
+    if N:
+        new_mem = (bool(dsv[-1]), int(lead[-1]), float(p[-1]), float(rhs[-1]))
+    else:
+        new_mem = memory
+    return rhs, new_mem
+
+
+class InverseDynamicsStream:
+    """Streaming form: ``step(states, contact, pack)`` with N = 1 (or any N) frames per call.
+
+    Runs ``inverse_dynamics`` with the same parameters and carries the double-support memory
+    (r_HS) from call to call, so frame-by-frame results equal the batch results.
+    """
+
+    def __init__(self, body: BodyModel, **params):
+        self.body = body
+        self.params = params
+        self.memory: tuple | None = None
+
+    def step(self, states: SegmentStates, contact: ContactState,
+             pack: BodyWrench | None = None) -> IDResult:
+        res = inverse_dynamics(self.body, states, contact, pack, ds_memory=self.memory,
+                               **self.params)
+        self.memory = res.ds_memory
+        return res

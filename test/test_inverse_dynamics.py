@@ -1,0 +1,570 @@
+"""Inverse dynamics (MODEL.md eqs 1a, 1b, 3a, 3b and the double-support transfer rules).
+
+Synthetic motions come from an analytic rigid 13-segment chain with constant segment lengths
+(``synthetic_body``): every point's position, velocity and acceleration follows from the segment
+angles by the rigid-body formulas, so the inputs are exact. Hand statics and the closed-form
+checks below are written independently of the library's recursion.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from loadcarriage_ros.core.body import BodyModel
+from loadcarriage_ros.core.errors import ConfigError, DataError
+from loadcarriage_ros.core.inverse_dynamics import (
+    FLAG_CONTACT, FLAG_NO_STANCE, FLAG_STATES, InverseDynamicsStream, inverse_dynamics)
+from loadcarriage_ros.core.types import SEGMENTS, BodyWrench, ContactState, SegmentStates
+
+G = 9.81
+BODY_MASS = 75.0
+
+# ---------------------------------------------------------------- synthetic rigid body
+# lengths (m); the trunk is 0.4576 m so that the YAML's nominal carried poses are in metres known
+LEN = {"pelvis": 0.10, "trunk": 0.4576, "head": 0.5308 * 0.4576,
+       "humerus_r": 0.28, "humerus_l": 0.29, "forearm_r": 0.27, "forearm_l": 0.26,
+       "thigh_r": 0.42, "thigh_l": 0.43, "shank_r": 0.41, "shank_l": 0.40,
+       "foot_r": 0.20, "foot_l": 0.21}
+# the ankle in the foot frame, from the heel (along the heel->toe axis, and +90 deg CCW of it)
+ANKLE_IN_FOOT = np.array([0.05, 0.07])
+# the shoulder on the trunk: (along from omphalion, off-axis +90 deg CCW), metres
+SHOULDER_ON_TRUNK = np.array([0.88 * 0.4576, 0.02])
+# parent of each segment in the chain and where its proximal-side joint sits
+CHAIN = ("pelvis", "trunk", "head", "humerus_r", "humerus_l", "forearm_r", "forearm_l",
+         "thigh_r", "thigh_l", "shank_r", "shank_l", "foot_r", "foot_l")
+
+
+def _rot(th):
+    return np.stack([np.cos(th), np.sin(th)], -1)
+
+
+def _perp(v):
+    return np.stack([-v[..., 1], v[..., 0]], -1)
+
+
+def _point(base, base_v, base_a, th, om, al, local):
+    """Point fixed in a body at local offset (along, normal) from `base` (rigid-body formulas)."""
+    e = _rot(th)
+    r = local[0] * e + local[1] * _perp(e)
+    pos = base + r
+    vel = base_v + om[:, None] * _perp(r)
+    acc = base_a + al[:, None] * _perp(r) - (om ** 2)[:, None] * r
+    return pos, vel, acc
+
+
+def synthetic_body(t, angles, root, names=SEGMENTS, body=None, floor_y=0.0, carried_rigid=False):
+    """SegmentStates of a rigid chain with constant lengths.
+
+    angles: {segment: (theta, omega, alpha)} arrays (N,), segment axis angles (global).
+    root: (pos, vel, acc) of the pelvis proximal point (mid hips), each (N, 2).
+    carried_rigid: place head/humeri/forearms at the YAML's nominal carried pose on the trunk.
+    Returns (states of `names`, dict of all endpoints for hand checks).
+    """
+    body = body or BodyModel.default(BODY_MASS)
+    N = len(t)
+    P = {}  # name -> (prox pos, vel, acc), (dist pos, vel, acc)
+    Z = np.zeros(N)
+
+    def seg(name, prox):
+        th, om, al = angles[name]
+        dist = _point(*prox, th, om, al, np.array([LEN[name], 0.0]))
+        P[name] = (prox, dist)
+
+    th, om, al = angles["pelvis"]
+    seg("pelvis", root)
+    seg("trunk", P["pelvis"][1])
+    tt, to, ta = angles["trunk"]
+    seg("head", P["trunk"][1])
+    for side in "rl":
+        sh = _point(*P["trunk"][0], tt, to, ta, SHOULDER_ON_TRUNK)
+        seg(f"humerus_{side}", sh)
+        seg(f"forearm_{side}", P[f"humerus_{side}"][1])
+        seg(f"thigh_{side}", P["pelvis"][0])
+        seg(f"shank_{side}", P[f"thigh_{side}"][1])
+        ank = P[f"shank_{side}"][1]
+        fth, fom, fal = angles[f"foot_{side}"]
+        heel = _point(*ank, fth, fom, fal, -ANKLE_IN_FOOT)
+        seg(f"foot_{side}", heel)
+    frac = body.com_fractions(names)
+    S = len(names)
+    prox = np.zeros((N, S, 2))
+    dist = np.zeros((N, S, 2))
+    com = np.zeros((N, S, 2))
+    vel = np.zeros((N, S, 2))
+    acc = np.zeros((N, S, 2))
+    ang = np.zeros((N, S))
+    omg = np.zeros((N, S))
+    alp = np.zeros((N, S))
+    for i, n in enumerate(names):
+        (pp, pv, pa), (dp, dv, da) = P[n]
+        f = frac[i]
+        prox[:, i], dist[:, i] = pp, dp
+        com[:, i] = pp + f * (dp - pp)
+        vel[:, i] = pv + f * (dv - pv)
+        acc[:, i] = pa + f * (da - pa)
+        ang[:, i], omg[:, i], alp[:, i] = angles[n]
+    st = SegmentStates(t=np.asarray(t, float), names=tuple(names), proximal=prox, distal=dist,
+                       com=com, com_vel=vel, com_acc=acc, angle=ang, omega=omg, alpha=alp,
+                       floor_y=floor_y)
+    return st, P
+
+
+def sines(t, mean, amp, freq, phase):
+    w = 2 * np.pi * freq
+    th = mean + amp * np.sin(w * t + phase)
+    return th, amp * w * np.cos(w * t + phase), -amp * w * w * np.sin(w * t + phase)
+
+
+def gait_like_angles(t, rigid_upper=False, seed=0):
+    rng = np.random.default_rng(seed)
+    base = {"pelvis": np.pi / 2, "trunk": np.pi / 2 - 0.05, "head": np.pi / 2,
+            "humerus_r": -np.pi / 2, "humerus_l": -np.pi / 2, "forearm_r": -np.pi / 2 + 0.3,
+            "forearm_l": -np.pi / 2 + 0.3, "thigh_r": -np.pi / 2, "thigh_l": -np.pi / 2,
+            "shank_r": -np.pi / 2 - 0.1, "shank_l": -np.pi / 2 - 0.1, "foot_r": 0.0,
+            "foot_l": 0.0}
+    ang = {}
+    for n, m0 in base.items():
+        ph = np.pi if n.endswith("_l") else 0.0
+        ang[n] = sines(t, m0, 0.05 + 0.3 * rng.random(), 1.0 + 0.3 * rng.random(),
+                       ph + rng.random())
+    if rigid_upper:  # head and arms rigidly with the trunk, at the YAML's nominal pose
+        th, om, al = ang["trunk"]
+        ang["head"] = (th, om, al)
+        for s in ("humerus_r", "humerus_l", "forearm_r", "forearm_l"):
+            ang[s] = (th + np.pi, om, al)
+    return ang
+
+
+def gait_root(t):
+    x = sines(t, 0.0, 0.03, 2.0, 0.3)
+    y = sines(t, 0.95, 0.02, 2.0, 1.1)
+    v = 1.2
+    return (np.stack([v * t + x[0], y[0]], -1), np.stack([v + x[1], y[1]], -1),
+            np.stack([x[2], y[2]], -1))
+
+
+def gait_contact(t, period=1.0, ds_frac=0.12):
+    """Right single -> DS (left leads) -> left single -> DS (right leads), repeating."""
+    ph = (t / period) % 1.0
+    N = len(t)
+    stance = np.zeros((N, 2), bool)
+    prog = np.full(N, np.nan)
+    lead = -np.ones(N, int)
+    dur = np.full(N, np.nan)
+    a = ph < 0.5 - ds_frac
+    b = (ph >= 0.5 - ds_frac) & (ph < 0.5)
+    c = (ph >= 0.5) & (ph < 1.0 - ds_frac)
+    d = ph >= 1.0 - ds_frac
+    stance[a, 0] = True
+    stance[b] = True
+    lead[b] = 1
+    prog[b] = (ph[b] - (0.5 - ds_frac)) / ds_frac
+    stance[c, 1] = True
+    stance[d] = True
+    lead[d] = 0
+    prog[d] = (ph[d] - (1.0 - ds_frac)) / ds_frac
+    dur[b | d] = ds_frac * period
+    return ContactState(stance=stance, ds_progress=prog, leading=lead, ds_duration=dur)
+
+
+def static_angles(N, forearm_horizontal=True):
+    z = np.zeros(N)
+
+    def c(v):
+        return (np.full(N, v), z, z)
+    fa = 0.0 if forearm_horizontal else -np.pi / 2
+    return {"pelvis": c(np.pi / 2), "trunk": c(np.pi / 2), "head": c(np.pi / 2),
+            "humerus_r": c(-np.pi / 2), "humerus_l": c(-np.pi / 2), "forearm_r": c(fa),
+            "forearm_l": c(-np.pi / 2), "thigh_r": c(-np.pi / 2 + 0.1), "thigh_l": c(-np.pi / 2),
+            "shank_r": c(-np.pi / 2 - 0.05), "shank_l": c(-np.pi / 2), "foot_r": c(0.0),
+            "foot_l": c(0.05)}
+
+
+def static_root(N):
+    z = np.zeros((N, 2))
+    return (np.tile([0.3, 0.9], (N, 1)), z, z)
+
+
+def _contact(stance, prog, lead):
+    stance = np.atleast_2d(np.asarray(stance, bool))
+    N = stance.shape[0]
+    prog = np.broadcast_to(np.asarray(prog, float), (N,)).copy()
+    lead = np.broadcast_to(np.asarray(lead, int), (N,)).copy()
+    return ContactState(stance=stance, ds_progress=prog, leading=lead,
+                        ds_duration=np.where(np.isfinite(prog), 0.12, np.nan))
+
+
+# ---------------------------------------------------------------- hand statics
+SIDE_TREE = {  # segments distal to each joint (written out by hand)
+    "neck": ["head"], "shoulder_r": ["humerus_r", "forearm_r"],
+    "shoulder_l": ["humerus_l", "forearm_l"], "elbow_r": ["forearm_r"], "elbow_l": ["forearm_l"],
+    "hip_r": ["thigh_r", "shank_r", "foot_r"], "hip_l": ["thigh_l", "shank_l", "foot_l"],
+    "knee_r": ["shank_r", "foot_r"], "knee_l": ["shank_l", "foot_l"],
+    "ankle_r": ["foot_r"], "ankle_l": ["foot_l"],
+    "waist": ["trunk", "head", "humerus_r", "humerus_l", "forearm_r", "forearm_l"],
+}
+
+
+def test_static_single_support_matches_hand_statics():
+    body = BodyModel.default(BODY_MASS)
+    N = 3
+    st, P = synthetic_body(np.arange(N) * 0.01, static_angles(N), static_root(N))
+    res = inverse_dynamics(body, st, _contact([[True, False]] * N, np.nan, -1))
+    W = BODY_MASS * G
+    np.testing.assert_allclose(res.total_ground_force, np.tile([0.0, W], (N, 1)), atol=1e-9)
+    np.testing.assert_allclose(res.ground_force[:, 0], np.tile([0.0, W], (N, 1)), atol=1e-9)
+    np.testing.assert_allclose(res.ground_force[:, 1], 0.0, atol=1e-12)
+    # body COM above the CoP (static)
+    m = {n: body.mass(n) for n in SEGMENTS}
+    com = {n: P[n][0][0] + body.segment(n).com_frac * (P[n][1][0] - P[n][0][0]) for n in SEGMENTS}
+    xcom = sum(m[n] * com[n][:, 0] for n in SEGMENTS) / BODY_MASS
+    np.testing.assert_allclose(res.cop[:, 0, 0], xcom, atol=1e-12)
+    np.testing.assert_allclose(res.cop[:, 0, 1], 0.0)
+    assert np.isnan(res.cop[:, 1]).all()
+    # joint moments by hand: a free subtree hangs from its joint: M = sum (x_c - x_j) m g;
+    # on the stance side the rest of the body rests on the joint: M = -sum_rest (x_c - x_j) m g
+    joint_pt = {"neck": P["head"][0][0], "waist": P["trunk"][0][0],
+                "shoulder_r": P["humerus_r"][0][0], "shoulder_l": P["humerus_l"][0][0],
+                "elbow_r": P["forearm_r"][0][0], "elbow_l": P["forearm_l"][0][0],
+                "hip_r": P["thigh_r"][0][0], "hip_l": P["thigh_l"][0][0],
+                "knee_r": P["shank_r"][0][0], "knee_l": P["shank_l"][0][0],
+                "ankle_r": P["shank_r"][1][0], "ankle_l": P["shank_l"][1][0]}
+    for jn, below in SIDE_TREE.items():
+        x_j = joint_pt[jn][:, 0]
+        if "foot_r" in below:  # stance side
+            rest = [n for n in SEGMENTS if n not in below]
+            M = -sum((com[n][:, 0] - x_j) * m[n] * G for n in rest)
+            Fy = -sum(m[n] for n in rest) * G
+        else:
+            M = sum((com[n][:, 0] - x_j) * m[n] * G for n in below)
+            Fy = sum(m[n] for n in below) * G
+        k = res.joint(jn)
+        np.testing.assert_allclose(res.joint_moment[:, k], M, atol=1e-9, err_msg=jn)
+        np.testing.assert_allclose(res.joint_force[:, k, 1], Fy, atol=1e-9, err_msg=jn)
+        np.testing.assert_allclose(res.joint_force[:, k, 0], 0.0, atol=1e-9, err_msg=jn)
+    # the horizontal forearm: elbow moment = m g x lever, CCW positive (forearm points forward)
+    lever = body.segment("forearm_r").com_frac * LEN["forearm_r"]
+    np.testing.assert_allclose(res.joint_moment[:, res.joint("elbow_r")],
+                               body.mass("forearm_r") * G * lever, rtol=1e-12)
+    np.testing.assert_allclose(res.joint_power, 0.0, atol=1e-12)
+    np.testing.assert_allclose(res.residual_force, 0.0, atol=1e-9)
+    np.testing.assert_allclose(res.residual_moment, 0.0, atol=1e-9)
+
+
+@pytest.mark.parametrize("transfer", ["linear", "smooth"])
+@pytest.mark.parametrize("cop_rule", ["cop", "moment"])
+def test_static_double_support_with_pack(transfer, cop_rule):
+    body = BodyModel.default(BODY_MASS)
+    N = 5
+    prog = np.linspace(0.0, 1.0, N)
+    st, P = synthetic_body(np.arange(N) * 0.01, static_angles(N), static_root(N))
+    # a static 10 kg pack 0.15 m behind and 0.1 m above the trunk COM: its weight on the trunk
+    mp = 10.0
+    d = np.array([-0.15, 0.10])
+    force = np.tile([0.0, -mp * G], (N, 1))
+    moment = np.full(N, d[0] * (-mp * G) - d[1] * 0.0)
+    pack = BodyWrench("trunk", force, moment)
+    res = inverse_dynamics(body, st, _contact([[True, True]] * N, prog, 1), pack=pack,
+                           transfer=transfer, cop_rule=cop_rule, r_to=0.3)
+    W = (BODY_MASS + mp) * G
+    np.testing.assert_allclose(res.total_ground_force, np.tile([0.0, W], (N, 1)), atol=1e-9)
+    np.testing.assert_allclose(res.ground_force.sum(axis=1), res.total_ground_force, atol=1e-9)
+    lead_share = res.ground_force[:, 1, 1] / W
+    expect = prog if transfer == "linear" else 1.0 - np.exp(-(2 * prog) ** 3)
+    np.testing.assert_allclose(lead_share, expect, atol=1e-12)
+    # horizontal: static so r_HS = 0; trailing Fx/Fy = p r_to, leading takes the rest (sum 0)
+    fy_t = res.ground_force[:, 0, 1]
+    np.testing.assert_allclose(res.ground_force[:, 0, 0], prog * 0.3 * fy_t, atol=1e-9)
+    # whole-body moment balance about the origin, written by hand: ground + pack + gravity = 0
+    com = {n: P[n][0][0] + body.segment(n).com_frac * (P[n][1][0] - P[n][0][0]) for n in SEGMENTS}
+    grav = sum(-com[n][:, 0] * body.mass(n) * G for n in SEGMENTS)
+    trunk_c = com["trunk"]
+    pack_m = moment + trunk_c[:, 0] * force[:, 1]
+    ground_m = sum(res.ground_moment[:, i] + _cross2(res.joint_position[:, res.joint(a)],
+                                                     res.ground_force[:, i])
+                   for i, a in enumerate(("ankle_r", "ankle_l")))
+    np.testing.assert_allclose(ground_m + grav + pack_m, 0.0, atol=1e-9)
+    # the CoP rule on the loaded frames
+    loaded = (res.ground_force[:, :, 1] > 1e-9).all(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        c = res.ground_moment / res.ground_force[:, :, 1]
+    if cop_rule == "cop":
+        np.testing.assert_allclose((c[:, 1] / (c[:, 0] + c[:, 1]))[loaded], prog[loaded], atol=1e-9)
+    else:
+        B = res.ground_moment.sum(axis=1)
+        np.testing.assert_allclose(res.ground_moment[:, 1], prog * B, atol=1e-9)
+    # hand statics for the free limbs (unaffected by the split)
+    x_e = P["forearm_r"][0][0][:, 0]
+    np.testing.assert_allclose(res.joint_moment[:, res.joint("elbow_r")],
+                               (com["forearm_r"][:, 0] - x_e) * body.mass("forearm_r") * G,
+                               atol=1e-9)
+    # the stance-side ankle moments from each foot's own statics: M_ankle + M_ground + foot weight
+    for i, f in enumerate(("foot_r", "foot_l")):
+        a = res.joint_position[:, res.joint(f"ankle_{f[-1]}")]
+        M = -(res.ground_moment[:, i] - (com[f][:, 0] - a[:, 0]) * body.mass(f) * G)
+        np.testing.assert_allclose(res.joint_moment[:, res.joint(f"ankle_{f[-1]}")], M, atol=1e-9)
+    np.testing.assert_allclose(res.residual_force, 0.0, atol=1e-9)
+    np.testing.assert_allclose(res.residual_moment, 0.0, atol=1e-9)
+
+
+def _cross2(a, b):
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def _dynamic_case(N=600, rate=120.0, pack=True, seed=0):
+    t = np.arange(N) / rate
+    st, P = synthetic_body(t, gait_like_angles(t, seed=seed), gait_root(t))
+    contact = gait_contact(t)
+    wrench = None
+    if pack:
+        rng = np.random.default_rng(seed + 1)
+        wrench = BodyWrench("trunk", np.stack([10 * np.sin(7 * t), -98 + 20 * np.cos(5 * t)], -1)
+                            + rng.normal(0, 1, (N, 2)), 8 + 3 * np.sin(3 * t))
+    return t, st, P, contact, wrench
+
+
+@pytest.mark.parametrize("transfer", ["linear", "smooth"])
+def test_residual_zero_and_methods_agree_dynamic(transfer):
+    body = BodyModel.default(BODY_MASS)
+    t, st, P, contact, pack = _dynamic_case()
+    a = inverse_dynamics(body, st, contact, pack, transfer=transfer, method="subtree")
+    b = inverse_dynamics(body, st, contact, pack, transfer=transfer, method="recursion")
+    assert a.counts["rejected"] == 0
+    scale = BODY_MASS * G
+    assert np.abs(a.residual_force).max() < 1e-10 * scale
+    assert np.abs(a.residual_moment).max() < 1e-10 * scale
+    assert np.abs(b.residual_force).max() < 1e-10 * scale
+    assert np.abs(b.residual_moment).max() < 1e-10 * scale
+    np.testing.assert_allclose(a.joint_moment, b.joint_moment, atol=1e-9)
+    np.testing.assert_allclose(a.joint_force, b.joint_force, atol=1e-9)
+    # (3a) by hand: sum m (a - g) - F_p
+    body_r = body.resolve(st.names)
+    tot = (body_r.mass[None, :, None] * (st.com_acc - np.array([0.0, -G]))).sum(1) - pack.force
+    np.testing.assert_allclose(a.total_ground_force, tot, atol=1e-9)
+    np.testing.assert_allclose(a.ground_force.sum(1), tot, atol=1e-9)
+    # no load on a swing foot, and the horizontal rule in double support
+    sw = ~contact.stance
+    assert np.all(a.ground_force[sw] == 0.0)
+    ds = contact.stance.all(1)
+    rows = np.nonzero(ds)[0]
+    lead = contact.leading[rows]
+    trail = 1 - lead
+    p = contact.ds_progress[rows]
+    fy_t = a.ground_force[rows, trail, 1]
+    r_t = a.ground_force[rows, trail, 0] / fy_t
+    # r_HS: the total Fx/Fy at each episode's first frame, found here by walking the frames
+    rhs = np.empty(len(rows))
+    for k, n in enumerate(rows):
+        if k == 0 or rows[k - 1] != n - 1:
+            r0 = tot[n, 0] / tot[n, 1]
+        rhs[k] = r0
+    np.testing.assert_allclose(r_t, (1 - p) * rhs + p * 0.35, rtol=1e-9, atol=1e-12)
+    # joint power = M (omega_child - omega_parent) for the knee, by name
+    k = a.joint("knee_r")
+    w = st.omega[:, st.index("shank_r")] - st.omega[:, st.index("thigh_r")]
+    np.testing.assert_allclose(a.joint_power[:, k], a.joint_moment[:, k] * w, rtol=1e-12)
+
+
+def test_single_support_dynamic_ankle_by_foot_newton_euler():
+    """The stance foot's own Newton-Euler equations, written by hand, hold with the ID's loads."""
+    body = BodyModel.default(BODY_MASS)
+    t, st, P, contact, pack = _dynamic_case(N=200)
+    res = inverse_dynamics(body, st, contact, pack)
+    for i, side in enumerate("rl"):
+        f = st.index(f"foot_{side}")
+        m = body.mass(f"foot_{side}")
+        L = np.linalg.norm(st.distal[:, f] - st.proximal[:, f], axis=1)
+        I = m * (body.segment(f"foot_{side}").gyration_frac * L) ** 2
+        k = res.joint(f"ankle_{side}")
+        Fa = res.joint_force[:, k]
+        Fg = res.ground_force[:, i]
+        np.testing.assert_allclose(m * st.com_acc[:, f], Fa + Fg + [0, -m * G], atol=1e-9)
+        c = st.com[:, f]
+        a = res.joint_position[:, k]
+        Mg_c = res.ground_moment[:, i] + _cross2(a - c, Fg)   # ground moment about the foot COM
+        lhs = I * st.alpha[:, f]
+        rhs = res.joint_moment[:, k] + _cross2(a - c, Fa) + Mg_c
+        np.testing.assert_allclose(lhs, rhs, atol=1e-9)
+        # CoP on the floor reproduces the moment about the ankle
+        on = Fg[:, 1] > 0
+        cop = res.cop[on, i]
+        np.testing.assert_allclose(cop[:, 1], st.floor_y)
+        np.testing.assert_allclose(_cross2(cop - a[on], Fg[on]), res.ground_moment[on, i],
+                                   atol=1e-9)
+
+
+def test_lumped_trunk_and_legs_equals_full_model_with_rigid_upper_body():
+    """Head and arms moving rigidly with the trunk at the YAML's nominal pose: the trunk-and-legs
+    marker set (head and arms lumped into the trunk) gives the same loads at the waist and below."""
+    body = BodyModel.default(BODY_MASS)
+    N = 300
+    t = np.arange(N) / 120.0
+    ang = gait_like_angles(t, rigid_upper=True)
+    # shoulder on the trunk axis as in the YAML
+    global SHOULDER_ON_TRUNK
+    saved = SHOULDER_ON_TRUNK
+    SHOULDER_ON_TRUNK = np.array([0.88 * 0.4576, 0.0])
+    LEN_saved = dict(LEN)
+    LEN.update({"humerus_r": (0.88 - 0.2644) * 0.4576, "humerus_l": (0.88 - 0.2644) * 0.4576,
+                "forearm_r": 0.9545 * (0.88 - 0.2644) * 0.4576,
+                "forearm_l": 0.9545 * (0.88 - 0.2644) * 0.4576})
+    try:
+        full, _ = synthetic_body(t, ang, gait_root(t))
+        lower = ("pelvis", "trunk", "thigh_r", "thigh_l", "shank_r", "shank_l", "foot_r", "foot_l")
+        part, _ = synthetic_body(t, ang, gait_root(t), names=lower)
+    finally:
+        SHOULDER_ON_TRUNK = saved
+        LEN.clear()
+        LEN.update(LEN_saved)
+    contact = gait_contact(t)
+    a = inverse_dynamics(body, full, contact)
+    b = inverse_dynamics(body, part, contact)
+    assert b.joint_names == ("waist", "hip_r", "hip_l", "knee_r", "knee_l", "ankle_r", "ankle_l")
+    np.testing.assert_allclose(b.total_ground_force, a.total_ground_force, atol=1e-8)
+    np.testing.assert_allclose(b.ground_force, a.ground_force, atol=1e-8)
+    for jn in b.joint_names:
+        np.testing.assert_allclose(b.joint_moment[:, b.joint(jn)], a.joint_moment[:, a.joint(jn)],
+                                   atol=1e-8, err_msg=jn)
+        np.testing.assert_allclose(b.joint_force[:, b.joint(jn)], a.joint_force[:, a.joint(jn)],
+                                   atol=1e-8, err_msg=jn)
+    assert np.abs(b.residual_moment).max() < 1e-9
+
+
+def test_streaming_equals_batch():
+    body = BodyModel.default(BODY_MASS)
+    t, st, P, contact, pack = _dynamic_case(N=240)
+    batch = inverse_dynamics(body, st, contact, pack, transfer="smooth")
+    stream = InverseDynamicsStream(body, transfer="smooth")
+    out = []
+    for n in range(len(t)):
+        c1 = ContactState(contact.stance[n:n + 1], contact.ds_progress[n:n + 1],
+                          contact.leading[n:n + 1], contact.ds_duration[n:n + 1])
+        p1 = BodyWrench("trunk", pack.force[n:n + 1], pack.moment[n:n + 1])
+        out.append(stream.step(st.take(slice(n, n + 1)), c1, p1))
+    jm = np.concatenate([o.joint_moment for o in out])
+    gf = np.concatenate([o.ground_force for o in out])
+    np.testing.assert_allclose(jm, batch.joint_moment, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(gf, batch.ground_force, rtol=1e-12, atol=1e-9)
+
+
+def test_flight_nan_and_bad_contact_frames_are_flagged_not_invented():
+    body = BodyModel.default(BODY_MASS)
+    t, st, P, contact, pack = _dynamic_case(N=120, pack=False)
+    ref = inverse_dynamics(body, st, contact)
+    stance = contact.stance.copy()
+    lead = contact.leading.copy()
+    prog = contact.ds_progress.copy()
+    stance[10] = False                      # flight
+    ds_rows = np.nonzero(stance.all(1))[0]
+    lead[ds_rows[0]] = -1                   # double support without a leading foot
+    single_rows = np.nonzero(stance.sum(1) == 1)[0]
+    lead[single_rows[3]] = 0                # single support claiming a leading foot
+    bad = ContactState(stance, prog, lead, contact.ds_duration)
+    st2 = st.take(slice(None))
+    st2.com_acc = st2.com_acc.copy()
+    st2.com_acc[20, 3, 1] = np.nan          # a NaN kinematic frame
+    st2.valid = st2.valid.copy()
+    st2.valid[30] = False                   # a frame the kinematics could not produce
+    res = inverse_dynamics(body, st2, bad)
+    assert res.flags[10] & FLAG_NO_STANCE
+    assert res.flags[ds_rows[0]] & FLAG_CONTACT
+    assert res.flags[single_rows[3]] & FLAG_CONTACT
+    assert res.flags[20] & FLAG_STATES and res.flags[30] & FLAG_STATES
+    rej = np.zeros(len(t), bool)
+    rej[[10, ds_rows[0], single_rows[3], 20, 30]] = True
+    assert res.counts["rejected"] == 5
+    assert res.counts["no_stance"] == 1 and res.counts["invalid_states"] == 2
+    assert res.counts["bad_contact"] == 2
+    assert np.isnan(res.joint_moment[rej]).all() and np.isnan(res.ground_force[rej]).all()
+    assert np.isnan(res.residual_moment[rej]).all()
+    # the other frames are untouched, except the double-support episode whose first frame was
+    # rejected: it restarts (r_HS from its next frame), which only changes horizontal forces there
+    same = ~rej
+    ep = np.zeros(len(t), bool)
+    k = ds_rows[0]
+    while k < len(t) and contact.stance[k].all():
+        ep[k] = True
+        k += 1
+    keep = same & ~ep
+    np.testing.assert_allclose(res.joint_moment[keep], ref.joint_moment[keep], atol=1e-12)
+    np.testing.assert_allclose(res.ground_force[same][:, :, 1], ref.ground_force[same][:, :, 1],
+                               atol=1e-12)
+
+
+def test_progress_outside_unit_interval_is_clipped_and_counted():
+    body = BodyModel.default(BODY_MASS)
+    N = 4
+    st, _ = synthetic_body(np.arange(N) * 0.01, static_angles(N), static_root(N))
+    res = inverse_dynamics(body, st, _contact([[True, True]] * N, [-0.2, 0.5, 1.0, 1.3], 0))
+    assert res.counts["clipped_progress"] == 2
+    W = BODY_MASS * G
+    np.testing.assert_allclose(res.ground_force[:, 0, 1] / W, [0.0, 0.5, 1.0, 1.0], atol=1e-12)
+
+
+def test_bad_structure_raises():
+    body = BodyModel.default(BODY_MASS)
+    N = 3
+    st, _ = synthetic_body(np.arange(N) * 0.01, static_angles(N), static_root(N))
+    c = _contact([[True, False]] * N, np.nan, -1)
+    # unknown segment name
+    bad = st.take(slice(None))
+    bad.names = ("skull",) + st.names[1:]
+    with pytest.raises(DataError, match="skull"):
+        inverse_dynamics(body, bad, c)
+    # a foot missing (no place for the ground force)
+    keep = [i for i, n in enumerate(SEGMENTS) if n != "foot_l"]
+    st2 = SegmentStates(st.t, tuple(SEGMENTS[i] for i in keep), st.proximal[:, keep],
+                        st.distal[:, keep], st.com[:, keep], st.com_vel[:, keep],
+                        st.com_acc[:, keep], st.angle[:, keep], st.omega[:, keep],
+                        st.alpha[:, keep])
+    with pytest.raises(DataError, match="foot_l"):
+        inverse_dynamics(body, st2, c)
+    # COMs not at the body model's fractions
+    wrong = st.take(slice(None))
+    wrong.com = wrong.proximal + 0.5 * (wrong.distal - wrong.proximal)
+    with pytest.raises(DataError, match="com_fractions"):
+        inverse_dynamics(body, wrong, c)
+    # contact of the wrong length; pack on an absent segment; bad options
+    with pytest.raises(DataError, match="contact"):
+        inverse_dynamics(body, st, _contact([[True, False]] * (N + 1), np.nan, -1))
+    with pytest.raises(DataError, match="pack"):
+        inverse_dynamics(body, st, c,
+                         BodyWrench("trunk", np.zeros((N + 1, 2)), np.zeros(N + 1)))
+    with pytest.raises(ConfigError, match="transfer"):
+        inverse_dynamics(body, st, c, transfer="cubic")
+    with pytest.raises(ConfigError, match="cop_rule"):
+        inverse_dynamics(body, st, c, cop_rule="x")
+
+
+# ---------------------------------------------------------------- the real trial (if io is ready)
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+def test_real_trial_residual_zero_every_frame():
+    """gait2354 walking trial through io + kinematics + gait (when those modules exist)."""
+    trc = DATA / "gait2354" / "subject01_walk1.trc"
+    if not trc.exists():
+        pytest.skip(f"../shared/data not found: {trc}")
+    states, contact = _real_trial_states(trc)
+    body = BodyModel.default(72.6)
+    res = inverse_dynamics(body, states, contact)
+    ok = ~res.rejected
+    assert ok.sum() > 0.8 * len(res)
+    scale = 72.6 * G
+    assert np.abs(res.residual_force[ok]).max() < 1e-10 * scale
+    assert np.abs(res.residual_moment[ok]).max() < 1e-10 * scale
+    b = inverse_dynamics(body, states, contact, method="recursion")
+    np.testing.assert_allclose(b.joint_moment[ok], res.joint_moment[ok], atol=1e-9)
+
+
+def _real_trial_states(trc):
+    """Build states/contact from the real trial with the project's io and kinematics modules."""
+    try:
+        from loadcarriage_ros.io import trc as trc_io  # noqa: F401
+        from loadcarriage_ros.core import kinematics, gait  # noqa: F401
+    except ImportError as exc:
+        pytest.skip(f"io/kinematics/gait modules not available yet: {exc}")
+    pytest.skip("real-trial adapter not wired yet")
