@@ -212,12 +212,16 @@ def test_sinusoidal_vertical_drive_matches_transfer_function():
     assert np.max(np.abs(A @ [mean, P, Qc] - res.u)) < 1e-5 * abs(Z)
 
 
-def test_wrench_equals_weight_minus_inertia_of_pack():
+@pytest.mark.parametrize("model", [
+    PackModel(),                                                  # linear fast path
+    nonlinear_model(a2=0.0, b2=0.0, c2=0.0, c3=0.005),            # general path
+], ids=["linear", "nonlinear"])
+def test_wrench_equals_weight_minus_inertia_of_pack(model):
     """The pack's load on the body is m_p (g - a_p) at its COM and -I_p alpha_t (eq. 9 vs 5), with
     a_p from differentiating the pack COM's global position twice (4th-order differences).
     Smooth suspension terms only: a2, b2, c2 put kinks into the 4th derivative of u at sign
     changes, which the difference stencil would see as O(h^2) errors."""
-    m = nonlinear_model(a2=0.0, b2=0.0, c2=0.0, c3=0.005)
+    m = model
     rate = 1000.0
     t = np.arange(3000) / rate
     trunk = analytic_trunk(t, scale=2.0)
