@@ -1,0 +1,415 @@
+"""Gait events (heel strike, toe-off) from foot kinematics alone, and per-frame foot contact.
+
+The paper detects foot contact from foot marker kinematics (MODEL.md, Experiment; Mickelborough
+2000) and switches the inverse dynamics between single and double support with them (MODEL.md,
+double support: HS of the leading foot -> TO of the trailing foot).
+
+**Method: foot position relative to the pelvis (Zeni et al. 2008).** With ``X`` the direction of
+progression, per foot ``f``:
+
+* heel strike = local **maximum** of ``heel_x - pelvis_x`` (the heel is furthest forward),
+* toe-off     = local **minimum** of ``toe_x - pelvis_x`` (the toe is furthest back),
+
+heel = the foot's proximal endpoint, toe = its distal endpoint, pelvis = the COM of the reference
+segment (``pelvis``; ``trunk`` if there is no pelvis). The signal is invariant to a uniform
+horizontal motion of everything, so a treadmill (stance foot carried backwards by the belt, pelvis
+nearly still) and overground walking (stance foot still, pelvis moving) give the same events; rules
+on foot velocity alone would need the belt speed. A candidate extremum at frame ``i`` must be the
+extreme of the frames ``i - w .. i + w`` (``w = confirm_frames``; strictly beyond frame ``i-1``),
+and must stand out by ``min_excursion`` metres from the opposite extreme over the preceding
+``window_s`` seconds (this rejects jitter in stance); events of a foot must alternate HS, TO, HS,
+... (a candidate of the same kind as the foot's previous event is rejected and counted). The time
+is refined to sub-frame by the vertex of the parabola through frames ``i-1, i, i+1``.
+
+**Delay.** The rule is causal with a fixed delay: the event at frame ``i`` is known when frame
+``i + w`` arrives (w = 2 frames by default: 33 ms at 60 Hz), on top of the kinematics lag. Batch
+(:func:`detect_events`) runs the very same detector over the frames, so batch and streaming events
+are identical.
+
+**Accuracy** measured on the gait2354 treadmill trial (60 Hz, vs force-plate events at 20 N):
+heel strikes 17-28 ms early, toe-offs 4-16 ms late (see test_gait); the Zeni HS is known to be
+early because the heel's forward motion relative to the pelvis stops just before contact. Known
+constant biases can be removed with ``hs_offset_s``/``to_offset_s`` (default 0: no tuning).
+
+**Contact state** (:func:`contact_state`, :class:`ContactTracker`): a foot is in stance from its HS
+to its TO. Double support = both feet in stance; the leading foot is the one that struck last;
+``ds_progress = (t - t_HS_lead) / T_ds`` clipped to [0, 1]. ``T_ds`` in hindsight
+(``predict=False``) is the measured ``t_TO_trailing - t_HS_lead``; streaming cannot know the
+coming toe-off, so with ``predict=True`` it is the mean of the last ``ds_history`` (3) measured
+double supports that ended before this one began, or ``ds_default_s`` (0.12 s) before the first
+one; the progress then holds at 1 if the toe-off comes later than predicted. Before a foot's first
+event its state is unknown: in hindsight it is inferred from the first event (a TO first means the
+foot was in stance); the streaming rule (``predict=True``) assumes stance. When both feet are in
+stance and neither heel strike is known (start of data), ``leading = -1``, ``ds_progress = 0.5``
+(an even split) and ``ds_duration = NaN``.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ConfigError, DataError
+from .kinematics import estimate_rate
+from .types import FEET, ContactState, SegmentStates
+
+__all__ = ["GaitEvent", "GaitDetector", "ContactTracker", "detect_events", "contact_state",
+           "cycle_bounds", "double_supports"]
+
+HS, TO = "HS", "TO"
+
+
+@dataclass(frozen=True)
+class GaitEvent:
+    """One gait event: time ``t`` (s, sub-frame), nearest frame row ``frame``, ``foot`` 'r'/'l',
+    ``kind`` 'HS' (heel strike) or 'TO' (toe-off)."""
+
+    t: float
+    frame: int
+    foot: str
+    kind: str
+
+
+def _foot_index(foot: str) -> int:
+    if foot not in FEET:
+        raise ConfigError(f"gait: foot={foot!r}, expected one of {FEET}")
+    return FEET.index(foot)
+
+
+class GaitDetector:
+    """Causal heel-strike/toe-off detector (module docstring), fed one frame at a time.
+
+    ``update(t, heel_x (2,), toe_x (2,), ref_x)`` with the (right, left) heel and toe X and the
+    reference (pelvis) X of one frame; returns the events confirmed by this frame.
+    """
+
+    def __init__(self, rate_hz: float, confirm_frames: int = 2, window_s: float = 1.0,
+                 min_excursion: float = 0.1, hs_offset_s: float = 0.0, to_offset_s: float = 0.0):
+        if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
+            raise ConfigError(f"gait: rate_hz={rate_hz!r}, expected a positive frame rate")
+        if not (isinstance(confirm_frames, (int, np.integer)) and confirm_frames >= 1):
+            raise ConfigError(f"gait: confirm_frames={confirm_frames!r}, expected an integer >= 1")
+        if not (window_s > 0 and min_excursion >= 0):
+            raise ConfigError(f"gait: window_s={window_s!r} must be > 0 and "
+                              f"min_excursion={min_excursion!r} >= 0")
+        for key, val in (("hs_offset_s", hs_offset_s), ("to_offset_s", to_offset_s)):
+            if not (math.isfinite(val) and abs(val) <= 0.2):
+                raise ConfigError(f"gait: {key}={val!r}, expected |offset| <= 0.2 s")
+        self.rate_hz = float(rate_hz)
+        self.w = int(confirm_frames)
+        self.back = max(int(round(window_s * rate_hz)), self.w + 1)
+        self.min_excursion = float(min_excursion)
+        self.offsets = {HS: float(hs_offset_s), TO: float(to_offset_s)}
+        self.maxlen = self.back + self.w + 2
+        self._t: list[float] = []
+        self._sig = {HS: [[], []], TO: [[], []]}   # kind -> foot -> values
+        self._k = -1
+        self.last_kind: list[str | None] = [None, None]
+        self.stats = {"rejected_same_kind": 0, "nan_frames": 0}
+
+    @property
+    def delay_frames(self) -> int:
+        """Frames after an event's frame at which it is known (conservative for contact state):
+        ``w`` plus the frames of a negative offset (sub-frame timing stays within half a frame,
+        so an event not yet known at frame k is later than frame k - delay_frames)."""
+        neg = max(0.0, -min(self.offsets.values()))
+        return self.w + int(math.ceil(neg * self.rate_hz))
+
+    def update(self, t: float, heel_x, toe_x, ref_x: float) -> list[GaitEvent]:
+        self._k += 1
+        heel_x = np.asarray(heel_x, float).reshape(2)
+        toe_x = np.asarray(toe_x, float).reshape(2)
+        rel_h = heel_x - ref_x
+        rel_t = toe_x - ref_x
+        if not (np.all(np.isfinite(rel_h)) and np.all(np.isfinite(rel_t))):
+            self.stats["nan_frames"] += 1
+        self._t.append(float(t))
+        for f in range(2):
+            self._sig[HS][f].append(float(rel_h[f]))
+            self._sig[TO][f].append(float(rel_t[f]))
+        if len(self._t) > self.maxlen:
+            del self._t[0]
+            for kind in (HS, TO):
+                for f in range(2):
+                    del self._sig[kind][f][0]
+        events = []
+        n = len(self._t)
+        i = n - 1 - self.w          # candidate index in the buffers
+        if i < 1:
+            return events
+        frame = self._k - self.w
+        for f in range(2):
+            for kind in (HS, TO):
+                ev = self._candidate(kind, f, i, frame)
+                if ev is not None:
+                    events.append(ev)
+        events.sort(key=lambda e: e.t)
+        return events
+
+    def _candidate(self, kind: str, f: int, i: int, frame: int) -> GaitEvent | None:
+        s = np.asarray(self._sig[kind][f])
+        sign = 1.0 if kind == HS else -1.0     # HS: maximum; TO: minimum (max of -s)
+        v = sign * s
+        centre = v[i]
+        if not np.isfinite(centre):
+            return None
+        fwd = v[i + 1:i + 1 + self.w]
+        lo = max(0, i - self.w)
+        if not (np.all(np.isfinite(v[lo:i + 1 + self.w])) and centre > v[i - 1]
+                and np.all(centre > v[lo:i - 1]) and np.all(centre >= fwd)):
+            return None
+        past = v[max(0, i - self.back):i + 1]
+        past = past[np.isfinite(past)]
+        if centre - past.min() < self.min_excursion:
+            return None
+        if self.last_kind[f] == kind:
+            self.stats["rejected_same_kind"] += 1
+            return None
+        self.last_kind[f] = kind
+        a, b, c = v[i - 1], v[i], v[i + 1]
+        den = a - 2 * b + c
+        delta = 0.0 if den == 0 else float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
+        t = self._t
+        step = (t[i + 1] - t[i]) if delta > 0 else (t[i] - t[i - 1])
+        return GaitEvent(t=t[i] + delta * step + self.offsets[kind], frame=frame,
+                         foot=FEET[f], kind=kind)
+
+
+def _foot_signals(states: SegmentStates, reference: str):
+    """Rows of (heel_x (2,), toe_x (2,), ref_x) from states (NaN on invalid frames)."""
+    try:
+        fr, fl = states.index("foot_r"), states.index("foot_l")
+    except ValueError:
+        raise DataError(f"gait: states need segments 'foot_r' and 'foot_l' (heel = proximal, "
+                        f"toe = distal); have {states.names}") from None
+    refs = [reference] + [r for r in ("pelvis", "trunk") if r != reference]
+    ref = next((r for r in refs if r in states.names), None)
+    if ref is None:
+        raise DataError(f"gait: no reference segment among {refs} in {states.names}")
+    ir = states.index(ref)
+    heel = states.proximal[:, [fr, fl], 0]
+    toe = states.distal[:, [fr, fl], 0]
+    refx = states.com[:, ir, 0]
+    bad = ~np.asarray(states.valid, bool)
+    if bad.any():
+        heel = heel.copy(); toe = toe.copy(); refx = refx.copy()
+        heel[bad] = np.nan; toe[bad] = np.nan; refx[bad] = np.nan
+    return heel, toe, refx
+
+
+def detect_events(states: SegmentStates, rate_hz: float | None = None, *,
+                  reference: str = "pelvis", confirm_frames: int = 2, window_s: float = 1.0,
+                  min_excursion: float = 0.1, hs_offset_s: float = 0.0,
+                  to_offset_s: float = 0.0) -> list[GaitEvent]:
+    """Heel strikes and toe-offs of both feet from foot and pelvis kinematics (Zeni et al. 2008).
+
+    The contact events that switch single/double support for eqs 3a/3b (MODEL.md, double support).
+    Runs :class:`GaitDetector` over the frames (identical to streaming). Returns events sorted by
+    time; ``frame`` is the row of ``states``. ``rate_hz`` defaults to ``kinematics.estimate_rate``.
+    """
+    n = len(states)
+    if n < 3:
+        raise DataError(f"detect_events: {n} frames; need at least 3")
+    if rate_hz is None:
+        rate_hz = estimate_rate(states.t)
+    heel, toe, refx = _foot_signals(states, reference)
+    det = GaitDetector(rate_hz, confirm_frames, window_s, min_excursion, hs_offset_s, to_offset_s)
+    events: list[GaitEvent] = []
+    for k in range(n):
+        events.extend(det.update(states.t[k], heel[k], toe[k], refx[k]))
+    return events
+
+
+# ----------------------------------------------------------------------------- contact state
+def double_supports(events: list[GaitEvent]):
+    """Double supports measurable from events: list of (t_HS_lead, t_TO_trail, lead_index).
+
+    A double support starts at a heel strike of one foot while the other is in stance (its last
+    event before is a HS, or its next event is a TO) and ends at the other foot's next toe-off.
+    """
+    ev = sorted(events, key=lambda e: e.t)
+    out = []
+    for i, e in enumerate(ev):
+        if e.kind != HS:
+            continue
+        other = FEET[1 - FEET.index(e.foot)]
+        nxt = next((x for x in ev[i + 1:] if x.foot == other), None)
+        if nxt is not None and nxt.kind == TO:
+            # it must come before this foot's own next toe-off
+            own = next((x for x in ev[i + 1:] if x.foot == e.foot and x.kind == TO), None)
+            if own is None or own.t > nxt.t:
+                out.append((e.t, nxt.t, FEET.index(e.foot)))
+    return out
+
+
+class _ContactRule:
+    """Per-frame contact from a sorted event list; shared by batch and streaming."""
+
+    def __init__(self, predict: bool, ds_default_s: float, ds_history: int):
+        if not (ds_default_s > 0 and math.isfinite(ds_default_s)):
+            raise ConfigError(f"gait: ds_default_s={ds_default_s!r}, expected a positive time")
+        if not (isinstance(ds_history, (int, np.integer)) and ds_history >= 1):
+            raise ConfigError(f"gait: ds_history={ds_history!r}, expected an integer >= 1")
+        self.predict = bool(predict)
+        self.ds_default = float(ds_default_s)
+        self.ds_history = int(ds_history)
+
+    def prepare(self, events: list[GaitEvent]) -> None:
+        self.ev = sorted(events, key=lambda e: e.t)
+        self.by_foot = [[e for e in self.ev if e.foot == f] for f in FEET]
+        self.times = [[e.t for e in lst] for lst in self.by_foot]
+        self.ds = double_supports(self.ev)       # sorted by start
+        self.ds_end_sorted = sorted(self.ds, key=lambda d: d[1])
+        self.ds_mean_all = (float(np.mean([d[1] - d[0] for d in self.ds])) if self.ds
+                            else self.ds_default)
+
+    def _predicted(self, t_hs: float) -> float:
+        done = [d[1] - d[0] for d in self.ds_end_sorted if d[1] <= t_hs]
+        if not done:
+            return self.ds_default
+        return float(np.mean(done[-self.ds_history:]))
+
+    def at(self, tau: float):
+        stance = [False, False]
+        last_hs = [None, None]
+        for f in range(2):
+            j = bisect.bisect_right(self.times[f], tau) - 1
+            if j >= 0:
+                stance[f] = self.by_foot[f][j].kind == HS
+                last_hs[f] = self.by_foot[f][j].t if stance[f] else None
+            elif self.predict or not self.by_foot[f]:
+                stance[f] = True
+            else:
+                stance[f] = self.by_foot[f][0].kind == TO
+        if not (stance[0] and stance[1]):
+            return stance, np.nan, -1, np.nan
+        known = [f for f in range(2) if last_hs[f] is not None]
+        if known:
+            lead = max(known, key=lambda f: last_hs[f])
+            t_hs = last_hs[lead]
+            trail = 1 - lead
+            dur = None
+            if not self.predict:
+                nxt = next((e for e in self.by_foot[trail] if e.t > t_hs and e.kind == TO), None)
+                if nxt is not None:
+                    dur = nxt.t - t_hs
+            if dur is None:
+                dur = self._predicted(t_hs)
+            prog = min(max((tau - t_hs) / dur, 0.0), 1.0)
+            return stance, prog, lead, dur
+        if self.predict:
+            return stance, 0.5, -1, np.nan
+        # hindsight at the start of data: the foot that lifts first is the trailing one
+        firsts = [self.by_foot[f][0] if self.by_foot[f] else None for f in range(2)]
+        tos = [(e.t, f) for f, e in enumerate(firsts) if e is not None and e.kind == TO]
+        if not tos:
+            return stance, 0.5, -1, np.nan
+        t_to, trail = min(tos)
+        dur = self.ds_mean_all
+        prog = min(max(1.0 - (t_to - tau) / dur, 0.0), 1.0)
+        return stance, prog, 1 - trail, dur
+
+
+def contact_state(events: list[GaitEvent], t, predict: bool = False, *,
+                  ds_default_s: float = 0.12, ds_history: int = 3) -> ContactState:
+    """Per-frame foot contact at times ``t`` (N,) from gait events (module docstring).
+
+    The support phase and double-support progress that drive the transfer rules of the ground
+    reaction split (MODEL.md, double support). ``predict=False``: hindsight, measured double-support
+    durations; ``predict=True``: exactly the streaming rule of :class:`ContactTracker`.
+    """
+    t = np.atleast_1d(np.asarray(t, float))
+    rule = _ContactRule(predict, ds_default_s, ds_history)
+    rule.prepare(events)
+    n = t.shape[0]
+    stance = np.zeros((n, 2), bool)
+    prog = np.full(n, np.nan)
+    lead = np.full(n, -1, int)
+    dur = np.full(n, np.nan)
+    for k in range(n):
+        s, p, ld, d = rule.at(float(t[k]))
+        stance[k] = s
+        prog[k], lead[k], dur[k] = p, ld, d
+    return ContactState(stance=stance, ds_progress=prog, leading=lead, ds_duration=dur)
+
+
+class ContactTracker:
+    """Streaming gait events and contact state, one filtered frame at a time.
+
+    ``step(state)`` with a SegmentStates of N = 1 returns ``(contact, new_events)``: ``contact``
+    is the ContactState (N = 1) of the frame ``delay_frames`` steps earlier (its time in
+    ``t_out``; None during the first ``delay_frames`` steps), computed with the streaming rule
+    (``predict=True``), so it equals ``contact_state(events, t, predict=True)`` of the same events.
+    ``flush()`` returns the contact of the frames still held at the end of the data.
+    """
+
+    def __init__(self, rate_hz: float, *, reference: str = "pelvis", confirm_frames: int = 2,
+                 window_s: float = 1.0, min_excursion: float = 0.1, hs_offset_s: float = 0.0,
+                 to_offset_s: float = 0.0, ds_default_s: float = 0.12, ds_history: int = 3):
+        self.detector = GaitDetector(rate_hz, confirm_frames, window_s, min_excursion,
+                                     hs_offset_s, to_offset_s)
+        self.rule = _ContactRule(True, ds_default_s, ds_history)
+        self.reference = reference
+        self.events: list[GaitEvent] = []
+        self.delay_frames = self.detector.delay_frames
+        self._times: list[float] = []
+        self._k = -1
+        self.t_out: float | None = None
+        self.stats = {"late_events": 0}
+        self.rule.prepare(self.events)
+
+    def _contact(self, tau: float) -> ContactState:
+        s, p, ld, d = self.rule.at(tau)
+        return ContactState(stance=np.array([s], bool), ds_progress=np.array([p]),
+                            leading=np.array([ld]), ds_duration=np.array([d]))
+
+    def step(self, state: SegmentStates):
+        if len(state) != 1:
+            raise DataError(f"ContactTracker.step: expected a SegmentStates with N = 1, "
+                            f"got N = {len(state)}")
+        heel, toe, refx = _foot_signals(state, self.reference)
+        self._k += 1
+        t = float(np.asarray(state.t)[0])
+        self._times.append(t)
+        new = self.detector.update(t, heel[0], toe[0], refx[0])
+        if new:
+            # an event at or before a frame already emitted would make streaming differ from
+            # batch; the delay is chosen so that this cannot happen, but count it if it does
+            if self.t_out is not None:
+                self.stats["late_events"] += sum(e.t <= self.t_out for e in new)
+            self.events.extend(new)
+            self.rule.prepare(self.events)
+        keep = self.delay_frames + 2
+        if len(self._times) > keep:
+            del self._times[0]
+        if self._k < self.delay_frames:
+            self.t_out = None
+            return None, new
+        self.t_out = self._times[-(self.delay_frames + 1)]
+        return self._contact(self.t_out), new
+
+    def flush(self) -> tuple[list[float], ContactState | None]:
+        """End of data: (times, ContactState) of the last ``delay_frames`` frames."""
+        n = min(self.delay_frames, self._k + 1)
+        ts = self._times[len(self._times) - n:] if n > 0 else []
+        if not ts:
+            return [], None
+        return ts, contact_state(self.events, ts, predict=True,
+                                 ds_default_s=self.rule.ds_default,
+                                 ds_history=self.rule.ds_history)
+
+
+def cycle_bounds(events: list[GaitEvent], foot: str = "r") -> list[tuple[float, float]]:
+    """Gait cycles of one foot: (t_start, t_end) between consecutive heel strikes with that foot's
+    toe-off in between (a cycle with a missed toe-off is skipped). For MEE per cycle (Energetics)."""
+    f = FEET[_foot_index(foot)]
+    ev = sorted((e for e in events if e.foot == f), key=lambda e: e.t)
+    out = []
+    hs_idx = [i for i, e in enumerate(ev) if e.kind == HS]
+    for a, b in zip(hs_idx[:-1], hs_idx[1:]):
+        if any(e.kind == TO for e in ev[a + 1:b]):
+            out.append((ev[a].t, ev[b].t))
+    return out
