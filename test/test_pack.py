@@ -5,8 +5,7 @@ from __future__ import annotations
 
 import math
 import time
-import warnings
-from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -417,3 +416,44 @@ def test_batch_throughput():
     rate = len(t) / (time.perf_counter() - t0)
     print(f"simulate_pack: {rate:,.0f} frames/s (substeps=4, linear default)")
     assert rate > 10_000
+
+
+def _real_trunk():
+    data = Path(__file__).resolve().parents[2] / "shared" / "data" / "gait2354"
+    if not (data / "subject01_walk1.trc").exists():
+        pytest.skip(f"../shared/data not found: {data}")
+    from loadcarriage_ros.core.body import BodyModel
+    from loadcarriage_ros.core.kinematics import segment_states
+    from loadcarriage_ros.io.segments import markers_to_segments
+    from loadcarriage_ros.io.trc import read_trc
+    repo = Path(__file__).resolve().parents[1]
+    frames = markers_to_segments(read_trc(data / "subject01_walk1.trc"),
+                                 repo / "config" / "markers_gait2354.yaml",
+                                 read_trc(data / "subject01_static.trc"))
+    states = segment_states(frames, BodyModel.default(72.6).com_fractions(frames.names))
+    return TrunkMotion.from_states(states)
+
+
+def test_real_trial_steady_cycle():
+    """gait2354 trunk motion, right heel strikes 0.617 -> 1.852 s (data README): the steady pack
+    cycle's mean vertical load is the pack weight (1 %: the real cycle is only nearly periodic),
+    the moment on the trunk is counter-clockwise all cycle and a softer pack lowers the peak
+    vertical force (paper's Figs. 5, 10); batch == streaming exactly on real data."""
+    trunk = _real_trunk()
+    i0, i1 = (int(np.argmin(np.abs(trunk.t - s))) for s in (0.617, 1.852))
+    peaks = []
+    for k in (1.0, 0.4):
+        m = PackModel.linear(10.0, k=k, zeta=0.3)
+        res = simulate_pack(trunk, m, cycle=(i0, i1))
+        assert res.converged
+        fy = res.wrench.force[:, 1]
+        assert np.mean(fy) == pytest.approx(-m.mass * G, rel=0.01)
+        assert np.all(res.wrench.moment > 0)
+        peaks.append(-fy.min())
+    assert peaks[1] < peaks[0]
+    m = PackModel()
+    b = simulate_pack(trunk, m)
+    it = PackIntegrator(m)
+    s = [it.step(trunk.t[j], trunk.ax[j], trunk.ay[j], trunk.theta[j], trunk.omega[j],
+                 trunk.alpha[j]).u for j in range(len(trunk))]
+    np.testing.assert_allclose(s, b.u, rtol=1e-13, atol=1e-15)
