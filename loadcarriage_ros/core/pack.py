@@ -207,6 +207,7 @@ class PackModel:
 
     @property
     def is_linear(self) -> bool:
+        """True when only a1, b1, c1 are non-zero (the paper's simulated case)."""
         return self.a2 == self.a3 == self.b2 == self.b3 == self.c2 == self.c3 == 0.0
 
     # ----- constructors
