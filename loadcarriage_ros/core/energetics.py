@@ -1,0 +1,290 @@
+"""Mechanical energy expenditure per gait cycle (Aleshinsky 1986; MODEL.md "Energetics").
+
+MEE_j = integral over one gait cycle of |P_j| dt, with P_j = M_j (omega_child - omega_parent) the
+joint power of the inverse dynamics; MEE = sum_j MEE_j over all joints. Per joint also the
+positive work W+_j = integral of max(P_j, 0) and the negative work W-_j = integral of min(P_j, 0)
+(<= 0), so MEE_j = W+_j - W-_j exactly.
+
+Quadrature: the trapezoidal rule on the samples of |P|, max(P, 0) and min(P, 0), i.e. the exact
+integral of the piecewise-linear interpolant of those sample values. Cycle bounds (e.g. right heel
+strikes, given by the caller) may fall between samples: the interpolant is integrated up to the
+bound, so a cycle's value does not depend on where the frames happen to fall.
+
+The batch ``mee_per_cycle`` and the streaming ``MeeAccumulator`` run the same arithmetic in the
+same order and return identical numbers (tested).
+
+NaN power (frames the inverse dynamics rejected): ``nan="propagate"`` (default) makes a joint's
+values of a cycle NaN if any interval of that cycle touches a NaN sample of that joint (and
+counts those intervals); ``nan="skip"`` drops every sample with a NaN in any joint, so the
+trapezoid bridges the gap (counted as ``skipped``).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ConfigError, DataError
+
+
+@dataclass
+class CycleMee:
+    """One gait cycle [start, end]: per joint (J,) MEE, positive and negative work (J), total."""
+
+    start: float
+    end: float
+    mee: np.ndarray
+    positive: np.ndarray
+    negative: np.ndarray
+    total: float
+    nan_intervals: np.ndarray
+
+
+@dataclass
+class MeeResult:
+    """Batch result over C cycles: start, end (C,), mee/positive/negative (C, J), total (C,),
+    nan_intervals (C, J); dropped = cycles whose bounds fall outside the samples; skipped =
+    samples dropped by nan="skip"."""
+
+    joint_names: tuple[str, ...] | None
+    start: np.ndarray
+    end: np.ndarray
+    mee: np.ndarray
+    positive: np.ndarray
+    negative: np.ndarray
+    total: np.ndarray
+    nan_intervals: np.ndarray
+    dropped: int
+    skipped: int
+
+    def __len__(self) -> int:
+        return int(self.start.shape[0])
+
+    def cycle(self, i: int) -> CycleMee:
+        return CycleMee(float(self.start[i]), float(self.end[i]), self.mee[i], self.positive[i],
+                        self.negative[i], float(self.total[i]), self.nan_intervals[i])
+
+
+def _transform(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(..., J) power -> (..., J, 3) [|P|, max(P,0), min(P,0)] with NaN -> 0, and the NaN mask."""
+    bad = ~np.isfinite(p)
+    q = np.where(bad, 0.0, p)
+    return np.stack([np.abs(q), np.maximum(q, 0.0), np.minimum(q, 0.0)], axis=-1), bad
+
+
+def _increment(t0, g0, t1, g1):
+    return 0.5 * (g0 + g1) * (t1 - t0)
+
+
+def _partial(t0, g0, t1, g1, tau):
+    """Integral of the linear interpolant of (t0,g0)-(t1,g1) from t0 to tau (t0 <= tau <= t1)."""
+    gt = g0 + (g1 - g0) * ((tau - t0) / (t1 - t0))
+    return 0.5 * (g0 + gt) * (tau - t0)
+
+
+def _cycle(start, end, ca, ka, cb, kb, nan_mode) -> CycleMee:
+    v = cb - ca
+    nk = kb - ka
+    if nan_mode == "propagate":
+        v = np.where((nk > 0)[:, None], np.nan, v)
+    return CycleMee(float(start), float(end), v[:, 0], v[:, 1], v[:, 2], float(v[:, 0].sum()), nk)
+
+
+def _check_nan_mode(nan):
+    if nan not in ("propagate", "skip"):
+        raise ConfigError(f"energetics: nan={nan!r}, expected 'propagate' or 'skip'")
+
+
+def mee_per_cycle(t, power, cycle_bounds, joint_names=None, nan: str = "propagate") -> MeeResult:
+    """MEE per gait cycle (Aleshinsky; MODEL.md "Energetics"), batch.
+
+    t (N,) strictly increasing s; power (N, J) W (``IDResult.joint_power``); cycle_bounds (B,)
+    strictly increasing times (e.g. right heel strikes): cycles are [b_i, b_i+1]; cycles with a
+    bound outside [t[0], t[-1]] are dropped (counted).
+    """
+    _check_nan_mode(nan)
+    t = np.asarray(t, float)
+    P = np.asarray(power, float)
+    b = np.asarray(cycle_bounds, float).ravel()
+    if P.ndim != 2 or t.ndim != 1 or P.shape[0] != t.shape[0]:
+        raise DataError(f"mee_per_cycle: power shape {P.shape} and t shape {t.shape}; expected "
+                        f"(N, J) and (N,)")
+    if not np.all(np.isfinite(t)) or (t.size > 1 and not np.all(np.diff(t) > 0)):
+        raise DataError("mee_per_cycle: t must be finite and strictly increasing")
+    if not np.all(np.isfinite(b)) or (b.size > 1 and not np.all(np.diff(b) > 0)):
+        raise DataError(f"mee_per_cycle: cycle_bounds must be finite and strictly increasing, "
+                        f"got {b}")
+    J = P.shape[1]
+    skipped = 0
+    if nan == "skip":
+        keep = np.isfinite(P).all(axis=1)
+        skipped = int(np.count_nonzero(~keep))
+        t, P = t[keep], P[keep]
+    N = t.shape[0]
+    Gs, bad_s = _transform(P)
+    if N >= 2:
+        inc = _increment(t[:-1, None, None], Gs[:-1], t[1:, None, None], Gs[1:])
+        bad_i = bad_s[:-1] | bad_s[1:]
+        inc = np.where(bad_i[..., None], 0.0, inc)
+        C = np.concatenate([np.zeros((1, J, 3)), np.cumsum(inc, axis=0)])
+        K = np.concatenate([np.zeros((1, J), int), np.cumsum(bad_i, axis=0)])
+    at = {}
+
+    def value(tau):
+        k = int(np.searchsorted(t, tau, side="right")) - 1
+        k = min(max(k, 0), N - 2)
+        part = _partial(t[k], Gs[k], t[k + 1], Gs[k + 1], tau)
+        bi = bad_s[k] | bad_s[k + 1]
+        part = np.where(bi[:, None], 0.0, part)
+        return C[k] + part, K[k] + (bi & (tau > t[k]))
+
+    cycles = []
+    dropped = 0
+    for i in range(b.size - 1):
+        a, e = b[i], b[i + 1]
+        if N < 2 or a < t[0] or e > t[-1]:
+            dropped += 1
+            continue
+        if a not in at:
+            at[a] = value(a)
+        at[e] = value(e)
+        cycles.append(_cycle(a, e, *at[a], *at[e], nan))
+    C_ = len(cycles)
+
+    def stack(attr, shape):
+        return np.array([getattr(c, attr) for c in cycles]) if C_ else np.zeros(shape)
+    return MeeResult(tuple(joint_names) if joint_names is not None else None,
+                     stack("start", (0,)), stack("end", (0,)), stack("mee", (0, J)),
+                     stack("positive", (0, J)), stack("negative", (0, J)), stack("total", (0,)),
+                     stack("nan_intervals", (0, J)), dropped, skipped)
+
+
+class MeeAccumulator:
+    """Streaming MEE per gait cycle: ``step(t, power)`` per frame, ``close_cycle(t)`` at each
+    cycle bound (may be a time already passed, within ``history`` seconds, or a time not yet
+    reached). Same quadrature, same numbers as ``mee_per_cycle``.
+
+    ``step`` returns the cycles completed by that sample (bounds that were in the future);
+    ``close_cycle`` returns the cycle it completes now, or None (first bound, or bound not yet
+    reached: it is then completed by a later ``step``).
+    """
+
+    def __init__(self, n_joints: int, joint_names=None, nan: str = "propagate",
+                 history: float = 10.0):
+        _check_nan_mode(nan)
+        if int(n_joints) <= 0:
+            raise ConfigError(f"MeeAccumulator: n_joints must be positive, got {n_joints}")
+        if not history > 0:
+            raise ConfigError(f"MeeAccumulator: history must be > 0 s, got {history}")
+        self.J = int(n_joints)
+        self.joint_names = tuple(joint_names) if joint_names is not None else None
+        self.nan = nan
+        self.history = float(history)
+        self._t: deque = deque()     # sample times
+        self._g: deque = deque()     # (J,3) transformed samples
+        self._bad: deque = deque()   # (J,) NaN masks
+        self._C: deque = deque()     # (J,3) cumulative integrals at the samples
+        self._K: deque = deque()     # (J,) cumulative NaN-interval counts
+        self._pending: list[float] = []
+        self._open: tuple | None = None    # (time, C, K) of the open cycle's start bound
+        self._open_invalid = False
+        self._last_bound: float | None = None
+        self._first_t: float | None = None
+        self.dropped = 0
+        self.skipped = 0
+
+    def step(self, t: float, power) -> list[CycleMee]:
+        """Add one sample (time s, power (J,) W); returns the cycles this sample completes."""
+        t = float(t)
+        p = np.asarray(power, float).reshape(-1)
+        if p.shape != (self.J,):
+            raise DataError(f"MeeAccumulator.step: power has {p.size} values, expected {self.J}")
+        if not np.isfinite(t):
+            raise DataError(f"MeeAccumulator.step: time {t} is not finite")
+        if self._t and not t > self._t[-1]:
+            raise DataError(f"MeeAccumulator.step: time {t} does not increase "
+                            f"(last {self._t[-1]})")
+        if self.nan == "skip" and not np.isfinite(p).all():
+            self.skipped += 1
+            return []
+        g, bad = _transform(p)
+        if self._t:
+            t0, g0, b0 = self._t[-1], self._g[-1], self._bad[-1]
+            bi = b0 | bad
+            inc = np.where(bi[:, None], 0.0, _increment(t0, g0, t, g))
+            C = self._C[-1] + inc
+            K = self._K[-1] + bi
+        else:
+            self._first_t = t
+            C = np.zeros((self.J, 3))
+            K = np.zeros(self.J, int)
+        self._t.append(t)
+        self._g.append(g)
+        self._bad.append(bad)
+        self._C.append(C)
+        self._K.append(K)
+        out = []
+        while self._pending and self._pending[0] <= t:
+            c = self._resolve(self._pending.pop(0))
+            if c is not None:
+                out.append(c)
+        self._trim()
+        return out
+
+    def close_cycle(self, t: float) -> CycleMee | None:
+        """Mark a cycle bound at time t (e.g. a right heel strike)."""
+        t = float(t)
+        if not np.isfinite(t):
+            raise DataError(f"MeeAccumulator.close_cycle: time {t} is not finite")
+        last = self._pending[-1] if self._pending else self._last_bound
+        if last is not None and not t > last:
+            raise DataError(f"MeeAccumulator.close_cycle: bound {t} does not follow the previous "
+                            f"bound {last}")
+        if not self._t or t > self._t[-1]:
+            self._pending.append(t)     # not reached yet: completed by a later step()
+            return None
+        return self._resolve(t)
+
+    def _value(self, tau):
+        ts = self._t
+        n = len(ts)
+        if n < 2:
+            return self._C[0], self._K[0]
+        # index of the interval [t_k, t_k+1] holding tau (the last one if tau == t_last)
+        arr = np.fromiter(ts, float, n)
+        k = int(np.searchsorted(arr, tau, side="right")) - 1
+        k = min(max(k, 0), n - 2)
+        t0, t1 = ts[k], ts[k + 1]
+        g0, g1 = self._g[k], self._g[k + 1]
+        bi = self._bad[k] | self._bad[k + 1]
+        part = np.where(bi[:, None], 0.0, _partial(t0, g0, t1, g1, tau))
+        return self._C[k] + part, self._K[k] + (bi & (tau > t0))
+
+    def _resolve(self, tau) -> CycleMee | None:
+        self._last_bound = tau
+        if tau < self._first_t:
+            # before the first sample (as a batch bound outside the data): cycle not complete
+            if self._open is not None or self._open_invalid:
+                self.dropped += 1
+            self._open, self._open_invalid = None, True
+            return None
+        if tau < self._t[0]:
+            raise DataError(f"MeeAccumulator.close_cycle: bound {tau} is older than the kept "
+                            f"history (from {self._t[0]}); raise history=")
+        C, K = self._value(tau)
+        out = None
+        if self._open is not None:
+            ts, Ca, Ka = self._open
+            out = _cycle(ts, tau, Ca, Ka, C, K, self.nan)
+        elif self._open_invalid:
+            self.dropped += 1
+        self._open, self._open_invalid = (tau, C, K), False
+        return out
+
+    def _trim(self):
+        limit = self._t[-1] - self.history
+        while len(self._t) > 2 and self._t[1] <= limit:
+            for d in (self._t, self._g, self._bad, self._C, self._K):
+                d.popleft()
