@@ -326,6 +326,7 @@ def test_cycle_mode_matches_long_repeated_trial():
     np.testing.assert_allclose(cyc.u, long.u[last], atol=1e-8)
     np.testing.assert_allclose(cyc.wrench.force, long.wrench.force[last], atol=1e-5)
     np.testing.assert_array_equal(cyc.frame, np.arange(L))
+    assert max(abs(v) for v in cyc.wrap_mismatch.values()) < 1e-9     # exactly periodic motion
     # a looser tolerance needs fewer repeats
     loose = simulate_pack(trunk, m, cycle=(0, L), tol=1e-4)
     assert loose.converged and loose.cycles < cyc.cycles
@@ -457,3 +458,34 @@ def test_real_trial_steady_cycle():
     s = [it.step(trunk.t[j], trunk.ax[j], trunk.ay[j], trunk.theta[j], trunk.omega[j],
                  trunk.alpha[j]).u for j in range(len(trunk))]
     np.testing.assert_allclose(s, b.u, rtol=1e-13, atol=1e-15)
+
+
+def test_whole_scheme_converges_with_frame_rate():
+    """Interpolation + RK4 against a 5120 Hz reference of the same analytic trunk motion.
+    Cycle mode (periodic stencil, no start-up): the error falls ~16x per halving of the frame
+    interval, i.e. the causal cubic is 4th order.  From rest, the two start-up intervals (line,
+    quadratic: the only causal choices) leave a one-off O(dt^3) error: ~8x per halving."""
+    m = PackModel.linear(10.0, K=4000.0, zeta=0.3)
+
+    def run(rate, cyc):
+        L = int(round(T_CYCLE * rate))
+        t = np.arange(L + 1) / rate
+        return simulate_pack(analytic_trunk(t, scale=2.0), m, substeps=2,
+                             cycle=(0, L) if cyc else None, tol=1e-13, max_cycles=1000).u
+
+    for cyc, lo, hi in ((True, 13.0, 19.0), (False, 6.5, 10.0)):
+        ref = run(5120, cyc)
+        errs = [np.max(np.abs(run(rate, cyc) - ref[::5120 // rate])) for rate in (40, 80, 160, 320)]
+        for a, b in zip(errs, errs[1:]):
+            assert lo < a / b < hi, (cyc, errs)
+
+
+def test_static_start_streaming_equals_batch():
+    m = nonlinear_model()
+    trunk = analytic_trunk(np.arange(100) / 120.0)
+    res = simulate_pack(trunk, m, start="static")
+    it = PackIntegrator(m, start="static")
+    u = [it.step(trunk.t[k], trunk.ax[k], trunk.ay[k], trunk.theta[k], trunk.omega[k],
+                 trunk.alpha[k]).u for k in range(100)]
+    np.testing.assert_allclose(u, res.u, rtol=1e-13, atol=1e-15)
+    assert u[0] == pytest.approx(static_equilibrium(m, trunk.theta[0]), rel=1e-14)

@@ -29,7 +29,9 @@ Time integration: classical RK4 on (u, u') with ``substeps`` equal sub-steps per
 The trunk motion between frames k-1 and k is the **causal** cubic (Lagrange) through frames
 k-3..k evaluated on [t_{k-1}, t_k] (its last interval: interpolation, never extrapolation), for
 each of ax, ay, th, w_t, alpha separately.  Start-up: the interval ending at frame 1 uses the
-line through frames 0, 1, the one ending at frame 2 the quadratic through 0..2.  A streaming step
+line through frames 0, 1, the one ending at frame 2 the quadratic through 0..2 (the only causal
+choices; they leave a one-off O(dt^3) error, ~5 um at 100 Hz for a walking-like motion, against
+the O(dt^4) of the cubic: test_whole_scheme_converges_with_frame_rate).  A streaming step
 at frame k therefore needs frames <= k only, and batch and streaming run the very same kernel.
 In cycle mode the stencil wraps periodically (frame i1 is frame i0 one period later), so the
 repeated cycle is seamless.  The interpolant is fixed by the frames, independent of ``substeps``,
@@ -639,7 +641,9 @@ class PackResult:
     acceleration (eq. 4).  wrench: the pack's load on the trunk at the trunk COM (eq. 9).
     Cycle mode: cycle = (i0, i1), converged, cycles (repeats run), change (last change of the
     cycle-start state, metres, see ``criterion``), tol.  Without a cycle: converged True,
-    cycles 0, change NaN.
+    cycles 0, change NaN.  wrap_mismatch (cycle mode): trunk motion at frame i1 minus frame i0
+    per channel (ax, ay, theta, omega, alpha), i.e. the jump the periodic wrap hides; large
+    values mean the chosen frames are not one clean cycle.
     """
 
     frame: np.ndarray
@@ -664,6 +668,7 @@ class PackResult:
     change: float = math.nan
     tol: float = math.nan
     criterion: str = ""
+    wrap_mismatch: dict | None = None
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -862,6 +867,7 @@ def simulate_pack(trunk: TrunkMotion, model: PackModel, substeps: int = 4,
                        ou, ov, oa)
         rows = np.arange(N)
         converged, cycles, change, tol_out, crit = True, 0, math.nan, math.nan, ""
+        wrap = None
     else:
         try:
             i0, i1 = (int(cycle[0]), int(cycle[1]))
@@ -903,6 +909,7 @@ def simulate_pack(trunk: TrunkMotion, model: PackModel, substeps: int = 4,
                           RuntimeWarning, stacklevel=2)
         rows = np.arange(i0, i1)
         tol_out, crit = float(tol), CRITERION
+        wrap = {nm: float(ch[i1, j] - ch[i0, j]) for j, nm in enumerate(_CHANNELS)}
     u_a, v_a, a_a = np.array(ou), np.array(ov), np.array(oa)
     x = None if trunk.x is None else trunk.x[rows]
     y = None if trunk.y is None else trunk.y[rows]
@@ -913,7 +920,7 @@ def simulate_pack(trunk: TrunkMotion, model: PackModel, substeps: int = 4,
         acc=o["acc"], wrench=BodyWrench(segment="trunk", force=o["force"], moment=o["moment"]),
         theta=trunk.theta[rows].copy(), substeps=n, cycle=None if cycle is None else (i0, i1),
         converged=converged, cycles=cycles if cycle is not None else 0, change=change,
-        tol=tol_out, criterion=crit)
+        tol=tol_out, criterion=crit, wrap_mismatch=wrap)
 
 
 # --------------------------------------------------------------------------- strap forces
