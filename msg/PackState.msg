@@ -1,0 +1,19 @@
+# State of the backpack sliding along the trunk axis (MODEL.md "Backpack model", eqs 4-9).
+# header.stamp: the mocap frame's time.
+std_msgs/Header header
+uint32 frame                  # mocap frame index
+
+# Slide of the pack along the trunk axis (waist -> neck, y_p), from its rest position.
+float64 u                     # m
+float64 u_dot                 # m/s
+float64 u_ddot                # m/s^2
+
+# Interface force and moment ON THE PACK, in the pack frame
+# (x_p normal, pointing from the pack towards the trunk; y_p along the trunk axis).
+float64 force_normal          # F_xp, N (eq 6)
+float64 force_tangential      # F_yp, N (suspension force, eq 7)
+float64 moment                # M_zp, N*m (eq 5c)
+
+# Pack centre of mass, global sagittal frame, m.
+float64 pack_com_x
+float64 pack_com_y

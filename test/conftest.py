@@ -1,0 +1,48 @@
+"""Shared test set-up: ROS environment defaults, the repo paths and the `ros` fixture.
+
+Tests that need rclpy and the built messages take the ``ros`` fixture (or call ``require_ros()``).
+Outside the project venv they are skipped with the reason; under ``make test``
+(LOADCARRIAGE_REQUIRE_ROS=1) a missing rclpy or message build is an error instead.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+MSG_DIR = REPO / "msg"
+SHARED_DATA = REPO.parent / "shared" / "data"
+
+# Keep DDS on this machine and off the default domain, unless the caller chose (the Makefile does).
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault("ROS_DOMAIN_ID", "42")
+
+
+def require_ros() -> None:
+    """Skip (or fail, under LOADCARRIAGE_REQUIRE_ROS=1) unless rclpy and loadcarriage_ros.msg import."""
+    try:
+        import rclpy  # noqa: F401
+        import loadcarriage_ros.msg  # noqa: F401
+    except Exception as exc:  # ImportError, or a typesupport library that fails to load
+        reason = (f"rclpy / loadcarriage_ros.msg not importable ({type(exc).__name__}: {exc}); "
+                  "run the tests with `make test` (project venv with ROS 2 Jazzy and the messages)")
+        if os.environ.get("LOADCARRIAGE_REQUIRE_ROS") == "1":
+            pytest.fail(reason, pytrace=False)
+        pytest.skip(reason)
+
+
+@pytest.fixture(scope="session")
+def ros() -> None:
+    """Require rclpy and the package's generated messages (see require_ros)."""
+    require_ros()
+
+
+@pytest.fixture
+def shared_data_dir() -> Path:
+    """../shared/data next to the repo, or skip when it is absent."""
+    if not SHARED_DATA.is_dir():
+        pytest.skip(f"../shared/data not found: {SHARED_DATA}")
+    return SHARED_DATA

@@ -1,0 +1,142 @@
+"""package.xml, setup.py, requirements and the code's imports agree."""
+
+from __future__ import annotations
+
+import ast
+import re
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+PKG_XML = REPO / "package.xml"
+
+#: top-level import name -> (rosdep key in package.xml, pip distribution in requirements.txt)
+IMPORT_TO_DEP = {
+    "numpy": ("python3-numpy", "numpy"),
+    "scipy": ("python3-scipy", "scipy"),
+    "yaml": ("python3-yaml", "PyYAML"),
+    "rclpy": ("rclpy", "ros-jazzy-rclpy"),
+    "std_msgs": ("std_msgs", "ros-jazzy-std-msgs"),
+    "geometry_msgs": ("geometry_msgs", "ros-jazzy-geometry-msgs"),
+    "diagnostic_msgs": ("diagnostic_msgs", "ros-jazzy-diagnostic-msgs"),
+    "rosgraph_msgs": ("rosgraph_msgs", "ros-jazzy-rosgraph-msgs"),
+    "builtin_interfaces": ("builtin_interfaces", "ros-jazzy-builtin-interfaces"),
+    "ezc3d": ("python3-ezc3d-pip", "ezc3d"),
+    "rosbags": ("python3-rosbags-pip", "rosbags"),
+    "mcap": ("python3-mcap-pip", "mcap"),
+    "mcap_ros2": ("python3-mcap-ros2-support-pip", "mcap-ros2-support"),
+    "rerun": ("python3-rerun-sdk-pip", "rerun-sdk"),
+    "matplotlib": ("python3-matplotlib", "matplotlib"),
+    "pinocchio": ("pinocchio", "pin"),
+}
+
+
+def _xml():
+    return ET.parse(PKG_XML).getroot()
+
+
+def _setup_py(*flags: str) -> list[str]:
+    out = subprocess.run([sys.executable, "setup.py", *flags], cwd=REPO, capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    return out.stdout.split()
+
+
+def test_package_xml_is_format_3_with_name_version_and_valid_maintainer():
+    root = _xml()
+    assert root.tag == "package" and root.get("format") == "3"
+    assert root.findtext("name") == "loadcarriage_ros"
+    assert re.fullmatch(r"\d+\.\d+\.\d+", root.findtext("version"))
+    email = root.find("maintainer").get("email")
+    assert re.fullmatch(r"[\w.+-]+@[\w-]+(\.[\w-]+)*\.[a-z]{2,}", email), email
+    assert root.findtext("member_of_group") == "rosidl_interface_packages"
+    assert root.find("export").findtext("build_type") == "ament_cmake"
+    buildtools = {e.text for e in root.findall("buildtool_depend")}
+    assert {"ament_cmake", "ament_cmake_python", "rosidl_default_generators"} <= buildtools
+
+
+def test_package_xml_parses_with_catkin_pkg():
+    """The parser colcon and rosdep use accepts it (catches e.g. a rejected e-mail)."""
+    catkin_pkg = pytest.importorskip("catkin_pkg.package")
+    pkg = catkin_pkg.parse_package(str(PKG_XML))
+    pkg.validate()
+    assert pkg.name == "loadcarriage_ros"
+
+
+def test_setup_py_and_package_xml_agree_on_name_and_version():
+    import loadcarriage_ros
+
+    name, version = _setup_py("--name", "--version")[-2:]
+    root = _xml()
+    assert name == root.findtext("name") == "loadcarriage_ros"
+    assert version == root.findtext("version") == loadcarriage_ros.__version__
+
+
+def test_console_entry_point_declared():
+    text = (REPO / "setup.py").read_text(encoding="utf-8")
+    assert '"loadcarriage = loadcarriage_ros.cli:main"' in text
+
+
+def _third_party_imports() -> dict[str, list[str]]:
+    """Top-level names imported anywhere in loadcarriage_ros/ (stdlib and own package excluded),
+    with the files importing them."""
+    found: dict[str, list[str]] = {}
+    for path in sorted((REPO / "loadcarriage_ros").rglob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names = [node.module]
+            else:
+                continue
+            for name in names:
+                top = name.split(".")[0]
+                if top in sys.stdlib_module_names or top in ("loadcarriage_ros", "__future__"):
+                    continue
+                found.setdefault(top, []).append(str(path.relative_to(REPO)))
+    return found
+
+
+def test_every_imported_package_is_a_runtime_dependency():
+    root = _xml()
+    runtime = {e.text for tag in ("exec_depend", "depend") for e in root.findall(tag)}
+    imports = _third_party_imports()
+    unknown = {k: v for k, v in imports.items() if k not in IMPORT_TO_DEP}
+    assert not unknown, (f"imports with no known dependency key (add them to IMPORT_TO_DEP and "
+                         f"package.xml): {unknown}")
+    missing = {k: IMPORT_TO_DEP[k][0] for k in imports if IMPORT_TO_DEP[k][0] not in runtime}
+    assert not missing, f"package.xml lacks <exec_depend> for imports: {missing}"
+
+
+def test_every_imported_package_is_pinned_in_requirements():
+    pins = {}
+    for line in (REPO / "requirements.txt").read_text(encoding="utf-8").splitlines():
+        line = line.split("#", 1)[0].strip()
+        if line:
+            name, _, version = line.partition("==")
+            assert version, f"requirements.txt: {line!r} is not pinned with =="
+            pins[re.sub(r"\[.*\]", "", name).lower()] = version
+    missing = [IMPORT_TO_DEP[k][1] for k in _third_party_imports()
+               if IMPORT_TO_DEP.get(k, (None, k))[1].lower() not in pins]
+    assert not missing, f"requirements.txt lacks pins for {missing}"
+
+
+def test_message_build_dependencies_declared():
+    """Every package a .msg refers to is a build and run dependency (CMakeLists uses them)."""
+    root = _xml()
+    deps = {e.text for e in root.findall("depend")}
+    used = set()
+    for path in (REPO / "msg").glob("*.msg"):
+        for line in path.read_text(encoding="utf-8").splitlines():
+            m = re.match(r"\s*([a-z_]+)/\w+", line)
+            if m:
+                used.add(m.group(1))
+    assert used and used <= deps, f"msg/ uses {sorted(used)}, package.xml <depend>s {sorted(deps)}"
+    cmake = (REPO / "CMakeLists.txt").read_text(encoding="utf-8")
+    for pkg in used:
+        assert f"find_package({pkg} REQUIRED)" in cmake
