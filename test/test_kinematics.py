@@ -1,0 +1,407 @@
+"""Kinematics: gap filling, zero-phase Butterworth, derivatives, fixed-lag streaming.
+
+Truths used: scipy's filtfilt, the analytic Butterworth gain, analytic derivatives of sinusoids and
+of a uniformly rotating segment, and the definition of the streaming output (the zero-phase result
+of the data up to the newest frame).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.signal import filtfilt
+
+from loadcarriage_ros.core import kinematics as K
+from loadcarriage_ros.core.errors import ConfigError, DataError
+from loadcarriage_ros.core.types import SegmentFrames
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+NAMES = ("trunk", "shank_r", "foot_r")
+CF = np.array([0.4985, 0.4395, 0.4415])
+
+
+def _frames(rate=60.0, n=360, noise=0.0, seed=0, t0=0.0):
+    """Three segments moving with smooth, band-limited (< 3 Hz) motions."""
+    t = t0 + np.arange(n) / rate
+    w = 2 * np.pi * 1.1
+    prox = np.empty((n, 3, 2))
+    dist = np.empty((n, 3, 2))
+    # trunk: bobbing, swaying about vertical
+    prox[:, 0] = np.c_[0.05 * np.sin(w * t), 1.0 + 0.02 * np.cos(2 * w * t)]
+    th = np.pi / 2 + 0.1 * np.sin(w * t + 0.3)
+    dist[:, 0] = prox[:, 0] + 0.5 * np.c_[np.cos(th), np.sin(th)]
+    # shank: swinging about -90 deg
+    prox[:, 1] = np.c_[0.2 * np.sin(w * t + 1), 0.5 + 0.03 * np.sin(2 * w * t)]
+    th = -np.pi / 2 + 0.4 * np.sin(w * t + 1.2)
+    dist[:, 1] = prox[:, 1] + 0.42 * np.c_[np.cos(th), np.sin(th)]
+    # foot: near horizontal
+    prox[:, 2] = dist[:, 1]
+    th = 0.3 * np.sin(w * t + 2)
+    dist[:, 2] = prox[:, 2] + 0.2 * np.c_[np.cos(th), np.sin(th)]
+    if noise:
+        rng = np.random.default_rng(seed)
+        prox = prox + noise * rng.standard_normal(prox.shape)
+        dist = dist + noise * rng.standard_normal(dist.shape)
+    return SegmentFrames(t=t, names=NAMES, proximal=prox, distal=dist)
+
+
+def _sub(fr: SegmentFrames, rows) -> SegmentFrames:
+    return SegmentFrames(t=fr.t[rows], names=fr.names, proximal=fr.proximal[rows],
+                         distal=fr.distal[rows], floor_y=fr.floor_y)
+
+
+def _fields(st):
+    return ("proximal", "distal", "com", "com_vel", "com_acc", "angle", "omega", "alpha")
+
+
+# ------------------------------------------------------------------ filter
+def test_zero_phase_filter_equals_scipy_filtfilt():
+    rng = np.random.default_rng(3)
+    x = np.cumsum(rng.standard_normal((200, 5)), axis=0)
+    b, a = K.butter_coefficients(100.0, 6.0, 4)
+    for padlen in (2, 15, 40):
+        ref = filtfilt(b, a, x, axis=0, padtype="odd", padlen=padlen)
+        np.testing.assert_allclose(K.zero_phase_filter(x, b, a, padlen), ref, atol=1e-11)
+    # runs shorter than the pad: pad n - 1, as filtfilt requires
+    ref = filtfilt(b, a, x[:10], axis=0, padtype="odd", padlen=9)
+    np.testing.assert_allclose(K.zero_phase_filter(x[:10], b, a, 40), ref, atol=1e-11)
+
+
+@pytest.mark.parametrize("f_sig", [1.0, 3.0, 5.0])
+def test_sinusoid_gain_and_derivatives_match_analytic(f_sig):
+    """Below the cutoff a sinusoid comes out with the zero-phase gain |H(f)|^2, no phase shift,
+    and 5-point derivatives equal the analytic ones (away from the edges)."""
+    rate, fc, n = 100.0, 6.0, 800
+    t = np.arange(n) / rate
+    w = 2 * np.pi * f_sig
+    A = 0.1
+    prox = np.zeros((n, 1, 2))
+    prox[:, 0, 0] = A * np.sin(w * t)
+    prox[:, 0, 1] = 1.0
+    dist = prox + np.array([0.0, 0.4])
+    fr = SegmentFrames(t, ("trunk",), prox, dist)
+    st, rep = K.segment_states(fr, [0.5], cutoff_hz=fc, return_report=True)
+    gain = 1.0 / (1.0 + (np.tan(np.pi * f_sig / rate) / np.tan(np.pi * fc / rate)) ** 8)
+    inner = slice(3 * rep.edge_frames, n - 3 * rep.edge_frames)
+    x = st.com[inner, 0, 0]
+    tt = t[inner]
+    np.testing.assert_allclose(x, gain * A * np.sin(w * tt), atol=1e-6 * A)
+    # 5-point stencils are 4th-order accurate: relative error ~ (w dt)^4 / 30
+    tol = 2 * (w / rate) ** 4 / 30 + 1e-6
+    np.testing.assert_allclose(st.com_vel[inner, 0, 0], gain * A * w * np.cos(w * tt),
+                               atol=tol * A * w)
+    np.testing.assert_allclose(st.com_acc[inner, 0, 0], -gain * A * w ** 2 * np.sin(w * tt),
+                               atol=tol * A * w ** 2)
+    assert 0.5 < gain <= 1.0
+    if f_sig == 5.0:  # the attenuation near the cutoff is really applied
+        assert abs(np.max(np.abs(x)) / A - gain) < 1e-3 and gain < 0.85
+
+
+def test_rotating_segment_angle_unwraps_and_rates_are_exact():
+    """A segment turning at a constant 0.5 rev/s for 3 turns: unwrapped angle = Omega t,
+    omega = Omega, alpha = 0 (the filter only scales the length, never the angle)."""
+    rate, n = 120.0, 720
+    t = np.arange(n) / rate
+    Om = 2 * np.pi * 0.5
+    prox = np.zeros((n, 1, 2))
+    dist = 0.3 * np.stack([np.cos(Om * t), np.sin(Om * t)], -1)[:, None, :]
+    st, rep = K.segment_states(SegmentFrames(t, ("forearm_r",), prox, dist), [0.675],
+                               return_report=True)
+    inner = slice(3 * rep.edge_frames, n - 3 * rep.edge_frames)
+    np.testing.assert_allclose(st.angle[inner, 0], Om * t[inner], atol=1e-6)
+    np.testing.assert_allclose(st.omega[inner, 0], Om, atol=1e-5)
+    np.testing.assert_allclose(st.alpha[inner, 0], 0.0, atol=1e-3)
+    assert st.angle[-1, 0] > 5 * np.pi  # unwrapped through several turns
+
+
+def test_com_is_on_the_segment_axis_at_the_fraction():
+    fr = _frames()
+    st = K.segment_states(fr, CF)
+    np.testing.assert_allclose(st.com, st.proximal + CF[None, :, None] * (st.distal - st.proximal),
+                               atol=1e-14)
+
+
+def test_edge_frames_reported():
+    assert K.edge_frames(60.0) == 21 and K.edge_frames(120.0) == 39
+    fr = _frames()
+    _, rep = K.segment_states(fr, CF, return_report=True)
+    assert rep.edge.sum() == 2 * rep.edge_frames and rep.edge[0] and rep.edge[-1]
+    assert not rep.edge[len(fr) // 2]
+
+
+# ------------------------------------------------------------------ streaming
+def test_streaming_output_is_zero_phase_of_data_so_far():
+    """Frame j emitted at lag L equals the zero-phase batch of frames 0..j+L, at row j."""
+    fr = _frames(noise=1e-3)
+    for L in (0, 3, 12, 30):
+        kin = K.FixedLagKinematics(CF, 60.0, lag_frames=L, names=NAMES)
+        out = {}
+        for k in range(len(fr)):
+            s = kin.step(fr.t[k], fr.proximal[k], fr.distal[k])
+            if s is not None:
+                for i in range(len(s)):
+                    out[int(round(s.t[i] * 60))] = s.take([i])
+        for j in (0, 1, 2, 10, 25, 200, 300):
+            if j + L >= len(fr):
+                continue
+            if j + L + 1 < 3:   # a run of < 3 frames cannot be differentiated: invalid
+                assert not out[j].valid[0] and np.isnan(out[j].com).all()
+                continue
+            ref = K.segment_states(_sub(fr, slice(0, j + L + 1)), CF, rate_hz=60.0)
+            got = out[j]
+            for key in _fields(got):
+                np.testing.assert_allclose(getattr(got, key)[0], getattr(ref, key)[j],
+                                           atol=1e-9, err_msg=f"L={L} j={j} {key}")
+
+
+def test_lag_mode_is_the_streaming_code():
+    fr = _frames(noise=1e-3)
+    L = 7
+    kin = K.FixedLagKinematics(CF, fr.rate, lag_frames=L, names=NAMES)
+    parts = [kin.step(fr.t[k], fr.proximal[k], fr.distal[k]) for k in range(len(fr))]
+    parts = [p for p in parts if p is not None] + [kin.flush()]
+    assert all(len(p) == 1 for p in parts[:-1]) and len(parts[-1]) == L
+    assert len(parts) - 1 == len(fr) - L
+    batch = K.segment_states(fr, CF, lag=L, rate_hz=fr.rate)
+    for key in _fields(batch):
+        got = np.concatenate([getattr(p, key) for p in parts])
+        assert np.array_equal(got, getattr(batch, key)), key
+
+
+def test_streaming_converges_to_zero_phase_as_lag_grows():
+    """Max error over a noisy 6 s trial vs the whole-trial result, at several lags (60 Hz).
+
+    Measured: COM position 2.0e-3, 1.3e-3, 4.5e-5, 7.1e-7 m and COM acceleration 5.1, 1.3, 0.10,
+    5e-4 m/s^2 at L = 5, 10, 20, 40 frames.
+    """
+    fr = _frames(noise=1e-3)
+    ref = K.segment_states(fr, CF)
+    pos, acc, alp = [], [], []
+    for L in (5, 10, 20, 40):
+        st = K.segment_states(fr, CF, lag=L)
+        assert st.valid.all()
+        pos.append(np.abs(st.com - ref.com).max())
+        acc.append(np.abs(st.com_acc - ref.com_acc).max())
+        alp.append(np.abs(st.alpha - ref.alpha).max())
+    for e in (pos, acc, alp):
+        assert all(b < a for a, b in zip(e, e[1:])), e
+        assert e[-1] < 1e-3 * e[0]
+    assert pos[-1] < 1e-5 and acc[-1] < 1e-2
+    # with a lag beyond the trial everything comes from the complete run: the batch result
+    st = K.segment_states(fr, CF, lag=len(fr) + 5)
+    for key in _fields(st):
+        np.testing.assert_allclose(getattr(st, key), getattr(ref, key), atol=1e-12)
+
+
+# ------------------------------------------------------------------ gaps
+def _hermite_bound(A, w, h):
+    """Error bound of the gap fill for A sin(w t) (t in frames, gap h frames between the known
+    samples): the cubic Hermite remainder A w^4 h^4 / 384 plus the effect of one-sided slopes,
+    whose error is at most A w^2 / 2 per frame, through the basis h10 (max 4/27) times h."""
+    return A * w ** 4 * h ** 4 / 384 + 4 / 27 * h * A * w ** 2 / 2
+
+
+def test_fill_gaps_rule():
+    n = 100
+    t = np.arange(n, dtype=float)
+    x = np.stack([0.3 * t + 2.0, np.sin(2 * np.pi * t / 60.0)], -1)
+    y = x.copy()
+    y[40:55] = np.nan          # 15 frames: filled
+    y[70:86, 1] = np.nan       # 16 frames: not filled
+    y[:3, 0] = np.nan          # leading: not extrapolated
+    y[97:, 0] = np.nan         # trailing
+    out, filled, bad, gaps = K.fill_gaps(y, max_gap=15)
+    np.testing.assert_allclose(out[40:55, 0], x[40:55, 0], atol=1e-12)  # a line is exact
+    # sine, amplitude 1, w = 2 pi / 60 per frame, h = 16 frames between the known samples:
+    assert np.abs(out[40:55, 1] - x[40:55, 1]).max() < _hermite_bound(1.0, 2 * np.pi / 60, 16)
+    assert filled[40:55].all() and filled.sum() == 30
+    assert bad[70:86, 1].all() and np.isnan(out[70:86, 1]).all()
+    assert bad[:3, 0].all() and bad[97:, 0].all()
+    kinds = sorted((c, g0, g1, kd) for c, g0, g1, kd in gaps)
+    assert kinds == [(0, 0, 2, "leading"), (0, 97, 99, "trailing"), (1, 70, 85, "long")]
+
+
+def test_gaps_in_segment_states_filled_reported_or_refused():
+    fr = _frames()
+    p = fr.proximal.copy()
+    d = fr.distal.copy()
+    p[100:115, 1, :] = np.nan      # 15 frames of shank proximal: filled
+    d[200:220, 2, 1] = np.nan      # 20 frames of foot distal y: too long
+    bad = SegmentFrames(fr.t, fr.names, p, d)
+    st, rep = K.segment_states(bad, CF, return_report=True)
+    assert st.filled[100:115].tolist() == [2] * 15 and st.filled.sum() == 30
+    assert st.valid[100:115].all()
+    assert not st.valid[200:220].any() and st.valid[:200].all() and st.valid[220:].all()
+    assert np.isnan(st.com[200:220]).all()
+    assert rep.n_invalid == 20 and len(rep.gaps) == 1
+    g = rep.gaps[0]
+    assert (g.segment, g.endpoint, g.axis, g.first, g.last, g.kind) == \
+        ("foot_r", "distal", "y", 200, 219, "long")
+    # the filled stretch stays close to the truth: within the fill bound of the shank's largest
+    # motion (x: 0.2 m at 1.1 Hz, 60 Hz frames, h = 16 frames)
+    ref = K.segment_states(fr, CF)
+    err = np.abs(st.proximal[100:115, 1] - ref.proximal[100:115, 1]).max()
+    assert 0 < err < _hermite_bound(0.2, 2 * np.pi * 1.1 / 60, 16)
+    with pytest.raises(DataError, match="foot_r.distal.y"):
+        K.segment_states(bad, CF, strict=True)
+    # the run after the long gap is filtered from scratch: away from its edges it matches
+    ok = slice(220 + rep.edge_frames, len(fr) - rep.edge_frames)
+    assert np.abs(st.com[ok] - ref.com[ok]).max() < 1e-4
+
+
+def test_streaming_with_random_gaps_equals_batch_at_full_lag():
+    """Random NaN bursts (short and long, whole endpoints or one coordinate): the streaming gap
+    treatment is the batch one (same valid, filled, gaps, values)."""
+    fr = _frames(n=300)
+    rng = np.random.default_rng(11)
+    for trial in range(12):
+        p, d = fr.proximal.copy(), fr.distal.copy()
+        for _ in range(rng.integers(1, 6)):
+            arr = p if rng.random() < 0.5 else d
+            g, ln = rng.integers(0, 300), rng.integers(1, 25)
+            ax = slice(None) if rng.random() < 0.7 else int(rng.integers(2))
+            arr[g:g + ln, rng.integers(3), ax] = np.nan
+        gf = SegmentFrames(fr.t, fr.names, p, d)
+        z, rz = K.segment_states(gf, CF, return_report=True)
+        s, rs = K.segment_states(gf, CF, lag=400, return_report=True)
+        assert np.array_equal(z.valid, s.valid) and np.array_equal(z.filled, s.filled)
+        assert sorted(map(str, rz.gaps)) == sorted(map(str, rs.gaps))
+        for key in _fields(z):
+            np.testing.assert_allclose(getattr(s, key), getattr(z, key), atol=1e-12,
+                                       err_msg=f"trial {trial} {key}")
+
+
+def test_streaming_nan_burst_recovers():
+    """A 30-frame NaN burst of every marker: those frames come out invalid and counted, the filter
+    restarts, and later frames are as good as if the burst had been the start of the data."""
+    fr = _frames(noise=5e-4)
+    p, d = fr.proximal.copy(), fr.distal.copy()
+    p[150:180] = np.nan
+    d[150:180] = np.nan
+    gf = SegmentFrames(fr.t, fr.names, p, d)
+    L = 20
+    kin = K.FixedLagKinematics(CF, 60.0, lag_frames=L, names=NAMES)
+    outs = [kin.step(gf.t[k], gf.proximal[k], gf.distal[k]) for k in range(len(gf))]
+    outs = [o for o in outs if o is not None] + [kin.flush()]
+    valid = np.concatenate([o.valid for o in outs])
+    com = np.concatenate([o.com for o in outs])
+    assert not valid[150:180].any() and valid[:150].all() and valid[180:].all()
+    assert kin.stats["invalid"] == 30 and kin.stats["long_gaps"] == 12  # 3 segs x 2 ends x 2
+    after = K.segment_states(_sub(gf, slice(180, None)), CF, lag=L, rate_hz=60.0)
+    np.testing.assert_allclose(com[180:], after.com, atol=1e-12)
+    ref = K.segment_states(fr, CF)
+    e = kin.edge_frames
+    assert np.abs(com[180 + e:-e] - ref.com[180 + e:-e]).max() < 2e-3
+
+
+def test_streaming_short_gap_with_short_lag_is_late_then_used():
+    """With L smaller than the gap, frames of a still-open gap are emitted invalid (counted as
+    late); the gap is filled when it closes and the following frames are valid."""
+    fr = _frames()
+    p = fr.proximal.copy()
+    p[100:110, 0] = np.nan
+    gf = SegmentFrames(fr.t, fr.names, p, fr.distal)
+    st, rep = K.segment_states(gf, CF, lag=4, return_report=True)
+    late = ~st.valid
+    assert late.sum() == rep.stats["late"] > 0
+    assert np.flatnonzero(late).min() >= 100 and np.flatnonzero(late).max() <= 110
+    assert st.valid[:100].all() and st.valid[111:].all()
+    # with a lag longer than max_gap + 1 no frame is late and the gap is filled
+    st2, rep2 = K.segment_states(gf, CF, lag=17, return_report=True)
+    assert st2.valid.all() and rep2.stats["late"] == 0 and st2.filled[100:110].min() == 2
+
+
+# ------------------------------------------------------------------ time base
+def test_rounded_millisecond_stamps_are_60hz():
+    fr = _frames()
+    t = np.round(fr.t, 3)
+    assert set(np.round(np.diff(t), 3)) == {0.016, 0.017}
+    assert abs(K.estimate_rate(t) - 60.0) < 0.05
+    st = K.segment_states(SegmentFrames(t, fr.names, fr.proximal, fr.distal), CF)
+    ref = K.segment_states(fr, CF)
+    np.testing.assert_allclose(st.com_acc, ref.com_acc, rtol=0, atol=0.02)
+
+
+def test_dropped_frame_is_a_filled_gap_and_bad_stamps_are_counted_or_refused():
+    fr = _frames()
+    keep = np.r_[0:100, 101:len(fr)]
+    dropped = _sub(fr, keep)
+    p, d = fr.proximal.copy(), fr.distal.copy()
+    p[100] = np.nan
+    d[100] = np.nan
+    holed = SegmentFrames(fr.t, fr.names, p, d)
+    for lag in (None, 25):
+        a = K.segment_states(dropped, CF, lag=lag, rate_hz=60.0)
+        b = K.segment_states(holed, CF, lag=lag, rate_hz=60.0)
+        assert len(a) == len(fr) - 1
+        for key in _fields(a):
+            np.testing.assert_allclose(getattr(a, key), getattr(b, key)[keep], atol=1e-12)
+    # streaming: duplicate and out-of-order stamps are dropped and counted
+    kin = K.FixedLagKinematics(CF, 60.0, lag_frames=2, names=NAMES)
+    n_out = 0
+    for k in range(50):
+        o = kin.step(fr.t[k], fr.proximal[k], fr.distal[k])
+        n_out += 0 if o is None else len(o)
+        if k == 20:
+            assert kin.step(fr.t[k], fr.proximal[k], fr.distal[k]) is None
+            assert kin.step(fr.t[k] - 0.05, fr.proximal[k], fr.distal[k]) is None
+    assert kin.stats["duplicates"] == 1 and kin.stats["out_of_order"] == 1 and n_out == 48
+    # an interval of 1.5 frames is neither a frame nor a dropped frame
+    with pytest.raises(DataError, match="not a multiple"):
+        kin.step(fr.t[49] + 1.5 / 60.0, fr.proximal[0], fr.distal[0])
+
+
+# ------------------------------------------------------------------ bad input
+def test_bad_parameters_and_data_are_refused():
+    fr = _frames()
+    with pytest.raises(ConfigError, match="cutoff"):
+        K.segment_states(fr, CF, cutoff_hz=40.0)
+    with pytest.raises(ConfigError, match="order"):
+        K.segment_states(fr, CF, order=0)
+    with pytest.raises(ConfigError, match="com_fraction"):
+        K.segment_states(fr, CF[:2])
+    with pytest.raises(ConfigError, match="lag_frames"):
+        K.FixedLagKinematics(CF, 60.0, lag_frames=-1, names=NAMES)
+    with pytest.raises(ConfigError, match="rate_hz"):
+        K.FixedLagKinematics(CF, 0.0, names=NAMES)
+    p = fr.proximal.copy()
+    p[:, 2] = np.nan
+    with pytest.raises(DataError, match="foot_r"):
+        K.segment_states(SegmentFrames(fr.t, fr.names, p, fr.distal), CF)
+    kin = K.FixedLagKinematics(CF, 60.0, names=NAMES)
+    with pytest.raises(DataError, match="shape"):
+        kin.step(0.0, np.zeros((2, 2)), np.zeros((3, 2)))
+
+
+# ------------------------------------------------------------------ real trial
+def test_real_trial_streaming_converges():
+    """gait2354 (60 Hz, via the io layer): streaming error vs the whole-trial result falls with L.
+
+    Measured: COM 1.2e-3, 6.1e-4, 5.9e-5, 9.7e-7 m; COM acceleration 4.3, 1.3, 0.12, 4.8e-4 m/s^2;
+    angular acceleration 17.8, 4.7, 0.35, 3.7e-3 rad/s^2 at L = 5, 10, 20, 40.
+    """
+    walk = DATA / "gait2354" / "subject01_walk1.trc"
+    if not walk.exists():
+        pytest.skip(f"../shared/data not found: {walk}")
+    try:
+        from loadcarriage_ros.io.trc import read_trc
+        from loadcarriage_ros.io.segments import markers_to_segments
+        from loadcarriage_ros.core.body import BodyModel
+    except ImportError as exc:
+        pytest.skip(f"io layer not available: {exc}")
+    repo = Path(__file__).resolve().parents[1]
+    fr = markers_to_segments(read_trc(walk), repo / "config" / "markers_gait2354.yaml",
+                             read_trc(walk.parent / "subject01_static.trc"))
+    cf = BodyModel.default(72.6).com_fractions(fr.names)
+    ref = K.segment_states(fr, cf)
+    assert ref.valid.all()
+    errs = []
+    for L in (5, 10, 20, 40):
+        st = K.segment_states(fr, cf, lag=L)
+        errs.append((np.abs(st.com - ref.com).max(), np.abs(st.com_acc - ref.com_acc).max(),
+                     np.abs(st.alpha - ref.alpha).max()))
+    errs = np.array(errs)
+    assert np.all(np.diff(errs, axis=0) < 0), errs
+    assert errs[-1, 0] < 1e-5 and errs[-1, 1] < 1e-2 and errs[-1, 2] < 5e-2
