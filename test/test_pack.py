@@ -489,3 +489,30 @@ def test_static_start_streaming_equals_batch():
                  trunk.alpha[k]).u for k in range(100)]
     np.testing.assert_allclose(u, res.u, rtol=1e-13, atol=1e-15)
     assert u[0] == pytest.approx(static_equilibrium(m, trunk.theta[0]), rel=1e-14)
+
+
+@pytest.mark.parametrize("kw", [
+    dict(),                                              # convex Newton path (c2, c3 >= 0)
+    dict(c2=-3.0, c3=2.0),                               # non-convex G: safeguarded Newton
+    dict(a1=0.0, a2=0.0, a3=4.0e5, b1=50.0),             # purely cubic spring
+    dict(a1=1000.0, a2=-3000.0, a3=1.0e5),               # softening then stiffening spring
+], ids=["convex", "nonconvex-c", "cubic-spring", "a2-negative"])
+def test_outputs_satisfy_eq8_and_static_root(kw):
+    """Every output frame satisfies eq. (8) with F_yp from eq. (7), written out here:
+    F_yp + m_p (w^2 u - u'') = m_p (ax cos th + ay sin th + alpha d_x - w^2 d_y + g sin th);
+    and the static equilibrium solves S(u) = -m_p g (checked against brentq)."""
+    from scipy.optimize import brentq
+    m = nonlinear_model(**kw)
+    tr = analytic_trunk(np.arange(600) / 120.0, scale=3.0)
+    res = simulate_pack(tr, m, substeps=4)
+    P = lambda s, p1, p2, p3: p1 * s + p2 * np.sign(s) * s * s + p3 * s ** 3
+    u, v, a = res.u, res.ud, res.udd
+    F = -(P(u, m.a1, m.a2, m.a3) + P(v, m.b1, m.b2, m.b3) + P(a, m.c1, m.c2, m.c3))
+    np.testing.assert_allclose(res.F_yp, F, rtol=1e-12, atol=1e-9)
+    th, w = tr.theta, tr.omega
+    rhs = m.mass * (tr.ax * np.cos(th) + tr.ay * np.sin(th) + tr.alpha * m.d_x - w * w * m.d_y
+                    + G * np.sin(th))
+    np.testing.assert_allclose(F + m.mass * (w * w * u - a), rhs, atol=1e-9 * m.mass * G)
+    assert np.ptp(a) > 1.0                                        # a real dynamic test
+    u0 = brentq(lambda s: P(s, m.a1, m.a2, m.a3) + m.mass * G, -2.0, 0.0, xtol=1e-15)
+    assert static_equilibrium(m) == pytest.approx(u0, rel=1e-12)
