@@ -543,28 +543,95 @@ def test_bad_structure_raises():
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 
 
-def test_real_trial_residual_zero_every_frame():
-    """gait2354 walking trial through io + kinematics + gait (when those modules exist)."""
-    trc = DATA / "gait2354" / "subject01_walk1.trc"
-    if not trc.exists():
-        pytest.skip(f"../shared/data not found: {trc}")
-    states, contact = _real_trial_states(trc)
+@pytest.fixture(scope="module")
+def real_trial():
+    """gait2354 walking trial through io (TRC, marker map, CAST) + kinematics + gait events."""
+    data = DATA / "gait2354"
+    if not (data / "subject01_walk1.trc").exists():
+        pytest.skip(f"../shared/data not found: {data}")
+    from loadcarriage_ros.core.gait import contact_state, detect_events
+    from loadcarriage_ros.core.kinematics import segment_states
+    from loadcarriage_ros.io.segments import markers_to_segments
+    from loadcarriage_ros.io.trc import read_trc
+    repo = Path(__file__).resolve().parents[1]
+    frames = markers_to_segments(read_trc(data / "subject01_walk1.trc"),
+                                 repo / "config" / "markers_gait2354.yaml",
+                                 read_trc(data / "subject01_static.trc"))
     body = BodyModel.default(72.6)
-    res = inverse_dynamics(body, states, contact)
-    ok = ~res.rejected
-    assert ok.sum() > 0.8 * len(res)
+    states = segment_states(frames, body.com_fractions(frames.names))
+    contact = contact_state(detect_events(states), states.t)
+    real_trial_frames[:] = [frames]
+    return body, states, contact
+
+
+real_trial_frames: list = []
+
+
+def test_real_trial_residual_zero_every_frame(real_trial):
+    body, states, contact = real_trial
     scale = 72.6 * G
-    assert np.abs(res.residual_force[ok]).max() < 1e-10 * scale
-    assert np.abs(res.residual_moment[ok]).max() < 1e-10 * scale
-    b = inverse_dynamics(body, states, contact, method="recursion")
-    np.testing.assert_allclose(b.joint_moment[ok], res.joint_moment[ok], atol=1e-9)
+    for transfer in ("linear", "smooth"):
+        res = inverse_dynamics(body, states, contact, transfer=transfer)
+        ok = ~res.rejected
+        assert ok.sum() > 0.9 * len(res), res.counts
+        assert np.abs(res.residual_force[ok]).max() < 1e-10 * scale
+        assert np.abs(res.residual_moment[ok]).max() < 1e-10 * scale
+        b = inverse_dynamics(body, states, contact, transfer=transfer, method="recursion")
+        np.testing.assert_allclose(b.joint_moment[ok], res.joint_moment[ok], atol=1e-9)
+        assert np.abs(b.residual_moment[ok]).max() < 1e-10 * scale
 
 
-def _real_trial_states(trc):
-    """Build states/contact from the real trial with the project's io and kinematics modules."""
-    try:
-        from loadcarriage_ros.io import trc as trc_io  # noqa: F401
-        from loadcarriage_ros.core import kinematics, gait  # noqa: F401
-    except ImportError as exc:
-        pytest.skip(f"io/kinematics/gait modules not available yet: {exc}")
-    pytest.skip("real-trial adapter not wired yet")
+def test_real_trial_against_force_plates_and_opensim(real_trial):
+    """Predicted ground reactions (kinematics only) against the measured plates, and sagittal
+    joint moments against OpenSim's 3-D ID (driven by the measured forces): a plausibility and
+    sign-convention check (measured when written: total Fy RMS 3.3 % BW, per-foot Fy 5-7 % BW,
+    moment correlations 0.68-0.88)."""
+    from loadcarriage_ros.io.opensim import read_grf_mot, read_sto
+    from loadcarriage_ros.io.segments import forceplates_to_sagittal
+    body, st, contact = real_trial
+    repo = Path(__file__).resolve().parents[1]
+    fp = forceplates_to_sagittal(read_grf_mot(DATA / "gait2354" / "subject01_walk1_grf.mot"),
+                                 repo / "config" / "markers_gait2354.yaml")
+    assert fp.names == ("r", "l")
+    F = np.stack([np.stack([np.interp(st.t, fp.t, fp.force[:, k, d]) for d in range(2)], -1)
+                  for k in range(2)], 1)
+    res = inverse_dynamics(body, st, contact)
+    ok = ~res.rejected
+    BW = 72.6 * G
+
+    def rms(a):
+        return float(np.sqrt(np.mean(a ** 2)))
+    e_tot_y = rms(res.total_ground_force[ok, 1] - F[ok].sum(1)[:, 1]) / BW
+    e_tot_x = rms(res.total_ground_force[ok, 0] - F[ok].sum(1)[:, 0]) / BW
+    e_foot = [rms(res.ground_force[ok, k, 1] - F[ok, k, 1]) / BW for k in range(2)]
+    ref = read_sto(DATA / "gait2354" / "ref_inverse_dynamics.sto")
+    corr = {}
+    for side in "rl":
+        for jn, col in (("hip", "hip_flexion"), ("knee", "knee_angle"), ("ankle", "ankle_angle")):
+            y = ref[f"{col}_{side}_moment"]
+            x = np.interp(ref.time, st.t, res.joint_moment[:, res.joint(f"{jn}_{side}")])
+            corr[f"{jn}_{side}"] = float(np.corrcoef(x, y)[0, 1])
+    print(f"\nreal trial: total Fy RMS {100 * e_tot_y:.1f} % BW, Fx {100 * e_tot_x:.1f} % BW, "
+          f"per-foot Fy {100 * e_foot[0]:.1f} / {100 * e_foot[1]:.1f} % BW; moment correlation "
+          f"with OpenSim {', '.join(f'{k} {v:.2f}' for k, v in corr.items())}")
+    assert e_tot_y < 0.05 and e_tot_x < 0.05
+    assert max(e_foot) < 0.10
+    assert min(corr.values()) > 0.5      # same sign conventions (CCW = flexion/extension/dorsi)
+
+
+def test_real_trial_fixed_lag_kinematics_converge_to_batch(real_trial):
+    """Inverse dynamics on the streaming (fixed-lag) kinematics approaches the zero-phase batch
+    result as the lag grows (same contact state, interior frames 20..130)."""
+    from loadcarriage_ros.core.kinematics import segment_states
+    body, st, contact = real_trial
+    frames = real_trial_frames[0]
+    ref = inverse_dynamics(body, st, contact)
+    errs = {}
+    for lag in (10, 20, 40):
+        sl = segment_states(frames, body.com_fractions(frames.names), lag=lag)
+        r = inverse_dynamics(body, sl, contact)
+        d = (r.joint_moment - ref.joint_moment)[20:131]
+        errs[lag] = float(np.sqrt(np.mean(d ** 2)))
+    print(f"\nfixed-lag ID joint-moment RMS error vs batch (N*m): {errs}")
+    assert errs[10] > errs[20] > errs[40]
+    assert errs[40] < 0.01
