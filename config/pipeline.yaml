@@ -1,0 +1,26 @@
+# Analysis parameters of the batch pipeline and of the node graph (loadcarriage_ros.core.pipeline).
+# Paths are relative to this file. Every key can be overridden on the command line.
+body:
+  model: body_model.yaml   # anthropometric table (Table 1 of the paper by default)
+  mass: null               # subject body mass, kg (required: from the bag, the CLI or here)
+kinematics:
+  cutoff_hz: 6.0           # 4th-order Butterworth low-pass cut-off (paper: 6 Hz)
+  order: 4
+  max_gap: 15              # longest gap filled, frames (paper: 15); longer gaps are flagged
+  lag_frames: 12           # fixed lag of the streaming filter, frames (null = zero-phase batch)
+gait:
+  confirm_frames: 2        # frames after an extremum before a gait event is confirmed
+  window_s: 1.0            # look-back window for the excursion test, s
+  min_excursion: 0.1       # foot-to-pelvis excursion that makes an extremum an event, m
+  ds_default_s: 0.12       # double-support duration assumed before one is measured, s
+  ds_history: 3            # double supports averaged to predict the next one (streaming)
+  cycle_foot: r            # gait cycles (for MEE) run heel strike to heel strike of this foot
+pack:
+  enabled: true
+  model: pack.yaml         # suspension, mass, geometry, strap supports
+  substeps: 4              # RK4 sub-steps per frame interval
+  start: rest              # initial state: rest (u = u' = 0, the paper's) or static
+inverse_dynamics:
+  transfer: linear         # double-support vertical split: linear (2005) or smooth (2008)
+  r_to: 0.35               # trailing foot's Fx/Fy at toe-off (transfer rule parameter)
+  cop_rule: cop            # centre-of-pressure transfer reading: cop or moment
