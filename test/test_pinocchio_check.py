@@ -173,3 +173,167 @@ def test_joint_moments_match_pinocchio_rnea():
     assert worst_m < 1e-6
     assert worst_f < 1e-6
     assert worst_base < 1e-6
+
+
+# ----------------------------------------------------------------------------- real trial
+JOINT_AT = {  # joint: (parent, child, endpoint that locates it), as config/body_model.yaml
+    "neck": ("trunk", "head", "child.proximal"), "waist": ("pelvis", "trunk", "child.proximal"),
+    "shoulder_r": ("trunk", "humerus_r", "child.proximal"),
+    "shoulder_l": ("trunk", "humerus_l", "child.proximal"),
+    "elbow_r": ("humerus_r", "forearm_r", "child.proximal"),
+    "elbow_l": ("humerus_l", "forearm_l", "child.proximal"),
+    "hip_r": ("pelvis", "thigh_r", "child.proximal"), "hip_l": ("pelvis", "thigh_l", "child.proximal"),
+    "knee_r": ("thigh_r", "shank_r", "child.proximal"),
+    "knee_l": ("thigh_l", "shank_l", "child.proximal"),
+    "ankle_r": ("shank_r", "foot_r", "parent.distal"),
+    "ankle_l": ("shank_l", "foot_l", "parent.distal"),
+}
+TREE_ORDER = ("trunk", "head", "humerus_r", "humerus_l", "forearm_r", "forearm_l", "thigh_r",
+              "thigh_l", "shank_r", "shank_l", "foot_r", "foot_l")   # parents before children
+
+
+def _joint_of(child):
+    return next((k, v) for k, v in JOINT_AT.items() if v[1] == child)
+
+
+def _jpos(st, n, jn):
+    p, c, at = JOINT_AT[jn]
+    seg, end = at.split(".")
+    name = c if seg == "child" else p
+    arr = st.proximal if end == "proximal" else st.distal
+    return arr[n, st.index(name)]
+
+
+def _perp2(v):
+    return np.stack([-v[..., 1], v[..., 0]], -1)
+
+
+def rigidify(st):
+    """Copy of the states whose COM accelerations are those of a rigid chain with each frame's
+    geometry, angular velocities and accelerations (the pelvis COM acceleration kept): the input
+    a per-frame Pinocchio model can reproduce exactly."""
+    out = st.take(slice(None))
+    acc = np.array(st.com_acc)
+    vel = np.array(st.com_vel)
+    for c in TREE_ORDER:
+        jn, (p, _, _) = _joint_of(c)
+        ip, ic = st.index(p), st.index(c)
+        P = np.array([_jpos(st, n, jn) for n in range(len(st))])
+        rp = P - st.com[:, ip]
+        a_j = (acc[:, ip] + st.alpha[:, ip, None] * _perp2(rp)
+               - (st.omega[:, ip] ** 2)[:, None] * rp)
+        v_j = vel[:, ip] + st.omega[:, ip, None] * _perp2(rp)
+        rc = st.com[:, ic] - P
+        acc[:, ic] = (a_j + st.alpha[:, ic, None] * _perp2(rc)
+                      - (st.omega[:, ic] ** 2)[:, None] * rc)
+        vel[:, ic] = v_j + st.omega[:, ic, None] * _perp2(rc)
+    out.com_acc = acc
+    out.com_vel = vel
+    return out
+
+
+def frame_model(body, st, n):
+    """Pinocchio model with frame n's geometry: body frames at each segment's proximal-side joint
+    (the pelvis: its proximal endpoint), x along the segment axis; q, v, a of that frame."""
+    rb = body.resolve(st.names)
+    model = pin.Model()
+    model.gravity = pin.Motion(np.array([0.0, -G, 0.0, 0.0, 0.0, 0.0]))
+    origin = {}
+    jid = {}
+    th = {s: st.angle[n, st.index(s)] for s in SEGMENTS}
+
+    def add(name, parent_id, placement, joint):
+        i = st.index(name)
+        L2 = float(np.sum((st.distal[n, i] - st.proximal[n, i]) ** 2))
+        lever = _rot2(th[name]).T @ (st.com[n, i] - origin[name])
+        izz = float(rb.inertia_coef[i]) * L2
+        j = model.addJoint(parent_id, joint, placement, name)
+        model.appendBodyToJoint(j, pin.Inertia(float(rb.mass[i]), np.r_[lever, 0.0],
+                                               np.diag([izz, izz, izz])), pin.SE3.Identity())
+        jid[name] = j
+
+    origin["pelvis"] = st.proximal[n, st.index("pelvis")]
+    add("pelvis", 0, pin.SE3.Identity(), pin.JointModelPlanar())
+    for c in TREE_ORDER:
+        jn, (p, _, _) = _joint_of(c)
+        origin[c] = _jpos(st, n, jn)
+        loc = _rot2(th[p]).T @ (origin[c] - origin[p])
+        add(c, jid[p], _se3(*loc), pin.JointModelRZ())
+    # joint-space motion
+    q = np.zeros(model.nq)
+    v = np.zeros(model.nv)
+    a = np.zeros(model.nv)
+    ip = st.index("pelvis")
+    r = st.com[n, ip] - origin["pelvis"]
+    w, al = st.omega[n, ip], st.alpha[n, ip]
+    vo = st.com_vel[n, ip] - w * _perp2(r)
+    ao = st.com_acc[n, ip] - al * _perp2(r) + w ** 2 * r
+    R = _rot2(th["pelvis"])
+    vb = R.T @ vo
+    ab = R.T @ ao - w * np.array([-vb[1], vb[0]])
+    jb = model.joints[jid["pelvis"]]
+    q[jb.idx_q:jb.idx_q + 4] = [origin["pelvis"][0], origin["pelvis"][1], R[0, 0], R[1, 0]]
+    v[jb.idx_v:jb.idx_v + 3] = [vb[0], vb[1], w]
+    a[jb.idx_v:jb.idx_v + 3] = [ab[0], ab[1], al]
+    for c in TREE_ORDER:
+        _, (p, _, _) = _joint_of(c)
+        jj = model.joints[jid[c]]
+        q[jj.idx_q] = th[c] - th[p]
+        v[jj.idx_v] = st.omega[n, st.index(c)] - st.omega[n, st.index(p)]
+        a[jj.idx_v] = st.alpha[n, st.index(c)] - st.alpha[n, st.index(p)]
+    return model, jid, q, v, a
+
+
+def test_real_trial_per_frame_models_match_rnea():
+    """gait2354: for every frame, a Pinocchio model with that frame's segment lengths and joint
+    positions, driven by the frame's segment angles, angular velocities and accelerations
+    (COM accelerations made rigid-chain consistent for both), with our predicted ground forces
+    and a pack wrench applied: RNEA torques = our joint moments to 1e-6 N*m."""
+    data = syn.DATA / "gait2354"
+    if not (data / "subject01_walk1.trc").exists():
+        pytest.skip(f"../shared/data not found: {data}")
+    from loadcarriage_ros.core.gait import contact_state, detect_events
+    from loadcarriage_ros.core.kinematics import segment_states
+    from loadcarriage_ros.core.types import BodyWrench
+    from loadcarriage_ros.io.segments import markers_to_segments
+    from loadcarriage_ros.io.trc import read_trc
+    repo = Path(__file__).resolve().parents[1]
+    frames = markers_to_segments(read_trc(data / "subject01_walk1.trc"),
+                                 repo / "config" / "markers_gait2354.yaml",
+                                 read_trc(data / "subject01_static.trc"))
+    body = BodyModel.default(72.6)
+    st = rigidify(segment_states(frames, body.com_fractions(frames.names)))
+    contact = contact_state(detect_events(st), st.t)
+    N = len(st)
+    pack = BodyWrench("trunk", np.stack([5 * np.sin(3 * st.t), -98.1 + 15 * np.cos(4 * st.t)], -1),
+                      9.0 + 2 * np.sin(5 * st.t))
+    res = inverse_dynamics(body, st, contact, pack)
+    ok = np.nonzero(~res.rejected)[0]
+    assert len(ok) > 0.9 * N
+    ti = st.index("trunk")
+    worst = 0.0
+    worst_base = 0.0
+    for n in ok:
+        model, jid, q, v, a = frame_model(body, st, n)
+        data_ = model.createData()
+        pin.forwardKinematics(model, data_, q, v, a)
+        fext = [pin.Force.Zero() for _ in range(model.njoints)]
+        for i, f in enumerate(("foot_r", "foot_l")):
+            fext[jid[f]] = _force_local(data_, jid[f], res.ground_force[n, i],
+                                        res.ground_moment[n, i])
+        o = data_.oMi[jid["trunk"]].translation[:2]
+        d = st.com[n, ti] - o
+        Fp = pack.force[n]
+        fext[jid["trunk"]] = _force_local(data_, jid["trunk"], Fp,
+                                          pack.moment[n] + d[0] * Fp[1] - d[1] * Fp[0])
+        tau = pin.rnea(model, data_, q, v, a, fext)
+        jb = model.joints[jid["pelvis"]]
+        worst_base = max(worst_base, np.abs(tau[jb.idx_v:jb.idx_v + 3]).max())
+        for c in TREE_ORDER:
+            jn, _ = _joint_of(c)
+            worst = max(worst, abs(tau[model.joints[jid[c]].idx_v]
+                                   - res.joint_moment[n, res.joint(jn)]))
+    print(f"\nreal trial, {len(ok)} per-frame Pinocchio models: max |dM| {worst:.2e} N*m, "
+          f"base wrench {worst_base:.2e}")
+    assert worst < 1e-6
+    assert worst_base < 1e-6
