@@ -18,7 +18,8 @@ on foot velocity alone would need the belt speed. A candidate extremum at frame 
 extreme of the frames ``i - w .. i + w`` (``w = confirm_frames``; strictly beyond frame ``i-1``),
 and must stand out by ``min_excursion`` metres from the opposite extreme over the preceding
 ``window_s`` seconds (this rejects jitter in stance); events of a foot must alternate HS, TO, HS,
-... (a candidate of the same kind as the foot's previous event is rejected and counted). The time
+... (a candidate of the same kind as the foot's previous event is rejected and counted; an invalid
+frame resets this, since events may have been missed in it). The time
 is refined to sub-frame by the vertex of the parabola through frames ``i-1, i, i+1``.
 
 **Delay.** The rule is causal with a fixed delay: the event at frame ``i`` is known when frame
@@ -125,7 +126,9 @@ class GaitDetector:
         rel_h = heel_x - ref_x
         rel_t = toe_x - ref_x
         if not (np.all(np.isfinite(rel_h)) and np.all(np.isfinite(rel_t))):
+            # unseen/invalid frame: events may have been missed, so forget the alternation
             self.stats["nan_frames"] += 1
+            self.last_kind = [None, None]
         self._t.append(float(t))
         for f in range(2):
             self._sig[HS][f].append(float(rel_h[f]))

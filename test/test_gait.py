@@ -1,0 +1,325 @@
+"""Gait events and contact state.
+
+Truths used: synthetic gait with known contact times (a rigid foot that strikes with the heel,
+rolls flat, rolls over the toe and swings with continuous velocity; overground and on a
+treadmill), the Zeni extrema of those analytic curves computed densely, and the measured force
+plates of the gait2354 treadmill trial.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from loadcarriage_ros.core import gait as G
+from loadcarriage_ros.core import kinematics as K
+from loadcarriage_ros.core.errors import ConfigError, DataError
+from loadcarriage_ros.core.types import SegmentFrames, SegmentStates
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+NAMES = ("pelvis", "foot_r", "foot_l")
+CF = np.array([0.6115, 0.4415, 0.4415])
+
+# ---------------------------------------------------------------- synthetic gait
+T, DUTY, V, LF, R = 1.1, 0.62, 1.2, 0.2, 0.03     # cycle s, stance share, speed, foot, height
+PHI_HS, PHI_TO, FLAT, HEEL_OFF = 0.35, 0.6, 0.10, 0.35
+T_HS_R = 0.1
+
+
+def _ease(u):
+    return 0.5 - 0.5 * np.cos(np.pi * u)
+
+
+def _stance(tau):
+    """Heel (x, y) relative to the strike point and foot angle, tau s after heel strike:
+    rotation about the heel to foot flat, flat, rotation about the toe tip until toe-off."""
+    a, ho, to = FLAT * T, HEEL_OFF * T, DUTY * T
+    hx, hy, phi = np.zeros_like(tau), np.zeros_like(tau), np.zeros_like(tau)
+    m = tau < a
+    phi[m] = PHI_HS * (1 - _ease(tau[m] / a))
+    m = tau >= ho
+    phi[m] = -PHI_TO * ((tau[m] - ho) / (to - ho)) ** 2
+    hx[m] = LF - LF * np.cos(phi[m])
+    hy[m] = -LF * np.sin(phi[m])
+    return hx, hy, phi
+
+
+def _herm(p0, p1, v0, v1, d, u):
+    return ((2 * u ** 3 - 3 * u ** 2 + 1) * p0 + (u ** 3 - 2 * u ** 2 + u) * d * v0
+            + (-2 * u ** 3 + 3 * u ** 2) * p1 + (u ** 3 - u ** 2) * d * v1)
+
+
+def _foot(t, t_hs0):
+    """Heel and toe over t (overground) of a foot striking at t_hs0 + k T, 0.3 m ahead of the
+    pelvis; the swing joins toe-off to the next strike with continuous velocity."""
+    k = np.floor((t - t_hs0) / T)
+    tau = t - (t_hs0 + k * T)
+    x0 = V * (t_hs0 + k * T) + 0.3
+    hx, hy, phi = _stance(np.minimum(tau, DUTY * T))
+    e = 1e-7
+    a = _stance(np.array([DUTY * T - e, DUTY * T]))
+    v0 = [(c[1] - c[0]) / e for c in a]
+    sw = tau > DUTY * T
+    d = (1 - DUTY) * T
+    u = (tau[sw] - DUTY * T) / d
+    hx[sw] = _herm(a[0][1], V * T, v0[0], 0.0, d, u)
+    hy[sw] = _herm(a[1][1], 0.0, v0[1], 0.0, d, u) + 0.05 * np.sin(np.pi * u) ** 2
+    phi[sw] = _herm(a[2][1], PHI_HS, v0[2], 0.0, d, u)
+    heel = np.stack([x0 + hx, R + hy], -1)
+    return heel, heel + LF * np.stack([np.cos(phi), np.sin(phi)], -1)
+
+
+def _points(t, treadmill=False):
+    px = V * t + 0.015 * np.sin(4 * np.pi * t / T)
+    py = 0.95 + 0.02 * np.cos(4 * np.pi * t / T)
+    pp = np.stack([px, py], -1)
+    hr, tr = _foot(t, T_HS_R)
+    hl, tl = _foot(t, T_HS_R + T / 2)
+    prox = np.stack([pp, hr, hl], 1)
+    dist = np.stack([pp + [0.02, 0.1], tr, tl], 1)
+    if treadmill:      # the belt carries everything backwards at the walking speed
+        prox[..., 0] -= V * t[:, None]
+        dist[..., 0] -= V * t[:, None]
+    return prox, dist
+
+
+def _true_time(foot, kind, near):
+    base = T_HS_R + (0 if foot == "r" else T / 2) + (DUTY * T if kind == "TO" else 0.0)
+    return base + round((near - base) / T) * T
+
+
+def _zeni_ideal(foot, kind, t_true):
+    """The extremum the method looks for, on the dense noise-free analytic curves."""
+    td = np.linspace(t_true - 0.25, t_true + 0.25, 50001)
+    prox, dist = _points(td)
+    pel = prox[:, 0, 0] + CF[0] * (dist[:, 0, 0] - prox[:, 0, 0])
+    j = 1 if foot == "r" else 2
+    if kind == "HS":
+        return td[np.argmax(prox[:, j, 0] - pel)]
+    return td[np.argmin(dist[:, j, 0] - pel)]
+
+
+def _states(rate=100.0, dur=5.0, treadmill=False, noise=0.0, lag=None):
+    t = np.arange(int(round(dur * rate))) / rate
+    prox, dist = _points(t, treadmill)
+    if noise:
+        rng = np.random.default_rng(5)
+        prox = prox + noise * rng.standard_normal(prox.shape)
+        dist = dist + noise * rng.standard_normal(dist.shape)
+    return K.segment_states(SegmentFrames(t, NAMES, prox, dist), CF, lag=lag)
+
+
+# ---------------------------------------------------------------- events
+@pytest.mark.parametrize("rate", [60.0, 120.0])
+@pytest.mark.parametrize("treadmill", [False, True])
+def test_synthetic_events_overground_and_treadmill(rate, treadmill):
+    st = _states(rate=rate, treadmill=treadmill)
+    ev = G.detect_events(st)
+    # every contact event after the start-up window (confirmation + prominence history) is found
+    expected = sorted((_true_time(f, k, x), f, k) for f in "rl" for k in ("HS", "TO")
+                      for x in np.arange(0.0, 5.0, T) if 0.2 < _true_time(f, k, x) < 4.8)
+    got = sorted((e.t, e.foot, e.kind) for e in ev)
+    assert len(got) == len(expected)
+    for (tg, f, k), (tt, fe, ke) in zip(got, expected):
+        assert (f, k) == (fe, ke)
+        assert abs(tg - _zeni_ideal(f, k, tt)) < 5e-3          # the method's extremum
+        assert abs(tg - tt) < 0.05                              # the true contact event
+    # Zeni's known biases on this foot model: HS early, TO late (measured -37 ms, +23 ms)
+    hs = [tg - tt for (tg, f, k), (tt, _, _) in zip(got, expected) if k == "HS"]
+    to = [tg - tt for (tg, f, k), (tt, _, _) in zip(got, expected) if k == "TO"]
+    assert max(hs) < 0 < min(to)
+    # events alternate per foot and carry the frame they were found at
+    for f in "rl":
+        kinds = [e.kind for e in ev if e.foot == f]
+        assert all(a != b for a, b in zip(kinds, kinds[1:]))
+    for e in ev:
+        assert abs(st.t[e.frame] - e.t) <= 0.5 / rate + 1e-9
+
+
+def test_treadmill_and_overground_give_the_same_events():
+    a = G.detect_events(_states(treadmill=False))
+    b = G.detect_events(_states(treadmill=True))
+    assert [(e.foot, e.kind, e.frame) for e in a] == [(e.foot, e.kind, e.frame) for e in b]
+    assert max(abs(x.t - y.t) for x, y in zip(a, b)) < 1e-3
+
+
+def test_noise_does_not_add_events():
+    clean = G.detect_events(_states(rate=120.0))
+    noisy = G.detect_events(_states(rate=120.0, noise=2e-3))
+    assert [(e.foot, e.kind) for e in noisy] == [(e.foot, e.kind) for e in clean]
+    assert max(abs(x.t - y.t) for x, y in zip(clean, noisy)) < 0.01
+
+
+def test_invalid_frames_do_not_create_events():
+    """A hole of invalid frames (200-259 at 100 Hz): no event needs a frame from it, the others
+    are the events of the complete data (the HS/TO alternation restarts after the hole)."""
+    st = _states()
+    st.valid[200:260] = False
+    ev = [(e.foot, e.kind, e.frame) for e in G.detect_events(st)]
+    ref = [(e.foot, e.kind, e.frame) for e in G.detect_events(_states())]
+    w = 2
+    assert not any(200 - w <= fr < 260 + w for _, _, fr in ev)
+    outside = [x for x in ref if not 200 - w <= x[2] < 260 + w]
+    assert ev == outside
+    assert len(ref) - len(ev) == 2
+
+
+# ---------------------------------------------------------------- contact state
+def test_hindsight_contact_state():
+    st = _states()
+    ev = G.detect_events(st)
+    c = G.contact_state(ev, st.t)
+    for f in range(2):
+        foot = "rl"[f]
+        for k in range(len(st)):
+            tt = st.t[k]
+            past = [e for e in ev if e.foot == foot and e.t <= tt]
+            if past:
+                assert c.stance[k, f] == (past[-1].kind == "HS")
+    for t_hs, t_to, lead in G.double_supports(ev):
+        inside = (st.t >= t_hs) & (st.t < t_to)
+        assert inside.any()
+        assert c.stance[inside].all() and (c.leading[inside] == lead).all()
+        np.testing.assert_allclose(c.ds_duration[inside], t_to - t_hs, atol=1e-12)
+        np.testing.assert_allclose(c.ds_progress[inside], (st.t[inside] - t_hs) / (t_to - t_hs),
+                                   atol=1e-12)
+        # the detected double support is the true one widened by the method's biases
+        assert 0.12 < t_to - t_hs < 0.22     # truth 0.132 s; HS 37 ms early, TO 23 ms late
+    single = c.stance.sum(axis=1) == 1
+    assert np.isnan(c.ds_progress[single]).all() and (c.leading[single] == -1).all()
+    # against the true contact: mismatches only within 50 ms of a true event
+    true_stance = np.zeros_like(c.stance)
+    near = np.zeros(len(st), bool)
+    for f, foot in enumerate("rl"):
+        t_hs0 = T_HS_R + (0 if foot == "r" else T / 2)
+        tau = np.mod(st.t - t_hs0, T)
+        true_stance[:, f] = tau < DUTY * T
+        for x in (0.0, DUTY * T):
+            near |= np.abs(np.mod(st.t - t_hs0 - x + T / 2, T) - T / 2) < 0.05
+    late = st.t > 0.3     # the first right heel strike (0.1 s) is before the detector's start-up
+    assert np.array_equal(c.stance[late & ~near], true_stance[late & ~near])
+    # hindsight start (0.15-0.2 s: truly a double support led by the right foot): no heel strike
+    # known yet, the left foot lifts first, so the right leads and the progress rises to 1
+    k = np.flatnonzero((st.t > 0.15) & (st.t < 0.2))
+    assert (c.leading[k] == 0).all() and c.stance[k].all()
+    assert np.all(np.diff(c.ds_progress[k]) > 0) and 0 < c.ds_progress[k].min() < 1
+
+
+def test_predicted_duration_rule():
+    st = _states()
+    ev = G.detect_events(st)
+    ds = G.double_supports(ev)
+    c = G.contact_state(ev, st.t, predict=True, ds_default_s=0.1, ds_history=2)
+    measured = []
+    for t_hs, t_to, lead in ds:
+        k = np.flatnonzero((st.t >= t_hs) & (st.t < t_to))
+        want = 0.1 if not measured else float(np.mean(measured[-2:]))
+        np.testing.assert_allclose(c.ds_duration[k], want, atol=1e-12)
+        np.testing.assert_allclose(c.ds_progress[k],
+                                   np.minimum((st.t[k] - t_hs) / want, 1.0), atol=1e-12)
+        measured.append(t_to - t_hs)
+    assert len(ds) >= 7
+
+
+def test_streaming_tracker_equals_batch_predict():
+    """Kinematics streamed at lag L, then the tracker: same events as batch on the lagged states,
+    and the contact of each frame equals contact_state(..., predict=True) exactly."""
+    L = 10
+    st = _states(lag=L)
+    ev_batch = G.detect_events(st)
+    tr = G.ContactTracker(100.0)
+    assert tr.delay_frames == 2
+    got_t, rows = [], []
+    ev_stream = []
+    for k in range(len(st)):
+        c, new = tr.step(st.take([k]))
+        ev_stream += new
+        if c is not None:
+            got_t.append(tr.t_out)
+            rows.append(c)
+    ts, tail = tr.flush()
+    assert ev_stream == ev_batch and tr.stats["late_events"] == 0
+    assert np.allclose(got_t, st.t[:len(st) - 2]) and np.allclose(ts, st.t[-2:])
+    ref = G.contact_state(ev_batch, st.t, predict=True)
+    stance = np.concatenate([r.stance for r in rows] + [tail.stance])
+    prog = np.concatenate([r.ds_progress for r in rows] + [tail.ds_progress])
+    lead = np.concatenate([r.leading for r in rows] + [tail.leading])
+    dur = np.concatenate([r.ds_duration for r in rows] + [tail.ds_duration])
+    assert np.array_equal(stance, ref.stance) and np.array_equal(lead, ref.leading)
+    assert np.array_equal(prog, ref.ds_progress, equal_nan=True)
+    assert np.array_equal(dur, ref.ds_duration, equal_nan=True)
+    # the streaming start-up: before any event both feet count as in stance, no leading foot
+    assert ref.stance[0].all() and ref.leading[0] == -1 and ref.ds_progress[0] == 0.5
+
+
+def test_cycle_bounds():
+    ev = G.detect_events(_states())
+    for foot in "rl":
+        cyc = G.cycle_bounds(ev, foot)
+        assert len(cyc) >= 3
+        for a, b in cyc:
+            assert abs((b - a) - T) < 2e-3
+    # a missing toe-off breaks the cycle
+    hs_r = [e for e in ev if e.foot == "r" and e.kind == "HS"]
+    to_r = [e for e in ev if e.foot == "r" and e.kind == "TO"]
+    drop = next(e for e in to_r if hs_r[0].t < e.t < hs_r[1].t)
+    assert len(G.cycle_bounds([e for e in ev if e is not drop], "r")) == len(G.cycle_bounds(ev, "r")) - 1
+    with pytest.raises(ConfigError):
+        G.cycle_bounds(ev, "x")
+
+
+def test_bad_input():
+    st = _states(dur=2.0)
+    renamed = SegmentStates(t=st.t, names=("pelvis", "foot_r", "shank_l"), proximal=st.proximal,
+                            distal=st.distal, com=st.com, com_vel=st.com_vel, com_acc=st.com_acc,
+                            angle=st.angle, omega=st.omega, alpha=st.alpha)
+    with pytest.raises(DataError, match="foot_l"):
+        G.detect_events(renamed)
+    with pytest.raises(ConfigError, match="confirm_frames"):
+        G.detect_events(st, confirm_frames=0)
+    with pytest.raises(ConfigError, match="ds_default_s"):
+        G.contact_state([], st.t, ds_default_s=-1.0)
+    tr = G.ContactTracker(100.0)
+    with pytest.raises(DataError, match="N = 1"):
+        tr.step(st.take(slice(0, 3)))
+
+
+# ---------------------------------------------------------------- real trial
+def test_real_treadmill_events_against_force_plates():
+    """gait2354 (60 Hz treadmill) events vs force-plate contact (20 N): every plate event found,
+    within two frames. Measured: HS -16.6, -27.1, -22.6, -23.5 ms; TO +7.0, +1.0, +3.9, +0.2 ms."""
+    walk = DATA / "gait2354" / "subject01_walk1.trc"
+    if not walk.exists():
+        pytest.skip(f"../shared/data not found: {walk}")
+    try:
+        from loadcarriage_ros.io.trc import read_trc
+        from loadcarriage_ros.io.segments import markers_to_segments, contact_intervals
+        from loadcarriage_ros.io.opensim import read_grf_mot
+        from loadcarriage_ros.core.body import BodyModel
+    except ImportError as exc:
+        pytest.skip(f"io layer not available: {exc}")
+    repo = Path(__file__).resolve().parents[1]
+    fr = markers_to_segments(read_trc(walk), repo / "config" / "markers_gait2354.yaml",
+                             read_trc(walk.parent / "subject01_static.trc"))
+    cf = BodyModel.default(72.6).com_fractions(fr.names)
+    fp = read_grf_mot(walk.parent / "subject01_walk1_grf.mot")
+    plates = contact_intervals(fp, threshold=20.0)
+    truth = []
+    for foot in "rl":
+        for on, off in plates[foot]:
+            if on > fp.t[0]:
+                truth.append((on, foot, "HS"))
+            if off < fp.t[-1]:
+                truth.append((off, foot, "TO"))
+    truth.sort()
+    assert len(truth) == 8
+    for lag in (None, 10):
+        ev = G.detect_events(K.segment_states(fr, cf, lag=lag))
+        assert len(ev) == len(truth)
+        for e, (tt, foot, kind) in zip(ev, truth):
+            assert (e.foot, e.kind) == (foot, kind)
+            assert abs(e.t - tt) < 2 / 60.0
+        hs = [e.t - tt for e, (tt, _, k) in zip(ev, truth) if k == "HS"]
+        assert np.mean(hs) < 0          # heel strikes early, as Zeni's rule is known to be
