@@ -16,7 +16,7 @@ import pytest
 from loadcarriage_ros.core.body import BodyModel
 from loadcarriage_ros.core.errors import ConfigError, DataError
 from loadcarriage_ros.core.inverse_dynamics import (
-    FLAG_CONTACT, FLAG_NO_STANCE, FLAG_STATES, InverseDynamicsStream, inverse_dynamics)
+    FLAG_CONTACT, FLAG_EVEN_SPLIT, FLAG_NO_STANCE, FLAG_STATES, InverseDynamicsStream, inverse_dynamics)
 from loadcarriage_ros.core.types import SEGMENTS, BodyWrench, ContactState, SegmentStates
 
 G = 9.81
@@ -459,7 +459,7 @@ def test_flight_nan_and_bad_contact_frames_are_flagged_not_invented():
     prog = contact.ds_progress.copy()
     stance[10] = False                      # flight
     ds_rows = np.nonzero(stance.all(1))[0]
-    lead[ds_rows[0]] = -1                   # double support without a leading foot
+    lead[ds_rows[0]] = 2                    # double support with an impossible leading foot
     single_rows = np.nonzero(stance.sum(1) == 1)[0]
     lead[single_rows[3]] = 0                # single support claiming a leading foot
     bad = ContactState(stance, prog, lead, contact.ds_duration)
@@ -492,6 +492,23 @@ def test_flight_nan_and_bad_contact_frames_are_flagged_not_invented():
     np.testing.assert_allclose(res.joint_moment[keep], ref.joint_moment[keep], atol=1e-12)
     np.testing.assert_allclose(res.ground_force[same][:, :, 1], ref.ground_force[same][:, :, 1],
                                atol=1e-12)
+
+
+def test_double_support_with_unknown_leading_foot_even_split_or_reject():
+    body = BodyModel.default(BODY_MASS)
+    N = 3
+    st, _ = synthetic_body(np.arange(N) * 0.01, static_angles(N), static_root(N))
+    c = _contact([[True, True]] * N, 0.5, -1)
+    res = inverse_dynamics(body, st, c)
+    assert res.counts["even_split"] == N and res.counts["rejected"] == 0
+    assert np.all(res.flags & FLAG_EVEN_SPLIT) and not res.rejected.any()
+    np.testing.assert_allclose(res.ground_force[:, 0], res.ground_force[:, 1], atol=1e-12)
+    np.testing.assert_allclose(res.ground_force[:, 0, 1], BODY_MASS * G / 2, rtol=1e-12)
+    np.testing.assert_allclose(res.ground_moment[:, 0], res.ground_moment[:, 1], atol=1e-12)
+    assert np.abs(res.residual_moment).max() < 1e-9
+    rej = inverse_dynamics(body, st, c, unknown_leading="reject")
+    assert rej.rejected.all() and rej.counts["bad_contact"] == N
+    assert np.isnan(rej.joint_moment).all()
 
 
 def test_progress_outside_unit_interval_is_clipped_and_counted():

@@ -41,11 +41,21 @@ The per-foot centre of pressure on the floor follows from the moment about the a
 M_i = (cop_x - ank_x) Fy_i - (floor_y - ank_y) Fx_i; it is NaN where the foot carries no vertical
 load (Fy_i <= 0).
 
+With ``transfer="smooth"`` the trailing foot still carries exp(-8) = 3.4e-4 of the vertical load at
+p = 1 (Ren 2008's function); the CoP and horizontal rules keep the linear ramps in p.
+
+Double support with no known leading foot (``leading == -1``; core/gait.py emits it at the start of
+a stream, before any heel strike, with progress 0.5): ``unknown_leading="split"`` (default) splits
+the vertical and horizontal force and the ankle moments evenly between the feet (flag bit 16,
+counted as ``even_split``; the frame counts as solved); ``"reject"`` rejects the frame.
+
 Frames that cannot be solved are rejected: every output of such a frame is NaN and ``flags``
 says why (bit 1: ``states.valid`` False or non-finite kinematics; 2: no foot in stance (flight);
-4: inconsistent contact (double support without a leading foot 0/1 or a finite progress; single
-support with a leading foot); 8: non-finite pack wrench). ``counts`` holds the number of frames
-per reason. Double-support progress outside [0, 1] is clipped (counted as ``clipped_progress``).
+4: inconsistent contact (double support with a leading foot other than 0/1/-1, or without a
+finite progress; single support with a leading foot); 8: non-finite pack wrench).
+``IDResult.rejected`` = any of these bits. ``counts`` holds the number of frames per reason.
+Double-support progress outside [0, 1] is clipped (counted as ``clipped_progress``).
+A double-support episode restarts (new r_HS) after a rejected or even-split frame.
 """
 
 from __future__ import annotations
@@ -62,6 +72,8 @@ FLAG_STATES = 1
 FLAG_NO_STANCE = 2
 FLAG_CONTACT = 4
 FLAG_PACK = 8
+FLAG_EVEN_SPLIT = 16     # solved, but double support without a known leading foot: even split
+REJECT_MASK = FLAG_STATES | FLAG_NO_STANCE | FLAG_CONTACT | FLAG_PACK
 
 FEET_SEGMENTS = ("foot_r", "foot_l")
 
@@ -78,7 +90,8 @@ class IDResult:
     residual_force (N,2), residual_moment (N,): pelvis (1a)/(1b) residual (moment about its COM);
     total_ground_force (N,2) (3a); total_ground_moment (N,) (3b) about (0, floor_y);
     hs_ratio (N,): r_HS used in double support (NaN elsewhere);
-    flags (N,) int: rejection reasons (module doc), 0 = solved; counts: frames per reason.
+    flags (N,) int: bits (module doc); ``rejected`` = any of REJECT_MASK (outputs NaN);
+    bit 16 = solved with an even split; counts: frames per reason.
     ds_memory: state to pass to the next call when streaming (``InverseDynamicsStream``).
     """
 
@@ -105,7 +118,7 @@ class IDResult:
 
     @property
     def rejected(self) -> np.ndarray:
-        return self.flags != 0
+        return (self.flags & REJECT_MASK) != 0
 
     def joint(self, name: str) -> int:
         return self.joint_names.index(name)
@@ -161,14 +174,15 @@ def inverse_dynamics(body: BodyModel, states: SegmentStates, contact: ContactSta
                      pack: BodyWrench | None = None, transfer: str = "linear",
                      r_to: float = 0.35, cop_rule: str = "cop", g: float = 9.81,
                      method: str = "subtree", ds_memory: tuple | None = None,
-                     com_tolerance: float = 1e-3) -> IDResult:
+                     unknown_leading: str = "split", com_tolerance: float = 1e-3) -> IDResult:
     """Whole-body inverse dynamics (MODEL.md eqs 3a, 3b, transfer rules, 1a, 1b), vectorised.
 
     body: BodyModel; states: SegmentStates (N frames; COMs must sit at ``body.com_fractions``,
     checked to ``com_tolerance`` m); contact: ContactState (N); pack: optional BodyWrench;
     transfer: "linear" | "smooth"; r_to: trailing-foot Fx/Fy at toe-off; cop_rule: "cop" |
     "moment"; method: "subtree" | "recursion"; ds_memory: from the previous call's result when
-    streaming frame by frame. See the module docstring for the conventions and rules.
+    streaming frame by frame; unknown_leading: "split" | "reject" for double support with
+    ``leading == -1``. See the module docstring for the conventions and rules.
     """
     if transfer not in ("linear", "smooth"):
         raise ConfigError(f"inverse_dynamics: transfer={transfer!r}, expected 'linear' or 'smooth'")
@@ -176,6 +190,9 @@ def inverse_dynamics(body: BodyModel, states: SegmentStates, contact: ContactSta
         raise ConfigError(f"inverse_dynamics: cop_rule={cop_rule!r}, expected 'cop' or 'moment'")
     if method not in ("subtree", "recursion"):
         raise ConfigError(f"inverse_dynamics: method={method!r}, expected 'subtree' or 'recursion'")
+    if unknown_leading not in ("split", "reject"):
+        raise ConfigError(f"inverse_dynamics: unknown_leading={unknown_leading!r}, expected "
+                          f"'split' or 'reject'")
     if not np.isfinite(r_to):
         raise ConfigError(f"inverse_dynamics: r_to must be finite, got {r_to}")
     if not (np.isfinite(g) and g > 0):
@@ -218,8 +235,15 @@ def inverse_dynamics(body: BodyModel, states: SegmentStates, contact: ContactSta
     flags[nst == 0] |= FLAG_NO_STANCE
     ds = nst == 2
     single = nst == 1
-    bad_c = (ds & (~np.isin(lead, (0, 1)) | ~np.isfinite(prog))) | (single & (lead != -1))
+    lead_known = (lead == 0) | (lead == 1)
+    if unknown_leading == "split":
+        even = ds & (lead == -1)
+    else:
+        even = np.zeros(N, dtype=bool)
+    bad_c = ((ds & ~lead_known & ~even) | (ds & lead_known & ~np.isfinite(prog))
+             | (single & (lead != -1)))
     flags[bad_c] |= FLAG_CONTACT
+    flags[even] |= FLAG_EVEN_SPLIT
     if pack is not None:
         if pack.segment not in rb.names:
             raise DataError(f"inverse_dynamics: pack wrench acts on {pack.segment!r}, which is not "
@@ -230,7 +254,7 @@ def inverse_dynamics(body: BodyModel, states: SegmentStates, contact: ContactSta
             raise DataError(f"inverse_dynamics: pack force/moment shapes {Fp.shape}/{Mp.shape}, "
                             f"expected {(N, 2)}/{(N,)}")
         flags[~(np.isfinite(Fp).all(axis=1) & np.isfinite(Mp))] |= FLAG_PACK
-    ok = flags == 0
+    ok = (flags & REJECT_MASK) == 0
 
     # ---- COM placement check (kinematics must have used body.com_fractions)
     if com_tolerance is not None and ok.any():
@@ -273,7 +297,8 @@ def inverse_dynamics(body: BodyModel, states: SegmentStates, contact: ContactSta
         ank = P[:, pl.ankle]                                    # (N,2 feet,2)
         p = np.clip(np.where(ds, prog, 0.0), 0.0, 1.0)
         clipped = int(np.count_nonzero(ok & ds & ((prog < 0) | (prog > 1))))
-        dsv = ds & ok
+        dsv = ds & ok & lead_known
+        evn = even & ok
         leadc = np.where(dsv, lead, 0)
         rows = np.nonzero(dsv)[0]
         li = leadc[rows]
@@ -286,10 +311,11 @@ def inverse_dynamics(body: BodyModel, states: SegmentStates, contact: ContactSta
         share = stance.astype(float) * (single & ok)[:, None]
         share[rows, li] = s_lead
         share[rows, ti_] = 1.0 - s_lead
+        share[evn] = 0.5
         GF = np.zeros((N, 2, 2))
         GF[..., 1] = share * Fg[:, None, 1]
         # horizontal
-        GF[..., 0] = share * Fg[:, None, 0] * (single & ok)[:, None]  # single support: all of Fx
+        GF[..., 0] = share * Fg[:, None, 0] * ((single & ok) | evn)[:, None]  # single: all Fx
         ratio = Fg[:, 0] / Fg[:, 1]
         rhs_all = np.full(N, np.nan)
         rhs, ds_memory_out = _hs_ratios(dsv, lead, p, ratio, ds_memory)
@@ -300,7 +326,7 @@ def inverse_dynamics(body: BodyModel, states: SegmentStates, contact: ContactSta
         GF[rows, li, 0] = Fg[rows, 0] - fx_trail
         # moments about the ankles
         B = Mg - _cross(ank, GF).sum(axis=1)                    # = sum_i M_i
-        GM = share * B[:, None] * (single & ok)[:, None]
+        GM = share * B[:, None] * ((single & ok) | evn)[:, None]
         if cop_rule == "cop":
             fyl = GF[rows, li, 1]
             fyt = GF[rows, ti_, 1]
@@ -366,6 +392,7 @@ def inverse_dynamics(body: BodyModel, states: SegmentStates, contact: ContactSta
         "bad_contact": int(np.count_nonzero(flags & FLAG_CONTACT)),
         "bad_pack": int(np.count_nonzero(flags & FLAG_PACK)),
         "clipped_progress": clipped,
+        "even_split": int(np.count_nonzero(evn)),
         "unloaded_stance": int(np.count_nonzero(ok & (Fg[:, 1] <= 0))),
     }
     return IDResult(np.asarray(states.t, float), rb.joint_names, GF, cop, GM, JF, JM, P, JP,
