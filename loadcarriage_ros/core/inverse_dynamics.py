@@ -158,16 +158,14 @@ class _Plan:
         self.has_normal = bool(np.any(self.normal != 0))
 
 
-def _plan(rb: ResolvedBody) -> _Plan:
-    cache = _PLANS.get(id(rb))
-    if cache is not None and cache.rb is rb:
-        return cache
-    p = _Plan(rb)
-    _PLANS[id(rb)] = p
+def _plan(body: BodyModel, rb: ResolvedBody) -> _Plan:
+    """The index plan for a resolved body, cached in the body model's cache beside it."""
+    key = ("inverse_dynamics.plan", rb.names)
+    p = body._cache.get(key)
+    if p is None or p.rb is not rb:
+        p = _Plan(rb)
+        body._cache[key] = p
     return p
-
-
-_PLANS: dict[int, _Plan] = {}
 
 
 def inverse_dynamics(body: BodyModel, states: SegmentStates, contact: ContactState,
@@ -199,7 +197,7 @@ def inverse_dynamics(body: BodyModel, states: SegmentStates, contact: ContactSta
         raise ConfigError(f"inverse_dynamics: g must be a positive number, got {g}")
 
     rb = body.resolve(states.names)
-    pl = _plan(rb)
+    pl = _plan(body, rb)
     N = len(states)
     S = len(rb.names)
     prox = np.asarray(states.proximal, float)
@@ -292,8 +290,7 @@ def inverse_dynamics(body: BodyModel, states: SegmentStates, contact: ContactSta
             Mg = Mg - Mp_O
 
         # ---- split between the feet
-        endpoints = np.stack([prox, dist], axis=2)              # (N,S,2 ends,2)
-        P = endpoints[:, pl.jseg, pl.jend]                      # (N,J,2) joint positions
+        P = np.where(pl.jend[None, :, None] == 1, dist[:, pl.jseg], prox[:, pl.jseg])  # (N,J,2)
         ank = P[:, pl.ankle]                                    # (N,2 feet,2)
         p = np.clip(np.where(ds, prog, 0.0), 0.0, 1.0)
         clipped = int(np.count_nonzero(ok & ds & ((prog < 0) | (prog > 1))))
