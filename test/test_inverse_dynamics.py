@@ -652,3 +652,17 @@ def test_real_trial_fixed_lag_kinematics_converge_to_batch(real_trial):
     print(f"\nfixed-lag ID joint-moment RMS error vs batch (N*m): {errs}")
     assert errs[10] > errs[20] > errs[40]
     assert errs[40] < 0.01
+
+
+def test_blocked_batch_equals_single_block():
+    body = BodyModel.default(BODY_MASS)
+    t, st, P, contact, pack = _dynamic_case(N=500)
+    one = inverse_dynamics(body, st, contact, pack, block=None)
+    blk = inverse_dynamics(body, st, contact, pack, block=37)
+    for k in ("ground_force", "joint_moment", "joint_force", "residual_moment", "hs_ratio",
+              "cop", "flags"):
+        np.testing.assert_array_equal(getattr(blk, k), getattr(one, k), err_msg=k)
+    assert blk.counts == one.counts
+    with pytest.raises(DataError, match="pack.force"):
+        inverse_dynamics(body, st, contact, BodyWrench("trunk", pack.force[:-1], pack.moment),
+                         block=37)

@@ -172,7 +172,8 @@ def inverse_dynamics(body: BodyModel, states: SegmentStates, contact: ContactSta
                      pack: BodyWrench | None = None, transfer: str = "linear",
                      r_to: float = 0.35, cop_rule: str = "cop", g: float = 9.81,
                      method: str = "subtree", ds_memory: tuple | None = None,
-                     unknown_leading: str = "split", com_tolerance: float = 1e-3) -> IDResult:
+                     unknown_leading: str = "split", com_tolerance: float = 1e-3,
+                     block: int = 2048) -> IDResult:
     """Whole-body inverse dynamics (MODEL.md eqs 3a, 3b, transfer rules, 1a, 1b), vectorised.
 
     body: BodyModel; states: SegmentStates (N frames; COMs must sit at ``body.com_fractions``,
@@ -181,7 +182,50 @@ def inverse_dynamics(body: BodyModel, states: SegmentStates, contact: ContactSta
     "moment"; method: "subtree" | "recursion"; ds_memory: from the previous call's result when
     streaming frame by frame; unknown_leading: "split" | "reject" for double support with
     ``leading == -1``. See the module docstring for the conventions and rules.
+    Large batches are processed in blocks of ``block`` frames (cache-friendly; the
+    double-support memory is carried across blocks, so the result does not depend on it).
     """
+    N = len(states)
+    if block is None or N <= block:
+        return _inverse_dynamics(body, states, contact, pack, transfer, r_to, cop_rule, g, method,
+                                 ds_memory, unknown_leading, com_tolerance)
+    if int(block) < 1:
+        raise ConfigError(f"inverse_dynamics: block={block!r}, expected a positive frame count")
+    # every per-frame array must have N rows before it is cut into blocks
+    arrays = [(f"states.{k}", getattr(states, k)) for k in (
+        "t", "proximal", "distal", "com", "com_acc", "omega", "alpha", "valid")]
+    arrays += [(f"contact.{k}", getattr(contact, k)) for k in ("stance", "ds_progress", "leading")]
+    if pack is not None:
+        arrays += [("pack.force", pack.force), ("pack.moment", pack.moment)]
+    for key, arr in arrays:
+        if np.shape(arr)[:1] != (N,):
+            raise DataError(f"inverse_dynamics: {key} has shape {np.shape(arr)}, expected "
+                            f"{N} frames first")
+    parts = []
+    mem = ds_memory
+    for a in range(0, N, int(block)):
+        rows = slice(a, min(N, a + int(block)))
+        c = ContactState(np.asarray(contact.stance)[rows], np.asarray(contact.ds_progress)[rows],
+                         np.asarray(contact.leading)[rows],
+                         np.asarray(contact.ds_duration)[rows] if contact.ds_duration is not None
+                         else None)
+        p = None if pack is None else BodyWrench(pack.segment, np.asarray(pack.force)[rows],
+                                                 np.asarray(pack.moment)[rows])
+        r = _inverse_dynamics(body, states.take(rows), c, p, transfer, r_to, cop_rule, g, method,
+                              mem, unknown_leading, com_tolerance)
+        mem = r.ds_memory
+        parts.append(r)
+    cat = {k: np.concatenate([getattr(r, k) for r in parts]) for k in (
+        "t", "ground_force", "cop", "ground_moment", "joint_force", "joint_moment",
+        "joint_position", "joint_power", "residual_force", "residual_moment",
+        "total_ground_force", "total_ground_moment", "hs_ratio", "flags")}
+    counts = {k: sum(r.counts[k] for r in parts) for k in parts[0].counts}
+    return IDResult(joint_names=parts[0].joint_names, counts=counts, ds_memory=mem, **cat)
+
+
+def _inverse_dynamics(body, states, contact, pack, transfer, r_to, cop_rule, g, method,
+                      ds_memory, unknown_leading, com_tolerance) -> IDResult:
+    """One block of frames of ``inverse_dynamics`` (same arguments)."""
     if transfer not in ("linear", "smooth"):
         raise ConfigError(f"inverse_dynamics: transfer={transfer!r}, expected 'linear' or 'smooth'")
     if cop_rule not in ("cop", "moment"):
