@@ -634,6 +634,23 @@ def test_real_trial_against_force_plates_and_opensim(real_trial):
     assert e_tot_y < 0.05 and e_tot_x < 0.05
     assert max(e_foot) < 0.10
     assert min(corr.values()) > 0.5      # same sign conventions (CCW = flexion/extension/dorsi)
+    # double support only: the transfer rules against the plates (the CoP readings compared by
+    # the ground moment about each ankle, measured = (cop - ankle) x F, free moment ignored)
+    ds = contact.stance.all(1) & ok
+    cop_meas = np.stack([np.interp(st.t, fp.t, fp.cop[:, k, 0]) for k in range(2)], 1)
+    report = []
+    for transfer in ("linear", "smooth"):
+        for rule in ("cop", "moment"):
+            r = inverse_dynamics(body, st, contact, transfer=transfer, cop_rule=rule)
+            ank = r.joint_position[:, [r.joint("ankle_r"), r.joint("ankle_l")]]
+            Mm = ((cop_meas - ank[..., 0]) * F[..., 1] - (st.floor_y - ank[..., 1]) * F[..., 0])
+            loaded = (F[..., 1] > 50) & ds[:, None]
+            e_m = rms((r.ground_moment - Mm)[loaded])
+            e_fy = rms((r.ground_force[..., 1] - F[..., 1])[ds]) / BW
+            report.append(f"{transfer}/{rule}: Fy {100 * e_fy:.1f} % BW, M_ankle {e_m:.1f} N*m")
+            if transfer == "linear":
+                assert e_fy < 0.15
+    print("double support vs plates: " + "; ".join(report))
 
 
 def test_real_trial_fixed_lag_kinematics_converge_to_batch(real_trial):

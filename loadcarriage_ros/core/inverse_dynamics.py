@@ -37,6 +37,10 @@ leading foot's heel strike (0) to the trailing foot's toe-off (1)):
   the moment balance  sum_i M_i = M_g,O - sum_i ankle_i x F_i.
   ``cop_rule="moment"``: the ankle moments themselves split, M_lead = p (sum_i M_i).
   Both leave the trailing foot with everything at p = 0 and nothing at p = 1.
+A segment whose lumped COM lies off its axis (``ResolvedBody.com_normal`` != 0, only with a
+user table placing carried segments off the axis) has that COM moved rigidly with the segment:
+c = com + n L e_n, a = a_com + alpha k x r - omega^2 r (r = c - com; length changes ignored).
+
 The per-foot centre of pressure on the floor follows from the moment about the ankle:
 M_i = (cop_x - ank_x) Fy_i - (floor_y - ank_y) Fx_i; it is NaN where the foot carries no vertical
 load (Fy_i <= 0).
@@ -252,7 +256,8 @@ def _inverse_dynamics(body, states, contact, pack, transfer, r_to, cop_rule, g, 
     al = np.asarray(states.alpha, float)
     for key, arr, shp in (("proximal", prox, (N, S, 2)), ("distal", dist, (N, S, 2)),
                           ("com", com, (N, S, 2)), ("com_acc", acc, (N, S, 2)),
-                          ("omega", om, (N, S)), ("alpha", al, (N, S))):
+                          ("omega", om, (N, S)), ("alpha", al, (N, S)),
+                          ("valid", np.asarray(states.valid), (N,))):
         if arr.shape != shp:
             raise DataError(f"inverse_dynamics: states.{key} has shape {arr.shape}, expected {shp}")
     stance = np.asarray(contact.stance)
