@@ -651,6 +651,20 @@ def test_real_trial_against_force_plates_and_opensim(real_trial):
             if transfer == "linear":
                 assert e_fy < 0.15
     print("double support vs plates: " + "; ".join(report))
+    # the same recursion driven by the measured plates (traditional ID) against OpenSim
+    cop_m = np.stack([cop_meas, np.full_like(cop_meas, st.floor_y)], -1)
+    Fm = np.where((F[..., 1] > 20)[..., None], F, 0.0)
+    meas = inverse_dynamics(body, st, None, ground=(Fm, np.nan_to_num(cop_m)))
+    corr_m = {}
+    for side in "rl":
+        for jn, col in (("hip", "hip_flexion"), ("knee", "knee_angle"), ("ankle", "ankle_angle")):
+            y = ref[f"{col}_{side}_moment"]
+            x = np.interp(ref.time, st.t, meas.joint_moment[:, meas.joint(f"{jn}_{side}")])
+            corr_m[f"{jn}_{side}"] = (float(np.corrcoef(x, y)[0, 1]), rms(x - y))
+    print("measured-force ID vs OpenSim, correlation / RMS (N*m): "
+          + ", ".join(f"{k} {c:.2f} / {e:.1f}" for k, (c, e) in corr_m.items()))
+    assert min(c for c, _ in corr_m.values()) > 0.75
+    assert corr_m["ankle_r"][0] > 0.95 and corr_m["ankle_l"][0] > 0.95
 
 
 def test_real_trial_fixed_lag_kinematics_converge_to_batch(real_trial):
@@ -683,3 +697,31 @@ def test_blocked_batch_equals_single_block():
     with pytest.raises(DataError, match="pack.force"):
         inverse_dynamics(body, st, contact, BodyWrench("trunk", pack.force[:-1], pack.moment),
                          block=37)
+
+
+def test_measured_ground_closure_and_residual_identity():
+    """Feeding the predicted ground reactions back as 'measured' reproduces every joint load; a
+    perturbed 'measurement' leaves exactly the perturbation as the pelvis residual."""
+    body = BodyModel.default(BODY_MASS)
+    t, st, P, contact, pack = _dynamic_case(N=300)
+    pred = inverse_dynamics(body, st, contact, pack)
+    cop = pred.cop.copy()
+    F = pred.ground_force.copy()
+    meas = inverse_dynamics(body, st, None, pack, ground=(F, cop), block=64)
+    assert meas.counts["rejected"] == 0
+    np.testing.assert_allclose(meas.joint_moment, pred.joint_moment, atol=1e-8)
+    np.testing.assert_allclose(meas.joint_force, pred.joint_force, atol=1e-9)
+    np.testing.assert_allclose(meas.ground_moment, pred.ground_moment, atol=1e-8)
+    dF = np.array([3.0, -7.0])
+    F2 = F.copy()
+    loaded = F[:, 0, 1] > 0
+    F2[loaded, 0] += dF
+    m2 = inverse_dynamics(body, st, None, pack, ground=(F2, cop))
+    np.testing.assert_allclose(m2.residual_force[loaded], np.tile(-dF, (loaded.sum(), 1)),
+                               atol=1e-9)
+    bad = cop.copy()
+    bad[5, 0, 0] = np.nan
+    F3 = F.copy()
+    F3[5, 0] = [1.0, 100.0]
+    m3 = inverse_dynamics(body, st, None, ground=(F3, bad))
+    assert m3.rejected[5] and m3.counts["rejected"] == 1

@@ -53,6 +53,11 @@ a stream, before any heel strike, with progress 0.5): ``unknown_leading="split"`
 the vertical and horizontal force and the ankle moments evenly between the feet (flag bit 16,
 counted as ``even_split``; the frame counts as solved); ``"reject"`` rejects the frame.
 
+Measured ground reactions (``ground=(force, cop)``, per foot, force of the ground on the foot
+and its CoP; zero force = unloaded) replace steps 2-3 and the split: the recursion then is the
+traditional inverse dynamics and the pelvis residual measures the kinematics-vs-plates
+inconsistency instead of vanishing. Non-finite measured values reject the frame (bit 4).
+
 Frames that cannot be solved are rejected: every output of such a frame is NaN and ``flags``
 says why (bit 1: ``states.valid`` False or non-finite kinematics; 2: no foot in stance (flight);
 4: inconsistent contact (double support with a leading foot other than 0/1/-1, or without a
@@ -177,7 +182,7 @@ def inverse_dynamics(body: BodyModel, states: SegmentStates, contact: ContactSta
                      r_to: float = 0.35, cop_rule: str = "cop", g: float = 9.81,
                      method: str = "subtree", ds_memory: tuple | None = None,
                      unknown_leading: str = "split", com_tolerance: float = 1e-3,
-                     block: int = 2048) -> IDResult:
+                     block: int = 2048, ground: tuple | None = None) -> IDResult:
     """Whole-body inverse dynamics (MODEL.md eqs 3a, 3b, transfer rules, 1a, 1b), vectorised.
 
     body: BodyModel; states: SegmentStates (N frames; COMs must sit at ``body.com_fractions``,
@@ -185,20 +190,27 @@ def inverse_dynamics(body: BodyModel, states: SegmentStates, contact: ContactSta
     transfer: "linear" | "smooth"; r_to: trailing-foot Fx/Fy at toe-off; cop_rule: "cop" |
     "moment"; method: "subtree" | "recursion"; ds_memory: from the previous call's result when
     streaming frame by frame; unknown_leading: "split" | "reject" for double support with
-    ``leading == -1``. See the module docstring for the conventions and rules.
-    Large batches are processed in blocks of ``block`` frames (cache-friendly; the
+    ``leading == -1``; ground: optional measured (force (N,2,2), cop (N,2,2)) per foot to drive
+    the recursion instead of the predicted split (traditional ID; ``contact`` may then be None).
+    See the module docstring for the conventions and rules. Large batches are processed in blocks of ``block`` frames (cache-friendly; the
     double-support memory is carried across blocks, so the result does not depend on it).
     """
     N = len(states)
     if block is None or N <= block:
         return _inverse_dynamics(body, states, contact, pack, transfer, r_to, cop_rule, g, method,
-                                 ds_memory, unknown_leading, com_tolerance)
+                                 ds_memory, unknown_leading, com_tolerance, ground)
     if int(block) < 1:
         raise ConfigError(f"inverse_dynamics: block={block!r}, expected a positive frame count")
     # every per-frame array must have N rows before it is cut into blocks
     arrays = [(f"states.{k}", getattr(states, k)) for k in (
         "t", "proximal", "distal", "com", "com_acc", "omega", "alpha", "valid")]
-    arrays += [(f"contact.{k}", getattr(contact, k)) for k in ("stance", "ds_progress", "leading")]
+    if contact is not None:
+        arrays += [(f"contact.{k}", getattr(contact, k))
+                   for k in ("stance", "ds_progress", "leading")]
+    if ground is not None:
+        if not (isinstance(ground, (tuple, list)) and len(ground) == 2):
+            raise DataError("inverse_dynamics: ground must be (force (N,2,2), cop (N,2,2))")
+        arrays += [("ground force", ground[0]), ("ground cop", ground[1])]
     if pack is not None:
         arrays += [("pack.force", pack.force), ("pack.moment", pack.moment)]
     for key, arr in arrays:
@@ -209,14 +221,15 @@ def inverse_dynamics(body: BodyModel, states: SegmentStates, contact: ContactSta
     mem = ds_memory
     for a in range(0, N, int(block)):
         rows = slice(a, min(N, a + int(block)))
-        c = ContactState(np.asarray(contact.stance)[rows], np.asarray(contact.ds_progress)[rows],
-                         np.asarray(contact.leading)[rows],
-                         np.asarray(contact.ds_duration)[rows] if contact.ds_duration is not None
-                         else None)
+        c = None if contact is None else ContactState(
+            np.asarray(contact.stance)[rows], np.asarray(contact.ds_progress)[rows],
+            np.asarray(contact.leading)[rows],
+            np.asarray(contact.ds_duration)[rows] if contact.ds_duration is not None else None)
+        gr = None if ground is None else (np.asarray(ground[0])[rows], np.asarray(ground[1])[rows])
         p = None if pack is None else BodyWrench(pack.segment, np.asarray(pack.force)[rows],
                                                  np.asarray(pack.moment)[rows])
         r = _inverse_dynamics(body, states.take(rows), c, p, transfer, r_to, cop_rule, g, method,
-                              mem, unknown_leading, com_tolerance)
+                              mem, unknown_leading, com_tolerance, gr)
         mem = r.ds_memory
         parts.append(r)
     cat = {k: np.concatenate([getattr(r, k) for r in parts]) for k in (
@@ -228,7 +241,7 @@ def inverse_dynamics(body: BodyModel, states: SegmentStates, contact: ContactSta
 
 
 def _inverse_dynamics(body, states, contact, pack, transfer, r_to, cop_rule, g, method,
-                      ds_memory, unknown_leading, com_tolerance) -> IDResult:
+                      ds_memory, unknown_leading, com_tolerance, ground=None) -> IDResult:
     """One block of frames of ``inverse_dynamics`` (same arguments)."""
     if transfer not in ("linear", "smooth"):
         raise ConfigError(f"inverse_dynamics: transfer={transfer!r}, expected 'linear' or 'smooth'")
@@ -260,6 +273,18 @@ def _inverse_dynamics(body, states, contact, pack, transfer, r_to, cop_rule, g, 
                           ("valid", np.asarray(states.valid), (N,))):
         if arr.shape != shp:
             raise DataError(f"inverse_dynamics: states.{key} has shape {arr.shape}, expected {shp}")
+    if contact is None:
+        if ground is None:
+            raise DataError("inverse_dynamics: contact is required unless measured ground "
+                            "forces are given")
+        # measured ground: contact only for the flags; any loaded foot counts as stance
+        gF = np.asarray(ground[0], float)
+        if gF.shape != (N, 2, 2):
+            raise DataError(f"inverse_dynamics: ground force has shape {gF.shape}, expected "
+                            f"{(N, 2, 2)}")
+        st_m = gF[..., 1] > 0
+        contact = ContactState(st_m, np.where(st_m.all(1), 0.5, np.nan),
+                               np.where(st_m.all(1), 0, -1), np.full(N, np.nan))
     stance = np.asarray(contact.stance)
     prog = np.asarray(contact.ds_progress, float)
     lead = np.asarray(contact.leading)
@@ -301,6 +326,16 @@ def _inverse_dynamics(body, states, contact, pack, transfer, r_to, cop_rule, g, 
             raise DataError(f"inverse_dynamics: pack force/moment shapes {Fp.shape}/{Mp.shape}, "
                             f"expected {(N, 2)}/{(N,)}")
         flags[~(np.isfinite(Fp).all(axis=1) & np.isfinite(Mp))] |= FLAG_PACK
+    if ground is not None:
+        gF = np.asarray(ground[0], float)
+        gC = np.asarray(ground[1], float)
+        if gF.shape != (N, 2, 2) or gC.shape != (N, 2, 2):
+            raise DataError(f"inverse_dynamics: ground force/cop shapes {gF.shape}/{gC.shape}, "
+                            f"expected {(N, 2, 2)} each")
+        unloaded = (gF == 0).all(axis=2)
+        gC = np.where(unloaded[..., None], 0.0, gC)
+        flags = flags & ~(FLAG_NO_STANCE | FLAG_CONTACT | FLAG_EVEN_SPLIT)
+        flags[~(np.isfinite(gF).all(axis=(1, 2)) & np.isfinite(gC).all(axis=(1, 2)))] |= FLAG_CONTACT
     ok = (flags & REJECT_MASK) == 0
 
     # ---- COM placement check (kinematics must have used body.com_fractions)
@@ -371,22 +406,29 @@ def _inverse_dynamics(body, states, contact, pack, transfer, r_to, cop_rule, g, 
         GF[rows, ti_, 0] = fx_trail
         GF[rows, li, 0] = Fg[rows, 0] - fx_trail
         # moments about the ankles
-        B = Mg - _cross(ank, GF).sum(axis=1)                    # = sum_i M_i
-        GM = share * B[:, None] * ((single & ok) | evn)[:, None]
-        if cop_rule == "cop":
-            fyl = GF[rows, li, 1]
-            fyt = GF[rows, ti_, 1]
-            Ssum = B[rows] / (pr * fyl + (1.0 - pr) * fyt)
-            GM[rows, li] = pr * Ssum * fyl
-            GM[rows, ti_] = (1.0 - pr) * Ssum * fyt
+        if ground is not None:                                  # measured: replaces the split
+            GF = gF.copy()
+            GM = _cross(gC - ank, GF)
+            rhs_all[:] = np.nan
         else:
-            GM[rows, li] = pr * B[rows]
-            GM[rows, ti_] = (1.0 - pr) * B[rows]
+            B = Mg - _cross(ank, GF).sum(axis=1)                # = sum_i M_i
+            GM = share * B[:, None] * ((single & ok) | evn)[:, None]
+            if cop_rule == "cop":
+                fyl = GF[rows, li, 1]
+                fyt = GF[rows, ti_, 1]
+                Ssum = B[rows] / (pr * fyl + (1.0 - pr) * fyt)
+                GM[rows, li] = pr * Ssum * fyl
+                GM[rows, ti_] = (1.0 - pr) * Ssum * fyt
+            else:
+                GM[rows, li] = pr * B[rows]
+                GM[rows, ti_] = (1.0 - pr) * B[rows]
         fy = GF[..., 1]
         cop = np.empty((N, 2, 2))
         cop[..., 0] = np.where(fy > 0, ank[..., 0] + (GM + (floor_y - ank[..., 1]) * GF[..., 0]) / fy,
                                np.nan)
         cop[..., 1] = np.where(fy > 0, floor_y, np.nan)
+        if ground is not None:
+            cop = np.where(unloaded[..., None], np.nan, gC)
 
         # ---- external loads per segment (about the origin)
         EF = np.zeros((N, S, 2))
