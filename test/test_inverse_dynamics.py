@@ -17,7 +17,8 @@ from loadcarriage_ros.core.body import BodyModel
 from loadcarriage_ros.core.errors import ConfigError, DataError
 from loadcarriage_ros.core.inverse_dynamics import (
     FLAG_CONTACT, FLAG_EVEN_SPLIT, FLAG_NO_STANCE, FLAG_STATES, InverseDynamicsStream, inverse_dynamics)
-from loadcarriage_ros.core.types import SEGMENTS, BodyWrench, ContactState, SegmentStates
+from loadcarriage_ros.core.types import (SEGMENTS, BodyWrench, ContactState, SegmentFrames,
+                                         SegmentStates)
 
 G = 9.81
 BODY_MASS = 75.0
@@ -725,3 +726,47 @@ def test_measured_ground_closure_and_residual_identity():
     F3[5, 0] = [1.0, 100.0]
     m3 = inverse_dynamics(body, st, None, ground=(F3, bad))
     assert m3.rejected[5] and m3.counts["rejected"] == 1
+
+
+def test_real_overground_trunk_and_legs_trial_walking5():
+    """walking5.c3d (overground, trunk + legs only: head and arms carried with the trunk): zero
+    residual every frame with the lumped model, and the predicted right-foot reaction against
+    plate 2, which holds a whole right step (the left step is only partly on plate 1: during left
+    single support that plate reads about half the body weight, so it is not compared)."""
+    c3d = DATA / "c3d" / "walking5.c3d"
+    if not c3d.exists():
+        pytest.skip(f"../shared/data not found: {c3d}")
+    pytest.importorskip("ezc3d")
+    from loadcarriage_ros.core.gait import contact_state, detect_events
+    from loadcarriage_ros.core.kinematics import segment_states
+    from loadcarriage_ros.io.c3d import read_c3d
+    from loadcarriage_ros.io.segments import (assign_plates_to_feet, complete_frames,
+                                              forceplates_to_sagittal, markers_to_segments,
+                                              plates_by_foot)
+    mm = Path(__file__).resolve().parents[1] / "config" / "markers_walking5.yaml"
+    markers, fp = read_c3d(c3d)
+    frames = markers_to_segments(markers, mm)
+    full = np.nonzero(complete_frames(frames))[0]
+    rows = slice(full[0], full[-1] + 1)
+    frames = SegmentFrames(frames.t[rows], frames.names, frames.proximal[rows],
+                           frames.distal[rows], frames.floor_y)
+    assert "head" not in frames.names and "humerus_r" not in frames.names
+    mass = 72.0
+    body = BodyModel.default(mass)
+    st = segment_states(frames, body.com_fractions(frames.names))
+    contact = contact_state(detect_events(st), st.t)
+    res = inverse_dynamics(body, st, contact)
+    ok = ~res.rejected
+    assert ok.sum() > 0.9 * len(res)
+    BW = mass * G
+    assert np.abs(res.residual_force[ok]).max() < 1e-10 * BW
+    assert np.abs(res.residual_moment[ok]).max() < 1e-10 * BW
+    pf = forceplates_to_sagittal(plates_by_foot(fp, assign_plates_to_feet(fp, markers, mm)), mm)
+    k = pf.names.index("r")
+    Fy = np.interp(st.t, pf.t, pf.force[:, k, 1])
+    sel = ok & contact.stance[:, 0] & (Fy > 20)
+    assert sel.sum() > 50
+    e = float(np.sqrt(np.mean((res.ground_force[sel, 0, 1] - Fy[sel]) ** 2))) / BW
+    print(f"\nwalking5 right step on plate 2: predicted Fy RMS error {100 * e:.1f} % BW "
+          f"over {sel.sum()} frames")
+    assert e < 0.15
