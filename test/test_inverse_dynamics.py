@@ -770,3 +770,19 @@ def test_real_overground_trunk_and_legs_trial_walking5():
     print(f"\nwalking5 right step on plate 2: predicted Fy RMS error {100 * e:.1f} % BW "
           f"over {sel.sum()} frames")
     assert e < 0.15
+
+
+def test_double_support_without_vertical_load_falls_back_counted():
+    """Every segment accelerating down at 2 g: the ground must pull (Fy < 0); the CoP reading
+    is undefined, the moment split is used instead and counted; loads stay consistent."""
+    body = BodyModel.default(BODY_MASS)
+    N = 4
+    st, _ = synthetic_body(np.arange(N) * 0.01, static_angles(N), static_root(N))
+    st.com_acc = st.com_acc + np.array([0.0, -2 * G])
+    res = inverse_dynamics(body, st, _contact([[True, True]] * N, [0.2, 0.4, 0.6, 0.8], 0))
+    np.testing.assert_allclose(res.total_ground_force[:, 1], -BODY_MASS * G, rtol=1e-12)
+    assert res.counts["cop_rule_fallback"] == N and res.counts["unloaded_stance"] == N
+    assert np.isfinite(res.joint_moment).all() and np.isnan(res.cop).all()
+    B = res.ground_moment.sum(1)
+    np.testing.assert_allclose(res.ground_moment[:, 0], [0.2, 0.4, 0.6, 0.8] * B, atol=1e-9)
+    assert np.abs(res.residual_moment).max() < 1e-9

@@ -36,7 +36,9 @@ leading foot's heel strike (0) to the trailing foot's toe-off (1)):
   CoP_lead / (CoP_lead + CoP_trail) = p, so CoP_lead = p S, CoP_trail = (1 - p) S with S fixed by
   the moment balance  sum_i M_i = M_g,O - sum_i ankle_i x F_i.
   ``cop_rule="moment"``: the ankle moments themselves split, M_lead = p (sum_i M_i).
-  Both leave the trailing foot with everything at p = 0 and nothing at p = 1.
+  Both leave the trailing foot with everything at p = 0 and nothing at p = 1. Double-support
+  frames without vertical load (p Fy_lead + (1 - p) Fy_trail <= 0, where S is undefined) use the
+  "moment" split (counted as ``cop_rule_fallback``).
 A segment whose lumped COM lies off its axis (``ResolvedBody.com_normal`` != 0, only with a
 user table placing carried segments off the axis) has that COM moved rigidly with the segment:
 c = com + n L e_n, a = a_com + alpha k x r - omega^2 r (r = c - com; length changes ignored).
@@ -413,15 +415,17 @@ def _inverse_dynamics(body, states, contact, pack, transfer, r_to, cop_rule, g, 
         else:
             B = Mg - _cross(ank, GF).sum(axis=1)                # = sum_i M_i
             GM = share * B[:, None] * ((single & ok) | evn)[:, None]
+            GM[rows, li] = pr * B[rows]                         # cop_rule="moment"
+            GM[rows, ti_] = (1.0 - pr) * B[rows]
             if cop_rule == "cop":
                 fyl = GF[rows, li, 1]
                 fyt = GF[rows, ti_, 1]
-                Ssum = B[rows] / (pr * fyl + (1.0 - pr) * fyt)
-                GM[rows, li] = pr * Ssum * fyl
-                GM[rows, ti_] = (1.0 - pr) * Ssum * fyt
-            else:
-                GM[rows, li] = pr * B[rows]
-                GM[rows, ti_] = (1.0 - pr) * B[rows]
+                den = pr * fyl + (1.0 - pr) * fyt
+                good = den > 0          # else (no vertical load): the moment split, counted
+                fallback = int(np.count_nonzero(~good))
+                Ssum = B[rows[good]] / den[good]
+                GM[rows[good], li[good]] = pr[good] * Ssum * fyl[good]
+                GM[rows[good], ti_[good]] = (1.0 - pr[good]) * Ssum * fyt[good]
         fy = GF[..., 1]
         cop = np.empty((N, 2, 2))
         cop[..., 0] = np.where(fy > 0, ank[..., 0] + (GM + (floor_y - ank[..., 1]) * GF[..., 0]) / fy,
@@ -468,6 +472,8 @@ def _inverse_dynamics(body, states, contact, pack, transfer, r_to, cop_rule, g, 
         JP = JM * (om[:, pl.jc] - om[:, pl.jp])
         TGM = Mg + floor_y * Fg[:, 0]        # about (0, floor_y): M_O - (0, floor_y) x F
 
+    if ground is not None or cop_rule != "cop":
+        fallback = 0
     bad = ~ok
     if bad.any():
         for arr in (GF, cop, GM, JF, JM, P, JP, RF, RM, Fg, TGM, rhs_all):
@@ -481,6 +487,7 @@ def _inverse_dynamics(body, states, contact, pack, transfer, r_to, cop_rule, g, 
         "bad_pack": int(np.count_nonzero(flags & FLAG_PACK)),
         "clipped_progress": clipped,
         "even_split": int(np.count_nonzero(evn)),
+        "cop_rule_fallback": fallback,
         "unloaded_stance": int(np.count_nonzero(ok & (Fg[:, 1] <= 0))),
     }
     return IDResult(np.asarray(states.t, float), rb.joint_names, GF, cop, GM, JF, JM, P, JP,
