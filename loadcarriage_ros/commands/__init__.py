@@ -14,4 +14,6 @@ inside ``run``) so that ``loadcarriage --help`` stays fast. ``run`` may raise
 #: (subcommand name, module under loadcarriage_ros.commands), in the order --help lists them.
 COMMANDS: tuple[tuple[str, str], ...] = (
     ("selftest", "selftest"),
+    ("convert", "convert"),
+    ("validate", "validate"),
 )

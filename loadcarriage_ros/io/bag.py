@@ -76,7 +76,7 @@ def frame_message(frames: SegmentFrames, k: int, frame_id: str = "sagittal"):
         distal_x=dist[:, 0].copy(), distal_y=dist[:, 1].copy(),
         com_x=com, com_y=com.copy(), angle=com.copy(),
         com_vx=empty, com_vy=empty, omega=empty, com_ax=empty, com_ay=empty, alpha=empty,
-        floor_y=float(frames.floor_y), valid=bool(np.all(np.isfinite(prox)) and
+        floor_y=float(frames.floor_y), filtered=False, valid=bool(np.all(np.isfinite(prox)) and
                                                   np.all(np.isfinite(dist))),
         filled=0,
     )
@@ -169,3 +169,19 @@ def read_segment_bag(path: str | Path, topic: str = SEGMENTS_TOPIC) -> SegmentFr
         raise DataError(f"{path}: frame {bad}: time stamps not strictly increasing")
     return SegmentFrames(t=t_arr, names=names, proximal=np.asarray(prox),
                          distal=np.asarray(dist), floor_y=floor)
+
+
+def bag_custom_data(path: str | Path) -> dict[str, str]:
+    """The ``custom_data`` of a bag folder's metadata.yaml ({} for a bare .mcap or none)."""
+    import yaml
+
+    meta = Path(path) / "metadata.yaml"
+    if not meta.is_file():
+        return {}
+    try:
+        doc = yaml.safe_load(meta.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise DataError(f"{meta}: not valid YAML: {exc}") from None
+    info = doc.get("rosbag2_bagfile_information", {}) if isinstance(doc, dict) else {}
+    custom = info.get("custom_data") or {}
+    return {str(k): str(v) for k, v in custom.items()} if isinstance(custom, dict) else {}

@@ -1,0 +1,305 @@
+"""`loadcarriage convert` and the bundled bag bags/gait2354_walk1.
+
+* the committed bag equals a fresh conversion of ../shared/data (every message's CDR bytes and
+  decoded values, the provenance in metadata.yaml);
+* the bag is readable by rosbags' AnyReader and by the `mcap` reader, which decodes the package's
+  own message from the schema stored in the file (no typestore of ours involved);
+* bad inputs (truncated, malformed, mislabelled files, bad mass, existing output) give a one-line
+  error naming the file, exit code 2, and no bag or partial bag left behind.
+"""
+
+from __future__ import annotations
+
+import shlex
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from loadcarriage_ros.cli import main
+
+REPO = Path(__file__).resolve().parents[1]
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+G2354 = DATA / "gait2354"
+BAG = REPO / "bags" / "gait2354_walk1"
+MAP = REPO / "config" / "markers_gait2354.yaml"
+
+
+def need_data():
+    if not (G2354 / "subject01_walk1.trc").exists():
+        pytest.skip(f"../shared/data not found: {G2354}")
+
+
+def _convert(tmp_path, *extra, out=None):
+    out = out or tmp_path / "bag"
+    argv = ["convert", "--markers", str(G2354 / "subject01_walk1.trc"),
+            "--static", str(G2354 / "subject01_static.trc"), "--marker-map", str(MAP),
+            "--mass", "72.6", "--output", str(out), *extra]
+    return main(argv), out
+
+
+def _raw_messages(bag):
+    from rosbags.highlevel import AnyReader
+
+    from loadcarriage_ros.io.bag import typestore
+    with AnyReader([Path(bag)], default_typestore=typestore()) as r:
+        conns = [c for c in r.connections]
+        out = [(c.topic, c.msgtype, ts, bytes(raw)) for c, ts, raw in r.messages()]
+        return conns, out
+
+
+# ------------------------------------------------------------------ the bundled bag
+def test_bundled_bag_matches_fresh_conversion(tmp_path):
+    """Re-convert from ../shared/data with the command recorded in the bag: same messages
+    byte for byte, same decoded frames, same provenance (file names, sha256, mass, rate)."""
+    need_data()
+    from loadcarriage_ros.io.bag import read_segment_bag
+    from loadcarriage_ros.io.trial import bag_body_mass, bag_custom_data
+    assert BAG.is_dir(), f"bundled bag missing: {BAG}"
+    committed = bag_custom_data(BAG)
+    # the recorded command is the one in bags/README.md and names the files converted
+    cmd = committed["loadcarriage.command"]
+    assert cmd in (REPO / "bags" / "README.md").read_text()
+    toks = shlex.split(cmd)
+    assert toks[:2] == ["loadcarriage", "convert"]
+    opts = dict(zip(toks[2::2], toks[3::2]))
+    assert Path(opts["--markers"]).name == "subject01_walk1.trc"
+    assert Path(opts["--static"]).name == "subject01_static.trc"
+    assert (REPO / opts["--marker-map"]).resolve() == MAP.resolve()
+    assert opts["--output"] == "bags/gait2354_walk1"
+
+    rc, fresh = _convert(tmp_path, out=tmp_path / "gait2354_walk1")
+    assert rc == 0
+    new = bag_custom_data(fresh)
+    assert {k: v for k, v in new.items() if k != "loadcarriage.command"} == \
+        {k: v for k, v in committed.items() if k != "loadcarriage.command"}
+    assert bag_body_mass(BAG) == 72.6
+    c_old, m_old = _raw_messages(BAG)
+    c_new, m_new = _raw_messages(fresh)
+    assert len(m_old) == len(m_new) == 151
+    assert [m[:3] for m in m_old] == [m[:3] for m in m_new]
+    assert all(a[3] == b[3] for a, b in zip(m_old, m_new)), "CDR bytes differ"
+    fa, fb = read_segment_bag(BAG), read_segment_bag(fresh)
+    assert fa.names == fb.names
+    np.testing.assert_array_equal(fa.t, fb.t)
+    np.testing.assert_array_equal(fa.proximal, fb.proximal)
+    np.testing.assert_array_equal(fa.distal, fb.distal)
+    assert fa.floor_y == fb.floor_y
+
+
+def test_bundled_bag_equals_the_markers_pipeline():
+    """The bag's endpoints are the io pipeline's segments of the trial (to float64 rounding)."""
+    need_data()
+    from loadcarriage_ros.io.bag import read_segment_bag
+    from loadcarriage_ros.io.trial import load_trial
+    tr = load_trial(G2354 / "subject01_walk1.trc", MAP, static=G2354 / "subject01_static.trc",
+                    mass=72.6)
+    f = read_segment_bag(BAG)
+    assert f.names == tr.frames.names
+    np.testing.assert_allclose(f.t, tr.frames.t, atol=1e-9)   # ns stamps
+    np.testing.assert_array_equal(f.proximal, tr.frames.proximal)
+    np.testing.assert_array_equal(f.distal, tr.frames.distal)
+
+
+def test_bundled_bag_readable_by_rosbags_and_mcap():
+    """rosbags AnyReader (no typestore given: the bag's own definitions) and the mcap reader
+    with mcap_ros2's decoder (schemas from the file) decode the same values."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rosbags.highlevel import AnyReader
+    assert BAG.is_dir(), f"bundled bag missing: {BAG}"
+    with AnyReader([BAG]) as r:
+        conns = r.connections
+        assert [c.topic for c in conns] == ["/loadcarriage/segments"]
+        assert conns[0].msgtype == "loadcarriage_ros/msg/SegmentKinematics"
+        ros = [r.deserialize(raw, c.msgtype) for c, _, raw in r.messages()]
+    files = sorted(BAG.glob("*.mcap"))
+    assert len(files) == 1
+    with open(files[0], "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        dec = [(s, ch, m, d) for s, ch, m, d in reader.iter_decoded_messages()]
+    assert len(dec) == len(ros) == 151
+    for (schema, ch, msg, d), a in zip(dec, ros):
+        assert schema.name == "loadcarriage_ros/msg/SegmentKinematics"
+        assert schema.encoding == "ros2msg" and ch.message_encoding == "cdr"
+        assert list(d.names) == list(a.names)
+        assert d.frame == a.frame
+        assert (d.header.stamp.sec, d.header.stamp.nanosec) == \
+            (a.header.stamp.sec, a.header.stamp.nanosec)
+        assert msg.log_time == a.header.stamp.sec * 10**9 + a.header.stamp.nanosec
+        for key in ("proximal_x", "proximal_y", "distal_x", "distal_y"):
+            np.testing.assert_array_equal(np.asarray(getattr(d, key)), getattr(a, key))
+        assert d.floor_y == a.floor_y and d.valid == a.valid and not d.filtered
+    assert all(a.valid for a in ros)
+
+
+# ------------------------------------------------------------------ conversion behaviour
+def test_convert_writes_mass_and_refuses_to_overwrite(tmp_path, capsys):
+    need_data()
+    from loadcarriage_ros.io.trial import bag_custom_data
+    rc, out = _convert(tmp_path)
+    assert rc == 0 and (out / "metadata.yaml").is_file()
+    cd = bag_custom_data(out)
+    assert float(cd["loadcarriage.body_mass_kg"]) == 72.6
+    assert float(cd["loadcarriage.rate_hz"]) == 60.0
+    assert "subject01_walk1.trc" in cd["loadcarriage.sources"]
+    before = sorted(p.name for p in out.iterdir())
+    capsys.readouterr()
+    rc, _ = _convert(tmp_path)
+    err = capsys.readouterr().err
+    assert rc == 2 and str(out) in err and "--overwrite" in err and len(err.splitlines()) == 1
+    assert sorted(p.name for p in out.iterdir()) == before
+    rc, _ = _convert(tmp_path, "--overwrite")
+    assert rc == 0
+
+
+def _bad_run(tmp_path, capsys, argv, must_name):
+    out = tmp_path / "out_bag"
+    capsys.readouterr()
+    rc = main(argv + ["--output", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("loadcarriage convert: error: ")
+    assert str(must_name) in lines[0], lines[0]
+    assert "Traceback" not in err
+    assert not out.exists(), "a bag was left behind"
+    assert not any(p.name.startswith("out_bag") for p in tmp_path.iterdir()), \
+        "a partial bag was left behind"
+    return lines[0]
+
+
+def _trc_lines():
+    return (G2354 / "subject01_walk1.trc").read_text().splitlines(keepends=True)
+
+
+def test_truncated_trc(tmp_path, capsys):
+    need_data()
+    bad = tmp_path / "truncated.trc"
+    bad.write_text("".join(_trc_lines()[:60]))
+    msg = _bad_run(tmp_path, capsys, ["convert", "--markers", str(bad), "--static",
+                                      str(G2354 / "subject01_static.trc"),
+                                      "--marker-map", str(MAP), "--mass", "72.6"], bad)
+    assert "NumFrames" in msg
+
+
+def test_malformed_trc_cell(tmp_path, capsys):
+    need_data()
+    lines = _trc_lines()
+    cells = lines[20].split("\t")
+    cells[5] = "1.2.3"
+    lines[20] = "\t".join(cells)
+    bad = tmp_path / "malformed.trc"
+    bad.write_text("".join(lines))
+    msg = _bad_run(tmp_path, capsys, ["convert", "--markers", str(bad), "--static",
+                                      str(G2354 / "subject01_static.trc"),
+                                      "--marker-map", str(MAP), "--mass", "72.6"], bad)
+    assert ":21:" in msg and "1.2.3" in msg
+
+
+def test_mislabelled_c3d_that_is_text(tmp_path, capsys):
+    """A TRC renamed .c3d: the C3D reader refuses it, naming the file."""
+    need_data()
+    bad = tmp_path / "actually_trc.c3d"
+    bad.write_text("".join(_trc_lines()))
+    _bad_run(tmp_path, capsys, ["convert", "--markers", str(bad), "--marker-map", str(MAP),
+                                "--mass", "72.6"], bad)
+
+
+def test_mislabelled_trc_that_is_binary(tmp_path, capsys):
+    """A C3D renamed .trc: refused as not a text TRC file."""
+    c3d = DATA / "c3d" / "walking5.c3d"
+    if not c3d.exists():
+        pytest.skip(f"../shared/data not found: {c3d}")
+    bad = tmp_path / "binary.trc"
+    bad.write_bytes(c3d.read_bytes())
+    msg = _bad_run(tmp_path, capsys, ["convert", "--markers", str(bad), "--marker-map",
+                                      str(REPO / "config" / "markers_walking5.yaml"),
+                                      "--mass", "70"], bad)
+    assert "TRC" in msg
+
+
+def test_truncated_c3d(tmp_path, capsys):
+    c3d = DATA / "c3d" / "walking5.c3d"
+    if not c3d.exists():
+        pytest.skip(f"../shared/data not found: {c3d}")
+    bad = tmp_path / "truncated.c3d"
+    raw = c3d.read_bytes()
+    for cut in (len(raw) // 3, len(raw) - 600):   # ezc3d itself reads both without a word
+        bad.write_bytes(raw[:cut])
+        msg = _bad_run(tmp_path, capsys, ["convert", "--markers", str(bad), "--marker-map",
+                                          str(REPO / "config" / "markers_walking5.yaml"),
+                                          "--mass", "70"], bad)
+        assert "truncated" in msg and "1103 frames" in msg and f"has {cut} bytes" in msg
+
+
+def test_marker_map_of_another_marker_set(tmp_path, capsys):
+    """gait2354 markers with the walking5 map: the missing marker is named."""
+    need_data()
+    msg = _bad_run(tmp_path, capsys, ["convert", "--markers",
+                                      str(G2354 / "subject01_walk1.trc"), "--marker-map",
+                                      str(REPO / "config" / "markers_walking5.yaml"),
+                                      "--mass", "72.6"], "subject01_walk1.trc")
+    assert "marker" in msg
+
+
+def test_missing_static_and_bad_mass_and_unknown_extension(tmp_path, capsys):
+    need_data()
+    base = ["convert", "--markers", str(G2354 / "subject01_walk1.trc"), "--marker-map",
+            str(MAP)]
+    msg = _bad_run(tmp_path, capsys, base + ["--mass", "72.6"], MAP.name)
+    assert "static" in msg
+    msg = _bad_run(tmp_path, capsys, base + ["--static", str(G2354 / "subject01_static.trc"),
+                                             "--mass", "nan"], "--mass")
+    assert "20..300" in msg
+    other = tmp_path / "markers.csv"
+    other.write_text("a,b\n1,2\n")
+    msg = _bad_run(tmp_path, capsys, ["convert", "--markers", str(other), "--marker-map",
+                                      str(MAP), "--mass", "72.6"], other)
+    assert ".trc or .c3d" in msg
+    msg = _bad_run(tmp_path, capsys, ["convert", "--markers", str(tmp_path / "nope.trc"),
+                                      "--marker-map", str(MAP), "--mass", "72.6"], "nope.trc")
+    assert "not found" in msg
+
+
+def test_failure_while_writing_leaves_no_partial_bag(tmp_path, monkeypatch, capsys):
+    """A DataError raised in the middle of writing the messages: no bag, no .partial folder."""
+    need_data()
+    from loadcarriage_ros.core.errors import DataError
+    from loadcarriage_ros.io import bag as bagmod
+    real = bagmod.frame_message
+    calls = {"n": 0}
+
+    def failing(frames, k, *a, **kw):
+        calls["n"] += 1
+        if k == 75:
+            raise DataError("injected failure at frame 75")
+        return real(frames, k, *a, **kw)
+
+    monkeypatch.setattr(bagmod, "frame_message", failing)
+    msg = _bad_run(tmp_path, capsys, ["convert", "--markers", str(G2354 / "subject01_walk1.trc"),
+                                      "--static", str(G2354 / "subject01_static.trc"),
+                                      "--marker-map", str(MAP), "--mass", "72.6"],
+                   "injected failure at frame 75")
+    assert calls["n"] == 76 and msg
+
+
+def test_c3d_trial_is_trimmed_to_complete_frames(tmp_path):
+    """walking5.c3d: every endpoint is seen only in frames 463-912; the bag keeps those rows and
+    the mass comes from the force plates when no --mass is given."""
+    c3d = DATA / "c3d" / "walking5.c3d"
+    if not c3d.exists():
+        pytest.skip(f"../shared/data not found: {c3d}")
+    from loadcarriage_ros.io.bag import read_segment_bag
+    from loadcarriage_ros.io.trial import bag_custom_data
+    out = tmp_path / "w5"
+    rc = main(["convert", "--markers", str(c3d), "--marker-map",
+               str(REPO / "config" / "markers_walking5.yaml"), "--output", str(out)])
+    assert rc == 0
+    f = read_segment_bag(out)
+    cd = bag_custom_data(out)
+    assert cd["loadcarriage.rows"] == "463:913"
+    assert len(f) == 450 and np.isfinite(f.proximal).all() and np.isfinite(f.distal).all()
+    assert "force plates" in cd["loadcarriage.mass_source"]
+    assert 40 < float(cd["loadcarriage.body_mass_kg"]) < 120
