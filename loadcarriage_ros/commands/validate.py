@@ -1,0 +1,166 @@
+"""`loadcarriage validate`: kinematics-only ground reactions (and joint moments) against the
+measured force plates (and OpenSim's inverse dynamics). Method and masks: loadcarriage_ros/
+validation.py; numbers: docs/validation.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = ("compare the kinematics-only ground reactions (batch, zero-phase, pack off) with "
+        "measured force plates and optionally an OpenSim inverse-dynamics .sto")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--markers", required=True, metavar="F.trc|F.c3d",
+                        help="walking trial marker file")
+    parser.add_argument("--static", metavar="S.trc", help="static trial (CAST calibration)")
+    parser.add_argument("--marker-map", required=True, metavar="M.yaml", help="marker map YAML")
+    parser.add_argument("--grf", metavar="G.mot|G.c3d",
+                        help="measured ground reactions: OpenSim GRF .mot (one force per foot) "
+                             "or a C3D's plates (default: the plates of --markers when it is a "
+                             "C3D with plates)")
+    parser.add_argument("--mass", type=float, metavar="KG",
+                        help="body mass, kg (default: the marker map's body_mass, else the "
+                             "C3D's plates)")
+    parser.add_argument("--reference-id", metavar="ID.sto",
+                        help="OpenSim inverse dynamics (ref_inverse_dynamics.sto) to compare the "
+                             "sagittal hip/knee/ankle moments with")
+    parser.add_argument("--config", metavar="pipeline.yaml",
+                        help="pipeline YAML (default config/pipeline.yaml)")
+    parser.add_argument("--transfer", choices=("linear", "smooth"),
+                        help="double-support vertical transfer rule (default: the config's)")
+    parser.add_argument("--cop-rule", choices=("cop", "moment"),
+                        help="centre-of-pressure transfer reading (default: the config's)")
+    parser.add_argument("--r-to", type=float, metavar="R",
+                        help="trailing foot's Fx/Fy at toe-off (default: the config's)")
+    parser.add_argument("--grf-cutoff", default="match", metavar="HZ|match|none",
+                        help="low-pass of the plates before comparing: 'match' (default) = the "
+                             "kinematics' cut-off and order, a number in Hz, or 'none' (raw)")
+    parser.add_argument("--margin", type=float, default=0.1, metavar="S",
+                        help="off-plate stance runs are left out widened by this margin, s "
+                             "(default 0.1)")
+    parser.add_argument("--fit-transfer", action="store_true",
+                        help="also fit r_to on THIS trial (report it on another trial: "
+                             "docs/validation.md)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--plot", metavar="PNG",
+                        help="write predicted vs measured vertical and fore-aft force per foot")
+
+
+def _grf_cutoff(text: str):
+    from ..core.errors import ConfigError
+
+    t = str(text).strip().lower()
+    if t == "match":
+        return "match"
+    if t in ("none", "raw", "0"):
+        return None
+    try:
+        v = float(t)
+    except ValueError:
+        raise ConfigError(f"validate --grf-cutoff: {text!r}, expected 'match', 'none' or a "
+                          f"frequency in Hz") from None
+    if not v > 0:
+        raise ConfigError(f"validate --grf-cutoff: {text!r}, expected a positive frequency")
+    return v
+
+
+def measured_plates(trial, grf_path=None):
+    """Per-foot sagittal plates (names r, l) for a trial: an OpenSim GRF .mot, a C3D's plates
+    (assigned to the feet from the foot markers), or the trial's own C3D plates."""
+    from pathlib import Path
+
+    from ..core.errors import DataError
+    from ..io.opensim import read_grf_mot
+    from ..io.segments import assign_plates_to_feet, forceplates_to_sagittal, plates_by_foot
+    from ..io.trial import read_markers
+
+    mmap = trial.marker_map
+    if grf_path is not None:
+        p = Path(grf_path)
+        if not p.is_file():
+            raise DataError(f"{p}: --grf file not found")
+        ext = p.suffix.lower()
+        if ext in (".mot", ".sto"):
+            return forceplates_to_sagittal(read_grf_mot(p, up=mmap.up), mmap)
+        if ext != ".c3d":
+            raise DataError(f"{p}: --grf must be an OpenSim .mot or a .c3d (got {ext!r})")
+        _, plates = read_markers(p, "grf")
+        if plates is None:
+            raise DataError(f"{p}: the C3D has no force plates (FORCE_PLATFORM:USED = 0)")
+    else:
+        plates = trial.plates
+        if plates is None:
+            raise DataError(f"{trial.sources['markers']}: no --grf given and the marker file "
+                            f"holds no force plates")
+    assignment = assign_plates_to_feet(plates, trial.markers, mmap, trial.static)
+    if not any(v is not None for v in assignment.values()):
+        raise DataError(f"{plates.source}: no plate could be given to a foot (assignment "
+                        f"{assignment})")
+    return plates_by_foot(forceplates_to_sagittal(plates, mmap), assignment)
+
+
+def _fmt(d) -> str:
+    return f"r {d['r']:.3f}, RMSE {d['rmse_n']:.1f} N = {d['rmse_bw_pct']:.2f} % BW"
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+    import math
+
+    from ..core.errors import ConfigError
+    from ..core.pipeline import load_config
+    from ..io.opensim import read_sto
+    from ..io.trial import load_trial
+    from ..validation import fit_r_to, plot_validation, validate_trial
+
+    cutoff = _grf_cutoff(args.grf_cutoff)
+    if not (math.isfinite(args.margin) and args.margin >= 0):
+        raise ConfigError(f"validate --margin: {args.margin}, expected seconds >= 0")
+    trial = load_trial(args.markers, args.marker_map, static=args.static, mass=args.mass)
+    plates = measured_plates(trial, args.grf)
+    over = {}
+    for key, val in (("transfer", args.transfer), ("cop_rule", args.cop_rule),
+                     ("r_to", args.r_to)):
+        if val is not None:
+            over[key] = val
+    cfg = load_config(args.config, body_mass=trial.body_mass, pack=None,
+                      overrides={"inverse_dynamics": over} if over else None)
+    ref = read_sto(args.reference_id) if args.reference_id else None
+    val = validate_trial(trial.frames, cfg, plates, reference=ref, margin_s=args.margin,
+                         grf_cutoff=cutoff)
+    fit = fit_r_to(val) if args.fit_transfer else None
+    if args.plot:
+        plot_validation(val, args.plot, title=f"{trial.sources['markers']}")
+    s = val.summary
+    if args.json:
+        out = dict(s)
+        if fit is not None:
+            out = dict(out, fit_transfer=fit)
+        print(json.dumps(out))
+        return 0
+    c = val.masks.counts()
+    n = len(val.result.states)
+    print(f"validate: {trial.sources['markers']}: {n} frames at {trial.rate:g} Hz, body mass "
+          f"{trial.body_mass:g} kg ({trial.mass_source}); {c['edge']} filter-edge frames left "
+          f"out; compared: total {c['total']}, right {c['right']}, left {c['left']} frames")
+    print(f"  pipeline: zero-phase, pack off, transfer {cfg.transfer}, r_to {cfg.r_to:g}, "
+          f"cop_rule {cfg.cop_rule}; plates low-pass "
+          f"{'as the kinematics' if cutoff == 'match' else cutoff or 'none (raw)'}")
+    for nm, a, b in val.masks.off_plate:
+        print(f"  off-plate stance of foot {nm} {a:.3f}-{b:.3f} s left out "
+              f"(+/- {args.margin:g} s)")
+    print(f"  total vertical: {_fmt(s['total']['vertical'])}")
+    print(f"  total fore-aft: {_fmt(s['total']['ap'])}")
+    for side in ("right", "left"):
+        print(f"  {side} vertical: {_fmt(s[side]['vertical'])}; fore-aft: "
+              f"{_fmt(s[side]['ap'])}; CoP RMSE {s[side]['cop_rmse_mm']:.0f} mm")
+    for j, d in s["moments"].items():
+        print(f"  moment {j}: r {d['r']:.3f}, RMSE {d['rmse_nm']:.1f} N*m (vs OpenSim)")
+    if fit is not None:
+        print(f"  fitted on this trial: r_to = {fit['r_to']:.3f} (per-foot fore-aft RMSE "
+              f"{fit['ap_rmse_bw_pct']:.2f} % BW) -- judge it on another trial")
+    if args.plot:
+        print(f"  plot: {args.plot}")
+    return 0

@@ -1,0 +1,382 @@
+"""Kinematics-only ground reactions and joint moments against measurements (no rclpy).
+
+What is compared (docs/validation.md explains the choices and gives the numbers):
+
+* **Prediction**: :func:`core.pipeline.run_batch` zero-phase (``lag=None``), pack off; the ground
+  reaction per foot and in total from MODEL.md eqs (3a), (3b) and the double-support transfer
+  rules, the joint moments from eqs (1a), (1b).
+* **Measured ground reaction per foot**, sagittal axes (X forward, Y up): the OpenSim GRF .mot
+  (one force per foot already) or a C3D's plates, each plate given to the foot whose heel-toe
+  line its CoP follows (io/segments.assign_plates_to_feet) and summed per foot
+  (io/segments.plates_by_foot).
+* **Filtering** (:func:`lowpass_plates`, default ``grf_cutoff="match"``): the plate forces are
+  low-passed with the kinematics' zero-phase Butterworth (same cut-off and order), so both sides
+  have the same bandwidth; ``grf_cutoff=None`` compares the raw plates (both are reported).
+* **Resampling** (:func:`plates_to_frames`): the plates' samples are **averaged over each marker
+  frame's interval** [t_k - dt/2, t_k + dt/2) (a box-car anti-alias filter; linear interpolation
+  would alias the impact transients); the CoP is the vertical-force-weighted mean over the
+  loaded samples of the interval. A frame whose interval is not wholly inside the plate record
+  is NaN (not compared).
+* **Masks** (:func:`comparison_masks`), all restricted to frames the inverse dynamics solved and
+  outside the kinematics' filter-edge bands (``KinematicsReport.edge``: ``edge_frames`` =
+  the frames the slowest Butterworth pole needs to decay to 1 %, at each end of each valid run;
+  21 frames at 60 Hz, 81 at 250 Hz):
+  - a foot's numbers use frames where that foot is on a plate or in the air: each stance run of
+    the foot **as the kinematics detects it** is "on a plate" when the measured plates of that
+    foot are loaded (> ``threshold``) in at least half of its frames; the frames of every other
+    stance run, widened by ``margin_s`` on each side (so a late or early kinematic event cannot
+    let an off-plate contact in), are left out;
+  - the total uses frames where both feet's masks hold, i.e. every foot the kinematics puts in
+    stance is on a plate (and no off-plate contact is near).
+* **Metrics** (:func:`compare`): Pearson r, RMSE in N and in % of body weight (m g, g = 9.81);
+  per-foot CoP RMSE (mm, fore-aft) over masked frames where the measured foot carries more than
+  10 % BW and the prediction has a CoP.
+* **Joint moments** against OpenSim's inverse dynamics (:func:`compare_moments`): OpenSim's
+  ``hip_flexion_{s}_moment``, ``knee_angle_{s}_moment``, ``ankle_angle_{s}_moment`` are the
+  generalized forces of rotations about the joint's +Z axis, which in OpenSim's Y-up, X-forward
+  frame points to the subject's right, like ours: hip flexion, knee extension (gait2354's
+  knee_angle is negative in flexion) and ankle dorsiflexion are all counter-clockwise rotations of
+  the child seen with +Z towards the viewer, and the generalized force is the load the parent
+  applies on the child. So ours (moment of the parent on the child, CCW about +Z) = **+1 x**
+  OpenSim's for all six (:data:`MOMENT_SIGNS`). The reference is interpolated linearly onto our
+  frames inside its time range.
+* **Transfer-ratio fit** (:func:`fit_r_to`): ``r_to`` minimising the per-foot fore-aft RMSE of
+  one trial; it is reported on the *other* trial (docs/validation.md), never on the one fitted.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .core.errors import DataError
+from .core.inverse_dynamics import IDResult, inverse_dynamics
+from .core.pipeline import PipelineConfig, TrialResult, run_batch
+from .io.opensim import ForcePlateData
+
+G = 9.81
+
+#: ours = sign * OpenSim's generalized force (see module docstring).
+MOMENT_SIGNS: dict[str, tuple[str, float]] = {
+    f"{j}_{s}": (f"{col}_{s}_moment", 1.0)
+    for s in ("r", "l")
+    for j, col in (("hip", "hip_flexion"), ("knee", "knee_angle"), ("ankle", "ankle_angle"))
+}
+
+
+# ------------------------------------------------------------------------------------------
+# measured ground reaction on the marker frames
+# ------------------------------------------------------------------------------------------
+@dataclass
+class MeasuredGRF:
+    """Measured ground reaction per foot (r, l) on the marker frames, sagittal axes.
+
+    force (N, 2, 2) [frame, foot, (x fore-aft, y vertical)], N; cop_x (N, 2) fore-aft CoP, m
+    (NaN where the foot is unloaded); loaded (N, 2) bool, vertical > threshold;
+    complete (N,) bool, the frame's interval lies wholly inside the plate record.
+    """
+
+    t: np.ndarray
+    force: np.ndarray
+    cop_x: np.ndarray
+    loaded: np.ndarray
+    complete: np.ndarray
+    source: str = "<memory>"
+
+
+def plates_to_frames(fp: ForcePlateData, t: np.ndarray, *, threshold: float = 20.0) -> MeasuredGRF:
+    """Average per-foot sagittal plates (names ("r", "l"), axes fwd/up/right, ``up="+Y"``) over
+    each marker frame's interval (module docstring); the CoP is Fy-weighted over loaded samples.
+    """
+    if tuple(fp.names) != ("r", "l"):
+        raise DataError(f"{fp.source}: plates_to_frames needs per-foot plates named ('r', 'l'), "
+                        f"got {fp.names}")
+    if fp.up != "+Y":
+        raise DataError(f"{fp.source}: plates_to_frames needs sagittal plates (up +Y), got "
+                        f"{fp.up}")
+    t = np.asarray(t, float)
+    n = t.size
+    if n < 2:
+        raise DataError(f"{fp.source}: need at least 2 marker frames to resample plates")
+    dt = np.diff(t)
+    lo = np.concatenate([[t[0] - dt[0] / 2], t[:-1] + dt / 2])
+    hi = np.concatenate([t[:-1] + dt / 2, [t[-1] + dt[-1] / 2]])
+    ts = fp.t
+    half = 0.5 / fp.rate if math.isfinite(fp.rate) and fp.rate > 0 else \
+        0.5 * float(np.median(np.diff(ts)))
+    complete = (lo >= ts[0] - half) & (hi <= ts[-1] + half)
+    a = np.searchsorted(ts, lo, side="left")
+    b = np.searchsorted(ts, hi, side="left")
+    cnt = (b - a).astype(float)
+    complete &= cnt > 0
+    fxy = np.nan_to_num(fp.force[:, :, :2], nan=0.0)      # (S, 2, 2)
+    fy = fxy[:, :, 1]
+    cop = fp.cop[:, :, 0]
+    ok = np.isfinite(cop) & (fy > threshold)
+    wc = np.where(ok, fy * np.nan_to_num(cop), 0.0)
+    w = np.where(ok, fy, 0.0)
+
+    def csum(x):
+        return np.concatenate([np.zeros((1,) + x.shape[1:]), np.cumsum(x, axis=0)], axis=0)
+
+    cf, cwc, cw = csum(fxy), csum(wc), csum(w)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        force = (cf[b] - cf[a]) / cnt[:, None, None]
+        cop_x = (cwc[b] - cwc[a]) / (cw[b] - cw[a])
+    force[~complete] = np.nan
+    loaded = force[:, :, 1] > threshold
+    cop_x[~loaded] = np.nan
+    cop_x[~complete] = np.nan
+    return MeasuredGRF(t=t, force=force, cop_x=cop_x, loaded=loaded & complete[:, None],
+                       complete=complete, source=fp.source)
+
+
+def lowpass_plates(fp: ForcePlateData, cutoff_hz: float | None, order: int = 4) -> ForcePlateData:
+    """The plates' forces low-passed like the kinematics: zero-phase Butterworth of ``order``
+    at ``cutoff_hz`` (single-pass design, run forward and backward; scipy ``sosfiltfilt``).
+
+    Matching the ground reaction's bandwidth to the kinematics' is the usual practice when
+    forces and motion are combined or compared (Kristianslund, Krosshaug & van den Bogert 2012,
+    J Biomech 45:666): the prediction cannot hold what the 6 Hz kinematics removed, so an
+    unfiltered plate would measure the filter, not the model. CoP and free moment are kept as
+    recorded (they are read where the foot is loaded). ``cutoff_hz=None`` returns ``fp``.
+    """
+    if cutoff_hz is None:
+        return fp
+    from scipy.signal import butter, sosfiltfilt
+
+    rate = fp.rate if math.isfinite(fp.rate) and fp.rate > 0 else \
+        1.0 / float(np.median(np.diff(fp.t)))
+    if not 0 < cutoff_hz < rate / 2:
+        raise DataError(f"{fp.source}: plate low-pass cut-off {cutoff_hz} Hz outside "
+                        f"(0, {rate / 2:g}) Hz")
+    sos = butter(int(order), cutoff_hz / (rate / 2.0), output="sos")
+    f = np.nan_to_num(fp.force, nan=0.0)
+    padlen = min(f.shape[0] - 1, 3 * int(rate / cutoff_hz))
+    ff = sosfiltfilt(sos, f, axis=0, padtype="odd", padlen=padlen)
+    return ForcePlateData(t=fp.t, names=fp.names, force=ff, cop=fp.cop, moment=fp.moment,
+                          up=fp.up, rate=fp.rate, corners=fp.corners,
+                          loaded_threshold=fp.loaded_threshold, baseline=fp.baseline,
+                          source=fp.source, meta=dict(fp.meta, lowpass_hz=cutoff_hz))
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """Maximal runs [a, b) of True."""
+    m = np.concatenate([[False], np.asarray(mask, bool), [False]])
+    d = np.diff(m.astype(int))
+    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
+
+
+@dataclass
+class Masks:
+    """Frames compared (module docstring). ``foot`` (N, 2); ``total`` (N,); ``base`` (N,):
+    solved by the ID, outside the filter edges and with complete plate data;
+    ``off_plate`` lists the kinematic stance runs (foot, t_start, t_end) left out."""
+
+    base: np.ndarray
+    foot: np.ndarray
+    total: np.ndarray
+    edge: np.ndarray
+    off_plate: list = field(default_factory=list)
+
+    def counts(self) -> dict[str, int]:
+        return {"base": int(self.base.sum()), "right": int(self.foot[:, 0].sum()),
+                "left": int(self.foot[:, 1].sum()), "total": int(self.total.sum()),
+                "edge": int(self.edge.sum())}
+
+
+def comparison_masks(res: TrialResult, meas: MeasuredGRF, *, margin_s: float = 0.1,
+                     on_fraction: float = 0.5) -> Masks:
+    """The masks of the module docstring, from the kinematic contact state and the plates."""
+    n = len(res.states)
+    edge = np.zeros(n, bool) if res.report is None or res.report.edge is None \
+        else np.asarray(res.report.edge, bool)
+    base = ~res.id.rejected & ~edge & meas.complete & np.asarray(res.states.valid, bool)
+    stance = np.asarray(res.contact.stance, bool)
+    t = res.states.t
+    foot = np.zeros((n, 2), bool)
+    off = []
+    for j, nm in enumerate(("r", "l")):
+        keep = base.copy()
+        for a, b in _runs(stance[:, j]):
+            if meas.loaded[a:b, j].mean() >= on_fraction:
+                continue
+            near = (t >= t[a] - margin_s) & (t <= t[b - 1] + margin_s)
+            keep &= ~near
+            off.append((nm, float(t[a]), float(t[b - 1])))
+        foot[:, j] = keep
+    return Masks(base=base, foot=foot, total=foot.all(axis=1), edge=edge, off_plate=off)
+
+
+# ------------------------------------------------------------------------------------------
+# metrics
+# ------------------------------------------------------------------------------------------
+def _stats(pred: np.ndarray, meas: np.ndarray, bw: float | None = None) -> dict[str, float]:
+    """Pearson r and RMSE (and RMSE in % BW when ``bw`` is given) of two 1-D series."""
+    pred, meas = np.asarray(pred, float), np.asarray(meas, float)
+    ok = np.isfinite(pred) & np.isfinite(meas)
+    if ok.sum() < 3:
+        out = {"r": float("nan"), "rmse_n" if bw else "rmse_nm": float("nan")}
+        if bw:
+            out["rmse_bw_pct"] = float("nan")
+        return out
+    p, m = pred[ok], meas[ok]
+    rmse = float(np.sqrt(np.mean((p - m) ** 2)))
+    r = float(np.corrcoef(p, m)[0, 1]) if np.std(p) > 0 and np.std(m) > 0 else float("nan")
+    if bw:
+        return {"r": r, "rmse_n": rmse, "rmse_bw_pct": 100.0 * rmse / bw}
+    return {"r": r, "rmse_nm": rmse}
+
+
+def compare_grf(idr: IDResult, meas: MeasuredGRF, masks: Masks, body_mass: float,
+                *, cop_min_bw: float = 0.1) -> dict[str, Any]:
+    """Per-foot and total fore-aft/vertical force statistics and per-foot CoP RMSE (mm)."""
+    bw = body_mass * G
+    out: dict[str, Any] = {}
+    tot_p = idr.total_ground_force
+    tot_m = meas.force.sum(axis=1)
+    sel = masks.total
+    out["total"] = {"vertical": _stats(tot_p[sel, 1], tot_m[sel, 1], bw),
+                    "ap": _stats(tot_p[sel, 0], tot_m[sel, 0], bw)}
+    for j, side in enumerate(("right", "left")):
+        s = masks.foot[:, j]
+        d = {"vertical": _stats(idr.ground_force[s, j, 1], meas.force[s, j, 1], bw),
+             "ap": _stats(idr.ground_force[s, j, 0], meas.force[s, j, 0], bw)}
+        cs = s & (meas.force[:, j, 1] > cop_min_bw * bw) & np.isfinite(idr.cop[:, j, 0]) \
+            & np.isfinite(meas.cop_x[:, j])
+        e = idr.cop[cs, j, 0] - meas.cop_x[cs, j]
+        d["cop_rmse_mm"] = float(1e3 * np.sqrt(np.mean(e ** 2))) if cs.sum() >= 3 else float("nan")
+        out[side] = d
+    return out
+
+
+def compare_moments(idr: IDResult, t: np.ndarray, ref, mask: np.ndarray) -> dict[str, dict]:
+    """Sagittal joint moments against an OpenSim ID table (module docstring for the signs)."""
+    t = np.asarray(t, float)
+    inside = (t >= ref.time[0]) & (t <= ref.time[-1]) & np.asarray(mask, bool)
+    out = {}
+    for joint, (col, sign) in MOMENT_SIGNS.items():
+        if joint not in idr.joint_names:
+            continue
+        y = np.interp(t[inside], ref.time, ref[col]) * sign
+        x = idr.joint_moment[inside, idr.joint(joint)]
+        out[joint] = _stats(x, y)
+    return out
+
+
+# ------------------------------------------------------------------------------------------
+# whole validation
+# ------------------------------------------------------------------------------------------
+@dataclass
+class Validation:
+    """What :func:`validate_trial` computed: the summary dict (JSON shape of the issue), the
+    pipeline result, the measured GRF on the frames, the masks and the reference table."""
+
+    summary: dict
+    result: TrialResult
+    measured: MeasuredGRF
+    masks: Masks
+    body_mass: float
+    idr: IDResult
+
+
+def zero_phase_no_pack(cfg: PipelineConfig) -> PipelineConfig:
+    """The configuration validation runs: zero-phase kinematics, no pack."""
+    return cfg.with_lag(None).with_pack(None)
+
+
+def validate_trial(frames, cfg: PipelineConfig, plates_foot: ForcePlateData, *,
+                   reference=None, margin_s: float = 0.1, threshold: float = 20.0,
+                   result: TrialResult | None = None, id_params: dict | None = None,
+                   grf_cutoff: float | None | str = "match") -> Validation:
+    """Run the batch pipeline (zero-phase, pack off) and compare with the plates (and an OpenSim
+    ID table ``reference``). ``plates_foot``: per-foot sagittal plates (names r, l).
+    ``id_params`` overrides transfer / r_to / cop_rule for the ID on the same kinematics.
+    ``grf_cutoff``: "match" (default) low-passes the plates at the kinematics' cut-off and
+    order (:func:`lowpass_plates`), a number at that cut-off, None leaves them raw."""
+    cfg = zero_phase_no_pack(cfg)
+    res = result if result is not None else run_batch(frames, cfg)
+    idr = res.id
+    if id_params:
+        p = dict(cfg.id_params, **id_params)
+        idr = inverse_dynamics(cfg.body, res.states, res.contact, None, **p)
+    cut = cfg.cutoff_hz if grf_cutoff == "match" else grf_cutoff
+    meas = plates_to_frames(lowpass_plates(plates_foot, cut, cfg.order), res.states.t,
+                            threshold=threshold)
+    masks = comparison_masks(res, meas, margin_s=margin_s)
+    masks.base &= ~idr.rejected
+    masks.foot &= ~idr.rejected[:, None]
+    masks.total &= ~idr.rejected
+    mass = float(cfg.body.body_mass)
+    summary = compare_grf(idr, meas, masks, mass)
+    summary["moments"] = {} if reference is None else compare_moments(idr, res.states.t,
+                                                                      reference, masks.base)
+    summary["frames"] = int(masks.total.sum())
+    return Validation(summary=summary, result=res, measured=meas, masks=masks, body_mass=mass,
+                      idr=idr)
+
+
+def fit_r_to(val: Validation, *, bounds: tuple[float, float] = (-0.2, 1.0)) -> dict[str, float]:
+    """``r_to`` minimising the per-foot fore-aft RMSE (both feet, their masks) of one validated
+    trial, with the kinematics and contact fixed. Returns {"r_to", "ap_rmse_bw_pct"}.
+
+    Report it on another trial: fitting and judging on the same trial is not a validation.
+    """
+    from scipy.optimize import minimize_scalar
+
+    res, meas, masks = val.result, val.measured, val.masks
+    cfg = res.config
+    bw = val.body_mass * G
+
+    def cost(r):
+        p = dict(cfg.id_params, r_to=float(r))
+        idr = inverse_dynamics(cfg.body, res.states, res.contact, None, **p)
+        e = []
+        for j in range(2):
+            s = masks.foot[:, j] & ~idr.rejected
+            e.append(idr.ground_force[s, j, 0] - meas.force[s, j, 0])
+        e = np.concatenate(e)
+        return float(np.sqrt(np.mean(e ** 2)))
+
+    opt = minimize_scalar(cost, bounds=bounds, method="bounded", options={"xatol": 1e-4})
+    return {"r_to": float(opt.x), "ap_rmse_bw_pct": 100.0 * float(opt.fun) / bw}
+
+
+def plot_validation(val: Validation, path, title: str = "") -> Path:
+    """PNG of predicted vs measured vertical and fore-aft force per foot (matplotlib, Agg);
+    frames outside each foot's mask are shaded."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = val.result.states.t
+    bw = val.body_mass * G
+    fig, axs = plt.subplots(2, 2, figsize=(11, 6.5), sharex=True)
+    for j, side in enumerate(("right", "left")):
+        for i, (comp, lab) in enumerate(((1, "vertical"), (0, "fore-aft"))):
+            ax = axs[i, j]
+            ax.plot(t, 100 * val.measured.force[:, j, comp] / bw, "k-", lw=1.4, label="measured")
+            ax.plot(t, 100 * val.idr.ground_force[:, j, comp] / bw, "C3--", lw=1.4,
+                    label="predicted (kinematics only)")
+            for a, b in _runs(~val.masks.foot[:, j]):
+                ax.axvspan(t[a], t[b - 1],
+                           color="0.85", lw=0)
+            st = val.summary[side][("vertical" if comp == 1 else "ap")]
+            ax.set_title(f"{side} foot, {lab}: r {st['r']:.3f}, RMSE {st['rmse_bw_pct']:.1f} % BW",
+                         fontsize=9)
+            ax.set_ylabel("% body weight")
+            ax.grid(alpha=0.3)
+            if i == 1:
+                ax.set_xlabel("time (s)")
+    axs[0, 0].legend(fontsize=8, loc="upper right")
+    fig.suptitle(title + "  (grey: frames not compared)", fontsize=10)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
