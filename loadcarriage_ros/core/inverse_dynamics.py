@@ -505,6 +505,11 @@ def _hs_ratios(dsv, lead, p, ratio, memory):
     if memory is None:
         memory = (False, -1, np.nan, np.nan)
     m_ds, m_lead, m_p, m_r = memory
+    if N == 1:                                   # streaming: the same rule on scalars
+        d, ld, pp = bool(dsv[0]), int(lead[0]), float(p[0])
+        cont = m_ds and m_lead == ld and m_p <= pp
+        r = (float(ratio[0]) if not cont else m_r) if d else np.nan
+        return np.array([r]), (d, ld, pp, r)
     prev_ds = np.concatenate([[m_ds], dsv[:-1]])
     prev_lead = np.concatenate([[m_lead], lead[:-1]])
     prev_p = np.concatenate([[m_p], p[:-1]])
