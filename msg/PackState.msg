@@ -3,8 +3,10 @@
 std_msgs/Header header
 uint32 frame                  # mocap frame index
 
-# Slide of the pack along the trunk axis (waist -> neck, y_p), from its rest position.
+# Slide of the pack along the trunk axis (waist -> neck, y_p), from the unloaded spring's
+# position (u = 0: suspension force zero); u_rel from the upright static equilibrium.
 float64 u                     # m
+float64 u_rel                 # m, u - u_static with u_static = upright static equilibrium
 float64 u_dot                 # m/s
 float64 u_ddot                # m/s^2
 

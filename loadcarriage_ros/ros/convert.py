@@ -1,0 +1,259 @@
+"""Core data <-> ROS messages, and the sagittal <-> REP-103 lab frame mapping (one place).
+
+Frames:
+  * core (the paper's sagittal frame): X forward, Y up, Z = X x Y to the subject's right;
+  * ROS lab frame (REP-103, z up): x forward, y left, z up. So x = X, y = -Z, z = Y, and a
+    moment about sagittal +Z (CCW in the sagittal view) is a torque about ROS -y.
+
+Float64 values travel bit-exact (CDR float64), so a node that rebuilds core arrays from a
+message computes exactly what the batch pipeline computes. Time stamps: a frame's time t (s) is
+sent as integer nanoseconds (``stamp_ns``) and read back as ``sec + nanosec * 1e-9``; the
+bag reader does the same, so batch and graph see identical times.
+"""
+
+from __future__ import annotations
+
+import array
+import math
+
+import numpy as np
+
+from ..core.types import ContactState, SegmentFrames, SegmentStates
+
+LAB_FRAME = "lab"            # REP-103 z-up lab frame of the 3-D messages
+SAGITTAL_FRAME = "sagittal"  # the core's frame (x forward, y up) of the custom messages
+FOOT_NAMES = ("right", "left")
+
+
+# ----------------------------------------------------------------------------- time
+def stamp_ns(t: float) -> int:
+    return int(round(float(t) * 1e9))
+
+
+def to_time(t: float):
+    from builtin_interfaces.msg import Time
+    ns = stamp_ns(t)
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def from_time(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def time_key(stamp) -> int:
+    """Exact join key of a header stamp (integer nanoseconds)."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def header(t: float, frame_id: str = SAGITTAL_FRAME):
+    from std_msgs.msg import Header
+    return Header(stamp=to_time(t), frame_id=frame_id)
+
+
+def _darr(x) -> array.array:
+    a = array.array("d")
+    a.frombytes(np.ascontiguousarray(x, dtype=np.float64).tobytes())
+    return a
+
+
+def _np(a) -> np.ndarray:
+    return np.frombuffer(a, dtype=np.float64) if isinstance(a, array.array) \
+        else np.asarray(a, dtype=np.float64)
+
+
+# ----------------------------------------------------------------------------- sagittal <-> lab
+def sagittal_to_lab_vector(vx: float, vy: float) -> tuple[float, float, float]:
+    """A sagittal (X forward, Y up) vector as REP-103 (x forward, y left, z up)."""
+    return float(vx), 0.0, float(vy)
+
+
+def sagittal_to_lab_moment(mz: float) -> tuple[float, float, float]:
+    """A moment about sagittal +Z (to the right) as a REP-103 torque (about -y)."""
+    return 0.0, -float(mz), 0.0
+
+
+def lab_to_sagittal_point(p, forward=(1.0, 0.0, 0.0), up=(0.0, 0.0, 1.0)) -> tuple[float, float]:
+    """A lab point (3-vector) projected to the sagittal plane given the lab's forward and up axes."""
+    p = np.asarray(p, float)
+    return float(p @ np.asarray(forward, float)), float(p @ np.asarray(up, float))
+
+
+# ----------------------------------------------------------------------------- segments
+def frame_to_msg(frames: SegmentFrames, k: int, frame_index: int | None = None):
+    """Raw row k of SegmentFrames as a SegmentKinematics message (endpoints only)."""
+    from loadcarriage_ros.msg import SegmentKinematics
+    prox, dist = frames.proximal[k], frames.distal[k]
+    msg = SegmentKinematics()
+    msg.header = header(frames.t[k])
+    msg.frame = int(k if frame_index is None else frame_index)
+    msg.names = list(frames.names)
+    msg.proximal_x, msg.proximal_y = _darr(prox[:, 0]), _darr(prox[:, 1])
+    msg.distal_x, msg.distal_y = _darr(dist[:, 0]), _darr(dist[:, 1])
+    msg.floor_y = float(frames.floor_y)
+    msg.filtered = False
+    msg.valid = bool(np.isfinite(prox).all() and np.isfinite(dist).all())
+    msg.filled = 0
+    return msg
+
+
+def raw_from_msg(msg) -> tuple[float, tuple[str, ...], np.ndarray, np.ndarray, float]:
+    """(t, names, proximal (S,2), distal (S,2), floor_y) of a raw SegmentKinematics message."""
+    prox = np.stack([_np(msg.proximal_x), _np(msg.proximal_y)], axis=-1)
+    dist = np.stack([_np(msg.distal_x), _np(msg.distal_y)], axis=-1)
+    return from_time(msg.header.stamp), tuple(msg.names), prox, dist, float(msg.floor_y)
+
+
+def states_to_msg(states: SegmentStates, i: int, frame_index: int):
+    """Row i of filtered SegmentStates as a SegmentKinematics message (with derivatives)."""
+    from loadcarriage_ros.msg import SegmentKinematics
+    msg = SegmentKinematics()
+    msg.header = header(float(states.t[i]))
+    msg.frame = int(frame_index)
+    msg.names = list(states.names)
+    msg.proximal_x, msg.proximal_y = _darr(states.proximal[i, :, 0]), _darr(states.proximal[i, :, 1])
+    msg.distal_x, msg.distal_y = _darr(states.distal[i, :, 0]), _darr(states.distal[i, :, 1])
+    msg.com_x, msg.com_y = _darr(states.com[i, :, 0]), _darr(states.com[i, :, 1])
+    msg.angle = _darr(states.angle[i])
+    msg.com_vx, msg.com_vy = _darr(states.com_vel[i, :, 0]), _darr(states.com_vel[i, :, 1])
+    msg.omega = _darr(states.omega[i])
+    msg.com_ax, msg.com_ay = _darr(states.com_acc[i, :, 0]), _darr(states.com_acc[i, :, 1])
+    msg.alpha = _darr(states.alpha[i])
+    msg.floor_y = float(states.floor_y)
+    msg.filtered = True
+    msg.valid = bool(np.asarray(states.valid)[i])
+    msg.filled = int(np.asarray(states.filled)[i])
+    return msg
+
+
+def states_from_msg(msg) -> SegmentStates:
+    """A filtered SegmentKinematics message as SegmentStates with N = 1 (bit-exact floats)."""
+    def xy(a, b):
+        return np.stack([_np(a), _np(b)], axis=-1)[None]
+
+    return SegmentStates(
+        t=np.array([from_time(msg.header.stamp)]), names=tuple(msg.names),
+        proximal=xy(msg.proximal_x, msg.proximal_y), distal=xy(msg.distal_x, msg.distal_y),
+        com=xy(msg.com_x, msg.com_y), com_vel=xy(msg.com_vx, msg.com_vy),
+        com_acc=xy(msg.com_ax, msg.com_ay), angle=_np(msg.angle)[None].copy(),
+        omega=_np(msg.omega)[None].copy(), alpha=_np(msg.alpha)[None].copy(),
+        valid=np.array([bool(msg.valid)]), filled=np.array([int(msg.filled)]),
+        floor_y=float(msg.floor_y))
+
+
+# ----------------------------------------------------------------------------- gait
+def contact_to_msg(t: float, contact: ContactState, frame_index: int):
+    from loadcarriage_ros.msg import GaitPhase
+    msg = GaitPhase()
+    msg.header = header(t)
+    msg.frame = int(frame_index)
+    msg.stance_right = bool(contact.stance[0, 0])
+    msg.stance_left = bool(contact.stance[0, 1])
+    msg.ds_progress = float(contact.ds_progress[0])
+    msg.leading = int(contact.leading[0])
+    msg.ds_duration = float(contact.ds_duration[0])
+    return msg
+
+
+def contact_from_msg(msg) -> ContactState:
+    return ContactState(stance=np.array([[msg.stance_right, msg.stance_left]], bool),
+                        ds_progress=np.array([msg.ds_progress], float),
+                        leading=np.array([msg.leading], int),
+                        ds_duration=np.array([msg.ds_duration], float))
+
+
+def event_to_msg(ev, frame_index: int):
+    from loadcarriage_ros.msg import GaitEvent
+    msg = GaitEvent()
+    msg.header = header(ev.t)
+    msg.type = GaitEvent.HEEL_STRIKE if ev.kind == "HS" else GaitEvent.TOE_OFF
+    msg.foot = FOOT_NAMES[0] if ev.foot == "r" else FOOT_NAMES[1]
+    msg.frame = int(frame_index)
+    return msg
+
+
+# ----------------------------------------------------------------------------- pack
+def pack_to_msgs(sample, straps, frame_index: int):
+    """(PackState, WrenchStamped in the REP-103 lab frame, StrapForces) of one PackSample."""
+    from geometry_msgs.msg import WrenchStamped
+    from loadcarriage_ros.msg import PackState, StrapForces
+    t = sample.t
+    st = PackState()
+    st.header = header(t)
+    st.frame = int(frame_index)
+    st.u, st.u_dot, st.u_ddot = float(sample.u), float(sample.ud), float(sample.udd)
+    if hasattr(st, "u_rel"):
+        st.u_rel = float(sample.u_rel)
+    st.force_normal, st.force_tangential = float(sample.F_xp), float(sample.F_yp)
+    st.moment = float(sample.M_zp)
+    com = sample.com if sample.com is not None else (math.nan, math.nan)
+    st.pack_com_x, st.pack_com_y = float(com[0]), float(com[1])
+
+    fx, fy = (float(v) for v in np.asarray(sample.wrench.force).reshape(2))
+    mz = float(np.asarray(sample.wrench.moment).reshape(-1)[0])
+    w = WrenchStamped()
+    w.header = header(t, LAB_FRAME)
+    w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = sagittal_to_lab_vector(fx, fy)
+    w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z = sagittal_to_lab_moment(mz)
+
+    sf = StrapForces()
+    sf.header = header(t)
+    sf.frame = int(frame_index)
+    sf.shoulder_normal, sf.hip_normal = (float(v) for v in straps.normal[0])
+    sf.shoulder_tangential, sf.hip_tangential = (float(v) for v in straps.tangential[0])
+    sf.resultant_x, sf.resultant_y, sf.resultant_moment = fx, fy, mz
+    return st, w, sf
+
+
+def wrench_from_msg(msg):
+    """A WrenchStamped (REP-103 lab frame) as the sagittal (force (1,2), moment (1,)) on the trunk."""
+    from ..core.types import BodyWrench
+    f, tq = msg.wrench.force, msg.wrench.torque
+    return BodyWrench(segment="trunk", force=np.array([[f.x, f.z]]), moment=np.array([-tq.y]))
+
+
+# ----------------------------------------------------------------------------- inverse dynamics
+def id_to_msgs(res, t: float, frame_index: int, contact: ContactState):
+    """(GroundReaction right, GroundReaction left, JointLoads) of one frame of an IDResult."""
+    from loadcarriage_ros.msg import GroundReaction, JointLoads
+    out = []
+    for f, name in enumerate(FOOT_NAMES):
+        g = GroundReaction()
+        g.header = header(t)
+        g.frame = int(frame_index)
+        g.foot = name
+        g.in_contact = bool(contact.stance[0, f])
+        g.force_x, g.force_y = (float(v) for v in res.ground_force[0, f])
+        g.cop_x, g.cop_y = (float(v) for v in res.cop[0, f])
+        g.moment_ankle = float(res.ground_moment[0, f])
+        g.ds_progress = float(contact.ds_progress[0])
+        out.append(g)
+    j = JointLoads()
+    j.header = header(t)
+    j.frame = int(frame_index)
+    j.names = list(res.joint_names)
+    j.force_x, j.force_y = _darr(res.joint_force[0, :, 0]), _darr(res.joint_force[0, :, 1])
+    j.moment = _darr(res.joint_moment[0])
+    j.power = _darr(res.joint_power[0])
+    j.residual_force_x, j.residual_force_y = (float(v) for v in res.residual_force[0])
+    j.residual_moment = float(res.residual_moment[0])
+    out.append(j)
+    return tuple(out)
+
+
+def joint_power_from_msg(msg) -> tuple[float, np.ndarray]:
+    return from_time(msg.header.stamp), _np(msg.power).copy()
+
+
+# ----------------------------------------------------------------------------- energetics
+def cycle_to_msg(cycle, index: int, joint_names):
+    from loadcarriage_ros.msg import GaitCycleEnergetics
+    m = GaitCycleEnergetics()
+    m.header = header(cycle.end)
+    m.cycle = int(index)
+    m.start, m.end = to_time(cycle.start), to_time(cycle.end)
+    m.joints = list(joint_names)
+    m.mee = _darr(cycle.mee)
+    m.positive_work = _darr(cycle.positive)
+    m.negative_work = _darr(cycle.negative)
+    m.mee_total = float(cycle.total)
+    return m

@@ -1,0 +1,68 @@
+"""Energetics node: accumulates joint power and publishes the mechanical energy expenditure of
+every completed gait cycle (core.energetics.MeeAccumulator; Aleshinsky MEE).
+
+in:  /loadcarriage/joint_loads   JointLoads
+     /loadcarriage/gait_events   GaitEvent (heel strikes of ``cycle_foot`` bound the cycles)
+out: /loadcarriage/energetics    GaitCycleEnergetics (one per cycle)
+"""
+
+from __future__ import annotations
+
+from ..core.energetics import MeeAccumulator
+from ..core.errors import DataError
+from . import convert
+from .common import T_ENERGETICS, T_GAIT_EVENTS, T_JOINT_LOADS, GraphNode
+
+
+class EnergeticsNode(GraphNode):
+    def __init__(self, cycle_foot: str = "r", *, id_node: str = "inverse_dynamics",
+                 kinematics_node: str = "kinematics", name: str = "energetics", **kw):
+        super().__init__(name, **kw)
+        from loadcarriage_ros.msg import GaitCycleEnergetics, GaitEvent, JointLoads
+        self.foot = "right" if cycle_foot == "r" else "left"
+        self.acc: MeeAccumulator | None = None
+        self.joint_names: tuple[str, ...] = ()
+        self.cycles: list = []
+        self._pending_bounds: list[float] = []
+        self.pub = self.output(T_ENERGETICS, GaitCycleEnergetics)
+        self.input(T_JOINT_LOADS, JointLoads, self.on_loads, id_node)
+        self.input(T_GAIT_EVENTS, GaitEvent, self.on_event, kinematics_node)
+        self._hs_type = GaitEvent.HEEL_STRIKE
+
+    def _publish(self, cycle) -> None:
+        if cycle is None:
+            return
+        self.send(self.pub, convert.cycle_to_msg(cycle, len(self.cycles), self.joint_names))
+        self.cycles.append(cycle)
+
+    def on_loads(self, msg) -> None:
+        t, power = convert.joint_power_from_msg(msg)
+        if self.acc is None:
+            self.joint_names = tuple(msg.names)
+            self.acc = MeeAccumulator(len(self.joint_names), self.joint_names)
+            for b in self._pending_bounds:
+                self._publish(self.acc.close_cycle(b))
+            self._pending_bounds.clear()
+        try:
+            for c in self.acc.step(t, power):
+                self._publish(c)
+        except DataError as exc:
+            self.rejected += 1
+            self.get_logger().warning(f"frame {msg.frame}: {exc}")
+
+    def on_event(self, msg) -> None:
+        if msg.type != self._hs_type or msg.foot != self.foot:
+            return
+        t = convert.from_time(msg.header.stamp)
+        if self.acc is None:
+            self._pending_bounds.append(t)
+            return
+        try:
+            self._publish(self.acc.close_cycle(t))
+        except DataError as exc:
+            self.rejected += 1
+            self.get_logger().warning(f"gait event at {t:.3f} s: {exc}")
+
+    def status_values(self):
+        return {"cycles": len(self.cycles),
+                "last MEE (J)": round(self.cycles[-1].total, 2) if self.cycles else "none"}

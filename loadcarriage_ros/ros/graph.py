@@ -1,0 +1,319 @@
+"""The node graph: builds the nodes from one JSON-able spec, runs them in one process
+(executor.make_executor) or each in its own process, and waits for an exact end of stream.
+
+    source (bag replay | live mocap) -> kinematics -> pack -> inverse_dynamics -> energetics
+                                              \\______________/            recorder (all topics)
+
+The spec (``GraphSpec``) holds everything a node needs to build itself, so a node started in a
+child process (``python -m loadcarriage_ros.ros.node_main NAME SPEC.json``) is configured
+exactly like the in-process one.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from ..core.errors import ConfigError, DataError
+from ..core.pack import PackModel
+from ..core.pipeline import (PipelineConfig, first_cycle_rows, load_config, loop_frames)
+from ..core.types import SegmentFrames
+
+NODE_NAMES = ("source", "kinematics", "pack", "inverse_dynamics", "energetics", "recorder")
+
+
+@dataclass
+class GraphSpec:
+    """Everything that defines one run of the graph (JSON-serialisable)."""
+
+    output: str
+    bag: str | None = None
+    live: str | None = None                 # live mocap config YAML (instead of ``bag``)
+    body_mass: float | None = None
+    pipeline_config: str | None = None      # default config/pipeline.yaml
+    overrides: dict = field(default_factory=dict)
+    pack: bool = True
+    pack_config: str | None = None          # default: the pipeline config's pack.model
+    pack_mass: float | None = None
+    loop: int = 1
+    speed: float = 0.0
+    window: int = 48
+    end_timeout: float = 10.0
+    rerun: bool = False
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self))
+
+    @classmethod
+    def from_json(cls, text: str) -> "GraphSpec":
+        return cls(**json.loads(text))
+
+
+def pipeline_config(spec: GraphSpec) -> PipelineConfig:
+    """The PipelineConfig of a spec (body mass from the spec or the bag's metadata)."""
+    mass = spec.body_mass
+    if mass is None and spec.bag:
+        from ..io.bag import bag_custom_data
+        meta = bag_custom_data(spec.bag)
+        if "body_mass" in meta:
+            try:
+                mass = float(meta["body_mass"])
+            except ValueError:
+                raise DataError(f"{spec.bag}: metadata body_mass = {meta['body_mass']!r} is not "
+                                "a number") from None
+    if mass is None:
+        raise ConfigError("the body mass is not known: pass --mass (the bag does not say)")
+    pack: PackModel | None | str
+    if not spec.pack:
+        pack = None
+    elif spec.pack_config:
+        pack = PackModel.from_yaml(spec.pack_config)
+    else:
+        pack = "config"
+    cfg = load_config(spec.pipeline_config, overrides=spec.overrides, body_mass=mass, pack=pack)
+    if cfg.pack is not None and spec.pack_mass is not None:
+        cfg = cfg.with_pack(cfg.pack.with_mass(spec.pack_mass)) if hasattr(cfg.pack, "with_mass") \
+            else cfg.with_pack(_pack_with_mass(cfg.pack, spec.pack_mass))
+    if cfg.lag_frames is None:
+        raise ConfigError("the graph streams: kinematics.lag_frames must be a number of frames")
+    return cfg
+
+
+def _pack_with_mass(model: PackModel, mass: float) -> PackModel:
+    """The same pack with another mass, keeping its stiffness ratio k and damping ratio zeta."""
+    if not (mass > 0):
+        raise ConfigError(f"--pack-mass {mass}: expected a mass > 0 kg")
+    from dataclasses import replace
+    import math
+    scale = mass / model.mass
+    a1 = model.a1           # K stays K = k K0 (k is a property of the suspension, not the load)
+    b1 = model.zeta * 2.0 * math.sqrt(a1 * mass)
+    inertia = model.inertia * scale
+    return PackModel.from_dict({"pack": {"mass": mass, "inertia": inertia, "d_x": model.d_x,
+                                         "d_y": model.d_y},
+                                "suspension": {"a1": a1, "a2": model.a2, "a3": model.a3,
+                                               "b1": b1, "b2": model.b2, "b3": model.b3,
+                                               "c1": model.c1, "c2": model.c2, "c3": model.c3,
+                                               "K0": model.K0},
+                                "straps": {"shoulder_y": model.straps.shoulder_y,
+                                           "hip_y": model.straps.hip_y,
+                                           "hip_tangential_share":
+                                               model.straps.hip_tangential_share}},
+                               source=f"{model.source} with --pack-mass {mass}")
+
+
+def source_frames(spec: GraphSpec, cfg: PipelineConfig) -> tuple[SegmentFrames, dict]:
+    """The frames the replay source publishes: the bag, or one gait cycle of it looped."""
+    from ..io.bag import read_segment_bag
+    if not spec.bag:
+        raise ConfigError("no --bag to replay")
+    frames = read_segment_bag(spec.bag)
+    info: dict = {"bag": str(spec.bag), "bag_frames": len(frames), "loop": spec.loop}
+    if spec.loop and spec.loop > 1:
+        from ..core.gait import detect_events
+        from ..core.kinematics import segment_states
+        from ..core.pipeline import heel_strikes
+        st = segment_states(frames, cfg.body.com_fractions(frames.names), cfg.cutoff_hz,
+                            cfg.order, cfg.max_gap)
+        ev = detect_events(st, **cfg.detector_params)
+        hs = heel_strikes(ev, cfg.gait["cycle_foot"])
+        rows = first_cycle_rows(st.t, list(zip(hs[:-1], hs[1:])))
+        if rows is None:
+            raise DataError(f"{spec.bag}: no complete gait cycle to loop (--loop needs one)")
+        frames = loop_frames(frames, rows[0], rows[1], int(spec.loop))
+        info["loop_rows"] = list(rows)
+    info["frames"] = len(frames)
+    return frames, info
+
+
+def recorded_topics(cfg: PipelineConfig):
+    """(topic, message class, publishing node) of everything the recorder writes."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import WrenchStamped
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import String
+    from loadcarriage_ros.msg import (GaitCycleEnergetics, GaitEvent, GaitPhase, GroundReaction,
+                                      JointLoads, PackState, SegmentKinematics, StrapForces)
+    from . import common as c
+    topics = [(c.T_SEGMENTS, SegmentKinematics, "source"), (c.T_CLOCK, Clock, "source"),
+              (c.T_KINEMATICS, SegmentKinematics, "kinematics"),
+              (c.T_GAIT_EVENTS, GaitEvent, "kinematics"), (c.T_GAIT_PHASE, GaitPhase, "kinematics"),
+              (c.T_GROUND_RIGHT, GroundReaction, "inverse_dynamics"),
+              (c.T_GROUND_LEFT, GroundReaction, "inverse_dynamics"),
+              (c.T_JOINT_LOADS, JointLoads, "inverse_dynamics"),
+              (c.T_ENERGETICS, GaitCycleEnergetics, "energetics"),
+              (c.T_DIAGNOSTICS, DiagnosticArray, None), (c.CONTROL_TOPIC, String, None)]
+    if cfg.pack is not None:
+        topics += [(c.T_PACK_STATE, PackState, "pack"), (c.T_PACK_WRENCH, WrenchStamped, "pack"),
+                   (c.T_PACK_STRAPS, StrapForces, "pack")]
+    return topics
+
+
+def expected_subscribers(cfg: PipelineConfig) -> dict[str, int]:
+    """Subscriptions each graph topic has once the whole graph is up (the source waits for them)."""
+    from . import common as c
+    pack = cfg.pack is not None
+    subs = {c.T_SEGMENTS: 2, c.T_KINEMATICS: 3 if pack else 2, c.T_GAIT_PHASE: 2,
+            c.T_GAIT_EVENTS: 2, c.T_JOINT_LOADS: 3, c.T_GROUND_RIGHT: 1, c.T_GROUND_LEFT: 1,
+            c.T_ENERGETICS: 1}
+    if pack:
+        subs.update({c.T_PACK_STATE: 1, c.T_PACK_WRENCH: 2, c.T_PACK_STRAPS: 1})
+    return subs
+
+
+def node_names(cfg: PipelineConfig) -> tuple[str, ...]:
+    return tuple(n for n in NODE_NAMES if n != "pack" or cfg.pack is not None)
+
+
+def build_node(name: str, spec: GraphSpec, cfg: PipelineConfig, frames: SegmentFrames | None,
+               rate_hz: float):
+    """One node of the graph, configured from the spec."""
+    kw = {"end_timeout": spec.end_timeout}
+    if name == "source":
+        from .source_node import ReplaySource
+        return ReplaySource(frames, speed=spec.speed, window=spec.window,
+                            expected_subscribers=expected_subscribers(cfg), **kw)
+    if name == "kinematics":
+        from .kinematics_node import KinematicsNode
+        return KinematicsNode(cfg, rate_hz, **kw)
+    if name == "pack":
+        from .pack_node import PackNode
+        return PackNode(cfg.pack, cfg.substeps, cfg.pack_start, **kw)
+    if name == "inverse_dynamics":
+        from .id_node import InverseDynamicsNode
+        return InverseDynamicsNode(cfg, with_pack=cfg.pack is not None, **kw)
+    if name == "energetics":
+        from .energetics_node import EnergeticsNode
+        return EnergeticsNode(cfg.gait["cycle_foot"], **kw)
+    if name == "recorder":
+        from .recorder_node import RecorderNode
+        return RecorderNode(Path(spec.output) / "recording", recorded_topics(cfg), **kw)
+    raise ConfigError(f"unknown node {name!r}; known: {NODE_NAMES}")
+
+
+def _rate_of(frames: SegmentFrames) -> float:
+    from ..core.kinematics import estimate_rate
+    return estimate_rate(frames.t)
+
+
+class _Stop:
+    def __init__(self):
+        self.requested = False
+        self.signal: int | None = None
+
+    def __call__(self, signum, _frame):
+        self.requested = True
+        self.signal = signum
+
+
+def run_in_process(spec: GraphSpec, *, timeout: float | None = None) -> dict:
+    """Run the whole graph in this process; returns the node reports and timings."""
+    import rclpy
+    from .executor import make_executor
+
+    cfg = pipeline_config(spec)
+    frames, info = source_frames(spec, cfg)
+    rate = _rate_of(frames)
+    Path(spec.output).mkdir(parents=True, exist_ok=True)
+    stop = _Stop()
+    old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    own_context = not rclpy.ok()
+    if own_context:
+        from rclpy.signals import SignalHandlerOptions
+        rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+    nodes = {}
+    executor = make_executor()
+    t0 = time.monotonic()
+    try:
+        # downstream first, so every subscription exists before the source starts publishing
+        for name in reversed(node_names(cfg)):
+            nodes[name] = build_node(name, spec, cfg, frames, rate)
+            executor.add_node(nodes[name])
+        recorder = nodes["recorder"]
+        deadline = None if timeout is None else t0 + timeout
+        while not recorder.closed:
+            executor.spin_once(timeout_sec=0.05)
+            if stop.requested:
+                break
+            if deadline is not None and time.monotonic() > deadline:
+                info["timed_out"] = True
+                break
+        interrupted = not recorder.closed
+        recorder.stop()
+        wall = time.monotonic() - t0
+        reports = {n: node.report() for n, node in nodes.items()}
+    finally:
+        for node in nodes.values():
+            executor.remove_node(node)
+            node.destroy_node()
+        if own_context:
+            rclpy.try_shutdown()
+        for s, h in old.items():
+            signal.signal(s, h)
+    info.update({"mode": "one process", "wall_s": wall, "interrupted": interrupted,
+                 "signal": stop.signal, "rate_hz": rate})
+    return {"info": info, "nodes": reports}
+
+
+def run_processes(spec: GraphSpec, *, timeout: float | None = None) -> dict:
+    """Each node in its own process (real inter-process DDS). The nodes' reports come back as
+    JSON files in ``OUTPUT/nodes/``."""
+    cfg = pipeline_config(spec)
+    frames, info = source_frames(spec, cfg)   # validates the bag before anything starts
+    out = Path(spec.output)
+    (out / "nodes").mkdir(parents=True, exist_ok=True)
+    spec_path = out / "nodes" / "spec.json"
+    spec_path.write_text(spec.to_json())
+    stop = _Stop()
+    old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    procs: dict[str, subprocess.Popen] = {}
+    t0 = time.monotonic()
+    try:
+        names = list(reversed(node_names(cfg)))
+        for name in names:
+            report = out / "nodes" / f"{name}.json"
+            report.unlink(missing_ok=True)
+            procs[name] = subprocess.Popen(
+                [sys.executable, "-m", "loadcarriage_ros.ros.node_main", name, str(spec_path)],
+                stdin=subprocess.DEVNULL, env=os.environ.copy())
+        deadline = None if timeout is None else t0 + timeout
+        while procs["recorder"].poll() is None:
+            time.sleep(0.05)
+            if stop.requested or (deadline is not None and time.monotonic() > deadline):
+                info["timed_out"] = not stop.requested
+                break
+        interrupted = procs["recorder"].poll() is None
+        grace = time.monotonic() + 5.0      # the others exit by themselves on the recorder's end
+        while not interrupted and time.monotonic() < grace and \
+                any(p.poll() is None for p in procs.values()):
+            time.sleep(0.05)
+        for name in names:
+            p = procs[name]
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for name in names:
+            try:
+                procs[name].wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                procs[name].kill()
+        wall = time.monotonic() - t0
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
+        for s, h in old.items():
+            signal.signal(s, h)
+    reports = {}
+    for name in procs:
+        f = out / "nodes" / f"{name}.json"
+        reports[name] = json.loads(f.read_text()) if f.exists() else {"error": "no report"}
+        reports[name]["exit_code"] = procs[name].returncode
+    info.update({"mode": "processes", "wall_s": wall, "interrupted": interrupted,
+                 "signal": stop.signal, "rate_hz": _rate_of(frames)})
+    return {"info": info, "nodes": reports}

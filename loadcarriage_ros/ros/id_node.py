@@ -1,0 +1,90 @@
+"""Inverse-dynamics node: joins the filtered kinematics, the contact state and the pack wrench
+of each frame by exact time stamp and runs core.inverse_dynamics (eqs 1, 3, transfer rules).
+
+in:  /loadcarriage/kinematics    SegmentKinematics (filtered)
+     /loadcarriage/gait_phase    GaitPhase
+     /loadcarriage/pack/wrench   WrenchStamped (only when a pack is carried)
+out: /loadcarriage/ground/right, /loadcarriage/ground/left   GroundReaction
+     /loadcarriage/joint_loads   JointLoads
+
+Joins: bounded caches keyed by the stamp in integer nanoseconds; a frame whose parts do not all
+arrive within ``cache_frames`` newer frames is evicted and counted as dropped ("join_evicted").
+A frame whose kinematics is invalid is still published (NaN loads, counted as rejected), so
+every frame of the stream has an answer.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+
+from ..core.inverse_dynamics import InverseDynamicsStream
+from ..core.pipeline import PipelineConfig
+from . import convert
+from .common import (T_GAIT_PHASE, T_GROUND_LEFT, T_GROUND_RIGHT, T_JOINT_LOADS, T_KINEMATICS,
+                     T_PACK_WRENCH, GraphNode)
+
+
+class InverseDynamicsNode(GraphNode):
+    def __init__(self, cfg: PipelineConfig, *, with_pack: bool, kinematics_node: str = "kinematics",
+                 pack_node: str = "pack", cache_frames: int = 240, name: str = "inverse_dynamics",
+                 **kw):
+        super().__init__(name, **kw)
+        from geometry_msgs.msg import WrenchStamped
+        from loadcarriage_ros.msg import GaitPhase, GroundReaction, JointLoads, SegmentKinematics
+        self.cfg = cfg
+        self.stream = InverseDynamicsStream(cfg.body, **cfg.id_params)
+        self.with_pack = bool(with_pack)
+        self.cache_frames = int(cache_frames)
+        self._parts: OrderedDict[int, dict] = OrderedDict()
+        self.pub_right = self.output(T_GROUND_RIGHT, GroundReaction)
+        self.pub_left = self.output(T_GROUND_LEFT, GroundReaction)
+        self.pub_joints = self.output(T_JOINT_LOADS, JointLoads)
+        self.input(T_KINEMATICS, SegmentKinematics, lambda m: self._part(m, "kin"),
+                   kinematics_node)
+        self.input(T_GAIT_PHASE, GaitPhase, lambda m: self._part(m, "phase"), kinematics_node)
+        if self.with_pack:
+            self.input(T_PACK_WRENCH, WrenchStamped, lambda m: self._part(m, "pack"), pack_node)
+        self.notes["join_evicted"] = 0
+
+    def _needed(self, parts: dict) -> bool:
+        if "kin" not in parts or "phase" not in parts:
+            return False
+        if not self.with_pack:
+            return True
+        # invalid kinematics have no pack output: solve (and reject) without it
+        return "pack" in parts or not parts["kin"].valid
+
+    def _part(self, msg, kind: str) -> None:
+        key = convert.time_key(msg.header.stamp)
+        parts = self._parts.setdefault(key, {})
+        parts[kind] = msg
+        if self._needed(parts):
+            del self._parts[key]
+            self._solve(parts)
+        while len(self._parts) > self.cache_frames:
+            self._parts.popitem(last=False)
+            self.notes["join_evicted"] += 1
+
+    def _solve(self, parts: dict) -> None:
+        kin = parts["kin"]
+        states = convert.states_from_msg(kin)
+        contact = convert.contact_from_msg(parts["phase"])
+        wrench = convert.wrench_from_msg(parts["pack"]) if "pack" in parts else None
+        res = self.stream.step(states, contact, wrench)
+        if res.rejected[0]:
+            self.rejected += 1
+        for reason, n in res.counts.items():
+            if reason not in ("frames", "rejected") and n:
+                self.notes[f"frames_{reason}"] = self.notes.get(f"frames_{reason}", 0) + int(n)
+        right, left, joints = convert.id_to_msgs(res, float(states.t[0]), kin.frame, contact)
+        self.send(self.pub_right, right)
+        self.send(self.pub_left, left)
+        self.send(self.pub_joints, joints)
+
+    def finish(self) -> None:
+        if self._parts:
+            self.notes["join_evicted"] += len(self._parts)
+            self._parts.clear()
+
+    def status_values(self):
+        return {"join cache": len(self._parts), "join evicted": self.notes["join_evicted"]}

@@ -1,0 +1,113 @@
+"""Recorder node: every topic of the graph, from raw CDR bytes, into one rosbag2 MCAP bag
+(folder with metadata.yaml and offered QoS profiles), readable by rosbags, the mcap reader and
+the Rerun viewer.
+
+Log time of a message = its header stamp (the mocap frame's time; /clock's time) where the
+message has one, else the receive time, so a replayed trial and a live one align on mocap time.
+The bag is finished (index, summary, metadata.yaml) when the graph has ended and every message
+the nodes declared has arrived, or on stop(). A write error (e.g. a full disk) stops the
+recording with an error in the log and on /diagnostics; the analysis nodes go on.
+"""
+
+from __future__ import annotations
+
+import shutil
+import struct
+from pathlib import Path
+
+from ..io.bag import typestore
+from .common import CONTROL_TOPIC, DATA_QOS, GraphNode
+
+#: message types whose CDR begins with a std_msgs/Header or a builtin_interfaces/Time
+_STAMPED_PREFIXES = ("loadcarriage_ros/msg/", "geometry_msgs/msg/WrenchStamped",
+                     "diagnostic_msgs/msg/DiagnosticArray", "rosgraph_msgs/msg/Clock",
+                     "geometry_msgs/msg/PoseStamped")
+
+
+def _qos_profile_yaml() -> list:
+    from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
+                                    QosReliability, QosTime)
+    zero = QosTime(0, 0)
+    return [Qos(QosHistory.KEEP_LAST, DATA_QOS.depth, QosReliability.RELIABLE,
+                QosDurability.VOLATILE, zero, zero, QosLiveliness.AUTOMATIC, zero, False)]
+
+
+def ros_type_name(msg_type) -> str:
+    """'pkg/msg/Name' of a generated rclpy message class."""
+    mod = msg_type.__module__.split(".")
+    return f"{mod[0]}/msg/{msg_type.__name__}"
+
+
+class RecorderNode(GraphNode):
+    """``topics``: list of (topic, message class, publishing node name)."""
+
+    def __init__(self, out_dir: str | Path, topics, *, name: str = "recorder", **kw):
+        super().__init__(name, **kw)
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        self.out_dir = Path(out_dir)
+        if self.out_dir.exists():
+            shutil.rmtree(self.out_dir)
+        self.out_dir.parent.mkdir(parents=True, exist_ok=True)
+        self.writer = Writer(self.out_dir, version=9, storage_plugin=StoragePlugin.MCAP)
+        self.writer.open()
+        self.store = typestore()
+        self.error: str | None = None
+        self.recorded: dict[str, int] = {}
+        self.not_recorded = 0
+        self._conns = {}
+        qos = _qos_profile_yaml()
+        for topic, msg_type, upstream in topics:
+            tname = ros_type_name(msg_type)
+            self._conns[topic] = (self.writer.add_connection(
+                topic, tname, typestore=self.store, offered_qos_profiles=qos),
+                tname.startswith(_STAMPED_PREFIXES))
+            self.recorded[topic] = 0
+            if upstream is None:
+                self.create_subscription(msg_type, topic, self._writer_cb(topic), DATA_QOS,
+                                         raw=True)
+            else:
+                self.input(topic, msg_type, self._writer_cb(topic), upstream, raw=True)
+        self.closed = False
+
+    def _writer_cb(self, topic: str):
+        conn, stamped = self._conns[topic]
+
+        def cb(data: bytes) -> None:
+            if self.error is not None or self.closed:
+                self.not_recorded += 1
+                return
+            if stamped and len(data) >= 12:
+                sec, nsec = struct.unpack_from("<iI", data, 4)
+                ts = sec * 1_000_000_000 + nsec
+            else:
+                ts = self.get_clock().now().nanoseconds
+            try:
+                self.writer.write(conn, ts, data)
+                self.recorded[topic] += 1
+            except OSError as exc:
+                self.error = f"recording stopped: {exc}"
+                self.not_recorded += 1
+                self.get_logger().error(self.error)
+        return cb
+
+    def finish(self) -> None:
+        self.stop()
+
+    def stop(self) -> None:
+        """Finish the bag (index and metadata.yaml). Safe to call more than once."""
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self.writer.close()
+        except OSError as exc:
+            self.error = f"closing the recording failed: {exc}"
+            self.get_logger().error(self.error)
+        self.notes["recorded"] = dict(self.recorded)
+        self.notes["not_recorded"] = self.not_recorded
+        if self.error:
+            self.notes["error"] = self.error
+
+    def status_values(self):
+        return {"recorded": sum(self.recorded.values()), "not recorded": self.not_recorded,
+                "error": self.error or "none"}

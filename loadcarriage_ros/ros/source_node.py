@@ -1,0 +1,136 @@
+"""Replay source: publishes the frames of a segment bag (``loadcarriage convert``) as raw
+SegmentKinematics on /loadcarriage/segments, with /clock for ``use_sim_time``.
+
+Pacing: ``speed`` > 0 publishes frame k at wall time (t_k - t_0) / speed after the start (1 =
+real time); ``speed`` = 0 replays as fast as the graph takes it. In both modes at most
+``window`` frames are in flight: the source waits for the joint loads of older frames
+(``ack_topic``) before it publishes more, so no queue of the graph can overflow and no frame is
+dropped; if no acknowledgement arrives for ``ack_timeout`` s it goes on and counts a stall.
+Progress (frames, real-time factor) goes to a terminal on stderr and stays quiet otherwise.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from ..core.types import SegmentFrames
+from . import convert
+from .common import T_CLOCK, T_JOINT_LOADS, T_SEGMENTS, GraphNode
+
+
+class ReplaySource(GraphNode):
+    def __init__(self, frames: SegmentFrames, *, speed: float = 1.0, window: int = 48,
+                 ack_topic: str | None = T_JOINT_LOADS, ack_timeout: float = 5.0,
+                 start_delay: float = 0.2, progress: bool | None = None, name: str = "source",
+                 expected_subscribers: dict[str, int] | None = None,
+                 discovery_timeout: float = 30.0, **kw):
+        super().__init__(name, **kw)
+        from rosgraph_msgs.msg import Clock
+        from loadcarriage_ros.msg import JointLoads, SegmentKinematics
+        self.frames = frames
+        self.speed = float(speed)
+        self.window = int(window)
+        self.ack_timeout = float(ack_timeout)
+        self.pub = self.output(T_SEGMENTS, SegmentKinematics)
+        self.pub_clock = self.output(T_CLOCK, Clock)
+        self._clock_type = Clock
+        self.next = 0
+        self.acked = -1 if ack_topic else None
+        self._last_progress = time.monotonic()
+        self.stalls = 0
+        if ack_topic:
+            self.create_subscription(JointLoads, ack_topic, self._on_ack, 10)
+        self.progress = sys.stderr.isatty() if progress is None else bool(progress)
+        self._t_wall0: float | None = None
+        self._start_at = time.monotonic() + float(start_delay)
+        self.expected_subscribers = dict(expected_subscribers or {})
+        self._discovery_deadline = self._start_at + float(discovery_timeout)
+        self._last_print = 0.0
+        self.done = False
+        self.create_timer(0.001, self._tick)
+
+    def _graph_ready(self, now: float) -> bool:
+        """True once every graph topic has its expected subscribers (volatile topics deliver
+        nothing to a subscriber that is not there yet), or after ``discovery_timeout``."""
+        missing = {t: n for t, n in self.expected_subscribers.items()
+                   if self.count_subscribers(t) < n}
+        if not missing:
+            return True
+        if now > self._discovery_deadline:
+            self.get_logger().warning(f"starting without all subscribers: {missing}")
+            self.notes["missing_subscribers"] = missing
+            return True
+        return False
+
+    def _on_ack(self, msg) -> None:
+        if msg.frame > self.acked:
+            self.acked = msg.frame
+            self._last_progress = time.monotonic()
+
+    def _in_flight_ok(self) -> bool:
+        if self.acked is None:
+            return True
+        if self.next - self.acked <= self.window:
+            return True
+        if time.monotonic() - self._last_progress > self.ack_timeout:
+            self.stalls += 1
+            self._last_progress = time.monotonic()
+            self.get_logger().warning(f"no acknowledgement for {self.ack_timeout:.1f} s at "
+                                      f"frame {self.next}; going on (stall {self.stalls})")
+            self.acked = self.next - 1
+            return True
+        return False
+
+    def _tick(self) -> None:
+        if self.done:
+            return
+        now = time.monotonic()
+        if now < self._start_at:
+            return
+        if self._t_wall0 is None and not self._graph_ready(now):
+            return
+        if self._t_wall0 is None:
+            self._t_wall0 = now
+            self._last_progress = now
+        n = len(self.frames)
+        t0 = self.frames.t[0]
+        budget = 64
+        while self.next < n and budget > 0 and self._in_flight_ok():
+            k = self.next
+            if self.speed > 0 and (self.frames.t[k] - t0) / self.speed > now - self._t_wall0:
+                break
+            msg = convert.frame_to_msg(self.frames, k)
+            self.send(self.pub, msg)
+            clock = self._clock_type()
+            clock.clock = msg.header.stamp
+            self.send(self.pub_clock, clock)
+            self.next += 1
+            budget -= 1
+        self._print_progress(now)
+        if self.next >= n:
+            self.done = True
+            self._print_progress(now, final=True)
+            self.notes["stalls"] = self.stalls
+            self.notes["frames"] = n
+            self.finished = True
+            self.announce_end()
+
+    def realtime_factor(self, now: float | None = None) -> float:
+        if self._t_wall0 is None or self.next == 0:
+            return 0.0
+        now = time.monotonic() if now is None else now
+        return (self.frames.t[self.next - 1] - self.frames.t[0]) / max(now - self._t_wall0, 1e-9)
+
+    def _print_progress(self, now: float, final: bool = False) -> None:
+        if not self.progress or (not final and now - self._last_print < 0.25):
+            return
+        self._last_print = now
+        end = "\n" if final else ""
+        sys.stderr.write(f"\rreplay: frame {self.next}/{len(self.frames)}  "
+                         f"{self.realtime_factor(now):6.1f}x real time{end}")
+        sys.stderr.flush()
+
+    def status_values(self):
+        return {"frames sent": self.next, "frames total": len(self.frames),
+                "real-time factor": round(self.realtime_factor(), 2), "stalls": self.stalls}
