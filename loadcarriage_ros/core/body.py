@@ -17,7 +17,12 @@ COM is ``inertia_coef * L^2``; with the default table all carried poses lie on t
 so ``com_normal`` is 0.
 
 The default table lives in ``config/body_model.yaml`` (user-editable) and, identically, in
-``DEFAULT_TABLE`` below (a test keeps the two equal).
+``DEFAULT_TABLE`` below (a test keeps the two equal). Validation (ConfigError naming the file and
+entry): all 13 segments and 12 joints present, no unknown names, percentages >= 0 (COM <= 100),
+masses adding to 100 % within ``mass_tolerance_pct`` (default 0.1 %; used as given, not
+renormalised), joints forming one tree rooted at the pelvis (each segment one parent, no cycles),
+``carried`` chains without cycles. Joint locations: ``child.proximal`` for all joints except the
+ankles, ``parent.distal`` (the shank's distal end; the foot's proximal endpoint is the heel).
 """
 
 from __future__ import annotations
