@@ -40,20 +40,23 @@ What is compared (docs/validation.md explains the choices and gives the numbers)
   applies on the child. So ours (moment of the parent on the child, CCW about +Z) = **+1 x**
   OpenSim's for all six (:data:`MOMENT_SIGNS`). The reference is interpolated linearly onto our
   frames inside its time range.
-* **Transfer-ratio fit** (:func:`fit_r_to`): ``r_to`` minimising the per-foot fore-aft RMSE of
-  one trial; it is reported on the *other* trial (docs/validation.md), never on the one fitted.
+* **Fitted parameters** (:func:`fit_transfer`): the constant heel-strike / toe-off time offsets
+  of the kinematic events (force-plate event minus kinematic event) and ``r_to`` (minimising the
+  per-foot fore-aft RMSE) of one trial; they are reported on the *other* trial
+  (docs/validation.md), never on the one fitted.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .core.errors import DataError
+from .core.gait import GaitEvent, contact_state
 from .core.inverse_dynamics import IDResult, inverse_dynamics
 from .core.pipeline import PipelineConfig, TrialResult, run_batch
 from .io.opensim import ForcePlateData
@@ -282,6 +285,7 @@ class Validation:
     masks: Masks
     body_mass: float
     idr: IDResult
+    plates: ForcePlateData | None = None
 
 
 def zero_phase_no_pack(cfg: PipelineConfig) -> PipelineConfig:
@@ -292,14 +296,22 @@ def zero_phase_no_pack(cfg: PipelineConfig) -> PipelineConfig:
 def validate_trial(frames, cfg: PipelineConfig, plates_foot: ForcePlateData, *,
                    reference=None, margin_s: float = 0.1, threshold: float = 20.0,
                    result: TrialResult | None = None, id_params: dict | None = None,
-                   grf_cutoff: float | None | str = "match") -> Validation:
+                   grf_cutoff: float | None | str = "match", hs_offset_s: float = 0.0,
+                   to_offset_s: float = 0.0) -> Validation:
     """Run the batch pipeline (zero-phase, pack off) and compare with the plates (and an OpenSim
     ID table ``reference``). ``plates_foot``: per-foot sagittal plates (names r, l).
     ``id_params`` overrides transfer / r_to / cop_rule for the ID on the same kinematics.
     ``grf_cutoff``: "match" (default) low-passes the plates at the kinematics' cut-off and
-    order (:func:`lowpass_plates`), a number at that cut-off, None leaves them raw."""
+    order (:func:`lowpass_plates`), a number at that cut-off, None leaves them raw.
+    ``hs_offset_s`` / ``to_offset_s``: constant shifts of the kinematic event times
+    (:func:`shift_events`; fitted on another trial by :func:`fit_transfer`)."""
     cfg = zero_phase_no_pack(cfg)
     res = result if result is not None else run_batch(frames, cfg)
+    if hs_offset_s or to_offset_s:
+        events = shift_events(res.events, hs_offset_s, to_offset_s)
+        contact = contact_state(events, res.states.t, predict=False, **cfg.contact_params)
+        res = replace(res, events=events, contact=contact,
+                      id=inverse_dynamics(cfg.body, res.states, contact, None, **cfg.id_params))
     idr = res.id
     if id_params:
         p = dict(cfg.id_params, **id_params)
@@ -317,24 +329,87 @@ def validate_trial(frames, cfg: PipelineConfig, plates_foot: ForcePlateData, *,
                                                                       reference, masks.base)
     summary["frames"] = int(masks.total.sum())
     return Validation(summary=summary, result=res, measured=meas, masks=masks, body_mass=mass,
-                      idr=idr)
+                      idr=idr, plates=plates_foot)
 
 
-def fit_r_to(val: Validation, *, bounds: tuple[float, float] = (-0.2, 1.0)) -> dict[str, float]:
-    """``r_to`` minimising the per-foot fore-aft RMSE (both feet, their masks) of one validated
-    trial, with the kinematics and contact fixed. Returns {"r_to", "ap_rmse_bw_pct"}.
+# ------------------------------------------------------------------------------------------
+# gait events: kinematic vs force plate, and the fitted transfer parameters
+# ------------------------------------------------------------------------------------------
+def shift_events(events: list[GaitEvent], hs_offset_s: float = 0.0,
+                 to_offset_s: float = 0.0) -> list[GaitEvent]:
+    """Events with their times shifted by a constant per kind (positive = later): the same as
+    ``core.gait``'s ``hs_offset_s`` / ``to_offset_s`` (the detection frame is kept)."""
+    off = {"HS": float(hs_offset_s), "TO": float(to_offset_s)}
+    return sorted((replace(e, t=e.t + off[e.kind]) for e in events), key=lambda e: e.t)
 
-    Report it on another trial: fitting and judging on the same trial is not a validation.
+
+def plate_events(plates_foot: ForcePlateData, threshold: float = 20.0) -> list[tuple]:
+    """Force-plate events per foot: (t, foot, kind), HS = vertical rising above ``threshold``,
+    TO = falling to it or below (a contact already loaded at the record's first sample, or
+    still loaded at its last, gives no event there)."""
+    v = np.nan_to_num(plates_foot.vertical, nan=0.0)
+    t = plates_foot.t
+    out = []
+    for k, foot in enumerate(plates_foot.names):
+        on = v[:, k] > threshold
+        d = np.diff(on.astype(int))
+        out += [(float(t[i + 1]), foot, "HS") for i in np.flatnonzero(d == 1)]
+        out += [(float(t[i + 1]), foot, "TO") for i in np.flatnonzero(d == -1)]
+    return sorted(out)
+
+
+def event_errors(events: list[GaitEvent], plate_ev: list[tuple], *, max_dt: float = 0.1,
+                 valid_t: np.ndarray | None = None) -> list[tuple]:
+    """Kinematic events matched to force-plate events of the same foot and kind within
+    ``max_dt``: [(foot, kind, t_plate, t_kinematic - t_plate)]. ``valid_t``: times of the
+    frames the kinematics is trusted at (events elsewhere are not matched)."""
+    out = []
+    for e in events:
+        if valid_t is not None and (valid_t.size == 0 or
+                                    np.min(np.abs(valid_t - e.t)) > 0.6 * _dt(valid_t)):
+            continue
+        cand = [(abs(tp - e.t), tp) for tp, f, k in plate_ev if f == e.foot and k == e.kind]
+        if cand:
+            d, tp = min(cand)
+            if d <= max_dt:
+                out.append((e.foot, e.kind, tp, e.t - tp))
+    return out
+
+
+def _dt(t: np.ndarray) -> float:
+    return float(np.median(np.diff(t))) if t.size > 1 else 1.0
+
+
+def fit_transfer(val: Validation, *, bounds: tuple[float, float] = (-0.2, 1.0)) -> dict:
+    """The parameters this project fits on data, fitted on ONE trial (report them on another):
+
+    * ``hs_offset_s``, ``to_offset_s``: mean time of the force-plate event minus the kinematic
+      one (heel strikes, toe-offs matched within 0.1 s, outside the filter edges) -- the
+      constant bias of the Zeni detector;
+    * ``r_to``: the trailing foot's Fx/Fy at toe-off minimising the per-foot fore-aft RMSE (both
+      feet, their masks), with the contact state rebuilt from the offset events.
+    Returns those, the event counts and the RMSE reached.
     """
     from scipy.optimize import minimize_scalar
 
-    res, meas, masks = val.result, val.measured, val.masks
+    if val.plates is None:
+        raise DataError("fit_transfer: the validation holds no plates")
+    res = val.result
     cfg = res.config
+    good_t = res.states.t[val.masks.base]
+    errs = event_errors(res.events, plate_events(val.plates), valid_t=good_t)
+    hs = [-d for _, k, _, d in errs if k == "HS"]
+    to = [-d for _, k, _, d in errs if k == "TO"]
+    hs_off = float(np.mean(hs)) if hs else 0.0
+    to_off = float(np.mean(to)) if to else 0.0
+    events = shift_events(res.events, hs_off, to_off)
+    contact = contact_state(events, res.states.t, predict=False, **cfg.contact_params)
+    meas, masks = val.measured, val.masks
     bw = val.body_mass * G
 
     def cost(r):
         p = dict(cfg.id_params, r_to=float(r))
-        idr = inverse_dynamics(cfg.body, res.states, res.contact, None, **p)
+        idr = inverse_dynamics(cfg.body, res.states, contact, None, **p)
         e = []
         for j in range(2):
             s = masks.foot[:, j] & ~idr.rejected
@@ -343,32 +418,39 @@ def fit_r_to(val: Validation, *, bounds: tuple[float, float] = (-0.2, 1.0)) -> d
         return float(np.sqrt(np.mean(e ** 2)))
 
     opt = minimize_scalar(cost, bounds=bounds, method="bounded", options={"xatol": 1e-4})
-    return {"r_to": float(opt.x), "ap_rmse_bw_pct": 100.0 * float(opt.fun) / bw}
+    return {"hs_offset_s": hs_off, "to_offset_s": to_off, "n_hs": len(hs), "n_to": len(to),
+            "r_to": float(opt.x), "ap_rmse_bw_pct": 100.0 * float(opt.fun) / bw}
 
 
 def plot_validation(val: Validation, path, title: str = "") -> Path:
-    """PNG of predicted vs measured vertical and fore-aft force per foot (matplotlib, Agg);
-    frames outside each foot's mask are shaded."""
+    """PNG of predicted vs measured vertical and fore-aft force per foot and in total
+    (matplotlib, Agg), in % body weight; frames outside each panel's mask are shaded grey."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     t = val.result.states.t
     bw = val.body_mass * G
-    fig, axs = plt.subplots(2, 2, figsize=(11, 6.5), sharex=True)
-    for j, side in enumerate(("right", "left")):
-        for i, (comp, lab) in enumerate(((1, "vertical"), (0, "fore-aft"))):
+    fig, axs = plt.subplots(2, 3, figsize=(14, 6.5), sharex=True)
+    cols = (("right", val.measured.force[:, 0], val.idr.ground_force[:, 0], val.masks.foot[:, 0]),
+            ("left", val.measured.force[:, 1], val.idr.ground_force[:, 1], val.masks.foot[:, 1]),
+            ("total", val.measured.force.sum(axis=1), val.idr.total_ground_force,
+             val.masks.total))
+    for j, (side, meas, pred, mask) in enumerate(cols):
+        for i, (comp, lab, key) in enumerate(((1, "vertical", "vertical"),
+                                              (0, "fore-aft", "ap"))):
             ax = axs[i, j]
-            ax.plot(t, 100 * val.measured.force[:, j, comp] / bw, "k-", lw=1.4, label="measured")
-            ax.plot(t, 100 * val.idr.ground_force[:, j, comp] / bw, "C3--", lw=1.4,
+            for a, b in _runs(~mask):
+                ax.axvspan(t[a], t[b - 1], color="0.88", lw=0)
+            ax.plot(t, 100 * meas[:, comp] / bw, "k-", lw=1.4, label="measured (plates)")
+            ax.plot(t, 100 * pred[:, comp] / bw, "C3--", lw=1.4,
                     label="predicted (kinematics only)")
-            for a, b in _runs(~val.masks.foot[:, j]):
-                ax.axvspan(t[a], t[b - 1],
-                           color="0.85", lw=0)
-            st = val.summary[side][("vertical" if comp == 1 else "ap")]
-            ax.set_title(f"{side} foot, {lab}: r {st['r']:.3f}, RMSE {st['rmse_bw_pct']:.1f} % BW",
+            st = val.summary[side][key]
+            name = f"{side} foot" if side != "total" else "total"
+            ax.set_title(f"{name}, {lab}: r {st['r']:.3f}, RMSE {st['rmse_bw_pct']:.1f} % BW",
                          fontsize=9)
-            ax.set_ylabel("% body weight")
+            if j == 0:
+                ax.set_ylabel("% body weight")
             ax.grid(alpha=0.3)
             if i == 1:
                 ax.set_xlabel("time (s)")
@@ -377,6 +459,6 @@ def plot_validation(val: Validation, path, title: str = "") -> Path:
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=100)
     plt.close(fig)
     return path

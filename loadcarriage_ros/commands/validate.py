@@ -40,9 +40,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--margin", type=float, default=0.1, metavar="S",
                         help="off-plate stance runs are left out widened by this margin, s "
                              "(default 0.1)")
+    parser.add_argument("--hs-offset", type=float, default=0.0, metavar="S",
+                        help="shift the kinematic heel strikes by S seconds (positive = later; "
+                             "fitted on another trial with --fit-transfer; default 0)")
+    parser.add_argument("--to-offset", type=float, default=0.0, metavar="S",
+                        help="shift the kinematic toe-offs by S seconds (default 0)")
     parser.add_argument("--fit-transfer", action="store_true",
-                        help="also fit r_to on THIS trial (report it on another trial: "
-                             "docs/validation.md)")
+                        help="also fit the event offsets and r_to on THIS trial (to be used on "
+                             "another trial: docs/validation.md)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--plot", metavar="PNG",
                         help="write predicted vs measured vertical and fore-aft force per foot")
@@ -113,11 +118,16 @@ def run(args: argparse.Namespace) -> int:
     from ..core.pipeline import load_config
     from ..io.opensim import read_sto
     from ..io.trial import load_trial
-    from ..validation import fit_r_to, plot_validation, validate_trial
+    from ..validation import fit_transfer, plot_validation, validate_trial
 
     cutoff = _grf_cutoff(args.grf_cutoff)
     if not (math.isfinite(args.margin) and args.margin >= 0):
         raise ConfigError(f"validate --margin: {args.margin}, expected seconds >= 0")
+    for key in ("hs_offset", "to_offset"):
+        v = getattr(args, key)
+        if not (math.isfinite(v) and abs(v) <= 0.2):
+            raise ConfigError(f"validate --{key.replace('_', '-')}: {v}, expected seconds "
+                              f"within +/-0.2")
     trial = load_trial(args.markers, args.marker_map, static=args.static, mass=args.mass)
     plates = measured_plates(trial, args.grf)
     over = {}
@@ -129,8 +139,9 @@ def run(args: argparse.Namespace) -> int:
                       overrides={"inverse_dynamics": over} if over else None)
     ref = read_sto(args.reference_id) if args.reference_id else None
     val = validate_trial(trial.frames, cfg, plates, reference=ref, margin_s=args.margin,
-                         grf_cutoff=cutoff)
-    fit = fit_r_to(val) if args.fit_transfer else None
+                         grf_cutoff=cutoff, hs_offset_s=args.hs_offset,
+                         to_offset_s=args.to_offset)
+    fit = fit_transfer(val) if args.fit_transfer else None
     if args.plot:
         plot_validation(val, args.plot, title=f"{trial.sources['markers']}")
     s = val.summary
@@ -146,7 +157,8 @@ def run(args: argparse.Namespace) -> int:
           f"{trial.body_mass:g} kg ({trial.mass_source}); {c['edge']} filter-edge frames left "
           f"out; compared: total {c['total']}, right {c['right']}, left {c['left']} frames")
     print(f"  pipeline: zero-phase, pack off, transfer {cfg.transfer}, r_to {cfg.r_to:g}, "
-          f"cop_rule {cfg.cop_rule}; plates low-pass "
+          f"cop_rule {cfg.cop_rule}; event offsets HS {args.hs_offset:+g} s, TO "
+          f"{args.to_offset:+g} s; plates low-pass "
           f"{'as the kinematics' if cutoff == 'match' else cutoff or 'none (raw)'}")
     for nm, a, b in val.masks.off_plate:
         print(f"  off-plate stance of foot {nm} {a:.3f}-{b:.3f} s left out "
@@ -159,8 +171,10 @@ def run(args: argparse.Namespace) -> int:
     for j, d in s["moments"].items():
         print(f"  moment {j}: r {d['r']:.3f}, RMSE {d['rmse_nm']:.1f} N*m (vs OpenSim)")
     if fit is not None:
-        print(f"  fitted on this trial: r_to = {fit['r_to']:.3f} (per-foot fore-aft RMSE "
-              f"{fit['ap_rmse_bw_pct']:.2f} % BW) -- judge it on another trial")
+        print(f"  fitted on this trial (use on another trial): --hs-offset "
+              f"{fit['hs_offset_s']:.4f} ({fit['n_hs']} heel strikes) --to-offset "
+              f"{fit['to_offset_s']:.4f} ({fit['n_to']} toe-offs) --r-to {fit['r_to']:.3f} "
+              f"(per-foot fore-aft RMSE here {fit['ap_rmse_bw_pct']:.2f} % BW)")
     if args.plot:
         print(f"  plot: {args.plot}")
     return 0

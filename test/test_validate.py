@@ -1,0 +1,297 @@
+"""`loadcarriage validate` and loadcarriage_ros.validation against measured force plates.
+
+Thresholds come from the targets of issue 4, not from this code's output:
+* gait2354 (optical markers, treadmill, both feet on plates): the independent quick check
+  reached total vertical r 0.996 / 1.1 % BW, fore-aft r 0.986 / 1.7 % BW, per foot ~4.3 % BW;
+  the tests ask total vertical r > 0.99 and RMSE < 2.5 % BW, fore-aft r > 0.97 and < 3 % BW,
+  per-foot vertical < 6 % BW with the plain pipeline, and per-foot vertical below the 4.3 % BW
+  to beat with the parameters fitted on the OTHER trial (walking5);
+* walking5 (overground, one step per plate): Karatsidis et al. 2017 (vertical r 0.99 ~5 % BW,
+  fore-aft r 0.96 ~9 % BW) loosened as documented in docs/validation.md: vertical r > 0.98 and
+  < 7.5 % BW, fore-aft r > 0.9 and < 9 % BW.
+The resampling, filter and mask rules are also checked on synthetic signals with known answers.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from loadcarriage_ros.cli import main
+from loadcarriage_ros.io.opensim import ForcePlateData
+
+REPO = Path(__file__).resolve().parents[1]
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+G2354 = DATA / "gait2354"
+W5 = DATA / "c3d" / "walking5.c3d"
+
+
+def g2354_args():
+    if not (G2354 / "subject01_walk1.trc").exists():
+        pytest.skip(f"../shared/data not found: {G2354}")
+    return ["validate", "--markers", str(G2354 / "subject01_walk1.trc"),
+            "--static", str(G2354 / "subject01_static.trc"),
+            "--marker-map", str(REPO / "config" / "markers_gait2354.yaml"),
+            "--grf", str(G2354 / "subject01_walk1_grf.mot"), "--mass", "72.6"]
+
+
+def w5_args():
+    if not W5.exists():
+        pytest.skip(f"../shared/data not found: {W5}")
+    return ["validate", "--markers", str(W5),
+            "--marker-map", str(REPO / "config" / "markers_walking5.yaml")]
+
+
+def run_json(argv, capsys):
+    capsys.readouterr()
+    rc = main(argv + ["--json"])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    lines = out.strip().splitlines()
+    assert len(lines) == 1
+    return json.loads(lines[0])
+
+
+def check_shape(s, moments: bool):
+    assert set(s) == {"total", "right", "left", "moments", "frames"}
+    stat = {"r", "rmse_n", "rmse_bw_pct"}
+    assert set(s["total"]) == {"vertical", "ap"}
+    for k in ("vertical", "ap"):
+        assert set(s["total"][k]) == stat
+    for side in ("right", "left"):
+        assert set(s[side]) == {"vertical", "ap", "cop_rmse_mm"}
+        for k in ("vertical", "ap"):
+            assert set(s[side][k]) == stat
+        assert np.isfinite(s[side]["cop_rmse_mm"])
+    if moments:
+        assert set(s["moments"]) == {"hip_r", "knee_r", "ankle_r", "hip_l", "knee_l", "ankle_l"}
+        for d in s["moments"].values():
+            assert set(d) == {"r", "rmse_nm"}
+    else:
+        assert s["moments"] == {}
+    assert isinstance(s["frames"], int) and s["frames"] > 0
+
+
+# ------------------------------------------------------------------ gait2354
+def test_gait2354_meets_targets(capsys):
+    s = run_json(g2354_args() + ["--reference-id", str(G2354 / "ref_inverse_dynamics.sto")],
+                 capsys)
+    check_shape(s, moments=True)
+    tv, ta = s["total"]["vertical"], s["total"]["ap"]
+    assert tv["r"] > 0.99 and tv["rmse_bw_pct"] < 2.5, tv
+    assert ta["r"] > 0.97 and ta["rmse_bw_pct"] < 3.0, ta
+    for side in ("right", "left"):
+        assert s[side]["vertical"]["r"] > 0.97, s[side]
+        assert s[side]["vertical"]["rmse_bw_pct"] < 6.0, s[side]
+        assert s[side]["ap"]["rmse_bw_pct"] < 5.0, s[side]
+    # 151 frames minus the 21 filter-edge frames at each end (60 Hz, 6 Hz, 4th order)
+    assert s["frames"] == 151 - 2 * 21
+    # sign mapping: ours = +1 x OpenSim's; a wrong sign would make r negative
+    for j, d in s["moments"].items():
+        assert d["r"] > 0.6, (j, d)
+        assert d["rmse_nm"] < 40.0, (j, d)
+
+
+def test_raw_plates_are_compared_too(capsys):
+    """--grf-cutoff none: the unfiltered plates, still within the targets' order."""
+    s = run_json(g2354_args() + ["--grf-cutoff", "none"], capsys)
+    check_shape(s, moments=False)
+    assert s["total"]["vertical"]["r"] > 0.98 and s["total"]["vertical"]["rmse_bw_pct"] < 2.5
+    matched = run_json(g2354_args(), capsys)
+    # the raw plates hold impact transients the 6 Hz kinematics cannot: error goes up
+    assert s["total"]["vertical"]["rmse_n"] > matched["total"]["vertical"]["rmse_n"]
+
+
+@pytest.fixture(scope="module")
+def trials():
+    if not (G2354 / "subject01_walk1.trc").exists() or not W5.exists():
+        pytest.skip(f"../shared/data not found: {DATA}")
+    from loadcarriage_ros.commands.validate import measured_plates
+    from loadcarriage_ros.core.pipeline import load_config
+    from loadcarriage_ros.io.opensim import read_sto
+    from loadcarriage_ros.io.trial import load_trial
+    from loadcarriage_ros.validation import validate_trial
+    g = load_trial(G2354 / "subject01_walk1.trc", REPO / "config" / "markers_gait2354.yaml",
+                   static=G2354 / "subject01_static.trc", mass=72.6)
+    w = load_trial(W5, REPO / "config" / "markers_walking5.yaml")
+    out = {}
+    for name, tr, grf in (("g", g, G2354 / "subject01_walk1_grf.mot"), ("w", w, None)):
+        plates = measured_plates(tr, grf)
+        cfg = load_config(body_mass=tr.body_mass, pack=None)
+        out[name] = (tr, plates, validate_trial(tr.frames, cfg, plates))
+    out["ref"] = read_sto(G2354 / "ref_inverse_dynamics.sto")
+    return out
+
+
+def test_fitted_on_walking5_judged_on_gait2354(trials):
+    """Event offsets and r_to fitted on walking5 only, then used on gait2354: the per-foot
+    vertical split beats the 4.3 % BW of the issue's independent check."""
+    from loadcarriage_ros.core.pipeline import load_config
+    from loadcarriage_ros.validation import fit_transfer, validate_trial
+    fit = fit_transfer(trials["w"][2])
+    # the Zeni heel strike is early (data README: plate HS of walking5's right foot 2.374 s)
+    assert 0.0 < fit["hs_offset_s"] < 0.05 and fit["n_hs"] >= 1
+    assert abs(fit["to_offset_s"]) < 0.03
+    assert 0.0 < fit["r_to"] < 0.8
+    tr, plates, base = trials["g"]
+    cfg = load_config(body_mass=72.6, pack=None,
+                      overrides={"inverse_dynamics": {"r_to": fit["r_to"]}})
+    v = validate_trial(tr.frames, cfg, plates, hs_offset_s=fit["hs_offset_s"],
+                       to_offset_s=fit["to_offset_s"], reference=trials["ref"])
+    for side in ("right", "left"):
+        assert v.summary[side]["vertical"]["rmse_bw_pct"] < 4.3, v.summary[side]
+        assert v.summary[side]["vertical"]["rmse_bw_pct"] < \
+            base.summary[side]["vertical"]["rmse_bw_pct"]
+        assert v.summary[side]["ap"]["rmse_bw_pct"] < 3.0
+    # the totals do not depend on the split
+    assert v.summary["total"] == base.summary["total"]
+
+
+def test_fitted_on_gait2354_judged_on_walking5(trials):
+    from loadcarriage_ros.core.pipeline import load_config
+    from loadcarriage_ros.validation import fit_transfer, validate_trial
+    fit = fit_transfer(trials["g"][2])
+    assert fit["n_hs"] >= 3 and 0.0 < fit["hs_offset_s"] < 0.05
+    tr, plates, base = trials["w"]
+    cfg = load_config(body_mass=tr.body_mass, pack=None,
+                      overrides={"inverse_dynamics": {"r_to": fit["r_to"]}})
+    v = validate_trial(tr.frames, cfg, plates, hs_offset_s=fit["hs_offset_s"],
+                       to_offset_s=fit["to_offset_s"])
+    for side in ("right", "left"):
+        assert v.summary[side]["vertical"]["rmse_bw_pct"] < 6.0, v.summary[side]
+        assert v.summary[side]["vertical"]["rmse_bw_pct"] < \
+            base.summary[side]["vertical"]["rmse_bw_pct"]
+
+
+def test_offsets_remove_the_event_bias(trials):
+    """After shifting by the fitted offsets, the matched kinematic events of the same trial
+    sit on the plate events on average (the fit does what it says)."""
+    from loadcarriage_ros.validation import event_errors, fit_transfer, plate_events, \
+        shift_events
+    tr, plates, v = trials["g"]
+    fit = fit_transfer(v)
+    ev = shift_events(v.result.events, fit["hs_offset_s"], fit["to_offset_s"])
+    errs = event_errors(ev, plate_events(plates), valid_t=v.result.states.t[v.masks.base])
+    assert len(errs) == fit["n_hs"] + fit["n_to"]
+    for kind in ("HS", "TO"):
+        d = [e for _, k, _, e in errs if k == kind]
+        assert abs(np.mean(d)) < 1e-9
+
+
+# ------------------------------------------------------------------ walking5
+def test_walking5_overground(capsys):
+    s = run_json(w5_args(), capsys)
+    check_shape(s, moments=False)
+    tv, ta = s["total"]["vertical"], s["total"]["ap"]
+    assert tv["r"] > 0.98 and tv["rmse_bw_pct"] < 7.5, tv
+    assert ta["r"] > 0.9 and ta["rmse_bw_pct"] < 9.0, ta
+    for side in ("right", "left"):
+        assert s[side]["vertical"]["r"] > 0.98 and s[side]["vertical"]["rmse_bw_pct"] < 7.5
+        assert s[side]["ap"]["r"] > 0.9 and s[side]["ap"]["rmse_bw_pct"] < 9.0
+
+
+def test_walking5_masks(trials):
+    """Off-plate stance runs (kinematic) are left out of their foot and of the total; edge frames
+    are never compared; the total is the intersection of the feet."""
+    tr, plates, v = trials["w"]
+    m = v.masks
+    t = v.result.states.t
+    assert not (m.foot & m.edge[:, None]).any() and not (m.total & m.edge).any()
+    np.testing.assert_array_equal(m.total, m.foot.all(axis=1))
+    assert m.off_plate, "walking5 has steps off the plates"
+    stance = v.result.contact.stance
+    for foot, a, b in m.off_plate:
+        j = "rl".index(foot)
+        inside = (t >= a - 0.1) & (t <= b + 0.1)
+        assert not m.foot[inside, j].any()
+        # and the kinematics really put that foot in stance there, with no plate loaded
+        run = (t >= a) & (t <= b)
+        assert stance[run, j].all()
+        assert v.measured.loaded[run, j].mean() < 0.5
+    # each compared stance frame of a foot is on a plate (loaded) or within the event error
+    for j in range(2):
+        sel = m.foot[:, j] & stance[:, j]
+        assert v.measured.loaded[sel, j].mean() > 0.9
+
+
+# ------------------------------------------------------------------ synthetic checks
+def _plates(t, fx, fy, copx):
+    n = t.size
+    force = np.zeros((n, 2, 3))
+    force[:, 0, 0], force[:, 0, 1] = fx, fy
+    cop = np.full((n, 2, 3), np.nan)
+    cop[:, 0, 0] = copx
+    return ForcePlateData(t=t, names=("r", "l"), force=force, cop=cop,
+                          moment=np.zeros((n, 2, 3)), up="+Y", rate=600.0)
+
+
+def test_frame_interval_means_are_exact_for_polynomials():
+    """Box-car means over [t_k - dt/2, t_k + dt/2) of a linear force equal its value at t_k
+    (10 plate samples per frame, symmetric); a quadratic's mean has the known + h^2/12 term;
+    the CoP is the Fy-weighted mean."""
+    from loadcarriage_ros.validation import plates_to_frames
+    ts = np.arange(0, 1200) / 600.0 + 0.5 / 600.0      # samples at the centres of 1/600 bins
+    tf = np.arange(2, 118) / 60.0
+    fy = 500.0 + 300.0 * ts
+    fx = 40.0 * ts ** 2
+    copx = 0.2 + 0.1 * ts
+    m = plates_to_frames(_plates(ts, fx, fy, copx), tf)
+    np.testing.assert_allclose(m.force[:, 0, 1], 500.0 + 300.0 * tf, rtol=1e-12)
+    h = 1 / 60.0
+    # discrete mean of 10 symmetric samples of t^2: t^2 + (h^2 - (h/10)^2) / 12
+    np.testing.assert_allclose(m.force[:, 0, 0], 40 * (tf ** 2 + (h ** 2 - (h / 10) ** 2) / 12),
+                               rtol=1e-10)
+    rows = np.arange(2, 118)[:, None] * 10 + np.arange(-5, 5)[None, :]   # samples per frame
+    w, c = fy[rows], copx[rows]
+    np.testing.assert_allclose(m.cop_x[:, 0], (w * c).sum(1) / w.sum(1), rtol=1e-12)
+    assert m.complete.all() and np.isnan(m.cop_x[:, 1]).all()
+    # a frame whose interval leaves the record is not compared
+    m2 = plates_to_frames(_plates(ts, fx, fy, copx), np.arange(0, 125) / 60.0)
+    assert not m2.complete[0] and not m2.complete[-1] and np.isnan(m2.force[-1]).all()
+
+
+def test_lowpass_keeps_slow_and_removes_fast_force():
+    from loadcarriage_ros.validation import lowpass_plates
+    ts = np.arange(0, 6000) / 600.0
+    slow = 300 * np.sin(2 * np.pi * 1.0 * ts)
+    fast = 50 * np.sin(2 * np.pi * 40.0 * ts)
+    f = lowpass_plates(_plates(ts, 0 * ts, 700 + slow + fast, 0 * ts), 6.0)
+    mid = slice(1200, 4800)
+    # 4th-order zero-phase at 6 Hz: |H(1 Hz)|^2 ~ 1, |H(40 Hz)|^2 ~ 2e-7
+    np.testing.assert_allclose(f.force[mid, 0, 1], 700 + slow[mid], atol=0.5)
+
+
+def test_cli_errors_name_the_file(tmp_path, capsys):
+    args = g2354_args()
+    i = args.index("--grf")
+    bad = list(args)
+    bad[i + 1] = str(tmp_path / "missing.mot")
+    capsys.readouterr()
+    assert main(bad) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "missing.mot" in err[0] and "not found" in err[0]
+    nogrf = args[:i] + args[i + 2:]
+    assert main(nogrf) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "subject01_walk1.trc" in err[0] and "force plates" in err[0]
+    trunc = tmp_path / "grf_truncated.mot"
+    trunc.write_text("".join((G2354 / "subject01_walk1_grf.mot").read_text()
+                             .splitlines(keepends=True)[:300]))
+    bad[i + 1] = str(trunc)
+    assert main(bad) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "grf_truncated.mot" in err[0] and "nRows" in err[0]
+    assert main(args + ["--grf-cutoff", "fast"]) == 2
+    assert "--grf-cutoff" in capsys.readouterr().err
+
+
+def test_plot_is_written(tmp_path, capsys):
+    png = tmp_path / "fig" / "g.png"
+    capsys.readouterr()
+    assert main(g2354_args() + ["--plot", str(png)]) == 0
+    data = png.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
+    assert str(png) in capsys.readouterr().out
