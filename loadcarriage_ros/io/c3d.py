@@ -54,6 +54,46 @@ def _param(params, group, name, src, default=None):
         raise DataError(f"{src}: C3D parameter {group}:{name} missing") from None
 
 
+def _check_c3d_layout(p: Path) -> None:
+    """Check the C3D header against the file size before ezc3d reads it.
+
+    A truncated file can make the C library read forever; the header (first 512 bytes)
+    gives the parameter block, the data start block, the frame range and the samples per
+    frame, hence the minimum file size.  DataError naming the file when it does not fit.
+    """
+    import struct  # noqa: PLC0415
+
+    size = p.stat().st_size
+    with p.open("rb") as fh:
+        head = fh.read(512)
+        if len(head) < 512 or head[1] != 0x50:
+            raise DataError(f"{p}: not a C3D file (header block missing or key byte "
+                            f"{head[1:2].hex() if len(head) > 1 else 'absent'} != 50)")
+        pblock = head[0]
+        fh.seek((pblock - 1) * 512)
+        ph = fh.read(4)
+    if len(ph) < 4:
+        raise DataError(f"{p}: truncated C3D file: parameter block {pblock} beyond the end "
+                        f"({size} bytes)")
+    proc = ph[3] - 83
+    end = ">" if proc == 3 else "<"  # 1 Intel, 2 DEC (little-endian ints), 3 MIPS
+    w = struct.unpack(end + "256H", head)
+    n_points, n_analog, first, last = w[1], w[2], w[3], w[4]
+    data_start = w[8]
+    raw_scale = head[12:16]
+    if proc == 2:  # DEC float: swap words and divide by 4 -> only the sign matters here
+        scale_negative = bool(raw_scale[1] & 0x80)
+    else:
+        scale_negative = struct.unpack(end + "f", raw_scale)[0] < 0
+    nbytes = 4 if scale_negative else 2
+    frames = max(0, last - first + 1)
+    need = (data_start - 1) * 512 + frames * (4 * n_points + n_analog) * nbytes
+    if data_start < 2 or size < need:
+        raise DataError(f"{p}: truncated C3D file: header promises {frames} frames of "
+                        f"{n_points} points and {n_analog} analog samples from block "
+                        f"{data_start} ({need} bytes) but the file has {size} bytes")
+
+
 def _load(path):
     try:
         import ezc3d  # noqa: PLC0415  (optional dependency, imported on use)
@@ -62,6 +102,7 @@ def _load(path):
     p = Path(path)
     if not p.is_file():
         raise DataError(f"{p}: file not found")
+    _check_c3d_layout(p)
     try:
         return ezc3d.c3d(str(p))
     except Exception as e:  # ezc3d raises RuntimeError/IOError for broken files

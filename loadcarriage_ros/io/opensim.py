@@ -292,7 +292,8 @@ def read_grf_mot(path, *, prefixes: dict[str, str] | None = None, up: str = "+Y"
             force[:, k, a] = tab[f"{pre}ground_force_v{ax}"]
             cop[:, k, a] = tab[f"{pre}ground_force_p{ax}"]
             mom[:, k, a] = tab[f"{pre}ground_torque_{ax}"]
-    rate = float(1.0 / np.median(np.diff(tab.time))) if n > 1 else float("nan")
+    # mean rate over the record: rounded time columns make single steps unreliable
+    rate = float((n - 1) / (tab.time[-1] - tab.time[0])) if n > 1 else float("nan")
     fp = ForcePlateData(t=tab.time, names=names, force=force, cop=cop, moment=mom, up=up,
                         rate=rate, loaded_threshold=loaded_threshold, source=str(path))
     unl = ~fp.loaded()
