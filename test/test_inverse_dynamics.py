@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st_
 
 from loadcarriage_ros.core.body import BodyModel
 from loadcarriage_ros.core.errors import ConfigError, DataError
@@ -786,3 +788,44 @@ def test_double_support_without_vertical_load_falls_back_counted():
     B = res.ground_moment.sum(1)
     np.testing.assert_allclose(res.ground_moment[:, 0], [0.2, 0.4, 0.6, 0.8] * B, atol=1e-9)
     assert np.abs(res.residual_moment).max() < 1e-9
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st_.integers(0, 2 ** 31 - 1), transfer=st_.sampled_from(["linear", "smooth"]),
+       cop_rule=st_.sampled_from(["cop", "moment"]))
+def test_property_random_states_and_contacts(seed, transfer, cop_rule):
+    """Arbitrary (not even rigid) segment states, contacts and pack loads: the split always sums
+    to the totals (3a)/(3b), the pelvis residual vanishes and both evaluations agree."""
+    rng = np.random.default_rng(seed)
+    body = BodyModel.default(float(rng.uniform(40, 120)))
+    N, S = 25, len(SEGMENTS)
+    prox = rng.normal(0, 0.5, (N, S, 2)) + [rng.uniform(-20, 20), 1.0]
+    dist = prox + rng.normal(0, 0.3, (N, S, 2))
+    f = body.com_fractions(SEGMENTS)
+    com = prox + f[None, :, None] * (dist - prox)
+    states = SegmentStates(np.arange(N) / 100.0, SEGMENTS, prox, dist, com,
+                           rng.normal(0, 1, (N, S, 2)), rng.normal(0, 5, (N, S, 2)),
+                           rng.uniform(-3, 3, (N, S)), rng.normal(0, 3, (N, S)),
+                           rng.normal(0, 30, (N, S)), floor_y=float(rng.uniform(-0.1, 0.1)))
+    stance = rng.random((N, 2)) < 0.7
+    stance[~stance.any(1), 0] = True
+    ds = stance.all(1)
+    lead = np.where(ds, rng.integers(0, 2, N), -1)
+    prog = np.where(ds, rng.random(N), np.nan)
+    contact = ContactState(stance, prog, lead, np.where(ds, 0.1, np.nan))
+    pack = BodyWrench("trunk", rng.normal(0, 50, (N, 2)), rng.normal(0, 10, N))
+    a = inverse_dynamics(body, states, contact, pack, transfer=transfer, cop_rule=cop_rule)
+    b = inverse_dynamics(body, states, contact, pack, transfer=transfer, cop_rule=cop_rule,
+                         method="recursion", block=7)
+    assert a.counts["rejected"] == 0
+    scale = max(1.0, float(np.abs(a.joint_moment).max()), float(np.abs(a.joint_force).max()))
+    np.testing.assert_allclose(a.ground_force.sum(1), a.total_ground_force, atol=1e-9 * scale)
+    ank = a.joint_position[:, [a.joint("ankle_r"), a.joint("ankle_l")]]
+    about_floor = a.ground_moment + _cross2(ank - [0.0, states.floor_y], a.ground_force)
+    np.testing.assert_allclose(about_floor.sum(1), a.total_ground_moment, atol=1e-9 * scale)
+    assert np.abs(a.residual_force).max() < 1e-10 * scale
+    assert np.abs(a.residual_moment).max() < 1e-10 * scale
+    np.testing.assert_allclose(b.joint_moment, a.joint_moment, atol=1e-9 * scale)
+    np.testing.assert_allclose(b.joint_force, a.joint_force, atol=1e-9 * scale)
+    swing = ~stance
+    assert np.all(a.ground_force[swing] == 0) and np.all(a.ground_moment[swing] == 0)
