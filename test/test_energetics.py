@@ -149,3 +149,16 @@ def test_bad_input():
         acc.step(0.05, P[0])
     with pytest.raises(DataError, match="expected 2"):
         acc.step(1.0, np.zeros(3))
+
+
+def test_cycle_pairs_equal_consecutive_bounds():
+    rng = np.random.default_rng(4)
+    t = np.cumsum(rng.uniform(0.005, 0.01, 400))
+    P = rng.normal(0, 20, (400, 3))
+    b = np.array([t[10] + 0.001, t[150] + 0.002, t[300] - 0.001])
+    seq = mee_per_cycle(t, P, b)
+    pairs = mee_per_cycle(t, P, [(b[0], b[1]), (b[1], b[2])])
+    np.testing.assert_array_equal(pairs.mee, seq.mee)
+    np.testing.assert_array_equal(pairs.total, seq.total)
+    with pytest.raises(DataError, match="end > start"):
+        mee_per_cycle(t, P, [(b[1], b[0])])

@@ -101,19 +101,31 @@ def mee_per_cycle(t, power, cycle_bounds, joint_names=None, nan: str = "propagat
     """MEE per gait cycle (Aleshinsky; MODEL.md "Energetics"), batch.
 
     t (N,) strictly increasing s; power (N, J) W (``IDResult.joint_power``); cycle_bounds (B,)
-    strictly increasing times (e.g. right heel strikes): cycles are [b_i, b_i+1]; cycles with a
-    bound outside [t[0], t[-1]] are dropped (counted).
+    strictly increasing times (e.g. right heel strikes): cycles are [b_i, b_i+1]; or (C, 2)
+    (start, end) pairs, e.g. ``gait.cycle_bounds(events, "r")``. Cycles with a bound outside
+    [t[0], t[-1]] are dropped (counted).
     """
     _check_nan_mode(nan)
     t = np.asarray(t, float)
     P = np.asarray(power, float)
-    b = np.asarray(cycle_bounds, float).ravel()
+    b = np.asarray(cycle_bounds, float)
+    if b.ndim == 2 and b.shape[1] == 2:
+        pairs = b
+        if not np.all(np.isfinite(b)) or not np.all(b[:, 1] > b[:, 0]):
+            raise DataError(f"mee_per_cycle: cycle (start, end) pairs must be finite with "
+                            f"end > start, got {b.tolist()}")
+    elif b.ndim <= 1:
+        b = b.ravel()
+        pairs = None
+    else:
+        raise DataError(f"mee_per_cycle: cycle_bounds of shape {b.shape}; expected (B,) bound "
+                        f"times or (C, 2) pairs")
     if P.ndim != 2 or t.ndim != 1 or P.shape[0] != t.shape[0]:
         raise DataError(f"mee_per_cycle: power shape {P.shape} and t shape {t.shape}; expected "
                         f"(N, J) and (N,)")
     if not np.all(np.isfinite(t)) or (t.size > 1 and not np.all(np.diff(t) > 0)):
         raise DataError("mee_per_cycle: t must be finite and strictly increasing")
-    if not np.all(np.isfinite(b)) or (b.size > 1 and not np.all(np.diff(b) > 0)):
+    if pairs is None and (not np.all(np.isfinite(b)) or (b.size > 1 and not np.all(np.diff(b) > 0))):
         raise DataError(f"mee_per_cycle: cycle_bounds must be finite and strictly increasing, "
                         f"got {b}")
     J = P.shape[1]
@@ -142,8 +154,9 @@ def mee_per_cycle(t, power, cycle_bounds, joint_names=None, nan: str = "propagat
 
     cycles = []
     dropped = 0
-    for i in range(b.size - 1):
-        a, e = b[i], b[i + 1]
+    if pairs is None:
+        pairs = np.stack([b[:-1], b[1:]], axis=1) if b.size > 1 else np.zeros((0, 2))
+    for a, e in pairs:
         if N < 2 or a < t[0] or e > t[-1]:
             dropped += 1
             continue
