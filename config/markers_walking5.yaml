@@ -6,8 +6,14 @@
 # walking trial carries (frames 463-912). The tests compare ours with the file's centres.
 name: walking5 (opensim-core test data)
 lab: {forward: "-X", up: "+Z", units: file}
-# body_mass: not in the C3D (SUBJECTS holds only NAMES/MARKER_SETS); estimated from the
-# force plates by segments.body_mass_from_plates (see docs/marker_maps.md): ~ 72 kg.
+# Body mass is not in the C3D (SUBJECTS holds only NAMES/MARKER_SETS, no PROCESSING group).
+# Estimated from the plates: vertical impulse over the right foot's single support on plate 2
+# (left toe-off 2.478 s from plate 1 to left heel strike 2.812 s from the LCAL marker),
+# corrected for the change of vertical velocity of the pelvis-marker centroid (COM proxy):
+# segments.body_mass_from_impulse -> 66.5 kg (59.1 kg uncorrected; the full-step window over
+# both plates gives 65.0 kg). Uncertain by about +/- 3 kg, and NOT independent of the plates:
+# a validation of vertical force against these plates inherits this fit.
+body_mass: 66.5
 floor:
   height: 0.0            # m: FORCE_PLATFORM:CORNERS lie at lab z = 0
 points:

@@ -340,47 +340,87 @@ def forceplates_to_sagittal(fp: ForcePlateData, marker_map) -> ForcePlateData:
     return out
 
 
-def assign_plates_to_feet(fp: ForcePlateData, markers: MarkerData, marker_map,
-                          static: MarkerData | None = None, *, threshold: float = 50.0,
-                          max_distance: float = 0.15) -> dict[str, str | None]:
-    """Which foot ("r"/"l") loaded each plate, from the feet's heel/toe points.
+def _inside(poly: np.ndarray, pts: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """(N,) bool: points (N, 3) inside the convex polygon ``poly`` (4, 3), seen from above."""
+    f = np.cross(up, [1.0, 0, 0]) if abs(up[0]) < 0.9 else np.cross(up, [0, 1.0, 0])
+    f = f / np.linalg.norm(f)
+    g = np.cross(up, f)
+    P = np.stack([poly @ f, poly @ g], axis=1)
+    Q = np.stack([pts @ f, pts @ g], axis=1)
+    sgn = []
+    for i in range(len(P)):
+        a, b = P[i], P[(i + 1) % len(P)]
+        sgn.append((b[0] - a[0]) * (Q[:, 1] - a[1]) - (b[1] - a[1]) * (Q[:, 0] - a[0]))
+    sgn = np.stack(sgn, axis=1)
+    return np.all(sgn >= 0, axis=1) | np.all(sgn <= 0, axis=1)
 
-    For every marker frame where a plate carries more than ``threshold`` N, the horizontal
-    distance from its CoP to each foot's heel -> toe line segment (3-D, map endpoints of
-    foot_r / foot_l) is measured; the plate goes to the foot with the smaller median distance,
-    provided it is under ``max_distance`` and clearly nearer (by 3 cm) than the other foot;
-    otherwise None (both feet or neither: not usable for a per-foot comparison).
+
+def plate_contacts(fp: ForcePlateData, markers: MarkerData, marker_map,
+                   static: MarkerData | None = None, *, threshold: float = 50.0,
+                   max_distance: float = 0.15) -> dict[str, dict]:
+    """Which foot loaded each plate, and whether the whole foot was on it.
+
+    For the marker frames where a plate carries more than ``threshold`` N, the horizontal
+    distance from its CoP to each foot's heel -> toe line (the map's foot endpoints, 3-D) is
+    measured; the plate goes to the foot with the smaller median distance when that is under
+    ``max_distance`` and 3 cm clearer than the other foot, else ``foot`` is None.
+    ``inside``: fraction of those frames with both foot endpoints inside the plate outline
+    (plates with corners only, else None); ``clean`` = inside >= 0.9 -- a foot half off a plate
+    (heel on the floor, forefoot on the plate) loads the plate only partly and must not be
+    compared with a whole-foot prediction.
+    Returns {plate: {foot, distance, other_distance, on, off, inside, clean}}.
     """
     mmap = load_marker_map(marker_map)
     pts, _, _ = segment_points(markers, mmap, static)
     up = mmap.axes()[1]
     fps = fp.resample(markers.t)
-    scale = _scale(markers, mmap)
-    del scale
-    out: dict[str, str | None] = {}
+    out: dict[str, dict] = {}
     for k, nm in enumerate(fp.names):
-        load = fps.vertical[:, k] > threshold
+        load = np.nan_to_num(fps.vertical[:, k]) > threshold
         cop = fps.cop[:, k]
         dists = {}
         for foot in ("r", "l"):
             sd = mmap.segments[f"foot_{foot}"]
             a, b = pts[sd.proximal], pts[sd.distal]
-            # horizontal components only
             ah = a - np.outer(a @ up, up)
             bh = b - np.outer(b @ up, up)
             ch = cop - np.outer(cop @ up, up)
             ab = bh - ah
-            tt = np.clip(np.sum((ch - ah) * ab, axis=1) / np.sum(ab * ab, axis=1), 0, 1)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                tt = np.clip(np.sum((ch - ah) * ab, axis=1) / np.sum(ab * ab, axis=1), 0, 1)
             d = np.linalg.norm(ch - (ah + tt[:, None] * ab), axis=1)
             ok = load & np.isfinite(d)
             dists[foot] = float(np.median(d[ok])) if ok.any() else np.inf
         best = min(dists, key=dists.get)
         other = "l" if best == "r" else "r"
-        if dists[best] < max_distance and dists[other] - dists[best] > 0.03:
-            out[nm] = best
-        else:
-            out[nm] = None
+        foot = best if (dists[best] < max_distance and dists[other] - dists[best] > 0.03) \
+            else None
+        inside = None
+        if foot is not None and fp.corners is not None:
+            sd = mmap.segments[f"foot_{foot}"]
+            a, b = pts[sd.proximal], pts[sd.distal]
+            seen = load & np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(b), axis=1)
+            if seen.any():
+                both = _inside(fp.corners[k], a[seen], up) & _inside(fp.corners[k], b[seen], up)
+                inside = float(both.mean())
+        idx = np.flatnonzero(load)
+        out[nm] = {"foot": foot, "distance": dists[best], "other_distance": dists[other],
+                   "on": float(markers.t[idx[0]]) if idx.size else None,
+                   "off": float(markers.t[idx[-1]]) if idx.size else None,
+                   "inside": inside, "clean": foot is not None and (inside is None
+                                                                    or inside >= 0.9)}
     return out
+
+
+def assign_plates_to_feet(fp: ForcePlateData, markers: MarkerData, marker_map,
+                          static: MarkerData | None = None, *, threshold: float = 50.0,
+                          max_distance: float = 0.15,
+                          clean_only: bool = False) -> dict[str, str | None]:
+    """{plate: "r" | "l" | None} from :func:`plate_contacts`; ``clean_only`` drops plates a
+    foot only partly stood on (they map to None)."""
+    rep = plate_contacts(fp, markers, marker_map, static, threshold=threshold,
+                         max_distance=max_distance)
+    return {p: (r["foot"] if (r["clean"] or not clean_only) else None) for p, r in rep.items()}
 
 
 def plates_by_foot(fp: ForcePlateData, assignment: dict[str, str | None]) -> ForcePlateData:
@@ -438,6 +478,37 @@ def contact_intervals(fp: ForcePlateData, threshold: float = 20.0) -> dict[str, 
     return out
 
 
+def body_mass_from_impulse(fp: ForcePlateData, window: tuple[float, float], *,
+                           com_t: np.ndarray | None = None, com_z: np.ndarray | None = None,
+                           g: float = G) -> float:
+    """Body mass from the vertical impulse over a window where every foot on the ground is on
+    a plate: m = sum(integral F_v dt) / (g T + v_z(t2) - v_z(t1))  (Newton II, integrated).
+
+    ``com_t``/``com_z``: a centre-of-mass height trajectory (e.g. the pelvis-marker centroid,
+    a proxy) whose vertical velocity at both ends (quadratic fit over +/- 40 ms) corrects
+    for the COM not returning to the same vertical speed; without it v_z(t2) = v_z(t1).
+    """
+    a, b = window
+    sel = (fp.t >= a) & (fp.t < b)
+    if sel.sum() < 2:
+        raise DataError(f"{fp.source}: window {window} holds fewer than 2 plate samples")
+    total = np.nansum(fp.vertical[sel], axis=1)
+    impulse = float(np.trapezoid(total, fp.t[sel]))
+    T = float(fp.t[sel][-1] - fp.t[sel][0])
+    dv = 0.0
+    if com_z is not None:
+        ct = np.asarray(com_t, float)
+        cz = np.asarray(com_z, float)
+
+        def vz(tt, h=0.04):
+            s = (ct > tt - h) & (ct < tt + h) & np.isfinite(cz)
+            if s.sum() < 4:
+                raise DataError(f"COM trajectory not seen around t = {tt:.3f} s")
+            return np.polyfit(ct[s] - tt, cz[s], 2)[1]
+        dv = vz(fp.t[sel][-1]) - vz(fp.t[sel][0])
+    return impulse / (g * T + dv)
+
+
 def body_mass_from_plates(fp: ForcePlateData, *, threshold: float = 20.0,
                           g: float = G) -> tuple[float, tuple[float, float]]:
     """Body mass (kg) from an overground trial's plates, and the time window used.
@@ -468,6 +539,7 @@ def body_mass_from_plates(fp: ForcePlateData, *, threshold: float = 20.0,
 __all__ = [
     "markers_to_segments", "segment_points", "calibrate", "Calibration", "CastCalibration",
     "rigid_fit", "calibrate_cast", "harrington_hjc", "to_sagittal", "complete_frames",
-    "forceplates_to_sagittal", "assign_plates_to_feet", "plates_by_foot",
+    "forceplates_to_sagittal", "plate_contacts", "assign_plates_to_feet", "plates_by_foot",
+    "body_mass_from_impulse",
     "contact_intervals", "body_mass_from_plates", "SEGMENTS",
 ]
