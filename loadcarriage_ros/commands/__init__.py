@@ -13,6 +13,7 @@ inside ``run``) so that ``loadcarriage --help`` stays fast. ``run`` may raise
 
 #: (subcommand name, module under loadcarriage_ros.commands), in the order --help lists them.
 COMMANDS: tuple[tuple[str, str], ...] = (
+    ("run", "run"),
     ("selftest", "selftest"),
     ("convert", "convert"),
     ("validate", "validate"),

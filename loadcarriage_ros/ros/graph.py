@@ -46,6 +46,7 @@ class GraphSpec:
     window: int = 48
     end_timeout: float = 10.0
     rerun: bool = False
+    domain_id: int | None = None            # ROS_DOMAIN_ID for this graph (None: environment)
 
     def to_json(self) -> str:
         return json.dumps(asdict(self))
@@ -61,11 +62,12 @@ def pipeline_config(spec: GraphSpec) -> PipelineConfig:
     if mass is None and spec.bag:
         from ..io.bag import bag_custom_data
         meta = bag_custom_data(spec.bag)
-        if "body_mass" in meta:
+        key = "loadcarriage.body_mass_kg"
+        if key in meta:
             try:
-                mass = float(meta["body_mass"])
+                mass = float(meta[key])
             except ValueError:
-                raise DataError(f"{spec.bag}: metadata body_mass = {meta['body_mass']!r} is not "
+                raise DataError(f"{spec.bag}: metadata {key} = {meta[key]!r} is not "
                                 "a number") from None
     if mass is None:
         raise ConfigError("the body mass is not known: pass --mass (the bag does not say)")
@@ -203,11 +205,16 @@ def _rate_of(frames: SegmentFrames) -> float:
 
 
 class _Stop:
+    """Signal handler: the first signal asks for a clean stop, later ones are counted."""
+
     def __init__(self):
         self.requested = False
         self.signal: int | None = None
+        self.count = 0
 
     def __call__(self, signum, _frame):
+        if self.requested:
+            self.count += 1
         self.requested = True
         self.signal = signum
 
@@ -226,7 +233,8 @@ def run_in_process(spec: GraphSpec, *, timeout: float | None = None) -> dict:
     own_context = not rclpy.ok()
     if own_context:
         from rclpy.signals import SignalHandlerOptions
-        rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO,
+                   **({} if spec.domain_id is None else {"domain_id": int(spec.domain_id)}))
     nodes = {}
     executor = make_executor()
     t0 = time.monotonic()
@@ -237,14 +245,21 @@ def run_in_process(spec: GraphSpec, *, timeout: float | None = None) -> dict:
             executor.add_node(nodes[name])
         recorder = nodes["recorder"]
         deadline = None if timeout is None else t0 + timeout
+        stopping_since = None
         while not recorder.closed:
             executor.spin_once(timeout_sec=0.05)
-            if stop.requested:
-                break
-            if deadline is not None and time.monotonic() > deadline:
+            now = time.monotonic()
+            if deadline is not None and now > deadline and stopping_since is None:
                 info["timed_out"] = True
-                break
-        interrupted = not recorder.closed
+                stop.requested = True
+            if stop.requested and stopping_since is None:
+                # first Ctrl-C / SIGTERM / timeout: end the stream here and let it drain
+                stopping_since = now
+                stop.count = 0
+                nodes["source"].stop_early()
+            if stopping_since is not None and (stop.count > 0 or now - stopping_since > 15.0):
+                break           # a second signal, or the drain takes too long
+        interrupted = stopping_since is not None
         recorder.stop()
         wall = time.monotonic() - t0
         reports = {n: node.report() for n, node in nodes.items()}
@@ -259,6 +274,13 @@ def run_in_process(spec: GraphSpec, *, timeout: float | None = None) -> dict:
     info.update({"mode": "one process", "wall_s": wall, "interrupted": interrupted,
                  "signal": stop.signal, "rate_hz": rate})
     return {"info": info, "nodes": reports}
+
+
+def _child_env(spec: GraphSpec) -> dict[str, str]:
+    env = os.environ.copy()
+    if spec.domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(int(spec.domain_id))
+    return env
 
 
 def run_processes(spec: GraphSpec, *, timeout: float | None = None) -> dict:
@@ -281,17 +303,26 @@ def run_processes(spec: GraphSpec, *, timeout: float | None = None) -> dict:
             report.unlink(missing_ok=True)
             procs[name] = subprocess.Popen(
                 [sys.executable, "-m", "loadcarriage_ros.ros.node_main", name, str(spec_path)],
-                stdin=subprocess.DEVNULL, env=os.environ.copy())
+                stdin=subprocess.DEVNULL, env=_child_env(spec),
+                start_new_session=True)   # a terminal's Ctrl-C reaches the launcher only
         deadline = None if timeout is None else t0 + timeout
+        stopping_since = None
         while procs["recorder"].poll() is None:
             time.sleep(0.05)
-            if stop.requested or (deadline is not None and time.monotonic() > deadline):
-                info["timed_out"] = not stop.requested
+            now = time.monotonic()
+            if deadline is not None and now > deadline and stopping_since is None:
+                info["timed_out"] = True
+                stop.requested = True
+            if stop.requested and stopping_since is None:
+                stopping_since = now           # end the stream at the source, let it drain
+                stop.count = 0
+                if procs["source"].poll() is None:
+                    procs["source"].send_signal(signal.SIGINT)
+            if stopping_since is not None and (stop.count > 0 or now - stopping_since > 20.0):
                 break
-        interrupted = procs["recorder"].poll() is None
+        interrupted = stopping_since is not None
         grace = time.monotonic() + 5.0      # the others exit by themselves on the recorder's end
-        while not interrupted and time.monotonic() < grace and \
-                any(p.poll() is None for p in procs.values()):
+        while time.monotonic() < grace and any(p.poll() is None for p in procs.values()):
             time.sleep(0.05)
         for name in names:
             p = procs[name]

@@ -43,7 +43,8 @@ def main(argv=None) -> int:
         print(f"{name}: error: {exc}", file=sys.stderr)
         return 2
     from rclpy.signals import SignalHandlerOptions
-    rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO,
+               **({} if spec.domain_id is None else {"domain_id": int(spec.domain_id)}))
     node = build_node(name, spec, cfg, frames if name == "source" else None, _rate_of(frames))
     recorder_done = {"flag": False}
 
@@ -59,8 +60,14 @@ def main(argv=None) -> int:
     ex = make_executor()
     ex.add_node(node)
     try:
-        while not stop["flag"]:
+        while True:
             ex.spin_once(timeout_sec=0.05)
+            if stop["flag"]:
+                if name == "source" and not node.done:
+                    node.stop_early()       # end of stream; downstream drains and finishes
+                    stop["flag"] = False
+                    continue
+                break
             if name == "recorder" and node.closed:
                 break
             if recorder_done["flag"] and name != "recorder":

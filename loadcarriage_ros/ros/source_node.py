@@ -116,6 +116,18 @@ class ReplaySource(GraphNode):
             self.finished = True
             self.announce_end()
 
+    def stop_early(self) -> None:
+        """End the stream now (Ctrl-C): publish nothing more and announce the end, so every
+        node downstream flushes and the recorder closes a complete bag."""
+        if self.done:
+            return
+        self.done = True
+        self.notes["stopped_at_frame"] = self.next
+        self.notes["stalls"] = self.stalls
+        self.notes["frames"] = self.next
+        self.finished = True
+        self.announce_end()
+
     def realtime_factor(self, now: float | None = None) -> float:
         if self._t_wall0 is None or self.next == 0:
             return 0.0

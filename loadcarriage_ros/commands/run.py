@@ -1,0 +1,83 @@
+"""`loadcarriage run`: the whole node graph on a bag (or live mocap), recorded to MCAP."""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = "run the node graph on a bag or live mocap; write the MCAP recording and summary.json"
+
+
+def _kv(text: str):
+    if "=" not in text or "." not in text.split("=", 1)[0]:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected SECTION.KEY=VALUE")
+    key, value = text.split("=", 1)
+    sec, name = key.split(".", 1)
+    import yaml
+    return sec, name, yaml.safe_load(value)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--bag", help="segment bag to replay (from `loadcarriage convert`)")
+    src.add_argument("--live", metavar="CONFIG", help="live mocap config YAML (PoseStamped topics)")
+    p.add_argument("--output", "-o", required=True, help="output folder (recording/, summary.json)")
+    p.add_argument("--mass", type=float, help="body mass, kg (default: from the bag)")
+    p.add_argument("--pack-mass", type=float, help="backpack mass, kg (default: config/pack.yaml)")
+    p.add_argument("--pack-config", help="pack YAML (default: config/pack.yaml)")
+    p.add_argument("--no-pack", action="store_true", help="walk unloaded (no pack node)")
+    p.add_argument("--loop", type=int, default=1,
+                   help="replay one gait cycle of the bag N times, seamlessly (default 1: the bag as is)")
+    p.add_argument("--speed", type=float, default=0.0,
+                   help="replay speed: 1 = real time, 0 = as fast as the graph goes (default 0)")
+    p.add_argument("--processes", action="store_true", help="each node in its own process")
+    p.add_argument("--config", help="pipeline YAML (default config/pipeline.yaml)")
+    p.add_argument("--set", type=_kv, action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override a pipeline parameter, e.g. --set kinematics.lag_frames=20")
+    p.add_argument("--timeout", type=float, default=None, help="stop after this many seconds")
+    p.add_argument("--no-rerun", action="store_true", help="do not write the Rerun .rrd file")
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+    from ..core.errors import ConfigError
+    from ..ros.graph import GraphSpec, run_in_process, run_processes
+    from ..summary import summarize
+
+    if args.loop < 1:
+        raise ConfigError(f"--loop {args.loop}: expected an integer >= 1")
+    if args.speed < 0:
+        raise ConfigError(f"--speed {args.speed}: expected 0 (as fast as possible) or > 0")
+    if args.live:
+        raise ConfigError("--live: live mocap is started with `loadcarriage run --live` once the "
+                          "mocap node exists; see the README")
+    overrides: dict = {}
+    for sec, key, value in args.set:
+        overrides.setdefault(sec, {})[key] = value
+    spec = GraphSpec(output=args.output, bag=args.bag, live=args.live, body_mass=args.mass,
+                     pipeline_config=args.config, overrides=overrides, pack=not args.no_pack,
+                     pack_config=args.pack_config, pack_mass=args.pack_mass, loop=args.loop,
+                     speed=args.speed, rerun=not args.no_rerun)
+    result = (run_processes if args.processes else run_in_process)(spec, timeout=args.timeout)
+    s = summarize(args.output, result)
+    info = s["run"]
+    print(f"run: {s['messages'].get('/loadcarriage/segments', {}).get('recorded', 0)} frames "
+          f"through the graph ({info.get('mode')}) in {info.get('wall_s', 0):.1f} s "
+          f"({info.get('realtime_factor', 0):.1f}x real time); recording {s['recording']}")
+    for c in s["energetics"]["cycles"]:
+        print(f"  gait cycle {c['cycle']}: {c['start_s']:.3f}-{c['end_s']:.3f} s, "
+              f"MEE {c['mee_total_j']:.1f} J")
+    if "pack" in s:
+        p = s["pack"]
+        print(f"  over the {s['peaks_over']}:")
+        print(f"  peak strap forces: shoulder normal {p['peak_shoulder_normal_n']:.1f} N, "
+              f"tangential {p['peak_shoulder_tangential_n']:.1f} N; hip belt normal "
+              f"{p['peak_hip_normal_n']:.1f} N, tangential {p['peak_hip_tangential_n']:.1f} N")
+    for foot, g in s["ground"].items():
+        print(f"  peak ground force {foot}: vertical {g['peak_vertical_n']:.1f} N, "
+              f"fore-aft {g['peak_fore_aft_n']:.1f} N")
+    lost = sum(sum(d.values()) for d in s["dropped"].values())
+    print(f"  messages complete: {s['complete']}; dropped: {lost}; rejected frames: "
+          f"{json.dumps(s['rejected_frames'])}; summary {args.output}/summary.json")
+    if info.get("interrupted"):
+        print("  (stopped before the end of the data; the recording is complete up to there)")
+    return 0 if s["complete"] and not info.get("timed_out") else 1
