@@ -25,7 +25,9 @@ from ..core.pack import PackModel
 from ..core.pipeline import (PipelineConfig, first_cycle_rows, load_config, loop_frames)
 from ..core.types import SegmentFrames
 
-NODE_NAMES = ("source", "kinematics", "pack", "inverse_dynamics", "energetics", "recorder")
+NODE_NAMES = ("source", "kinematics", "pack", "inverse_dynamics", "energetics", "recorder",
+              "rerun")
+RRD_NAME = "dashboard.rrd"   #: the Rerun recording the graph writes into its output folder
 
 
 @dataclass
@@ -169,8 +171,9 @@ def expected_subscribers(cfg: PipelineConfig) -> dict[str, int]:
     return subs
 
 
-def node_names(cfg: PipelineConfig) -> tuple[str, ...]:
-    return tuple(n for n in NODE_NAMES if n != "pack" or cfg.pack is not None)
+def node_names(cfg: PipelineConfig, spec: GraphSpec) -> tuple[str, ...]:
+    return tuple(n for n in NODE_NAMES if (n != "pack" or cfg.pack is not None)
+                 and (n != "rerun" or spec.rerun))
 
 
 def build_node(name: str, spec: GraphSpec, cfg: PipelineConfig, frames: SegmentFrames | None,
@@ -196,6 +199,9 @@ def build_node(name: str, spec: GraphSpec, cfg: PipelineConfig, frames: SegmentF
     if name == "recorder":
         from .recorder_node import RecorderNode
         return RecorderNode(Path(spec.output) / "recording", recorded_topics(cfg), **kw)
+    if name == "rerun":
+        from .rerun_node import RerunNode
+        return RerunNode(Path(spec.output) / RRD_NAME, with_pack=cfg.pack is not None, **kw)
     raise ConfigError(f"unknown node {name!r}; known: {NODE_NAMES}")
 
 
@@ -240,13 +246,14 @@ def run_in_process(spec: GraphSpec, *, timeout: float | None = None) -> dict:
     t0 = time.monotonic()
     try:
         # downstream first, so every subscription exists before the source starts publishing
-        for name in reversed(node_names(cfg)):
+        for name in reversed(node_names(cfg, spec)):
             nodes[name] = build_node(name, spec, cfg, frames, rate)
             executor.add_node(nodes[name])
         recorder = nodes["recorder"]
         deadline = None if timeout is None else t0 + timeout
         stopping_since = None
-        while not recorder.closed:
+        viewer = nodes.get("rerun")
+        while not (recorder.closed and (viewer is None or viewer.finished)):
             executor.spin_once(timeout_sec=0.05)
             now = time.monotonic()
             if deadline is not None and now > deadline and stopping_since is None:
@@ -261,6 +268,9 @@ def run_in_process(spec: GraphSpec, *, timeout: float | None = None) -> dict:
                 break           # a second signal, or the drain takes too long
         interrupted = stopping_since is not None
         recorder.stop()
+        if viewer is not None and not viewer.finished:
+            viewer.finished = True
+            viewer.finish()
         wall = time.monotonic() - t0
         reports = {n: node.report() for n, node in nodes.items()}
     finally:
@@ -297,7 +307,7 @@ def run_processes(spec: GraphSpec, *, timeout: float | None = None) -> dict:
     procs: dict[str, subprocess.Popen] = {}
     t0 = time.monotonic()
     try:
-        names = list(reversed(node_names(cfg)))
+        names = list(reversed(node_names(cfg, spec)))
         for name in names:
             report = out / "nodes" / f"{name}.json"
             report.unlink(missing_ok=True)
@@ -307,7 +317,10 @@ def run_processes(spec: GraphSpec, *, timeout: float | None = None) -> dict:
                 start_new_session=True)   # a terminal's Ctrl-C reaches the launcher only
         deadline = None if timeout is None else t0 + timeout
         stopping_since = None
-        while procs["recorder"].poll() is None:
+        def running_sinks():
+            return [n for n in ("recorder", "rerun") if n in procs and procs[n].poll() is None]
+
+        while running_sinks():
             time.sleep(0.05)
             now = time.monotonic()
             if deadline is not None and now > deadline and stopping_since is None:

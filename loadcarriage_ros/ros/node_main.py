@@ -70,7 +70,10 @@ def main(argv=None) -> int:
                 break
             if name == "recorder" and node.closed:
                 break
-            if recorder_done["flag"] and name != "recorder":
+            if name == "rerun":
+                if node.finished:
+                    break
+            elif recorder_done["flag"] and name != "recorder":
                 break
         if name == "recorder":
             node.stop()
