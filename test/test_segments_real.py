@@ -198,3 +198,26 @@ def test_walking5_plate_events_inside_marker_window(w5):
         on, off = iv[plate][0]
         assert t0 < on < off < t1
         assert 0.45 < off - on < 0.7   # one stance per plate
+
+
+def test_walking5_kinematic_events_vs_clean_plate(w5):
+    """The core's kinematic gait events against the plates' 20 N events (plate 2 is clean; of
+    plate 1 only the toe-off is usable, the heel struck beside the plate)."""
+    gait = pytest.importorskip("loadcarriage_ros.core.gait")
+    from loadcarriage_ros.core.body import BodyModel
+    from loadcarriage_ros.core.kinematics import segment_states
+    from loadcarriage_ros.core.types import SegmentFrames
+    md, fp, mmap, fr = w5
+    ok = complete_frames(fr)
+    crop = SegmentFrames(t=fr.t[ok], names=fr.names, proximal=fr.proximal[ok],
+                         distal=fr.distal[ok], floor_y=fr.floor_y)
+    st = segment_states(crop, BodyModel.default(mmap.body_mass).com_fractions(crop.names))
+    ev = gait.detect_events(st)
+    iv = contact_intervals(fp, 20.0)
+    for foot, kind, t_ref, tol in (("r", "HS", iv["2"][0][0], 0.04),
+                                   ("r", "TO", iv["2"][0][1], 0.02),
+                                   ("l", "TO", iv["1"][0][1], 0.02)):
+        cand = [e.t for e in ev if e.foot == foot and e.kind == kind]
+        assert cand, (foot, kind)
+        err = min(cand, key=lambda x: abs(x - t_ref)) - t_ref
+        assert abs(err) < tol, (foot, kind, err)
