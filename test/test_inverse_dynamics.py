@@ -69,7 +69,6 @@ def synthetic_body(t, angles, root, names=SEGMENTS, body=None, floor_y=0.0, carr
     body = body or BodyModel.default(BODY_MASS)
     N = len(t)
     P = {}  # name -> (prox pos, vel, acc), (dist pos, vel, acc)
-    Z = np.zeros(N)
 
     def seg(name, prox):
         th, om, al = angles[name]
