@@ -752,7 +752,8 @@ def test_real_overground_trunk_and_legs_trial_walking5():
     frames = SegmentFrames(frames.t[rows], frames.names, frames.proximal[rows],
                            frames.distal[rows], frames.floor_y)
     assert "head" not in frames.names and "humerus_r" not in frames.names
-    mass = 72.0
+    import yaml
+    mass = float(yaml.safe_load(mm.read_text())["body_mass"])   # the map's estimate (66.5 kg)
     body = BodyModel.default(mass)
     st = segment_states(frames, body.com_fractions(frames.names))
     contact = contact_state(detect_events(st), st.t)
