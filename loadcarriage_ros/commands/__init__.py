@@ -14,6 +14,7 @@ inside ``run``) so that ``loadcarriage --help`` stays fast. ``run`` may raise
 #: (subcommand name, module under loadcarriage_ros.commands), in the order --help lists them.
 COMMANDS: tuple[tuple[str, str], ...] = (
     ("run", "run"),
+    ("mocap-sim", "mocap_sim"),
     ("selftest", "selftest"),
     ("convert", "convert"),
     ("validate", "validate"),

@@ -47,9 +47,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--loop {args.loop}: expected an integer >= 1")
     if args.speed < 0:
         raise ConfigError(f"--speed {args.speed}: expected 0 (as fast as possible) or > 0")
-    if args.live:
-        raise ConfigError("--live: live mocap is started with `loadcarriage run --live` once the "
-                          "mocap node exists; see the README")
+    if args.live and args.loop != 1:
+        raise ConfigError("--loop replays a bag; it does not apply to --live")
     overrides: dict = {}
     for sec, key, value in args.set:
         overrides.setdefault(sec, {})[key] = value

@@ -143,7 +143,11 @@ def run(args: argparse.Namespace) -> int:
                          to_offset_s=args.to_offset)
     fit = fit_transfer(val) if args.fit_transfer else None
     if args.plot:
-        plot_validation(val, args.plot, title=f"{trial.sources['markers']}")
+        from pathlib import Path
+        plot_validation(val, args.plot, title=(
+            f"{Path(trial.sources['markers']).name}: transfer {cfg.transfer}, r_to {cfg.r_to:g}, "
+            f"cop_rule {cfg.cop_rule}, HS offset {1e3 * args.hs_offset:+.1f} ms, TO offset "
+            f"{1e3 * args.to_offset:+.1f} ms"))
     s = val.summary
     if args.json:
         out = dict(s)

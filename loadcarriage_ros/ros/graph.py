@@ -61,6 +61,9 @@ class GraphSpec:
 def pipeline_config(spec: GraphSpec) -> PipelineConfig:
     """The PipelineConfig of a spec (body mass from the spec or the bag's metadata)."""
     mass = spec.body_mass
+    if mass is None and spec.live:
+        from ..io.mocap import LiveConfig
+        mass = LiveConfig.from_yaml(spec.live).body_mass
     if mass is None and spec.bag:
         from ..io.bag import bag_custom_data
         meta = bag_custom_data(spec.bag)
@@ -112,12 +115,21 @@ def _pack_with_mass(model: PackModel, mass: float) -> PackModel:
                                source=f"{model.source} with --pack-mass {mass}")
 
 
-def source_frames(spec: GraphSpec, cfg: PipelineConfig) -> tuple[SegmentFrames, dict]:
-    """The frames the replay source publishes: the bag, or one gait cycle of it looped."""
+def source_frames(spec: GraphSpec, cfg: PipelineConfig) -> tuple[SegmentFrames | None, dict]:
+    """The frames the replay source publishes: the bag, or one gait cycle of it looped.
+    (None for a live source.)"""
     from ..io.bag import read_segment_bag
+    if spec.live:
+        from ..io.mocap import LiveConfig
+        live = LiveConfig.from_yaml(spec.live)
+        return None, {"live": str(spec.live), "rate_hz": live.rate_hz}
     if not spec.bag:
-        raise ConfigError("no --bag to replay")
-    frames = read_segment_bag(spec.bag)
+        raise ConfigError("no --bag to replay and no --live config")
+    return loop_bag(read_segment_bag(spec.bag), spec, cfg)
+
+
+def loop_bag(frames: SegmentFrames, spec: GraphSpec, cfg: PipelineConfig):
+    """The bag's frames, or (``spec.loop`` > 1) its first complete gait cycle looped."""
     info: dict = {"bag": str(spec.bag), "bag_frames": len(frames), "loop": spec.loop}
     if spec.loop and spec.loop > 1:
         from ..core.gait import detect_events
@@ -180,6 +192,10 @@ def build_node(name: str, spec: GraphSpec, cfg: PipelineConfig, frames: SegmentF
                rate_hz: float):
     """One node of the graph, configured from the spec."""
     kw = {"end_timeout": spec.end_timeout}
+    if name == "source" and spec.live:
+        from ..io.mocap import LiveConfig
+        from .mocap_node import MocapSource
+        return MocapSource(LiveConfig.from_yaml(spec.live), **kw)
     if name == "source":
         from .source_node import ReplaySource
         return ReplaySource(frames, speed=spec.speed, window=spec.window,
@@ -205,7 +221,9 @@ def build_node(name: str, spec: GraphSpec, cfg: PipelineConfig, frames: SegmentF
     raise ConfigError(f"unknown node {name!r}; known: {NODE_NAMES}")
 
 
-def _rate_of(frames: SegmentFrames) -> float:
+def _rate_of(frames: SegmentFrames | None, info: dict | None = None) -> float:
+    if frames is None:
+        return float(info["rate_hz"])
     from ..core.kinematics import estimate_rate
     return estimate_rate(frames.t)
 
@@ -232,7 +250,7 @@ def run_in_process(spec: GraphSpec, *, timeout: float | None = None) -> dict:
 
     cfg = pipeline_config(spec)
     frames, info = source_frames(spec, cfg)
-    rate = _rate_of(frames)
+    rate = _rate_of(frames, info)
     Path(spec.output).mkdir(parents=True, exist_ok=True)
     stop = _Stop()
     old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -359,5 +377,5 @@ def run_processes(spec: GraphSpec, *, timeout: float | None = None) -> dict:
         reports[name] = json.loads(f.read_text()) if f.exists() else {"error": "no report"}
         reports[name]["exit_code"] = procs[name].returncode
     info.update({"mode": "processes", "wall_s": wall, "interrupted": interrupted,
-                 "signal": stop.signal, "rate_hz": _rate_of(frames)})
+                 "signal": stop.signal, "rate_hz": _rate_of(frames, info)})
     return {"info": info, "nodes": reports}

@@ -38,14 +38,15 @@ def main(argv=None) -> int:
     try:
         spec = GraphSpec.from_json(Path(spec_path).read_text())
         cfg = pipeline_config(spec)
-        frames, _info = source_frames(spec, cfg)
+        frames, info = source_frames(spec, cfg)
     except LoadCarriageError as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)
         return 2
     from rclpy.signals import SignalHandlerOptions
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO,
                **({} if spec.domain_id is None else {"domain_id": int(spec.domain_id)}))
-    node = build_node(name, spec, cfg, frames if name == "source" else None, _rate_of(frames))
+    node = build_node(name, spec, cfg, frames if name == "source" else None,
+                      _rate_of(frames, info))
     recorder_done = {"flag": False}
 
     def on_control(msg):
@@ -63,7 +64,7 @@ def main(argv=None) -> int:
         while True:
             ex.spin_once(timeout_sec=0.05)
             if stop["flag"]:
-                if name == "source" and not node.done:
+                if name == "source" and not getattr(node, "done", True):
                     node.stop_early()       # end of stream; downstream drains and finishes
                     stop["flag"] = False
                     continue

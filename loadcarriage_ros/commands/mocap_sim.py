@@ -1,0 +1,85 @@
+"""`loadcarriage mocap-sim`: play a segment bag as live mocap (PoseStamped per segment)."""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = "play a segment bag as live mocap rigid-body poses (PoseStamped), in real time"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--bag", required=True, help="segment bag (from `loadcarriage convert`)")
+    p.add_argument("--config", help="live mocap config YAML (topics, lab axes, rigid bodies)")
+    p.add_argument("--write-config", metavar="PATH",
+                   help="write a live config matching the bag to PATH and exit")
+    p.add_argument("--idle-end", type=float, default=None,
+                   help="with --write-config: idle_end_s of the written config (s)")
+    p.add_argument("--mass", type=float, default=None, help="body mass for --write-config")
+    p.add_argument("--speed", type=float, default=1.0, help="1 = real time (default)")
+    p.add_argument("--loop", type=int, default=1, help="play one gait cycle N times")
+    p.add_argument("--start-delay", type=float, default=2.0,
+                   help="seconds to wait for subscribers before the first pose (default 2)")
+
+
+def run(args: argparse.Namespace) -> int:
+    import time
+    from pathlib import Path
+
+    import yaml
+
+    from ..core.errors import ConfigError
+    from ..io.bag import bag_custom_data, read_segment_bag
+    from ..io.mocap import LiveConfig, config_for_bag
+
+    frames = read_segment_bag(args.bag)
+    if args.write_config:
+        mass = args.mass
+        if mass is None:
+            m = bag_custom_data(args.bag).get("loadcarriage.body_mass_kg")
+            mass = float(m) if m is not None else None
+        doc = config_for_bag(frames, rate_hz=round(frames.rate, 6), body_mass=mass,
+                             idle_end_s=args.idle_end)
+        Path(args.write_config).write_text(
+            "# Live mocap config written by `loadcarriage mocap-sim --write-config` for "
+            f"{args.bag}\n" + yaml.safe_dump(doc, sort_keys=False))
+        print(f"mocap-sim: wrote {args.write_config} ({len(doc['segments'])} rigid bodies)")
+        return 0
+    if not args.config:
+        raise ConfigError("mocap-sim: give --config (or --write-config PATH to make one)")
+    if not args.speed > 0:
+        raise ConfigError(f"mocap-sim --speed {args.speed}: expected > 0")
+    cfg = LiveConfig.from_yaml(args.config)
+    missing = [s.name for s in cfg.segments if s.name not in frames.names]
+    if missing:
+        raise ConfigError(f"{args.config}: segments {missing} are not in the bag {args.bag}")
+    if args.loop > 1:
+        from ..core.pipeline import load_config
+        from ..ros.graph import GraphSpec, loop_bag
+        pcfg = load_config(body_mass=cfg.body_mass or 70.0, pack=None)
+        frames, _ = loop_bag(frames, GraphSpec(output="", bag=args.bag, loop=args.loop), pcfg)
+
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from ..ros.executor import make_executor
+    from ..ros.mocap_sim import MocapSimulator
+
+    rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+    node = MocapSimulator(frames, cfg, speed=args.speed, start_delay=args.start_delay)
+    ex = make_executor()
+    ex.add_node(node)
+    t0 = time.monotonic()
+    try:
+        while not node.done:
+            ex.spin_once(timeout_sec=0.01)
+        for _ in range(20):
+            ex.spin_once(timeout_sec=0.01)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        ex.remove_node(node)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    print(f"mocap-sim: {node.next} frames, {node.published} poses in "
+          f"{time.monotonic() - t0:.1f} s")
+    return 0

@@ -1,0 +1,260 @@
+"""Live motion capture as rigid-body poses: the live config, and poses <-> segment endpoints.
+
+Mocap drivers (vrpn_mocap, natnet_ros2, vicon_bridge) publish one ``geometry_msgs/PoseStamped``
+per rigid body and camera frame. Here each segment has a rigid body (topic in the config) and
+its proximal and distal endpoints are fixed points in that body's local frame. The lab frame of
+the poses has a forward and an up axis (config ``lab``); endpoints are projected onto them to
+give the sagittal (X forward, Y up) coordinates of the core.
+
+Live config (YAML, validated; unknown keys refused)::
+
+    rate_hz: 120            # the mocap frame rate
+    body_mass: 72.6         # kg (or give --mass)
+    floor_y: 0.0            # height of the walking surface along the lab's up axis, m
+    lab: {forward: +x, up: +z}
+    frame_timeout_s: 0.1    # a frame still missing segments this long after its first pose is
+                            # published with those segments unseen (NaN -> gap-filled, counted)
+    idle_end_s: null        # end of stream after this long without poses (null: until Ctrl-C)
+    segments:
+      trunk: {topic: /mocap/trunk/pose, proximal: [0, 0, 0], distal: [0.45, 0, 0]}
+      ...
+
+The mocap simulator (ros/mocap_sim.py) plays a segment bag as such poses: each body's origin is
+the segment's proximal endpoint, its local x axis points along the segment, and the distal
+endpoint is at (L, 0, 0) with L the segment's median length in the bag. So a simulated live
+trial is the bag with every segment made rigid (``rigid_frames``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+import yaml
+
+from ..core.errors import ConfigError
+from ..core.types import SEGMENTS, SegmentFrames
+
+_TOP_KEYS = {"rate_hz", "body_mass", "floor_y", "lab", "frame_timeout_s", "idle_end_s",
+             "segments"}
+_AXES = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0),
+         "+z": (0, 0, 1), "-z": (0, 0, -1)}
+
+
+@dataclass(frozen=True)
+class RigidSegment:
+    name: str
+    topic: str
+    proximal: np.ndarray      # (3,) in the body's local frame, m
+    distal: np.ndarray        # (3,)
+
+
+@dataclass(frozen=True)
+class LiveConfig:
+    source: str
+    rate_hz: float
+    body_mass: float | None
+    floor_y: float
+    forward: np.ndarray
+    up: np.ndarray
+    frame_timeout_s: float
+    idle_end_s: float | None
+    segments: tuple[RigidSegment, ...]
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(s.name for s in self.segments)
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> "LiveConfig":
+        path = Path(path)
+        try:
+            doc = yaml.safe_load(path.read_text())
+        except OSError as exc:
+            raise ConfigError(f"{path}: cannot read live config: {exc}") from None
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+        return cls.from_dict(doc, str(path))
+
+    @classmethod
+    def from_dict(cls, doc, source: str = "<live config>") -> "LiveConfig":
+        if not isinstance(doc, Mapping):
+            raise ConfigError(f"{source}: expected a mapping with keys {sorted(_TOP_KEYS)}")
+        unknown = set(doc) - _TOP_KEYS
+        if unknown:
+            raise ConfigError(f"{source}: unknown key(s) {sorted(unknown)}; known: "
+                              f"{sorted(_TOP_KEYS)}")
+
+        def num(key, default=None, *, positive=False, allow_none=False):
+            v = doc.get(key, default)
+            if v is None and allow_none:
+                return None
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                    or (positive and v <= 0):
+                raise ConfigError(f"{source}: {key} = {v!r}, expected a "
+                                  f"{'positive ' if positive else ''}number")
+            return float(v)
+
+        rate = num("rate_hz", positive=True)
+        mass = num("body_mass", None, positive=True, allow_none=True)
+        floor_y = num("floor_y", 0.0)
+        timeout = num("frame_timeout_s", 0.1, positive=True)
+        idle = num("idle_end_s", None, positive=True, allow_none=True)
+        lab = doc.get("lab", {"forward": "+x", "up": "+z"})
+        if not isinstance(lab, Mapping) or set(lab) - {"forward", "up"}:
+            raise ConfigError(f"{source}: lab must be {{forward: AXIS, up: AXIS}}")
+        fwd, up = lab.get("forward", "+x"), lab.get("up", "+z")
+        for key, val in (("lab.forward", fwd), ("lab.up", up)):
+            if val not in _AXES:
+                raise ConfigError(f"{source}: {key} = {val!r}, expected one of {sorted(_AXES)}")
+        f_vec, u_vec = np.array(_AXES[fwd], float), np.array(_AXES[up], float)
+        if abs(f_vec @ u_vec) > 0:
+            raise ConfigError(f"{source}: lab.forward {fwd} and lab.up {up} must be different axes")
+        segs = doc.get("segments")
+        if not isinstance(segs, Mapping) or not segs:
+            raise ConfigError(f"{source}: segments must map segment names to "
+                              "{topic, proximal, distal}")
+        out = []
+        topics = set()
+        for name, spec in segs.items():
+            where = f"{source}: segments.{name}"
+            if name not in SEGMENTS:
+                raise ConfigError(f"{where}: unknown segment; known: {SEGMENTS}")
+            if not isinstance(spec, Mapping) or set(spec) != {"topic", "proximal", "distal"}:
+                raise ConfigError(f"{where}: expected exactly the keys topic, proximal, distal")
+            topic = spec["topic"]
+            if not isinstance(topic, str) or not topic.startswith("/"):
+                raise ConfigError(f"{where}.topic = {topic!r}, expected an absolute topic name")
+            if topic in topics:
+                raise ConfigError(f"{where}.topic {topic} is used by two segments")
+            topics.add(topic)
+            pts = []
+            for key in ("proximal", "distal"):
+                p = spec[key]
+                if not (isinstance(p, (list, tuple)) and len(p) == 3 and all(
+                        isinstance(v, (int, float)) and not isinstance(v, bool)
+                        and math.isfinite(v) for v in p)):
+                    raise ConfigError(f"{where}.{key} = {p!r}, expected [x, y, z] in metres")
+                pts.append(np.array(p, float))
+            if np.linalg.norm(pts[1] - pts[0]) < 1e-3:
+                raise ConfigError(f"{where}: proximal and distal coincide (segment length 0)")
+            out.append(RigidSegment(name, topic, pts[0], pts[1]))
+        names = [s.name for s in out]
+        if "pelvis" not in names or "trunk" not in names:
+            raise ConfigError(f"{source}: segments must include at least pelvis and trunk")
+        return cls(source=source, rate_hz=rate, body_mass=mass, floor_y=floor_y, forward=f_vec,
+                   up=u_vec, frame_timeout_s=timeout, idle_end_s=idle, segments=tuple(out))
+
+
+# ----------------------------------------------------------------------------- quaternions
+def quat_rotate(q_xyzw: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate vector(s) v (..., 3) by unit quaternion(s) q = (x, y, z, w) (normalised here)."""
+    q = np.asarray(q_xyzw, float)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    u, w = q[..., :3], q[..., 3:4]
+    v = np.asarray(v, float)
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def sagittal_quat(theta: np.ndarray, forward: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """Quaternion(s) (x, y, z, w) turning the local x axis to cos(theta) forward + sin(theta) up.
+
+    The rotation axis is up x forward (the sagittal plane's normal pointing to the subject's
+    left when forward x up is to the right), by the angle theta.
+    """
+    axis = np.cross(forward, up)          # the sagittal +Z (to the subject's right) ...
+    # ... rotation by theta about +Z maps forward -> cos forward + sin up
+    th = np.asarray(theta, float)
+    s = np.sin(th / 2.0)[..., None]
+    q = np.concatenate([axis * s, np.cos(th / 2.0)[..., None]], axis=-1)
+    # the body's local x must be the lab's forward first: compose with forward <- x if needed
+    x = np.array([1.0, 0.0, 0.0])
+    if not np.allclose(forward, x):
+        q0 = _quat_between(x, forward)
+        q = quat_multiply(q, q0)
+    return q
+
+
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product a * b of (x, y, z, w) quaternions (rotation b first, then a)."""
+    ax, ay, az, aw = np.moveaxis(np.asarray(a, float), -1, 0)
+    bx, by, bz, bw = np.moveaxis(np.asarray(b, float) * np.ones_like(np.asarray(a, float)),
+                                 -1, 0)
+    return np.stack([aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw,
+                     aw * bw - ax * bx - ay * by - az * bz], axis=-1)
+
+
+def _quat_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    a, b = a / np.linalg.norm(a), b / np.linalg.norm(b)
+    c = float(a @ b)
+    if c < -1 + 1e-12:                      # opposite: any perpendicular axis, 180 deg
+        perp = np.cross(a, [0, 0, 1]) if abs(a[2]) < 0.9 else np.cross(a, [0, 1, 0])
+        perp /= np.linalg.norm(perp)
+        return np.array([*perp, 0.0])
+    axis = np.cross(a, b)
+    q = np.array([*axis, 1.0 + c])
+    return q / np.linalg.norm(q)
+
+
+# ----------------------------------------------------------------------------- endpoints
+def endpoints_from_poses(cfg: LiveConfig, positions: np.ndarray, quats: np.ndarray):
+    """Sagittal (proximal (S, 2), distal (S, 2)) of one frame from the S bodies' poses.
+
+    positions (S, 3), quats (S, 4) as (x, y, z, w), in the order of ``cfg.segments``; a body with
+    non-finite pose gives NaN endpoints.
+    """
+    loc_p = np.stack([s.proximal for s in cfg.segments])
+    loc_d = np.stack([s.distal for s in cfg.segments])
+    p3 = positions + quat_rotate(quats, loc_p)
+    d3 = positions + quat_rotate(quats, loc_d)
+    proj = np.stack([cfg.forward, cfg.up], axis=1)          # (3, 2)
+    return p3 @ proj, d3 @ proj
+
+
+def segment_lengths(frames: SegmentFrames) -> np.ndarray:
+    """(S,) median endpoint distance of each segment over a trial."""
+    return np.nanmedian(np.linalg.norm(frames.distal - frames.proximal, axis=-1), axis=0)
+
+
+def rigid_frames(frames: SegmentFrames, lengths: np.ndarray | None = None) -> SegmentFrames:
+    """The frames as rigid segments: distal = proximal + L (cos theta, sin theta), L constant.
+
+    What the mocap simulator's poses carry (module docstring), so that a live run through the
+    simulator can be compared with the batch pipeline on exactly these frames.
+    """
+    L = segment_lengths(frames) if lengths is None else np.asarray(lengths, float)
+    d = frames.distal - frames.proximal
+    th = np.arctan2(d[..., 1], d[..., 0])
+    dist = frames.proximal + L[None, :, None] * np.stack([np.cos(th), np.sin(th)], axis=-1)
+    return SegmentFrames(t=frames.t, names=frames.names, proximal=frames.proximal.copy(),
+                         distal=dist, floor_y=frames.floor_y)
+
+
+def poses_from_frames(frames: SegmentFrames, k: int, cfg: LiveConfig):
+    """Lab positions (S, 3) and quaternions (S, 4) of frame k as the simulator publishes them
+    (segments in ``cfg.segments`` order; origin at the proximal endpoint)."""
+    idx = [frames.index(s.name) for s in cfg.segments]
+    prox = frames.proximal[k, idx]
+    d = frames.distal[k, idx] - prox
+    th = np.arctan2(d[:, 1], d[:, 0])
+    pos = prox[:, 0:1] * cfg.forward + (prox[:, 1:2] + 0.0) * cfg.up
+    q = sagittal_quat(th, cfg.forward, cfg.up)
+    return pos, q
+
+
+def config_for_bag(frames: SegmentFrames, *, rate_hz: float, body_mass: float | None,
+                   topic_prefix: str = "/mocap", idle_end_s: float | None = None) -> dict:
+    """A live config (as a dict) for simulating ``frames`` as rigid bodies (z-up lab, x forward)."""
+    L = segment_lengths(frames)
+    return {
+        "rate_hz": float(rate_hz), "body_mass": body_mass, "floor_y": float(frames.floor_y),
+        "lab": {"forward": "+x", "up": "+z"}, "frame_timeout_s": 0.1, "idle_end_s": idle_end_s,
+        "segments": {n: {"topic": f"{topic_prefix}/{n}/pose", "proximal": [0.0, 0.0, 0.0],
+                         "distal": [float(L[i]), 0.0, 0.0]} for i, n in enumerate(frames.names)},
+    }
