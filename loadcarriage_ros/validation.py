@@ -422,6 +422,73 @@ def fit_transfer(val: Validation, *, bounds: tuple[float, float] = (-0.2, 1.0)) 
             "r_to": float(opt.x), "ap_rmse_bw_pct": 100.0 * float(opt.fun) / bw}
 
 
+def measured_double_supports(plates_foot: ForcePlateData, *, threshold: float = 20.0,
+                             max_ds_s: float = 0.4) -> list[dict]:
+    """Double supports seen by the plates alone (MODEL.md transfer rules, measured): a heel strike
+    of one foot while the other foot is loaded, up to that foot's toe-off (within ``max_ds_s``).
+
+    Per episode: ``t_hs``, ``t_to``, leading foot, and arrays over the plate samples of the
+    progress ``p`` (0 at HS, 1 at TO), the trailing foot's share of the vertical force
+    (the linear rule says 1 - p, the smooth one exp(-(2p)^3)) and its Fx/Fy (``r_to`` is its
+    value at p = 1).
+    """
+    ev = plate_events(plates_foot, threshold)
+    v = np.nan_to_num(plates_foot.vertical, nan=0.0)
+    fx = np.nan_to_num(plates_foot.force[:, :, 0], nan=0.0)
+    t = plates_foot.t
+    out = []
+    for t1, f1, k1 in ev:
+        if k1 != "HS":
+            continue
+        other = "l" if f1 == "r" else "r"
+        j = plates_foot.names.index(other)
+        i1 = int(np.searchsorted(t, t1))
+        if v[i1, j] <= threshold:
+            continue
+        tos = [tt for tt, f, k in ev if f == other and k == "TO" and t1 < tt <= t1 + max_ds_s]
+        if not tos:
+            continue
+        t2 = tos[0]
+        sel = (t >= t1) & (t <= t2)
+        tot = v[sel].sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out.append({"t_hs": t1, "t_to": t2, "leading": f1, "p": (t[sel] - t1) / (t2 - t1),
+                        "share": v[sel, j] / tot,
+                        "ratio": np.where(v[sel, j] > 50.0, fx[sel, j] / v[sel, j], np.nan)})
+    return out
+
+
+def plot_double_supports(episodes: dict[str, list[dict]], path) -> Path:
+    """PNG: measured trailing-foot share of the vertical force and its Fx/Fy against the
+    double-support progress, with the linear (2005) and smooth (2008) rules."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    for name, eps in episodes.items():
+        for e in eps:
+            lab = f"{name}: {e['leading']} HS {e['t_hs']:.2f} s, T_ds {e['t_to'] - e['t_hs']:.3f} s"
+            ax[0].plot(e["p"], e["share"], lw=1.2, label=lab)
+            ax[1].plot(e["p"], e["ratio"], lw=1.2)
+    pp = np.linspace(0, 1, 101)
+    ax[0].plot(pp, 1 - pp, "k--", lw=2, label="linear rule (2005): 1 - p")
+    ax[0].plot(pp, np.exp(-(2 * pp) ** 3), "k:", lw=2, label="smooth rule (2008): exp(-(2p)^3)")
+    ax[0].set_xlabel("double-support progress p (force-plate events)")
+    ax[0].set_ylabel("trailing foot's share of the vertical force")
+    ax[0].legend(fontsize=7)
+    ax[1].set_xlabel("double-support progress p")
+    ax[1].set_ylabel("trailing foot's Fx/Fy (where Fy > 50 N)")
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
 def plot_validation(val: Validation, path, title: str = "") -> Path:
     """PNG of predicted vs measured vertical and fore-aft force per foot and in total
     (matplotlib, Agg), in % body weight; frames outside each panel's mask are shaded grey."""

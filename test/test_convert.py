@@ -301,5 +301,11 @@ def test_c3d_trial_is_trimmed_to_complete_frames(tmp_path):
     cd = bag_custom_data(out)
     assert cd["loadcarriage.rows"] == "463:913"
     assert len(f) == 450 and np.isfinite(f.proximal).all() and np.isfinite(f.distal).all()
-    assert "force plates" in cd["loadcarriage.mass_source"]
+    from loadcarriage_ros.io.marker_map import load_marker_map
+    mmap = load_marker_map(REPO / "config" / "markers_walking5.yaml")
+    if mmap.body_mass is not None:       # the map's estimate wins over the plates'
+        assert cd["loadcarriage.mass_source"] == "marker map markers_walking5.yaml"
+        assert float(cd["loadcarriage.body_mass_kg"]) == mmap.body_mass
+    else:
+        assert "force plates" in cd["loadcarriage.mass_source"]
     assert 40 < float(cd["loadcarriage.body_mass_kg"]) < 120
