@@ -49,6 +49,10 @@ class GraphSpec:
     end_timeout: float = 10.0
     rerun: bool = False
     domain_id: int | None = None            # ROS_DOMAIN_ID for this graph (None: environment)
+    # --processes: a command prefix per node, e.g. {"source": ["ip", "netns", "exec", "lab1"]}
+    # or ["ssh", "host2"] to start a node on another machine of a lab network
+    node_prefix: dict = field(default_factory=dict)
+    node_env: dict = field(default_factory=dict)   # extra environment of the node processes
 
     def to_json(self) -> str:
         return json.dumps(asdict(self))
@@ -306,6 +310,7 @@ def run_in_process(spec: GraphSpec, *, timeout: float | None = None) -> dict:
 
 def _child_env(spec: GraphSpec) -> dict[str, str]:
     env = os.environ.copy()
+    env.update({str(k): str(v) for k, v in spec.node_env.items()})
     if spec.domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(int(spec.domain_id))
     return env
@@ -329,8 +334,10 @@ def run_processes(spec: GraphSpec, *, timeout: float | None = None) -> dict:
         for name in names:
             report = out / "nodes" / f"{name}.json"
             report.unlink(missing_ok=True)
+            prefix = [str(a) for a in spec.node_prefix.get(name, [])]
             procs[name] = subprocess.Popen(
-                [sys.executable, "-m", "loadcarriage_ros.ros.node_main", name, str(spec_path)],
+                prefix + [sys.executable, "-m", "loadcarriage_ros.ros.node_main", name,
+                          str(spec_path)],
                 stdin=subprocess.DEVNULL, env=_child_env(spec),
                 start_new_session=True)   # a terminal's Ctrl-C reaches the launcher only
         deadline = None if timeout is None else t0 + timeout
