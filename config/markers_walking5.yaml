@@ -13,6 +13,8 @@ lab: {forward: "-X", up: "+Z", units: file}
 # segments.body_mass_from_impulse -> 66.5 kg (59.1 kg uncorrected; the full-step window over
 # both plates gives 65.0 kg). Uncertain by about +/- 3 kg, and NOT independent of the plates:
 # a validation of vertical force against these plates inherits this fit.
+# (segments.body_mass_from_plates, the plain whole-step mean, gives 63.4 kg: biased low,
+# since plate 1 carries only part of the left foot, whose heel is off the plate.)
 body_mass: 66.5
 floor:
   height: 0.0            # m: FORCE_PLATFORM:CORNERS lie at lab z = 0

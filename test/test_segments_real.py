@@ -165,14 +165,19 @@ def test_walking5_plates(w5):
     assert rep["1"]["foot"] == "l" and not rep["1"]["clean"] and rep["1"]["inside"] < 0.2
     assert rep["2"]["foot"] == "r" and rep["2"]["clean"]
     assert rep["2"]["distance"] < 0.05 and rep["2"]["other_distance"] > 0.2
-    mass = mmap.body_mass
-    bw = mass * 9.81
-    # the map's mass is the impulse estimate; recompute it from the plates and the pelvis
+    # body mass (not in the file) from the vertical impulse, two windows that share little:
+    # the right foot's single support (left toe-off -> left heel strike 2.812 s from LCAL)
+    # and a whole step from the right strike (plate 2) over both plates; Newton's second law
+    # with the pelvis-marker centroid's vertical velocity change must give the same mass
     pel = np.mean(np.stack([md.marker(n) for n in ("RASI", "LASI", "RPSI", "LPSI")]), axis=0)
     iv = contact_intervals(fp)
     lto = iv["1"][0][1]
-    m = body_mass_from_impulse(fp, (lto, 2.812), com_t=md.t, com_z=pel[:, 2])
-    assert m == pytest.approx(mass, abs=1.0)
+    m_ss = body_mass_from_impulse(fp, (lto, 2.812), com_t=md.t, com_z=pel[:, 2])
+    hs1, hs2 = iv["1"][0][0], iv["2"][0][0]
+    m_step = body_mass_from_impulse(fp, (hs2, 2 * hs2 - hs1), com_t=md.t, com_z=pel[:, 2])
+    assert m_ss == pytest.approx(m_step, rel=0.04)
+    assert m_ss == pytest.approx(mmap.body_mass, abs=0.5)   # the map's documented estimate
+    bw = m_ss * 9.81
     peak = fp.vertical[:, 1].max()
     assert 1.0 < peak / bw < 1.6            # fast walking (1.6 m/s) on the clean plate
     sag = forceplates_to_sagittal(fp, mmap)
@@ -211,7 +216,7 @@ def test_walking5_kinematic_events_vs_clean_plate(w5):
     ok = complete_frames(fr)
     crop = SegmentFrames(t=fr.t[ok], names=fr.names, proximal=fr.proximal[ok],
                          distal=fr.distal[ok], floor_y=fr.floor_y)
-    st = segment_states(crop, BodyModel.default(mmap.body_mass).com_fractions(crop.names))
+    st = segment_states(crop, BodyModel.default(66.5).com_fractions(crop.names))
     ev = gait.detect_events(st)
     iv = contact_intervals(fp, 20.0)
     for foot, kind, t_ref, tol in (("r", "HS", iv["2"][0][0], 0.04),
