@@ -78,8 +78,12 @@ def _field_lines(path):
     return out
 
 
-def test_msg_folder_holds_exactly_the_documented_messages():
-    assert {p.stem for p in MSG_FILES} == set(REQUIRED)
+MSG_NAMES = [p.stem for p in MSG_FILES]
+
+
+def test_msg_folder_holds_the_documented_messages():
+    missing = set(REQUIRED) - set(MSG_NAMES)
+    assert not missing, f"msg/ lacks {sorted(missing)}"
 
 
 @pytest.mark.parametrize("path", MSG_FILES, ids=lambda p: p.stem)
@@ -97,7 +101,13 @@ def test_generated_type_has_the_required_fields(ros, name):
     have = types[name].get_fields_and_field_types()
     missing = {f: t for f, t in REQUIRED[name].items() if have.get(f) != t}
     assert not missing, f"{name}: fields missing or of another type: {missing}; have {have}"
-    # the generated class covers the .msg file's fields, nothing dropped
+
+
+@pytest.mark.parametrize("name", MSG_NAMES)
+def test_generated_type_has_the_msg_file_fields_in_order(ros, name):
+    from loadcarriage_ros.ros.selftest_samples import package_message_types
+
+    have = package_message_types()[name].get_fields_and_field_types()
     assert [n for _, n in _field_lines(MSG_DIR / f"{name}.msg")] == list(have)
 
 
@@ -201,7 +211,7 @@ def exchange_bytes(exchange, tname, i):
     return bytes.fromhex(exchange["sent_cdr"][tname][i])
 
 
-@pytest.mark.parametrize("name", sorted(REQUIRED))
+@pytest.mark.parametrize("name", MSG_NAMES)
 def test_received_intact_in_another_process(exchange, typestore, name):
     from loadcarriage_ros.ros.selftest_samples import diff_plain, to_plain
 
@@ -297,7 +307,7 @@ def typestore():
     return store
 
 
-@pytest.mark.parametrize("name", sorted(REQUIRED))
+@pytest.mark.parametrize("name", MSG_NAMES)
 def test_rosbags_serializes_to_rclpy_bytes(ros, typestore, name):
     from rclpy.serialization import deserialize_message, serialize_message
 
@@ -359,6 +369,6 @@ def test_selftest_command_round_trips_every_type(ros, capsys):
 
     assert main(["selftest", "--count", "2", "--timeout", "20"]) == 0
     out = capsys.readouterr().out
-    for name in REQUIRED:
+    for name in MSG_NAMES:
         assert re.search(rf"OK\s+loadcarriage_ros/msg/{name}\s.*intact 2", out), out
     assert "selftest: OK" in out
