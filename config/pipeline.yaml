@@ -24,3 +24,9 @@ inverse_dynamics:
   transfer: linear         # double-support vertical split: linear (2005) or smooth (2008)
   r_to: 0.35               # trailing foot's Fx/Fy at toe-off (transfer rule parameter)
   cop_rule: cop            # centre-of-pressure transfer reading: cop or moment
+screening:                 # raw-frame jump screen (marker swaps), before filtering
+  enabled: true
+  length_tol_frac: 0.15    # a segment whose length departs from its recent median by more ...
+  length_tol_m: 0.03       # ... than max(15 %, 3 cm) is treated as unseen in that frame
+  max_speed: 12.0          # an endpoint moving faster than this (m/s) is treated as unseen
+  max_omega: 40.0          # a segment turning faster than this (rad/s) is treated as unseen

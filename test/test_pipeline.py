@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from loadcarriage_ros.core.errors import ConfigError, DataError
+from loadcarriage_ros.core.kinematics import estimate_rate
 from loadcarriage_ros.core.pipeline import (StreamingPipeline, load_config, loop_frames,
                                             run_batch, first_cycle_rows)
 
@@ -31,7 +32,7 @@ def cfg():
 
 
 def _stream(cfg, fr):
-    sp = StreamingPipeline(cfg, fr.names, fr.rate, fr.floor_y)
+    sp = StreamingPipeline(cfg, fr.names, estimate_rate(fr.t), fr.floor_y)
     out = []
     for k in range(len(fr)):
         out += sp.step(fr.t[k], fr.proximal[k], fr.distal[k])

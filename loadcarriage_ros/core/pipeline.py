@@ -31,6 +31,7 @@ from .errors import ConfigError, DataError
 from .gait import ContactTracker, GaitEvent, contact_state, cycle_bounds, detect_events
 from .inverse_dynamics import IDResult, InverseDynamicsStream, inverse_dynamics
 from .kinematics import FixedLagKinematics, estimate_rate, segment_states
+from .screening import FrameScreen, screen_frames
 from .pack import PackIntegrator, PackModel, PackResult, StrapForces, TrunkMotion, simulate_pack, \
     strap_forces
 from .types import BodyWrench, ContactState, SegmentFrames, SegmentStates
@@ -46,6 +47,8 @@ _DEFAULTS: dict[str, dict[str, Any]] = {
              "ds_default_s": 0.12, "ds_history": 3, "cycle_foot": "r"},
     "pack": {"enabled": True, "model": "pack.yaml", "substeps": 4, "start": "rest"},
     "inverse_dynamics": {"transfer": "linear", "r_to": 0.35, "cop_rule": "cop"},
+    "screening": {"enabled": True, "length_tol_frac": 0.15, "length_tol_m": 0.03,
+                  "max_speed": 12.0, "max_omega": 40.0},
 }
 
 
@@ -65,6 +68,13 @@ class PipelineConfig:
     r_to: float = 0.35
     cop_rule: str = "cop"
     gait: Mapping[str, Any] = field(default_factory=lambda: dict(_DEFAULTS["gait"]))
+    screening: Mapping[str, Any] | None = field(
+        default_factory=lambda: {k: v for k, v in _DEFAULTS["screening"].items()
+                                 if k != "enabled"})
+
+    def make_screen(self, n_segments: int) -> FrameScreen | None:
+        """The jump screen of raw frames (core/screening.py), or None when disabled."""
+        return None if self.screening is None else FrameScreen(n_segments, **self.screening)
 
     @property
     def id_params(self) -> dict[str, Any]:
@@ -161,6 +171,13 @@ def load_config(path: str | Path | None = None, *, overrides: Mapping | None = N
     if lag is not None and lag < 0:
         raise ConfigError(f"{source}: kinematics.lag_frames = {lag}, expected >= 0 or null")
     gait = dict(d["gait"])
+    scr = dict(d["screening"])
+    enabled = scr.pop("enabled")
+    if not isinstance(enabled, bool):
+        raise ConfigError(f"{source}: screening.enabled = {enabled!r}, expected true or false")
+    for key in scr:
+        _number(d, "screening", key, source, positive=True)
+    screening = {k: float(v) for k, v in scr.items()} if enabled else None
     if gait["cycle_foot"] not in ("r", "l"):
         raise ConfigError(f"{source}: gait.cycle_foot = {gait['cycle_foot']!r}, expected r or l")
     if d["pack"]["start"] not in ("rest", "static"):
@@ -176,7 +193,7 @@ def load_config(path: str | Path | None = None, *, overrides: Mapping | None = N
         transfer=str(d["inverse_dynamics"]["transfer"]),
         r_to=_number(d, "inverse_dynamics", "r_to", source),
         cop_rule=str(d["inverse_dynamics"]["cop_rule"]),
-        gait=gait,
+        gait=gait, screening=screening,
     )
 
 
@@ -195,6 +212,7 @@ class TrialResult:
     mee: MeeResult
     pack_rows: np.ndarray | None = None   # rows of ``states`` the pack result covers
     report: Any = None
+    screen: FrameScreen | None = None     # jump-screen counts (rejected segment-frames)
 
     @property
     def t(self) -> np.ndarray:
@@ -233,6 +251,9 @@ def run_batch(frames: SegmentFrames, cfg: PipelineConfig, *, pack_cycle: bool = 
     paper's treatment ("the gait cycle is repeated until the pack motion reaches a steady state").
     """
     rate = float(rate_hz) if rate_hz is not None else estimate_rate(frames.t)
+    screen = None
+    if cfg.screening is not None:
+        frames, screen = screen_frames(frames, **cfg.screening)
     f = cfg.body.com_fractions(frames.names)
     states, report = segment_states(frames, f, cfg.cutoff_hz, cfg.order, cfg.max_gap,
                                     lag=cfg.lag_frames, rate_hz=rate, return_report=True)
@@ -273,7 +294,7 @@ def run_batch(frames: SegmentFrames, cfg: PipelineConfig, *, pack_cycle: bool = 
     mee = mee_per_cycle(states.t, res.joint_power, strikes, joint_names=res.joint_names)
     return TrialResult(config=cfg, states=states, events=events, contact=contact, pack=pack,
                        straps=straps, id=res, cycles=bounds, mee=mee, pack_rows=pack_rows,
-                       report=report)
+                       report=report, screen=screen)
 
 
 # ----------------------------------------------------------------------------- streaming
@@ -309,6 +330,7 @@ class StreamingPipeline:
         self.pack = PackIntegrator(cfg.pack, cfg.substeps, cfg.pack_start) \
             if cfg.pack is not None else None
         self.id = InverseDynamicsStream(cfg.body, **cfg.id_params)
+        self.screen = cfg.make_screen(len(self.names))
         rb = cfg.body.resolve(self.names)
         self.mee = MeeAccumulator(len(rb.joints), rb.joint_names)
         self._held: dict[float, tuple] = {}   # t -> (states, pack sample, straps)
@@ -350,6 +372,8 @@ class StreamingPipeline:
         return FrameResult(t=t, states=st, contact=contact, pack=sample, straps=straps, id=res)
 
     def step(self, t: float, proximal, distal) -> list[FrameResult]:
+        if self.screen is not None:
+            proximal, distal = self.screen.step(t, proximal, distal)
         states = self.kin.step(t, proximal, distal)
         return self._after_kinematics(states) if states is not None else []
 

@@ -34,6 +34,7 @@ class KinematicsNode(GraphNode):
         self._next_frame = 0
 
     def _make(self, names, floor_y):
+        self.screen = self.cfg.make_screen(len(names))
         self.kin = FixedLagKinematics(self.cfg.body.com_fractions(names), self.rate_hz,
                                       self.cfg.cutoff_hz, self.cfg.order,
                                       lag_frames=self.cfg.lag_frames, max_gap=self.cfg.max_gap,
@@ -48,6 +49,8 @@ class KinematicsNode(GraphNode):
             self.get_logger().warning(f"frame {msg.frame}: segment names changed; frame skipped")
             return
         try:
+            if self.screen is not None:
+                prox, dist = self.screen.step(t, prox, dist)
             states = self.kin.step(t, prox, dist)
         except DataError as exc:
             self.rejected += 1
@@ -92,10 +95,14 @@ class KinematicsNode(GraphNode):
                 stance=contact.stance[i:i + 1], ds_progress=contact.ds_progress[i:i + 1],
                 leading=contact.leading[i:i + 1], ds_duration=contact.ds_duration[i:i + 1]))
         self.notes["kinematics"] = dict(self.kin.stats)
+        if self.screen is not None:
+            self.notes["screened_segment_frames"] = self.screen.total_rejected
         self.notes["gait_events"] = len(self.tracker.events)
 
     def status_values(self):
         out = {"lag (s)": self.cfg.lag_frames / self.rate_hz}
         if self.kin is not None:
             out.update({f"kinematics {k}": v for k, v in self.kin.stats.items()})
+        if getattr(self, "screen", None) is not None:
+            out["screened segment-frames (jumps)"] = self.screen.total_rejected
         return out
