@@ -296,3 +296,41 @@ def test_plot_is_written(tmp_path, capsys):
     data = png.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
     assert str(png) in capsys.readouterr().out
+
+
+def test_measured_double_support_of_a_known_linear_transfer():
+    """Right foot unloads and left foot loads linearly over 1.0-1.2 s (total 700 N): one episode,
+    events at the 20 N crossings, trailing share = 1 - (t - 1.0) / 0.2 and Fx/Fy as built."""
+    from loadcarriage_ros.validation import measured_double_supports
+    ts = np.arange(0, 2400) / 1000.0
+    p = np.clip((ts - 1.0) / 0.2, 0, 1)
+    right = np.where(ts < 1.4, 700 * (1 - p), 0.0)
+    left = 700 * p
+    n = ts.size
+    force = np.zeros((n, 2, 3))
+    force[:, 0, 1], force[:, 1, 1] = right, left
+    force[:, 0, 0] = 0.1 * right + 0.2 * right * p      # Fx/Fy of the trailing foot: 0.1 + 0.2 p
+    fp = ForcePlateData(t=ts, names=("r", "l"), force=force, cop=np.full((n, 2, 3), np.nan),
+                        moment=np.zeros((n, 2, 3)), up="+Y", rate=1000.0)
+    eps = measured_double_supports(fp)
+    assert len(eps) == 1
+    e = eps[0]
+    assert e["leading"] == "l"
+    assert abs(e["t_hs"] - (1.0 + 0.2 * 20 / 700)) <= 1e-3
+    assert abs(e["t_to"] - (1.0 + 0.2 * 680 / 700)) <= 1e-3
+    tt = e["t_hs"] + e["p"] * (e["t_to"] - e["t_hs"])
+    np.testing.assert_allclose(e["share"], 1 - (tt - 1.0) / 0.2, atol=1e-12)
+    ok = np.isfinite(e["ratio"])
+    np.testing.assert_allclose(e["ratio"][ok], 0.1 + 0.2 * (tt[ok] - 1.0) / 0.2, atol=1e-12)
+
+
+def test_plates_show_the_double_supports_of_the_data_readme():
+    """gait2354: three double supports (left TO 0.787, right TO 1.408, left TO 2.017 after the
+    right/left/right heel strikes 0.617, 1.245, 1.852 of ../shared/data/README.md)."""
+    from loadcarriage_ros.io.opensim import read_grf_mot
+    from loadcarriage_ros.validation import measured_double_supports
+    if not (G2354 / "subject01_walk1_grf.mot").exists():
+        pytest.skip(f"../shared/data not found: {G2354}")
+    eps = measured_double_supports(read_grf_mot(G2354 / "subject01_walk1_grf.mot"))
+    got = [(e["leading"], round(e["t_hs"], 2), round(e["t_to"], 2)) for e in eps]
+    assert got == [("r", 0.62, 0.79), ("l", 1.25, 1.41), ("r", 1.85, 2.02)]
