@@ -92,7 +92,7 @@ def _true_time(foot, kind, near):
 
 def _zeni_ideal(foot, kind, t_true):
     """The extremum the method looks for, on the dense noise-free analytic curves."""
-    td = np.linspace(t_true - 0.25, t_true + 0.25, 50001)
+    td = np.linspace(t_true - 0.25, t_true + 0.25, 5001)
     prox, dist = _points(td)
     pel = prox[:, 0, 0] + CF[0] * (dist[:, 0, 0] - prox[:, 0, 0])
     j = 1 if foot == "r" else 2

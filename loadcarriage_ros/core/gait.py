@@ -27,9 +27,11 @@ is refined to sub-frame by the vertex of the parabola through frames ``i-1, i, i
 (:func:`detect_events`) runs the very same detector over the frames, so batch and streaming events
 are identical.
 
-**Accuracy** measured on the gait2354 treadmill trial (60 Hz, vs force-plate events at 20 N):
-heel strikes 17-28 ms early, toe-offs 4-16 ms late (see test_gait); the Zeni HS is known to be
-early because the heel's forward motion relative to the pelvis stops just before contact. Known
+**Accuracy** measured on the gait2354 treadmill trial (60 Hz, segments from the io layer, 6 Hz
+zero-phase, vs force-plate events at 20 N): heel strikes 16.6-27.1 ms early (mean 22.5 ms),
+toe-offs 0.2-7.0 ms late (mean 3.0 ms); so the detected double supports are about 25 ms longer
+than the plates' (test_gait). The Zeni HS is early because the heel's forward motion relative to
+the pelvis stops just before contact. Known
 constant biases can be removed with ``hs_offset_s``/``to_offset_s`` (default 0: no tuning).
 
 **Contact state** (:func:`contact_state`, :class:`ContactTracker`): a foot is in stance from its HS
