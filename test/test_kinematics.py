@@ -308,9 +308,17 @@ def test_streaming_short_gap_with_short_lag_is_late_then_used():
     assert late.sum() == rep.stats["late"] > 0
     assert np.flatnonzero(late).min() >= 100 and np.flatnonzero(late).max() <= 110
     assert st.valid[:100].all() and st.valid[111:].all()
-    # with a lag longer than max_gap + 1 no frame is late and the gap is filled
-    st2, rep2 = K.segment_states(gf, CF, lag=17, return_report=True)
+    # with a lag of at least max_gap + 1 no frame is late and the gap is filled
+    st2, rep2 = K.segment_states(gf, CF, lag=16, return_report=True)
     assert st2.valid.all() and rep2.stats["late"] == 0 and st2.filled[100:110].min() == 2
+    # the bound is tight: a gap of max_gap = 15 frames needs lag 16 (it is filled when the frame
+    # after its first sample arrives)
+    p = fr.proximal.copy()
+    p[100:115, 0] = np.nan
+    gf = SegmentFrames(fr.t, fr.names, p, fr.distal)
+    assert K.segment_states(gf, CF, lag=15, return_report=True)[1].stats["late"] == 1
+    st3, rep3 = K.segment_states(gf, CF, lag=16, return_report=True)
+    assert rep3.stats["late"] == 0 and st3.valid.all() and st3.filled.sum() == 30
 
 
 # ------------------------------------------------------------------ time base

@@ -48,7 +48,7 @@ run end by its odd-reflection pad, runs the forward filter through the pad, and 
 pass from the pad end (steady-state start) down to ``j - 2``. The only difference from the
 whole-trial result is the end effect of the truncation, which decays like the filter's impulse
 response as L grows (see test_kinematics for measured values). Frames whose gap is still open when
-they fall due (possible only when ``L < max_gap + 2``) are emitted ``valid=False`` and counted
+they fall due (possible only when ``L <= max_gap``) are emitted ``valid=False`` and counted
 (``stats['late']``); the filter still uses them once the gap is filled. ``segment_states(...,
 lag=L)`` runs this very class over a trial (and flushes the last L frames at the end of the data
 with the complete-run result), so it equals streaming to the last bit.
@@ -401,7 +401,10 @@ class FixedLagKinematics:
     state is the zero-phase Butterworth result (module docstring, steps 1-5) of the data up to the
     newest frame; it converges to the whole-trial result as the lag grows. ``flush()`` emits the
     frames still held at the end of the data (the complete-run result). Counters in ``stats``;
-    unfilled gaps in ``gaps`` (grid frame indices).
+    unfilled gaps in ``gaps`` (grid frame indices). Every emitted frame is within ``lag_frames``
+    of the end of the data it was computed from, so ``lag_frames >= edge_frames`` (attribute)
+    keeps the truncation effect below 1 % of the edge transient; a lag of at least
+    ``max_gap + 1`` lets every fillable gap be filled before its frames fall due.
     """
 
     def __init__(self, com_fraction, rate_hz: float, cutoff_hz: float = 6.0, order: int = 4,
