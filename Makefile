@@ -6,9 +6,18 @@ VENV        ?= $(CURDIR)/.venv
 PY          := $(VENV)/bin/python
 PYTEST_ARGS ?=
 
-# DDS stays on this machine, on a project domain; override on the command line or environment.
+# DDS stays on this machine. Domain: the main job uses 42; each `make test` picks one of 1..100
+# from its process id, so test suites running at the same time on one machine (several
+# developers, CI) do not hear each other. Setting ROS_DOMAIN_ID (environment or command line)
+# overrides both.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
-export ROS_DOMAIN_ID ?= 42
+ifeq ($(origin ROS_DOMAIN_ID),undefined)
+RUN_DOMAIN_ID  := 42
+TEST_DOMAIN_ID := $(shell echo $$(( $$$$ % 100 + 1 )))
+else
+RUN_DOMAIN_ID  := $(ROS_DOMAIN_ID)
+TEST_DOMAIN_ID := $(ROS_DOMAIN_ID)
+endif
 export VENV
 
 # The main job: one CLI command (swap for the real graph here when it exists).
@@ -20,10 +29,10 @@ setup:
 	@bash scripts/setup_env.sh
 
 test: setup
-	LOADCARRIAGE_REQUIRE_ROS=1 $(PY) -m pytest $(PYTEST_ARGS)
+	ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) LOADCARRIAGE_REQUIRE_ROS=1 $(PY) -m pytest $(PYTEST_ARGS)
 
 run: setup
-	$(VENV)/bin/loadcarriage $(RUN_CMD)
+	ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) $(VENV)/bin/loadcarriage $(RUN_CMD)
 
 # Rewrite requirements.lock from the current venv (after changing a pin in requirements.txt).
 lock: setup
