@@ -332,6 +332,24 @@ def validate_trial(frames, cfg: PipelineConfig, plates_foot: ForcePlateData, *,
                       idr=idr, plates=plates_foot)
 
 
+def measured_ground_id(val: Validation, *, threshold: float = 20.0) -> IDResult:
+    """Our inverse dynamics driven by the MEASURED ground reactions (traditional bottom-up ID,
+    ``core.inverse_dynamics(..., ground=(force, cop))``, MODEL.md eqs 1a, 1b): the plates'
+    per-foot force on the frames and their fore-aft CoP on the floor (``floor_y``); a foot at or
+    below ``threshold`` N is unloaded (zero force). Compared with OpenSim's moments it isolates
+    the model's differences from those of the predicted ground reaction."""
+    res, meas = val.result, val.measured
+    cfg = res.config
+    F = np.array(meas.force, float)
+    loaded = np.nan_to_num(F[:, :, 1], nan=0.0) > threshold
+    F[~loaded] = 0.0
+    cop = np.zeros_like(F)
+    cop[..., 0] = np.where(loaded, meas.cop_x, 0.0)
+    cop[..., 1] = np.where(loaded, res.states.floor_y, 0.0)
+    return inverse_dynamics(cfg.body, res.states, res.contact, None, **cfg.id_params,
+                            ground=(F, cop))
+
+
 # ------------------------------------------------------------------------------------------
 # gait events: kinematic vs force plate, and the fitted transfer parameters
 # ------------------------------------------------------------------------------------------

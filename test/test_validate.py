@@ -334,3 +334,25 @@ def test_plates_show_the_double_supports_of_the_data_readme():
     eps = measured_double_supports(read_grf_mot(G2354 / "subject01_walk1_grf.mot"))
     got = [(e["leading"], round(e["t_hs"], 2), round(e["t_to"], 2)) for e in eps]
     assert got == [("r", 0.62, 0.79), ("l", 1.25, 1.41), ("r", 1.85, 2.02)]
+
+
+def test_moments_driven_by_the_plates_agree_with_opensim(trials):
+    """Our ID driven by the measured plates (what OpenSim's ID used) against OpenSim's moments:
+    with the same forces two inverse dynamics must agree closely at the ankle and knee (the
+    sign mapping +1 included); the kinematics-only moments are further off."""
+    from loadcarriage_ros.validation import compare_moments, measured_ground_id, validate_trial
+    tr, plates, _ = trials["g"]
+    from loadcarriage_ros.core.pipeline import load_config
+    v = validate_trial(tr.frames, load_config(body_mass=72.6, pack=None), plates,
+                       reference=trials["ref"])
+    idm = measured_ground_id(v)
+    assert idm.rejected.sum() <= 2          # only frames whose plate interval is incomplete
+    mm = compare_moments(idm, v.result.states.t, trials["ref"], v.masks.base & ~idm.rejected)
+    for j in ("ankle_r", "ankle_l"):
+        assert mm[j]["r"] > 0.98 and mm[j]["rmse_nm"] < 10.0, (j, mm[j])
+    for j in ("knee_r", "knee_l"):
+        assert mm[j]["r"] > 0.9 and mm[j]["rmse_nm"] < 15.0, (j, mm[j])
+    for j in ("hip_r", "hip_l"):
+        assert mm[j]["r"] > 0.7, (j, mm[j])
+    for j, d in v.summary["moments"].items():
+        assert d["rmse_nm"] > mm[j]["rmse_nm"], j

@@ -172,8 +172,15 @@ def run(args: argparse.Namespace) -> int:
     for side in ("right", "left"):
         print(f"  {side} vertical: {_fmt(s[side]['vertical'])}; fore-aft: "
               f"{_fmt(s[side]['ap'])}; CoP RMSE {s[side]['cop_rmse_mm']:.0f} mm")
-    for j, d in s["moments"].items():
-        print(f"  moment {j}: r {d['r']:.3f}, RMSE {d['rmse_nm']:.1f} N*m (vs OpenSim)")
+    if ref is not None:
+        from ..validation import compare_moments, measured_ground_id
+        idm = measured_ground_id(val)
+        mm = compare_moments(idm, val.result.states.t, ref, val.masks.base & ~idm.rejected)
+        for j, d in s["moments"].items():
+            m = mm.get(j, {"r": float("nan"), "rmse_nm": float("nan")})
+            print(f"  moment {j} vs OpenSim: r {d['r']:.3f}, RMSE {d['rmse_nm']:.1f} N*m "
+                  f"(our ID driven by the plates instead: r {m['r']:.3f}, RMSE "
+                  f"{m['rmse_nm']:.1f} N*m)")
     if fit is not None:
         print(f"  fitted on this trial (use on another trial): --hs-offset "
               f"{fit['hs_offset_s']:.4f} ({fit['n_hs']} heel strikes) --to-offset "
