@@ -18,4 +18,5 @@ COMMANDS: tuple[tuple[str, str], ...] = (
     ("selftest", "selftest"),
     ("convert", "convert"),
     ("validate", "validate"),
+    ("rerun", "rerun"),
 )
