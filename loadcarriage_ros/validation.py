@@ -152,8 +152,16 @@ def lowpass_plates(fp: ForcePlateData, cutoff_hz: float | None, order: int = 4) 
         return fp
     from scipy.signal import butter, sosfiltfilt
 
-    rate = fp.rate if math.isfinite(fp.rate) and fp.rate > 0 else \
-        1.0 / float(np.median(np.diff(fp.t)))
+    t = np.asarray(fp.t, float)
+    if t.size < 16:
+        raise DataError(f"{fp.source}: {t.size} plate samples, too few to low-pass")
+    # the rate from the record's span: OpenSim .mot times are rounded (gait2354: 3 decimals at
+    # 600 Hz), so the median step misreads it; the samples must lie on a uniform grid
+    rate = (t.size - 1) / (t[-1] - t[0])
+    dev = np.max(np.abs(t - (t[0] + np.arange(t.size) / rate)))
+    if dev > 0.5 / rate:
+        raise DataError(f"{fp.source}: plate samples are not uniformly spaced (a sample is "
+                        f"{dev * 1e3:.2f} ms off the {rate:.4g} Hz grid); cannot low-pass")
     if not 0 < cutoff_hz < rate / 2:
         raise DataError(f"{fp.source}: plate low-pass cut-off {cutoff_hz} Hz outside "
                         f"(0, {rate / 2:g}) Hz")

@@ -356,3 +356,14 @@ def test_moments_driven_by_the_plates_agree_with_opensim(trials):
         assert mm[j]["r"] > 0.7, (j, mm[j])
     for j, d in v.summary["moments"].items():
         assert d["rmse_nm"] > mm[j]["rmse_nm"], j
+
+
+def test_lowpass_refuses_plates_with_a_gap():
+    from loadcarriage_ros.core.errors import DataError
+    from loadcarriage_ros.validation import lowpass_plates
+    ts = np.arange(0, 3000) / 600.0
+    ts = np.delete(ts, np.arange(1000, 1010))            # 10 samples missing
+    fp = _plates(ts, 0 * ts, 700 + 0 * ts, 0 * ts)
+    fp.source = "gappy.mot"
+    with pytest.raises(DataError, match="gappy.mot.*not uniformly spaced"):
+        lowpass_plates(fp, 6.0)
