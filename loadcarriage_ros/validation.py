@@ -94,7 +94,7 @@ class MeasuredGRF:
 def plates_to_frames(fp: ForcePlateData, t: np.ndarray, *, threshold: float = 20.0) -> MeasuredGRF:
     """Average per-foot sagittal plates (names ("r", "l"), axes fwd/up/right, ``up="+Y"``) over
     each marker frame's interval (module docstring); the CoP is Fy-weighted over loaded samples.
-    """
+    No MODEL.md equation (measurement resampling)."""
     if tuple(fp.names) != ("r", "l"):
         raise DataError(f"{fp.source}: plates_to_frames needs per-foot plates named ('r', 'l'), "
                         f"got {fp.names}")
@@ -147,7 +147,7 @@ def lowpass_plates(fp: ForcePlateData, cutoff_hz: float | None, order: int = 4) 
     J Biomech 45:666): the prediction cannot hold what the 6 Hz kinematics removed, so an
     unfiltered plate would measure the filter, not the model. CoP and free moment are kept as
     recorded (they are read where the foot is loaded). ``cutoff_hz=None`` returns ``fp``.
-    """
+    No MODEL.md equation (the kinematics' filter, MODEL.md Experiment: 6 Hz)."""
     if cutoff_hz is None:
         return fp
     from scipy.signal import butter, sosfiltfilt
@@ -202,7 +202,8 @@ class Masks:
 
 def comparison_masks(res: TrialResult, meas: MeasuredGRF, *, margin_s: float = 0.1,
                      on_fraction: float = 0.5) -> Masks:
-    """The masks of the module docstring, from the kinematic contact state and the plates."""
+    """The masks of the module docstring, from the kinematic contact state and the plates.
+    No MODEL.md equation."""
     n = len(res.states)
     edge = np.zeros(n, bool) if res.report is None or res.report.edge is None \
         else np.asarray(res.report.edge, bool)
@@ -245,7 +246,8 @@ def _stats(pred: np.ndarray, meas: np.ndarray, bw: float | None = None) -> dict[
 
 def compare_grf(idr: IDResult, meas: MeasuredGRF, masks: Masks, body_mass: float,
                 *, cop_min_bw: float = 0.1) -> dict[str, Any]:
-    """Per-foot and total fore-aft/vertical force statistics and per-foot CoP RMSE (mm)."""
+    """Per-foot and total fore-aft/vertical force statistics and per-foot CoP RMSE (mm).
+    Compares eq. (3a) (total) and the transfer-rule split (MODEL.md, double support)."""
     bw = body_mass * G
     out: dict[str, Any] = {}
     tot_p = idr.total_ground_force
@@ -266,7 +268,8 @@ def compare_grf(idr: IDResult, meas: MeasuredGRF, masks: Masks, body_mass: float
 
 
 def compare_moments(idr: IDResult, t: np.ndarray, ref, mask: np.ndarray) -> dict[str, dict]:
-    """Sagittal joint moments against an OpenSim ID table (module docstring for the signs)."""
+    """Sagittal joint moments against an OpenSim ID table (module docstring for the signs).
+    Compares eq. (1b) joint moments."""
     t = np.asarray(t, float)
     inside = (t >= ref.time[0]) & (t <= ref.time[-1]) & np.asarray(mask, bool)
     out = {}
@@ -364,7 +367,8 @@ def measured_ground_id(val: Validation, *, threshold: float = 20.0) -> IDResult:
 def shift_events(events: list[GaitEvent], hs_offset_s: float = 0.0,
                  to_offset_s: float = 0.0) -> list[GaitEvent]:
     """Events with their times shifted by a constant per kind (positive = later): the same as
-    ``core.gait``'s ``hs_offset_s`` / ``to_offset_s`` (the detection frame is kept)."""
+    ``core.gait``'s ``hs_offset_s`` / ``to_offset_s`` (the detection frame is kept).
+    No MODEL.md equation."""
     off = {"HS": float(hs_offset_s), "TO": float(to_offset_s)}
     return sorted((replace(e, t=e.t + off[e.kind]) for e in events), key=lambda e: e.t)
 
@@ -372,7 +376,7 @@ def shift_events(events: list[GaitEvent], hs_offset_s: float = 0.0,
 def plate_events(plates_foot: ForcePlateData, threshold: float = 20.0) -> list[tuple]:
     """Force-plate events per foot: (t, foot, kind), HS = vertical rising above ``threshold``,
     TO = falling to it or below (a contact already loaded at the record's first sample, or
-    still loaded at its last, gives no event there)."""
+    still loaded at its last, gives no event there). No MODEL.md equation."""
     v = np.nan_to_num(plates_foot.vertical, nan=0.0)
     t = plates_foot.t
     out = []
@@ -388,7 +392,8 @@ def event_errors(events: list[GaitEvent], plate_ev: list[tuple], *, max_dt: floa
                  valid_t: np.ndarray | None = None) -> list[tuple]:
     """Kinematic events matched to force-plate events of the same foot and kind within
     ``max_dt``: [(foot, kind, t_plate, t_kinematic - t_plate)]. ``valid_t``: times of the
-    frames the kinematics is trusted at (events elsewhere are not matched)."""
+    frames the kinematics is trusted at (events elsewhere are not matched).
+    No MODEL.md equation."""
     out = []
     for e in events:
         if valid_t is not None and (valid_t.size == 0 or

@@ -1,4 +1,4 @@
-"""One trial from files: markers (+ static trial, marker map, body mass) -> SegmentFrames + metadata.
+"""One trial from files: markers (+ static, marker map, body mass) -> SegmentFrames + metadata.
 
 Shared by ``loadcarriage convert`` and ``loadcarriage validate``. No MODEL.md equation: this is
 the data entry point that strings the io readers together.
