@@ -15,8 +15,12 @@ inside ``run``) so that ``loadcarriage --help`` stays fast. ``run`` may raise
 COMMANDS: tuple[tuple[str, str], ...] = (
     ("run", "run"),
     ("mocap-sim", "mocap_sim"),
+    ("bag", "bag"),
     ("selftest", "selftest"),
     ("convert", "convert"),
     ("validate", "validate"),
     ("rerun", "rerun"),
+    ("sweep", "sweep"),
+    ("figures", "figures"),
+    ("report", "report"),
 )

@@ -39,7 +39,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import json
-    from ..core.errors import ConfigError
+    from ..core.errors import ConfigError, DataError
     from ..ros.graph import GraphSpec, run_in_process, run_processes
     from ..summary import summarize
 
@@ -57,7 +57,16 @@ def run(args: argparse.Namespace) -> int:
                      pack_config=args.pack_config, pack_mass=args.pack_mass, loop=args.loop,
                      speed=args.speed, rerun=not args.no_rerun)
     result = (run_processes if args.processes else run_in_process)(spec, timeout=args.timeout)
-    s = summarize(args.output, result)
+    try:
+        s = summarize(args.output, result)
+    except DataError as exc:
+        from pathlib import Path
+        Path(args.output, "summary.json").write_text(json.dumps(
+            {"run": result.get("info", {}), "nodes": result.get("nodes", {}),
+             "recording_error": str(exc)}, indent=1, default=str))
+        print(f"run: the recording is not readable ({exc}); the recorder was probably killed: "
+              f"recover it with `loadcarriage bag repair {args.output}/recording`")
+        return 1
     info = s["run"]
     print(f"run: {s['messages'].get('/loadcarriage/segments', {}).get('recorded', 0)} frames "
           f"through the graph ({info.get('mode')}) in {info.get('wall_s', 0):.1f} s "

@@ -41,7 +41,8 @@ def ros_type_name(msg_type) -> str:
 class RecorderNode(GraphNode):
     """``topics``: list of (topic, message class, publishing node name)."""
 
-    def __init__(self, out_dir: str | Path, topics, *, name: str = "recorder", **kw):
+    def __init__(self, out_dir: str | Path, topics, *, name: str = "recorder",
+                 flush_period: float = 0.5, **kw):
         super().__init__(name, **kw)
         from rosbags.rosbag2 import StoragePlugin, Writer
         self.out_dir = Path(out_dir)
@@ -68,6 +69,21 @@ class RecorderNode(GraphNode):
             else:
                 self.input(topic, msg_type, self._writer_cb(topic), upstream, raw=True)
         self.closed = False
+        # close the open chunk (write it to the file) at least this often, so a killed recorder
+        # loses at most ``flush_period`` s of data (``loadcarriage bag repair`` recovers the rest)
+        self.create_timer(float(flush_period), self._flush_chunk)
+
+    def _flush_chunk(self) -> None:
+        storage = getattr(self.writer, "storage", None)
+        chunk = getattr(storage, "chunk", None)
+        if self.closed or self.error or chunk is None or not chunk.bio.tell():
+            return
+        try:
+            storage.close_chunk()
+            storage.bio.flush()
+        except OSError as exc:
+            self.error = f"recording stopped: {exc}"
+            self.get_logger().error(self.error)
 
     def _writer_cb(self, topic: str):
         conn, stamped = self._conns[topic]
