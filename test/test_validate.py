@@ -367,3 +367,11 @@ def test_lowpass_refuses_plates_with_a_gap():
     fp.source = "gappy.mot"
     with pytest.raises(DataError, match="gappy.mot.*not uniformly spaced"):
         lowpass_plates(fp, 6.0)
+
+
+def test_json_is_strict_when_a_number_is_undefined():
+    """A statistic that cannot be computed is null in the JSON, never NaN."""
+    from loadcarriage_ros.commands.validate import _finite_or_null
+    out = json.dumps(_finite_or_null({"a": {"r": float("nan"), "x": 1.5}, "b": [float("inf")]}),
+                     allow_nan=False)
+    assert json.loads(out) == {"a": {"r": None, "x": 1.5}, "b": [None]}

@@ -106,6 +106,19 @@ def measured_plates(trial, grf_path=None):
     return plates_by_foot(forceplates_to_sagittal(plates, mmap), assignment)
 
 
+def _finite_or_null(obj):
+    """The summary with NaN/inf replaced by None, so the output is strict JSON (null)."""
+    import math
+
+    if isinstance(obj, dict):
+        return {k: _finite_or_null(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite_or_null(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
 def _fmt(d) -> str:
     return f"r {d['r']:.3f}, RMSE {d['rmse_n']:.1f} N = {d['rmse_bw_pct']:.2f} % BW"
 
@@ -153,7 +166,7 @@ def run(args: argparse.Namespace) -> int:
         out = dict(s)
         if fit is not None:
             out = dict(out, fit_transfer=fit)
-        print(json.dumps(out))
+        print(json.dumps(_finite_or_null(out), allow_nan=False))
         return 0
     c = val.masks.counts()
     n = len(val.result.states)
