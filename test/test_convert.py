@@ -309,3 +309,19 @@ def test_c3d_trial_is_trimmed_to_complete_frames(tmp_path):
     else:
         assert "force plates" in cd["loadcarriage.mass_source"]
     assert 40 < float(cd["loadcarriage.body_mass_kg"]) < 120
+
+
+def test_mislabelled_units(tmp_path, capsys):
+    """A TRC in mm whose header says m: the marker magnitudes contradict the unit."""
+    need_data()
+    lines = _trc_lines()
+    cells = lines[2].split("\t")
+    assert cells[4] == "mm"
+    cells[4] = "m"
+    lines[2] = "\t".join(cells)
+    bad = tmp_path / "units_m.trc"
+    bad.write_text("".join(lines))
+    msg = _bad_run(tmp_path, capsys, ["convert", "--markers", str(bad), "--static",
+                                      str(G2354 / "subject01_static.trc"),
+                                      "--marker-map", str(MAP), "--mass", "72.6"], bad)
+    assert "unit" in msg.lower()
