@@ -66,17 +66,23 @@ def logging_cost(recording: Path, batches=(1, 6, 12, 60, 1000)) -> dict[int, flo
 
 def live(out: Path) -> dict:
     from loadcarriage_ros.ros.graph import GraphSpec, run_in_process
-    spec = GraphSpec(output=str(out), bag=str(REPO / "bags" / "gait2354_walk1"), loop=6,
-                     pack_mass=10, rerun=True, speed=2.0,
-                     domain_id=int(os.environ.get("ROS_DOMAIN_ID", random.randint(150, 199))))
-    res = run_in_process(spec, timeout=120)
+    walls = {}
+    for rerun in (False, True):
+        spec = GraphSpec(output=str(out / str(rerun)), bag=str(REPO / "bags" / "gait2354_walk1"),
+                         loop=6, pack_mass=10, rerun=rerun, speed=2.0,
+                         domain_id=random.randint(150, 199))
+        t0 = time.process_time()
+        res = run_in_process(spec, timeout=120)
+        walls[rerun] = (res["info"]["wall_s"], time.process_time() - t0)
+    print(f"graph at 120 Hz input: wall {walls[False][0]:.2f} s, CPU {walls[False][1]:.2f} s "
+          f"without Rerun; wall {walls[True][0]:.2f} s, CPU {walls[True][1]:.2f} s with it")
     r = res["nodes"]["rerun"]
     n = r["received"].get("/loadcarriage/kinematics", 0)
     dur = n / (2 * res["info"]["rate_hz"])
     print(f"live, 120 Hz input, {n} frames: wall {res['info']['wall_s']:.1f} s for "
           f"{dur:.1f} s of input; rerun node: dropped visual frames {r['dropped visual frames']}, "
-          f"logging {r['logging us per message']} us/message "
-          f"({7 * r['logging us per message']:.0f} us/frame) in {r['logging batches']} batches, "
+          f"logging {r['logging us per frame']} us/frame wall, "
+          f"{r['logging cpu us per frame']} us/frame CPU, in {r['logging batches']} batches, "
           f"callback {r['callback us per message']} us/message (max {r['callback max us']} us), "
           f"queue high-water {r['queue max']}")
     return r

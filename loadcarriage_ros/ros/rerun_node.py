@@ -84,12 +84,18 @@ class RerunNode(GraphNode):
         self.dropped_visual_by_topic: dict[str, int] = defaultdict(int)
         self.log_errors = 0
         self.logged_messages = 0
-        self.log_busy_s = 0.0           # time the logging thread spent in Rerun calls
+        self.log_busy_s = 0.0           # wall time the logging thread spent logging
+        self.log_cpu_s = 0.0            # CPU time of the logging thread spent logging
         self.callback_s = 0.0           # time spent in the subscription callbacks
         self.callback_max_s = 0.0
         self.viewer: subprocess.Popen | None = None
         self.url: str | None = None
         self._closed = False
+        # pyarrow imports pandas on its first numpy conversion (about 1 s here): pay it now,
+        # not in the first batch of the stream
+        import numpy as np
+        import pyarrow as pa
+        pa.array(np.zeros(1))
         self.rec = dash.new_recording()
         bp = dash.blueprint(self.with_pack)
         if sink == "save":
@@ -162,7 +168,7 @@ class RerunNode(GraphNode):
                 groups: dict[str, list] = {}
                 for topic, msg in items:
                     groups.setdefault(topic, []).append(msg)
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.thread_time()
                 for topic in sorted(groups, key=lambda t: order.get(t, 99)):
                     try:
                         self.dashboard.log(topic, groups[topic])
@@ -174,6 +180,7 @@ class RerunNode(GraphNode):
                             self.get_logger().error(f"rerun logging of {topic} failed: "
                                                     f"{type(exc).__name__}: {exc}")
                 self.log_busy_s += time.perf_counter() - t0
+                self.log_cpu_s += time.thread_time() - c0
                 self.batches += 1
             if stopping and self.queue.empty():
                 return
@@ -218,12 +225,15 @@ class RerunNode(GraphNode):
     def _counters(self) -> dict[str, object]:
         n = max(self.logged_messages, 1)
         received = max(sum(self.received.values()), 1)
+        frames = max(self.received.get(T_KINEMATICS, 0), 1)
         return {"sink": self.sink, "dashboard": self.url,
                 "dropped visual frames": self.dropped_visual,
                 "dropped visual frames by topic": dict(self.dropped_visual_by_topic),
                 "logged messages": self.logged_messages, "logging errors": self.log_errors,
                 "logging batches": self.batches, "queue max": self.queue_max,
                 "logging us per message": round(1e6 * self.log_busy_s / n, 2),
+                "logging us per frame": round(1e6 * self.log_busy_s / frames, 1),
+                "logging cpu us per frame": round(1e6 * self.log_cpu_s / frames, 1),
                 "callback us per message": round(1e6 * self.callback_s / received, 2),
                 "callback max us": round(1e6 * self.callback_max_s, 1)}
 
