@@ -21,7 +21,7 @@ T = "/loadcarriage"
 
 
 def _domain():
-    return random.Random(os.getpid() ^ time.time_ns()).randint(100, 200)
+    return random.Random(os.getpid() ^ time.time_ns()).randint(100, 149)
 
 
 def _find_pid(*needles: str) -> int | None:

@@ -21,7 +21,7 @@ T = "/loadcarriage"
 
 def _domain() -> int:
     # a domain of its own, so that a concurrent run on this machine cannot cross-talk
-    return random.Random(os.getpid() + time.time_ns()).randint(100, 200)
+    return random.Random(os.getpid() + time.time_ns()).randint(100, 149)
 
 
 def _batch_same_lag(spec):

@@ -66,7 +66,7 @@ def test_live_graph_through_the_mocap_simulator_equals_batch(tmp_path, frames, r
     from loadcarriage_ros.core.pipeline import run_batch
     from loadcarriage_ros.io.recording import read_recording
     from loadcarriage_ros.ros.graph import GraphSpec, pipeline_config, run_in_process
-    domain = random.Random(time.time_ns()).randint(100, 200)
+    domain = random.Random(time.time_ns()).randint(100, 149)
     live = tmp_path / "live.yaml"
     doc = config_for_bag(frames, rate_hz=60.0, body_mass=72.6, idle_end_s=1.5)
     live.write_text(yaml.safe_dump(doc))

@@ -54,7 +54,7 @@ class GraphNode(Node):
     """
 
     def __init__(self, name: str, *, end_timeout: float = 10.0, diagnostics_period: float = 1.0,
-                 **kwargs):
+                 stall_s: float = 2.0, **kwargs):
         super().__init__(name, **kwargs)
         self.published: dict[str, int] = defaultdict(int)
         self.received: dict[str, int] = defaultdict(int)
@@ -73,6 +73,10 @@ class GraphNode(Node):
         from diagnostic_msgs.msg import DiagnosticArray
         self._diag_pub = self.create_publisher(DiagnosticArray, T_DIAGNOSTICS, 10)
         self._t_start = time.monotonic()
+        self.stall_s = float(stall_s)
+        self._last_input: float | None = None
+        self.stalls = 0               # episodes of no input for stall_s while the stream is open
+        self._stalled = False
         self.create_timer(diagnostics_period, self.publish_diagnostics)
         self.create_timer(0.1, self._check_end)
 
@@ -88,6 +92,8 @@ class GraphNode(Node):
 
         def _cb(msg, _topic=topic):
             self.received[_topic] += 1
+            self._last_input = time.monotonic()
+            self._stalled = False
             frame = None if raw else getattr(msg, "frame", None)
             if frame is not None and _topic not in (T_GAIT_EVENTS,):
                 last = self._last_frame.get(_topic)
@@ -158,9 +164,22 @@ class GraphNode(Node):
         """Extra key/values for /diagnostics (subclasses extend)."""
         return {}
 
+    def input_silence(self) -> float | None:
+        """Seconds since the last input while the stream is open (None: no inputs, or ended)."""
+        if not self._inputs or self.finished or self._last_input is None:
+            return None
+        if not set(self._inputs.values()) - self._ended_upstream:
+            return None
+        return time.monotonic() - self._last_input
+
     def publish_diagnostics(self) -> None:
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
         elapsed = max(time.monotonic() - self._t_start, 1e-9)
+        silence = self.input_silence()
+        stalled = silence is not None and silence > self.stall_s
+        if stalled and not self._stalled:
+            self.stalls += 1
+        self._stalled = stalled
         values = {f"published {t}": n for t, n in self.published.items()}
         values.update({f"received {t}": n for t, n in self.received.items()})
         values.update({f"dropped {t}": n for t, n in self.dropped.items() if n})
@@ -171,9 +190,13 @@ class GraphNode(Node):
         st.name = f"loadcarriage/{self.get_name()}"
         st.hardware_id = "loadcarriage_ros"
         lost = sum(self.dropped.values())
-        st.level = DiagnosticStatus.WARN if (lost or self.rejected) else DiagnosticStatus.OK
+        values["input stalls"] = self.stalls
+        st.level = DiagnosticStatus.WARN if (lost or self.rejected or stalled) \
+            else DiagnosticStatus.OK
         st.message = (f"{lost} dropped, {self.rejected} rejected" if (lost or self.rejected)
                       else "ok") + (" (finished)" if self.finished else "")
+        if stalled:
+            st.message = f"no input for {silence:.1f} s (upstream stalled or gone); " + st.message
         st.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
@@ -184,7 +207,8 @@ class GraphNode(Node):
         """Counters for the run summary."""
         return {"published": dict(self.published), "received": dict(self.received),
                 "dropped": {t: n for t, n in self.dropped.items() if n},
-                "rejected": self.rejected, "finished": self.finished, **self.notes}
+                "rejected": self.rejected, "finished": self.finished,
+                "input_stalls": self.stalls, **self.notes}
 
 
 def _string_type():

@@ -87,4 +87,14 @@ class InverseDynamicsNode(GraphNode):
             self._parts.clear()
 
     def status_values(self):
-        return {"join cache": len(self._parts), "join evicted": self.notes["join_evicted"]}
+        waiting = {}
+        for parts in self._parts.values():
+            for kind in ("kin", "phase", "pack"):
+                if kind == "pack" and not self.with_pack:
+                    continue
+                if kind not in parts:
+                    waiting[kind] = waiting.get(kind, 0) + 1
+        names = {"kin": "kinematics", "phase": "gait_phase", "pack": "pack/wrench"}
+        out = {"join cache": len(self._parts), "join evicted": self.notes["join_evicted"]}
+        out.update({f"frames waiting for {names[k]}": n for k, n in waiting.items()})
+        return out
