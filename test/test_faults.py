@@ -148,3 +148,52 @@ def test_frame_gaps_in_an_input_stream_are_counted_as_dropped(ros):
     finally:
         if not ctx_ok:
             rclpy.try_shutdown()
+
+
+def test_killed_node_is_reported_and_a_restarted_one_resumes(tmp_path, ros):
+    """SIGKILL the pack node mid-run: the rest keeps running, the inverse dynamics counts the
+    frames it could not join (no pack wrench) and reports the stall; a restarted pack node is
+    joined again and the frames after it are solved."""
+    from loadcarriage_ros.io.recording import read_recording
+    out = tmp_path / "run"
+    env = dict(os.environ, ROS_DOMAIN_ID=str(_domain()))
+    p = subprocess.Popen([sys.executable, "-m", "loadcarriage_ros.cli", "run", "--bag", str(BAG),
+                          "--output", str(out), "--processes", "--speed", "1", "--loop", "12",
+                          "--no-rerun"], env=env, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    restarted = None
+    try:
+        deadline = time.monotonic() + 90
+        mcap = out / "recording" / "recording.mcap"
+        while time.monotonic() < deadline and (not mcap.exists() or
+                                               mcap.stat().st_size < 300_000):
+            time.sleep(0.2)
+        pid = _find_pid("node_main", " pack ", str(out))
+        assert pid, "pack process not found"
+        os.kill(pid, signal.SIGKILL)
+        time.sleep(3.0)                              # about 180 frames without a pack node
+        restarted = subprocess.Popen(
+            [sys.executable, "-m", "loadcarriage_ros.ros.node_main", "pack",
+             str(out / "nodes" / "spec.json")], env=env, stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE, text=True, start_new_session=True)
+        stdout, stderr = p.communicate(timeout=180)
+        restarted.communicate(timeout=60)
+    finally:
+        for proc in (p, restarted):
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+    s = json.loads((out / "summary.json").read_text())
+    idn = s["nodes"]["inverse_dynamics"]
+    n = s["run"]["frames"]
+    assert idn["join_evicted"] > 30, idn                  # counted, never silent
+    solved = idn["published"][f"{T}/joint_loads"]
+    assert solved + idn["join_evicted"] == n, (solved, idn["join_evicted"], n)
+    assert s["nodes"]["kinematics"]["published"][f"{T}/kinematics"] == n   # kept running
+    rec = read_recording(out / "recording")
+    frames = rec.frames(f"{T}/joint_loads")
+    gap = np.diff(frames)
+    assert gap.max() > 30                                 # the outage ...
+    assert frames[-1] > frames[np.argmax(gap)] + 60       # ... and solving resumed after it
+    diag = [st for m in rec.messages["/diagnostics"] for st in m.status
+            if st.name.endswith("/inverse_dynamics")]
+    assert any("pack/wrench" in kv.key and int(kv.value) > 0 for st in diag for kv in st.values)
