@@ -215,8 +215,8 @@ class DashboardLogger:
                                                  marker_sizes=6.0), static=True)
         for foot in ("right", "left"):
             rec.log(grf_arrow_path(foot),
-                    rr.Arrows2D.from_fields(colors=[side_colour(foot)], radii=[0.012],
-                                            draw_order=[40.0]),
+                    rr.Arrows2D.from_fields(colors=[side_colour(foot, light=True)],
+                                            radii=[0.016], draw_order=[40.0]),
                     static=True)
         if self.with_pack:
             rec.log(PACK_PATH, rr.LineStrips2D.from_fields(colors=[PACK_COLOUR],
@@ -440,8 +440,9 @@ def blueprint(with_pack: bool = True):
         origin="/", contents=["/sagittal/**"],
         visual_bounds=rrb.VisualBounds2D(x_range=[-0.85, 0.85], y_range=[-1.9, 0.08]),
         background=(18, 18, 24))
-    mee = rrb.BarChartView(name="MEE per gait cycle [J] (bar = cycle index)",
-                           origin=f"/{MEE_BAR_PATH}")
+    mee = rrb.BarChartView(name="MEE per completed gait cycle [J] (x: cycle index)",
+                           origin=f"/{MEE_BAR_PATH}",
+                           plot_legend=rrb.PlotLegend(visible=False))
     left = rrb.Vertical(body, mee, row_shares=[3, 1])
     mid_views = []
     if with_pack:
