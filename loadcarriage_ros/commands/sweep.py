@@ -1,0 +1,105 @@
+"""`loadcarriage sweep`: the paper's suspension study on one trial (loadcarriage_ros/study.py)."""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = ("run the batch pipeline (steady pack cycle, same kinematics) over a grid of pack "
+        "suspensions; write sweep.csv and time histories")
+
+
+def add_common(p: argparse.ArgumentParser) -> None:
+    """Options shared by `sweep` and `report`."""
+    p.add_argument("--bag", required=True, help="segment bag (from `loadcarriage convert`)")
+    p.add_argument("--mass", type=float, metavar="KG", help="body mass, kg (default: from the bag)")
+    p.add_argument("--pack-mass", type=float, default=10.0, metavar="KG",
+                   help="backpack mass, kg (default 10, the paper's)")
+    p.add_argument("--K0", type=float, metavar="N/M",
+                   help="reference stiffness K0 of k = K/K0 (default: config/pack.yaml, 1600 N/m)")
+    p.add_argument("--nonlinear", metavar="KEY=V,...",
+                   help="nonlinear suspension terms of eq. 7 for every set: a2, a3, b2, b3, c1, "
+                        "c2, c3 (e.g. a3=2e5,b2=50)")
+    p.add_argument("--config", help="pipeline YAML (default config/pipeline.yaml)")
+    p.add_argument("--pack-config", help="pack YAML for geometry and straps (default config/pack.yaml)")
+    p.add_argument("--workers", default="auto",
+                   help="worker processes: a number, or auto (serial when that is faster; default)")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_common(p)
+    p.add_argument("--k", default="0.2,0.4,0.6,0.8,1.0", metavar="K,...",
+                   help="relative stiffnesses K/K0 (default the paper's 0.2,0.4,0.6,0.8,1.0)")
+    p.add_argument("--zeta", default="0.15,0.3,0.45,0.6", metavar="Z,...",
+                   help="damping ratios c / (2 sqrt(K m_p)) (default the paper's 0.15,0.3,0.45,0.6)")
+    p.add_argument("--history", default="0.4:0.05,0.7:0.05,1.0:0.05", metavar="K:ZETA,...",
+                   help="sets whose full time histories are written (added to the sweep when not "
+                        "on the grid; default the paper's Figs 10-11 sets; 'none' = only the "
+                        "unloaded history)")
+    p.add_argument("--output", "-o", required=True, help="output folder")
+
+
+def workers_arg(text: str):
+    from ..core.errors import ConfigError
+    if str(text).strip().lower() == "auto":
+        return None
+    try:
+        n = int(text)
+    except ValueError:
+        raise ConfigError(f"--workers {text!r}: expected a number >= 1 or auto") from None
+    if n < 1:
+        raise ConfigError(f"--workers {text!r}: expected a number >= 1 or auto")
+    return n
+
+
+def sweep_from_args(args, k_values, zeta_values, history, output, unloaded_history=True):
+    """Load the inputs, run the sweep, write it (histories of ``history`` and, if
+    ``unloaded_history``, of the unloaded set); returns (SweepResult, meta)."""
+    from pathlib import Path
+    from .. import study
+
+    workers = workers_arg(args.workers)
+    nonlinear = study.parse_nonlinear(args.nonlinear)
+    frames, cfg, base, mass = study.load_inputs(args.bag, body_mass=args.mass,
+                                                pipeline_config=args.config,
+                                                pack_config=args.pack_config, K0=args.K0)
+    sets = study.parameter_grid(k_values, zeta_values, mass=args.pack_mass, nonlinear=nonlinear,
+                                history=history, base=base)
+    labels = (["unloaded"] if unloaded_history else []) + [study.SuspensionSet(k, z).label
+                                                            for k, z in history]
+    res = study.sweep_trial(frames, cfg, sets, base, history=labels, workers=workers)
+    meta = {"bag": str(Path(args.bag)), "body_mass_kg": mass, "pack_mass_kg": args.pack_mass,
+            "K0_N_per_m": base.K0, "k": list(k_values), "zeta": list(zeta_values),
+            "history": [list(h) for h in history], "nonlinear": nonlinear,
+            "pack_geometry": {"d_x": base.d_x, "d_y": base.d_y, "inertia": base.inertia,
+                              "shoulder_y": base.straps.shoulder_y, "hip_y": base.straps.hip_y,
+                              "hip_tangential_share": base.straps.hip_tangential_share},
+            "substeps": cfg.substeps, "cutoff_hz": cfg.cutoff_hz, "transfer": cfg.transfer,
+            "r_to": cfg.r_to, "cop_rule": cfg.cop_rule}
+    study.write_sweep(res, output, meta)
+    return res, meta
+
+
+def run(args: argparse.Namespace) -> int:
+    from .. import study
+
+    k_values = study.parse_floats(args.k, "--k")
+    zeta_values = study.parse_floats(args.zeta, "--zeta")
+    history = study.parse_pairs(args.history, "--history")
+    res, _ = sweep_from_args(args, k_values, zeta_values, history, args.output)
+    n = len(res.sets)
+    print(f"sweep: {n} sets ({len(k_values)} k x {len(zeta_values)} zeta + unloaded"
+          f"{' + ' + str(n - 1 - len(k_values) * len(zeta_values)) + ' history' if n - 1 > len(k_values) * len(zeta_values) else ''}) "
+          f"on {res.frames} frames in {res.wall_s:.2f} s ({res.workers} process"
+          f"{'es' if res.workers > 1 else ''}; kinematics once in {res.prepare_s:.3f} s); "
+          f"wrote {args.output}/sweep.csv and {len(res.histories)} histories")
+    loaded = [r for r in res.rows if r["loaded"]]
+    bad = [r["label"] for r in loaded if not r["pack_converged"]]
+    if loaded:
+        m = [r["mee_mean_J"] for r in loaded]
+        print(f"  MEE per cycle {min(m):.1f}-{max(m):.1f} J loaded, "
+              f"{res.rows[0]['mee_mean_J']:.1f} J unloaded; peak vertical pack force "
+              f"{min(r['peak_pack_Fy_N'] for r in loaded):.1f}-"
+              f"{max(r['peak_pack_Fy_N'] for r in loaded):.1f} N")
+    if bad:
+        print(f"  WARNING: pack cycle not steady for {', '.join(bad)} (pack_converged = 0)")
+    return 0
