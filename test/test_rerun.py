@@ -315,3 +315,21 @@ def test_rerun_node_refuses_bad_settings(rclpy_context, tmp_path):
         RerunNode(tmp_path / "x.rrd", with_pack=True, sink="screen", context=rclpy_context)
     with pytest.raises(ConfigError, match="max_queue"):
         RerunNode(tmp_path / "x.rrd", with_pack=True, max_queue=0, context=rclpy_context)
+
+
+def test_malformed_kinematics_frame_is_counted_not_drawn(tmp_path, graph_run):
+    """A kinematics message whose arrays do not match its names is skipped and counted."""
+    import copy
+    _out, _result, rec = graph_run
+    kin = rec.messages[dash.T_KINEMATICS][:3]
+    bad = copy.copy(kin[1])
+    bad.proximal_x = np.asarray(bad.proximal_x)[:-1]
+    r = dash.new_recording()
+    r.save(tmp_path / "bad.rrd")
+    lg = dash.DashboardLogger(r, with_pack=False)
+    lg.log(dash.T_KINEMATICS, [kin[0], bad, kin[2]])
+    r.flush()
+    r.disconnect()
+    assert lg.not_drawn == 1
+    strips = Rrd(tmp_path / "bad.rrd").rows(dash.SEGMENTS_PATH, "LineStrips2D:strips")
+    assert sorted(strips) == [kin[0].frame, kin[2].frame]

@@ -15,8 +15,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def export(bag, output) -> dict:
-    """Write the dashboard of recording ``bag`` to ``output`` (.rrd); returns what was logged
-    per topic. Raises DataError for a recording without the graph's topics."""
+    """Write the dashboard of recording ``bag`` to ``output`` (.rrd); returns
+    ``{"logged": {topic: messages}, "not_drawn": malformed kinematics frames}``. Raises
+    DataError for a recording without the graph's topics, ConfigError for a non-.rrd output."""
     from pathlib import Path
     from ..core.errors import ConfigError, DataError
     from ..io.recording import read_recording
@@ -38,12 +39,16 @@ def export(bag, output) -> dict:
     finally:
         rec.flush()
         rec.disconnect()
-    return dict(logger.logged)
+    return {"logged": dict(logger.logged), "not_drawn": logger.not_drawn}
 
 
 def run(args: argparse.Namespace) -> int:
-    logged = export(args.bag, args.output)
+    res = export(args.bag, args.output)
+    logged = res["logged"]
     total = sum(logged.values())
     print(f"rerun: {total} messages of {len(logged)} topics logged to {args.output} "
           f"(open with `rerun {args.output}`)")
+    if res["not_drawn"]:
+        print(f"  {res['not_drawn']} kinematics frames not drawn: their arrays do not match "
+              "the segment names")
     return 0

@@ -230,6 +230,7 @@ class RerunNode(GraphNode):
                 "dropped visual frames": self.dropped_visual,
                 "dropped visual frames by topic": dict(self.dropped_visual_by_topic),
                 "logged messages": self.logged_messages, "logging errors": self.log_errors,
+                "frames not drawn (malformed)": self.dashboard.not_drawn,
                 "logging batches": self.batches, "queue max": self.queue_max,
                 "logging us per message": round(1e6 * self.log_busy_s / n, 2),
                 "logging us per frame": round(1e6 * self.log_busy_s / frames, 1),

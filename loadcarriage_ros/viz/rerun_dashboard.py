@@ -199,6 +199,7 @@ class DashboardLogger:
         self._seg_index: dict[str, int] | None = None
         self._joint_index: dict[str, int] | None = None
         self.mee: list[tuple[int, float]] = []      # (cycle, mee_total J)
+        self.not_drawn = 0      #: kinematics frames whose arrays do not match the names (counted)
         self.logged: dict[str, int] = {}
         self._log_static()
 
@@ -288,7 +289,9 @@ class DashboardLogger:
             self._first_kinematics(msgs[0])
         idx = self._seg_index
         n_seg = len(idx)
-        keep = [m for m in msgs if len(m.proximal_x) == n_seg and len(m.distal_y) == n_seg]
+        keep = [m for m in msgs if all(len(getattr(m, f)) == n_seg for f in
+                                       ("proximal_x", "proximal_y", "distal_x", "distal_y"))]
+        self.not_drawn += len(msgs) - len(keep)
         if not keep:
             return          # malformed frames are not drawn (the graph validates upstream)
         px = np.array([m.proximal_x for m in keep], dtype=float)
