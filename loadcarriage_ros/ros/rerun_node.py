@@ -43,10 +43,13 @@ def _rerun_cmd() -> list[str]:
     return [found] if found else [sys.executable, "-m", "rerun"]
 
 
-def _wait_port(port: int, timeout: float) -> bool:
-    """True once something listens on 127.0.0.1:port (checked at least once)."""
+def _wait_port(port: int, timeout: float, proc: subprocess.Popen | None = None) -> bool:
+    """True once something listens on 127.0.0.1:port (checked at least once); False after
+    ``timeout`` s or as soon as ``proc`` has exited."""
     end = time.monotonic() + timeout
     while True:
+        if proc is not None and proc.poll() is not None:
+            return False
         with socket.socket() as s:
             s.settimeout(0.2)
             if s.connect_ex(("127.0.0.1", port)) == 0:
@@ -108,12 +111,25 @@ class RerunNode(GraphNode):
             args = ["--bind", "127.0.0.1", "--port", str(int(port))]
             if sink == "serve":
                 args = ["--serve-web", "--web-viewer-port", str(int(web_port))] + args
+            import tempfile
+            self._viewer_log = tempfile.TemporaryFile()
             self.viewer = subprocess.Popen(_rerun_cmd() + args, stdin=subprocess.DEVNULL,
-                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                           stdout=self._viewer_log, stderr=subprocess.STDOUT,
                                            start_new_session=True)
-            if not _wait_port(int(port), 20.0):
+            if not _wait_port(int(port), 20.0, self.viewer):
+                code = self.viewer.poll()
                 self.stop_viewer()
-                raise ConfigError(f"rerun {sink}: the viewer did not listen on 127.0.0.1:{port}")
+                self._viewer_log.seek(0)
+                import re
+                text = re.sub(r"\x1b\[[0-9;]*m", "", self._viewer_log.read().decode(
+                    errors="replace"))
+                tail = text.strip().splitlines()[-1:]
+                hint = " (a local viewer needs a display: use sink 'serve' or 'save')" \
+                    if sink == "spawn" else ""
+                raise ConfigError(f"rerun {sink}: the viewer "
+                                  + (f"exited with code {code}" if code is not None else
+                                     f"did not listen on 127.0.0.1:{port} in 20 s")
+                                  + hint + (": " + " | ".join(tail) if tail else ""))
             grpc = f"rerun+http://127.0.0.1:{int(port)}/proxy"
             self.rec.connect_grpc(grpc, default_blueprint=bp)
             self.url = grpc if sink == "spawn" else \
