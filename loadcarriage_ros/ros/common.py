@@ -59,10 +59,13 @@ class GraphNode(Node):
         self.published: dict[str, int] = defaultdict(int)
         self.received: dict[str, int] = defaultdict(int)
         self.dropped: dict[str, int] = defaultdict(int)
+        self.late: dict[str, int] = defaultdict(int)
         self.rejected = 0
         self.notes: dict[str, object] = {}
         self._last_frame: dict[str, int] = {}
         self._inputs: dict[str, str] = {}          # topic -> upstream node name
+        self._outputs: dict[str, object] = {}      # topic -> publisher
+        self.ready_nodes: set[str] = set()
         self._expected: dict[str, int] = {}
         self._ended_upstream: set[str] = set()
         self._end_seen_at: float | None = None
@@ -84,13 +87,36 @@ class GraphNode(Node):
     def output(self, topic: str, msg_type):
         pub = self.create_publisher(msg_type, topic, DATA_QOS)
         self.published.setdefault(topic, 0)
+        self._outputs[topic] = pub
         return pub
+
+    # -- readiness: every output matched by the subscriptions the graph will have ---------------
+    def expect_subscribers(self, expected: dict[str, int]) -> None:
+        """Announce ``ready`` on the control topic once each output topic of this node has the
+        given number of matched subscriptions (DDS matching, not just graph discovery), so the
+        source can wait before it sends data that volatile topics would otherwise lose."""
+        self._expected_subs = {t: n for t, n in expected.items() if t in self._outputs}
+        self._ready_sent = False
+        self.create_timer(0.05, self._check_ready)
+
+    def _check_ready(self) -> None:
+        if self._ready_sent:
+            return
+        if all(self._outputs[t].get_subscription_count() >= n
+               for t, n in self._expected_subs.items()):
+            self._ready_sent = True
+            msg = _string_type()()
+            msg.data = json.dumps({"node": self.get_name(), "event": "ready"})
+            self._control_pub.publish(msg)
 
     def input(self, topic: str, msg_type, callback, upstream: str, *, raw: bool = False):
         self._inputs[topic] = upstream
         self.received.setdefault(topic, 0)
 
         def _cb(msg, _topic=topic):
+            if self.finished:
+                self.late[_topic] += 1          # after our end of stream: counted, not used
+                return
             self.received[_topic] += 1
             self._last_input = time.monotonic()
             self._stalled = False
@@ -124,6 +150,9 @@ class GraphNode(Node):
             doc = json.loads(msg.data)
         except ValueError:
             return
+        if doc.get("event") == "ready":
+            self.ready_nodes.add(str(doc.get("node")))
+            return
         if doc.get("event") != "end":
             return
         node = doc.get("node")
@@ -143,8 +172,11 @@ class GraphNode(Node):
         if set(self._inputs.values()) - self._ended_upstream:
             return
         complete = all(self.received[t] >= self._expected.get(t, 0) for t in self._inputs)
+        # give up waiting only after end_timeout s without progress (not since the end notice:
+        # under load the notice can overtake data still queued on the input topics)
+        last = max(self._end_seen_at or 0.0, self._last_input or 0.0)
         timed_out = self._end_seen_at is not None and \
-            time.monotonic() - self._end_seen_at > self.end_timeout
+            time.monotonic() - last > self.end_timeout
         if not (complete or timed_out):
             return
         for t in self._inputs:
@@ -208,7 +240,8 @@ class GraphNode(Node):
         return {"published": dict(self.published), "received": dict(self.received),
                 "dropped": {t: n for t, n in self.dropped.items() if n},
                 "rejected": self.rejected, "finished": self.finished,
-                "input_stalls": self.stalls, **self.notes}
+                "input_stalls": self.stalls, "late": {t: n for t, n in self.late.items() if n},
+                **self.notes}
 
 
 def _string_type():

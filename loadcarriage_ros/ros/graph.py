@@ -194,7 +194,17 @@ def node_names(cfg: PipelineConfig, spec: GraphSpec) -> tuple[str, ...]:
 
 def build_node(name: str, spec: GraphSpec, cfg: PipelineConfig, frames: SegmentFrames | None,
                rate_hz: float):
-    """One node of the graph, configured from the spec."""
+    """One node of the graph, configured from the spec (and told which subscriptions its
+    outputs will have, so it can announce when it is ready)."""
+    node = _build_node(name, spec, cfg, frames, rate_hz)
+    if name != "source":
+        node.expect_subscribers(expected_subscribers(cfg))
+    return node
+
+
+def _build_node(name: str, spec: GraphSpec, cfg: PipelineConfig, frames: SegmentFrames | None,
+                rate_hz: float):
+    from . import common as c
     kw = {"end_timeout": spec.end_timeout}
     if name == "source" and spec.live:
         from ..io.mocap import LiveConfig
@@ -203,7 +213,10 @@ def build_node(name: str, spec: GraphSpec, cfg: PipelineConfig, frames: SegmentF
     if name == "source":
         from .source_node import ReplaySource
         return ReplaySource(frames, speed=spec.speed, window=spec.window,
-                            expected_subscribers=expected_subscribers(cfg), **kw)
+                            expected_subscribers={t: n for t, n in expected_subscribers(cfg).items()
+                                                  if t == c.T_SEGMENTS},
+                            wait_ready=tuple(n for n in node_names(cfg, spec)
+                                             if n not in ("source", "rerun")), **kw)
     if name == "kinematics":
         from .kinematics_node import KinematicsNode
         return KinematicsNode(cfg, rate_hz, **kw)

@@ -77,7 +77,10 @@ class KinematicsNode(GraphNode):
         return min(self._frame_of, key=lambda s: abs(s - t)) if self._frame_of else 0
 
     def _send_phase(self, t: float, contact) -> None:
-        k = self._frame_of.pop(t)
+        k = self._frame_of.pop(t, None)
+        if k is None:                      # cannot happen on an ordered stream; never crash
+            k = self._frame_near(t)
+            self.notes["phase_frame_guessed"] = self.notes.get("phase_frame_guessed", 0) + 1
         for old in [s for s in self._frame_of if s < t - 5.0]:
             del self._frame_of[old]
         self.send(self.pub_phase, convert.contact_to_msg(t, contact, k))

@@ -24,7 +24,7 @@ class ReplaySource(GraphNode):
                  ack_topic: str | None = T_JOINT_LOADS, ack_timeout: float = 5.0,
                  start_delay: float = 0.2, progress: bool | None = None, name: str = "source",
                  expected_subscribers: dict[str, int] | None = None,
-                 discovery_timeout: float = 30.0, **kw):
+                 wait_ready: tuple[str, ...] = (), discovery_timeout: float = 30.0, **kw):
         super().__init__(name, **kw)
         from rosgraph_msgs.msg import Clock
         from loadcarriage_ros.msg import JointLoads, SegmentKinematics
@@ -45,6 +45,7 @@ class ReplaySource(GraphNode):
         self._t_wall0: float | None = None
         self._start_at = time.monotonic() + float(start_delay)
         self.expected_subscribers = dict(expected_subscribers or {})
+        self.wait_ready = tuple(wait_ready)
         self._discovery_deadline = self._start_at + float(discovery_timeout)
         self._last_print = 0.0
         self.done = False
@@ -53,10 +54,15 @@ class ReplaySource(GraphNode):
     def _graph_ready(self, now: float) -> bool:
         """True once every graph topic has its expected subscribers (volatile topics deliver
         nothing to a subscriber that is not there yet), or after ``discovery_timeout``."""
+        mine = {T_SEGMENTS: self.pub, T_CLOCK: self.pub_clock}
         missing = {t: n for t, n in self.expected_subscribers.items()
-                   if self.count_subscribers(t) < n}
-        if not missing:
+                   if (mine[t].get_subscription_count() if t in mine
+                       else self.count_subscribers(t)) < n}
+        not_ready = set(self.wait_ready) - self.ready_nodes
+        if not missing and not not_ready:
             return True
+        if not_ready:
+            missing["nodes not ready"] = sorted(not_ready)
         if now > self._discovery_deadline:
             self.get_logger().warning(f"starting without all subscribers: {missing}")
             self.notes["missing_subscribers"] = missing
