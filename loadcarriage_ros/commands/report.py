@@ -76,6 +76,20 @@ def _by(rows, k, z):
     raise KeyError((k, z))
 
 
+def _near_resonance(hist, f_peak, K0):
+    """Sentences on which of the Figs 10-11 sets sit near the zeta = 5 % resonance."""
+    near = [r for r in hist if abs(r["f_n_hz"] - f_peak) < 0.15 * f_peak]
+    low = min(hist, key=lambda r: r["peak_pack_Fy_N"])
+    out = []
+    if near:
+        out.append(f"With K0 = {K0:g} N/m the set(s) " + ", ".join(
+            f"k = {100 * r['k']:g} % (f_n = {r['f_n_hz']:.2f} Hz, peak {r['peak_pack_Fy_N']:.0f} N)"
+            for r in near) + " sit within 15 % of the resonance.")
+    out.append(f"Of the three, k = {100 * low['k']:g} % has the lowest peak "
+               f"({low['peak_pack_Fy_N']:.0f} N).")
+    return out
+
+
 def _pairs(grid, along, other, falling_when_lower, col="mee_mean_J"):
     """Over neighbouring grid pairs in ``along`` (``other`` fixed): how many have ``col`` lower
     at the lower ``along`` value (falling_when_lower) or at the higher one; (count, pairs)."""
@@ -228,9 +242,13 @@ def render(paper, scan, meta, args, total_s, alt=()) -> str:
         "over a cycle the pack's mean acceleration is the trunk's velocity change over the cycle "
         "divided by the period, which is small for a steady gait (the residual here is the real "
         "trial's not quite periodic trunk motion). This holds for every stiffness and damping "
-        "(tested: `test/test_sweep.py`). The displacement is larger than the paper's: with "
-        "zeta = 5 % (our choice for the paper's unstated test-pack damping, after its Figs 10-11) "
-        "and f_n near the step frequency the pack swings far (section 4).\n")
+        "(tested: `test/test_sweep.py`). "
+        + (f"The displacement range ({1000 * ref['range_u_rel_m']:.0f} mm) is larger than the "
+           "paper's 0-40 mm scale: with zeta = 5 % (our choice for the paper's unstated test-pack "
+           "damping, after its Figs 10-11) and f_n near the step frequency the pack swings far "
+           "(section 4).\n" if ref["range_u_rel_m"] > 0.040 else
+           f"The displacement range ({1000 * ref['range_u_rel_m']:.0f} mm) fits the paper's "
+           "0-40 mm scale.\n"))
 
     # ---------------------------------------------------------------- finding 2
     add("## 2. Ground reactions and lower-limb joint forces, loaded vs unloaded (paper Figs 6-8)\n")
@@ -311,17 +329,27 @@ def render(paper, scan, meta, args, total_s, alt=()) -> str:
             f"{r['peak_shoulder_normal_N']:.1f} / {r['peak_shoulder_tangential_N']:.1f} | "
             f"{r['peak_hip_normal_N']:.1f} / {r['peak_hip_tangential_N']:.1f} |")
     add("")
+    spread = (hi - lo) / lo
+    fn_lo, fn_hi = fn1 * math.sqrt(min(study.PAPER_K)), fn1 * math.sqrt(max(study.PAPER_K))
+    level = ("lower than" if hi < 233 else "higher than" if lo > 235 else "overlapping")
+    why = (f"the grid's natural frequencies ({fn_lo:.2f}-{fn_hi:.2f} Hz) straddle the step "
+           f"frequency ({fs:.2f} Hz), so the pack's dynamic load, and with it the work at the "
+           "waist, shoulders and legs, changes a lot across the grid (section 4)"
+           if fn_lo < fs < fn_hi else
+           f"the grid's natural frequencies ({fn_lo:.2f}-{fn_hi:.2f} Hz) lie on one side of the "
+           f"step frequency ({fs:.2f} Hz)")
     add(f"The pack adds {lo - un['mee_mean_J']:.0f}-{hi - un['mee_mean_J']:.0f} J per cycle "
         f"({100 * (lo - un['mee_mean_J']) / un['mee_mean_J']:.0f}-"
         f"{100 * (hi - un['mee_mean_J']) / un['mee_mean_J']:.0f} %) to the same gait. The "
         "paper's absolute level (233-235 J) is for another subject at another speed, with its own "
-        "marker set and 120 Hz data; ours is lower. **Our spread across the grid is not below 1 %**: "
-        "with K0 = "
-        f"{K0:g} N/m the grid's natural frequencies ({fn1 * math.sqrt(0.2):.2f}-{fn1:.2f} Hz) "
-        f"straddle the step frequency ({fs:.2f} Hz), so the pack's dynamic load, and with it the "
-        "work at the waist, shoulders and legs, changes a lot across the grid (section 4). Where "
-        "the MEE falls with lower stiffness and more damping (the paper's direction) and where not "
-        "is listed in the table above, as found.\n")
+        f"marker set and 120 Hz data; ours is {level} it. "
+        + (f"**Our spread across the grid, {100 * spread:.1f} %, is not below 1 %**: with K0 = "
+           f"{K0:g} N/m {why}. " if spread >= 0.01 else
+           f"Our spread across the grid, {100 * spread:.2f} %, is below 1 % as in the paper "
+           f"(K0 = {K0:g} N/m; {why}). ")
+        + f"The MEE falls with lower stiffness in {nk_fall} of {nk} neighbouring pairs and with "
+        f"more damping in {nz_fall} of {nz} (the paper: both, everywhere); the table lists each "
+        "value as found.\n")
 
     # ---------------------------------------------------------------- finding 4
     add("## 4. Pack load and joint forces for k = 40, 70, 100 % at zeta = 5 % (paper Figs 10-11)\n")
@@ -373,23 +401,28 @@ def render(paper, scan, meta, args, total_s, alt=()) -> str:
     add("Paper: lower stiffness clearly lowers the peak vertical pack force; the effect on the "
         "horizontal force and the moment is smaller; lower-limb and ground vertical peaks are "
         "slightly moderated. Here the direction depends on where the pack's natural frequency "
-        f"lies relative to the step frequency ({fs:.2f} Hz, the dominant frequency of the trunk's "
-        "vertical motion): the scan shows a resonance there. Lowering the stiffness lowers the "
-        "peak vertical force only on the soft side of that resonance (f_n well below the step "
-        "frequency, vibration isolation), and raises it when it moves the pack towards the "
-        "resonance from the stiff side. On the paper's grid (zeta >= 15 %) the damping keeps "
-        f"the resonance low and the paper's direction holds in {pf} of {pn} pairs. With K0 = "
-        f"{K0:g} N/m the paper's k = 70 % at zeta = 5 % sits almost on the resonance "
-        f"(f_n = {_by(rows, 0.7, 0.05)['f_n_hz']:.2f} Hz), hence its large force; k = 40 % is on "
-        "the soft side and has the lowest peak of the three. Because K0 is unknown, the paper's "
-        "monotone finding is reproduced for packs whose natural frequencies all lie below the "
-        "resonance (the soft end of the scan; section 5), not across it. From k = 100 % to "
-        f"k = 40 % at zeta = 5 %: vertical pack force peak {d40('peak_pack_Fy_N')}, horizontal "
-        f"{d40('peak_pack_Fx_N')}, moment {d40('peak_pack_M_Nm', 'N m')}; right hip vertical "
-        f"{d40('peak_hip_r_vertical_N')}, knee {d40('peak_knee_r_vertical_N')}, ankle "
-        f"{d40('peak_ankle_r_vertical_N')}, ground {d40('peak_ground_Fy_r_N')}. At k = 70 % the "
-        "linear model's vertical pack force even turns positive (the pack would pull the trunk "
-        "up: a real pack would bounce off its straps, which a linear suspension cannot show).\n")
+        f"lies relative to the step frequency ({fs:.2f} Hz, the trunk rises and falls once per "
+        f"step): at zeta = 5 % the scan's largest peak is at f_n = "
+        f"{peak_at[0.05]['f_n_hz']:.2f} Hz ({peak_at[0.05]['f_n_hz'] / fs:.2f} x the step "
+        "frequency), a resonance. Lowering the stiffness lowers the peak vertical force on the "
+        "soft side of that resonance (f_n below it, vibration isolation) and raises it when it "
+        "moves the pack towards the resonance from the stiff side. On the paper's grid "
+        f"(zeta >= 15 %) the paper's direction holds in {pf} of {pn} neighbouring pairs. "
+        + " ".join(_near_resonance(hist, peak_at[0.05]["f_n_hz"], K0))
+        + " Because K0 is unknown, the paper's monotone finding is reproduced for packs whose "
+        "natural frequencies all lie below the resonance (the soft end of the scan; section 5). "
+        f"From k = 100 % to k = 40 % at zeta = 5 %: vertical pack force peak "
+        f"{d40('peak_pack_Fy_N')}, horizontal {d40('peak_pack_Fx_N')}, moment "
+        f"{d40('peak_pack_M_Nm', 'N m')}; right hip vertical {d40('peak_hip_r_vertical_N')}, knee "
+        f"{d40('peak_knee_r_vertical_N')}, ankle {d40('peak_ankle_r_vertical_N')}, ground "
+        f"{d40('peak_ground_Fy_r_N')}.\n")
+    lift = [r for r in hist if r["max_pack_Fy_N"] > 0]
+    if lift:
+        add("At " + ", ".join(f"k = {100 * r['k']:g} %" for r in lift) + " (zeta = 5 %) the "
+            "linear model's vertical pack force turns positive during the cycle (up to "
+            + ", ".join(f"{r['max_pack_Fy_N']:.0f} N" for r in lift) + "): the pack would pull "
+            "the trunk up; a real pack would lift off its straps, which a linear suspension "
+            "cannot show.\n")
 
     # ---------------------------------------------------------------- K0
     add("## 5. Sensitivity to the unknown K0\n")
