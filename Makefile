@@ -46,3 +46,6 @@ clean:
 
 distclean: clean
 	rm -rf $(VENV) loadcarriage_ros.egg-info
+
+bench: setup
+	$(PY) bench/run_all.py

@@ -1,0 +1,299 @@
+#!/usr/bin/env python3
+"""Core benchmarks (no ROS): batch throughput, inverse dynamics against Pinocchio's RNEA, and the
+streaming pipeline's per-frame cost.
+
+    .venv/bin/python bench/bench_core.py [--out bench/_parts/core.json] [--batch-frames 100000]
+
+1. Batch throughput: ``run_batch`` (gap fill + Butterworth + derivatives, gait events, pack RK4,
+   inverse dynamics, MEE) on the bundled trial's first gait cycle looped to >= --batch-frames
+   frames, zero-phase and fixed-lag (config default lag), frames per second. Targets: >= 50 000.
+2. Inverse dynamics alone per frame, next to Pinocchio's RNEA on the same 13-segment planar
+   model (planar floating base at the pelvis + 12 revolute joints, masses / COMs / inertias of
+   the same BodyModel, the trial's geometry, our ground forces and the pack wrench as external
+   forces), alternated in one run, medians of --repeats. Ours is timed both as the batch call
+   over all frames (per frame = time / N) and as the streaming call (N = 1 per call).
+   Target: within 3x of Pinocchio per frame.
+3. Streaming compute: ``StreamingPipeline.step`` per frame on the trial resampled to 120 Hz
+   and looped, µs p50 / p99 / max.
+Where a target is missed, a cProfile of the stage goes into the JSON (``profile``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import math
+import time
+
+import numpy as np
+
+import _util as U
+
+
+# ----------------------------------------------------------------------------- batch
+def batch_throughput(frames, cfg, n_frames: int, repeats: int) -> dict:
+    from loadcarriage_ros.core.pipeline import run_batch
+    lf = U.looped(frames, cfg, n_frames)
+    out = {"frames": len(lf), "lag_frames_fixed": cfg.lag_frames, "rate_hz": frames.rate,
+           "zero_phase_fps": [], "fixed_lag_fps": []}
+    for _ in range(repeats):       # alternate the two flavours
+        for key, lag in (("zero_phase_fps", None), ("fixed_lag_fps", cfg.lag_frames)):
+            gc.collect()
+            t0 = time.perf_counter()
+            res = run_batch(lf, cfg.with_lag(lag))
+            dt = time.perf_counter() - t0
+            if len(res.id) != len(lf):
+                raise RuntimeError("run_batch returned a different number of frames")
+            out[key].append(len(lf) / dt)
+    out["zero_phase_fps_median"] = U.median(out["zero_phase_fps"])
+    out["fixed_lag_fps_median"] = U.median(out["fixed_lag_fps"])
+    return out
+
+
+def batch_profile(frames, cfg, n_frames: int) -> dict:
+    from loadcarriage_ros.core.pipeline import run_batch
+    lf = U.looped(frames, cfg, n_frames)
+    return {"frames": len(lf),
+            "zero_phase": U.profile_top(lambda: run_batch(lf, cfg.with_lag(None))),
+            "fixed_lag": U.profile_top(lambda: run_batch(lf, cfg))}
+
+
+# ----------------------------------------------------------------------------- Pinocchio
+def _rot2(th):
+    c, s = math.cos(th), math.sin(th)
+    return np.array([[c, -s], [s, c]])
+
+
+def _joint_point(st, n, joint, rb):
+    _, ip, ic, at = joint
+    seg, end = at.split(".")
+    i = ic if seg == "child" else ip
+    return (st.proximal if end == "proximal" else st.distal)[n, i]
+
+
+def pinocchio_model(body, st, n0: int = 0):
+    """Planar 13-segment Pinocchio model with frame n0's geometry (bench's own builder).
+
+    Body frames: origin at each segment's proximal-side joint (the pelvis: its proximal
+    endpoint), x axis along the segment; joint placements in the parent's frame; inertia of each
+    segment = BodyModel mass, lumped COM, I = inertia_coef * L^2 about the COM.
+    """
+    import pinocchio as pin
+    rb = body.resolve(st.names)
+    model = pin.Model()
+    model.gravity = pin.Motion(np.array([0.0, -9.81, 0.0, 0.0, 0.0, 0.0]))
+    th = st.angle[n0]
+    joint_of = {j[2]: j for j in rb.joints}
+    origin = {rb.root: st.proximal[n0, rb.root]}
+    jid = {}
+
+    def add(i, parent_jid, placement, joint_model):
+        L2 = float(np.sum((st.distal[n0, i] - st.proximal[n0, i]) ** 2))
+        lever = _rot2(th[i]).T @ (st.com[n0, i] - origin[i])
+        izz = float(rb.inertia_coef[i]) * L2
+        j = model.addJoint(parent_jid, joint_model, placement, st.names[i])
+        model.appendBodyToJoint(j, pin.Inertia(float(rb.mass[i]), np.r_[lever, 0.0],
+                                               np.diag([izz, izz, izz])), pin.SE3.Identity())
+        jid[i] = j
+
+    add(rb.root, 0, pin.SE3.Identity(), pin.JointModelPlanar())
+    for i in reversed(rb.order):             # root first, parents before children
+        if i == rb.root:
+            continue
+        joint = joint_of[i]
+        ip = joint[1]
+        origin[i] = _joint_point(st, n0, joint, rb)
+        loc = _rot2(th[ip]).T @ (origin[i] - origin[ip])
+        add(i, jid[ip], pin.SE3(np.eye(3), np.array([loc[0], loc[1], 0.0])),
+            pin.JointModelRZ())
+    return model, jid, rb, origin
+
+
+def pinocchio_inputs(model, jid, rb, st, res, pack):
+    """q, v, a per frame and the external forces (ground on the feet at the ankles, pack on the
+    trunk) as pin.Force lists, all built before timing."""
+    import pinocchio as pin
+    N = len(st)
+    q = np.zeros((N, model.nq))
+    v = np.zeros((N, model.nv))
+    a = np.zeros((N, model.nv))
+    r0 = rb.root
+    jb = model.joints[jid[r0]]
+    for n in range(N):
+        th = st.angle[n, r0]
+        o = st.proximal[n, r0]
+        R = _rot2(th)
+        r = st.com[n, r0] - o
+        w, al = st.omega[n, r0], st.alpha[n, r0]
+        perp = np.array([-r[1], r[0]])
+        vo = st.com_vel[n, r0] - w * perp
+        ao = st.com_acc[n, r0] - al * perp + w ** 2 * r
+        vb = R.T @ vo
+        ab = R.T @ ao - w * np.array([-vb[1], vb[0]])
+        q[n, jb.idx_q:jb.idx_q + 4] = [o[0], o[1], R[0, 0], R[1, 0]]
+        v[n, jb.idx_v:jb.idx_v + 3] = [vb[0], vb[1], w]
+        a[n, jb.idx_v:jb.idx_v + 3] = [ab[0], ab[1], al]
+    for _, ip, ic, _ in rb.joints:
+        jj = model.joints[jid[ic]]
+        q[:, jj.idx_q] = st.angle[:, ic] - st.angle[:, ip]
+        v[:, jj.idx_v] = st.omega[:, ic] - st.omega[:, ip]
+        a[:, jj.idx_v] = st.alpha[:, ic] - st.alpha[:, ip]
+    feet = [st.index("foot_r"), st.index("foot_l")]
+    ti = st.index("trunk")
+    gf = np.nan_to_num(res.ground_force)
+    gm = np.nan_to_num(res.ground_moment)
+    fext = []
+    for n in range(N):
+        fl = [pin.Force.Zero() for _ in range(model.njoints)]
+        for k, i in enumerate(feet):
+            R = _rot2(st.angle[n, i]).T
+            lin = R @ gf[n, k]
+            fl[jid[i]] = pin.Force(np.r_[lin, 0.0], np.array([0.0, 0.0, gm[n, k]]))
+        if pack is not None:
+            R = _rot2(st.angle[n, ti]).T
+            fl[jid[ti]] = pin.Force(np.r_[R @ pack.force[n], 0.0],
+                                    np.array([0.0, 0.0, pack.moment[n]]))
+        fext.append(fl)
+    return q, v, a, fext
+
+
+def id_vs_pinocchio(frames, cfg, n_frames: int, repeats: int, stream_frames: int) -> dict:
+    import pinocchio as pin
+    from loadcarriage_ros.core.inverse_dynamics import InverseDynamicsStream, inverse_dynamics
+    from loadcarriage_ros.core.pipeline import run_batch
+    from loadcarriage_ros.core.types import BodyWrench, ContactState
+    lf = U.looped(frames, cfg, n_frames)
+    tr = run_batch(lf, cfg.with_lag(None))
+    st, contact = tr.states, tr.contact
+    N = len(st)
+    pack = BodyWrench("trunk", _pack_rows(tr), _pack_rows(tr, moment=True))
+    body = cfg.body
+    model, jid, rb, _ = pinocchio_model(body, st)
+    data = model.createData()
+    res0 = inverse_dynamics(body, st, contact, pack, **cfg.id_params)
+    q, v, a, fext = pinocchio_inputs(model, jid, rb, st, res0, pack)
+    M = min(stream_frames, N)
+    singles = [(st.take(slice(n, n + 1)),
+                ContactState(stance=contact.stance[n:n + 1], ds_progress=contact.ds_progress[n:n + 1],
+                             leading=contact.leading[n:n + 1],
+                             ds_duration=contact.ds_duration[n:n + 1]),
+                BodyWrench("trunk", pack.force[n:n + 1], pack.moment[n:n + 1])) for n in range(M)]
+    ours_batch, ours_stream, pin_rnea = [], [], []
+    for _ in range(repeats):          # alternate the sides
+        gc.collect()
+        t0 = time.perf_counter()
+        inverse_dynamics(body, st, contact, pack, **cfg.id_params)
+        ours_batch.append((time.perf_counter() - t0) / N)
+        t0 = time.perf_counter()
+        for n in range(N):
+            pin.rnea(model, data, q[n], v[n], a[n], fext[n])
+        pin_rnea.append((time.perf_counter() - t0) / N)
+        stream = InverseDynamicsStream(body, **cfg.id_params)
+        t0 = time.perf_counter()
+        for s, c, w in singles:
+            stream.step(s, c, w)
+        ours_stream.append((time.perf_counter() - t0) / M)
+    pb, ps, pp = (U.median(x) * 1e6 for x in (ours_batch, ours_stream, pin_rnea))
+    return {"frames": N, "stream_frames": M, "repeats": repeats,
+            "ours_batch_us_per_frame": pb, "ours_stream_us_per_frame": ps,
+            "pinocchio_rnea_us_per_frame": pp,
+            "ratio_batch_to_pinocchio": pb / pp, "ratio_stream_to_pinocchio": ps / pp,
+            "samples_us": {"ours_batch": [x * 1e6 for x in ours_batch],
+                           "ours_stream": [x * 1e6 for x in ours_stream],
+                           "pinocchio": [x * 1e6 for x in pin_rnea]},
+            "pinocchio_version": pin.__version__,
+            "note": "Pinocchio: pin.rnea(model, data, q, v, a, fext) called once per frame from "
+                    "Python (q, v, a, fext prepared beforehand); ours: inverse_dynamics over all "
+                    "frames at once (batch) and InverseDynamicsStream.step with N = 1 (what the "
+                    "graph's inverse-dynamics node calls per frame)."}
+
+
+def _pack_rows(tr, moment: bool = False):
+    """The pack wrench on every row of the trial (run_batch's periodic steady-state reuse)."""
+    from loadcarriage_ros.core.pipeline import first_cycle_rows
+    w = tr.pack.wrench
+    arr = w.moment if moment else w.force
+    if len(arr) == len(tr.states):
+        return arr
+    i0, _ = first_cycle_rows(tr.states.t, tr.cycles)
+    return arr[tr.pack_rows - i0]
+
+
+# ----------------------------------------------------------------------------- streaming
+def streaming_cost(frames, cfg, n_frames: int, rate_hz: float) -> dict:
+    from loadcarriage_ros.core.pipeline import StreamingPipeline
+    f120 = U.resample(frames, rate_hz)
+    lf = U.looped(f120, cfg, n_frames)
+    sp = StreamingPipeline(cfg, lf.names, rate_hz, lf.floor_y)
+    dts = np.empty(len(lf))
+    out_frames = 0
+    gc.collect()
+    for k in range(len(lf)):
+        t0 = time.perf_counter()
+        out_frames += len(sp.step(lf.t[k], lf.proximal[k], lf.distal[k]))
+        dts[k] = time.perf_counter() - t0
+    out_frames += len(sp.flush())
+    if out_frames != len(lf):
+        raise RuntimeError(f"streaming produced {out_frames} of {len(lf)} frames")
+    us = dts * 1e6
+    warm = us[cfg.lag_frames + 10:]
+    budget = 1e6 / rate_hz
+    return {"frames": len(lf), "rate_hz": rate_hz, "lag_frames": cfg.lag_frames,
+            "p50_us": U.pct(warm, 50), "p99_us": U.pct(warm, 99), "max_us": float(warm.max()),
+            "mean_us": float(warm.mean()), "frame_budget_us": budget,
+            "over_budget_frames": int((warm > budget).sum())}
+
+
+def streaming_profile(frames, cfg, n_frames: int, rate_hz: float) -> list:
+    from loadcarriage_ros.core.pipeline import StreamingPipeline
+    lf = U.looped(U.resample(frames, rate_hz), cfg, n_frames)
+
+    def run():
+        sp = StreamingPipeline(cfg, lf.names, rate_hz, lf.floor_y)
+        for k in range(len(lf)):
+            sp.step(lf.t[k], lf.proximal[k], lf.distal[k])
+        sp.flush()
+    return U.profile_top(run, n=15)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", default=str(U.REPO / "bench" / "_parts" / "core.json"))
+    ap.add_argument("--batch-frames", type=int, default=100_000)
+    ap.add_argument("--batch-repeats", type=int, default=1)
+    ap.add_argument("--id-frames", type=int, default=7_400)
+    ap.add_argument("--stream-frames", type=int, default=6_000)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--profile-frames", type=int, default=3_000)
+    args = ap.parse_args(argv)
+    frames = U.load_bag()
+    cfg = U.config()
+    doc: dict = {"machine": U.machine()}
+    t0 = time.monotonic()
+    doc["id_vs_pinocchio"] = id_vs_pinocchio(frames, cfg, args.id_frames, args.repeats,
+                                             min(args.id_frames, 2000))
+    print(f"ID: ours {doc['id_vs_pinocchio']['ours_batch_us_per_frame']:.2f} us/frame batch, "
+          f"{doc['id_vs_pinocchio']['ours_stream_us_per_frame']:.1f} us stream; Pinocchio "
+          f"{doc['id_vs_pinocchio']['pinocchio_rnea_us_per_frame']:.2f} us", flush=True)
+    rate = U.REALTIME_HZ
+    cfg120 = cfg   # lag_frames is in frames: at 120 Hz the default 12 frames = 100 ms
+    doc["streaming"] = streaming_cost(frames, cfg120, args.stream_frames, rate)
+    print(f"streaming: p50 {doc['streaming']['p50_us']:.0f} us, p99 "
+          f"{doc['streaming']['p99_us']:.0f} us", flush=True)
+    doc["batch"] = batch_throughput(frames, cfg, args.batch_frames, args.batch_repeats)
+    print(f"batch: zero-phase {doc['batch']['zero_phase_fps_median']:.0f} frames/s, fixed lag "
+          f"{doc['batch']['fixed_lag_fps_median']:.0f} frames/s", flush=True)
+    prof = {}
+    if doc["batch"]["zero_phase_fps_median"] < 50_000 or doc["batch"]["fixed_lag_fps_median"] \
+            < 50_000:
+        prof["batch"] = batch_profile(frames, cfg, args.profile_frames)
+    prof["streaming"] = streaming_profile(frames, cfg120, args.profile_frames, rate)
+    doc["profile"] = prof
+    doc["elapsed_s"] = time.monotonic() - t0
+    U.write_json(args.out, doc)
+    print(f"wrote {args.out} ({doc['elapsed_s']:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,174 @@
+#!/usr/bin/env python3
+"""Live latency at 120 Hz through the mocap simulator: from a pose's publication to the joint
+loads and to the pack wrench of that frame.
+
+    .venv/bin/python bench/bench_latency.py [--out bench/_parts/latency.json] [--cycles 8]
+
+Input: the bundled 60 Hz trial resampled to 120 Hz (cubic spline; the same walking, not a time
+stretch), its first gait cycle looped ``--cycles`` times, played by the mocap simulator at real
+time (speed 1) in its own process (live_probe.py) with a live config of rate_hz 120. The graph
+(live source, kinematics, pack, inverse dynamics, energetics, recorder) runs in one process and
+with --processes, alternating, ``--repeats`` each; the probe in the simulator's process receives
+/loadcarriage/joint_loads and /loadcarriage/pack/wrench.
+
+Split of the latency of frame k:
+  * algorithmic lag: the joint loads of frame k can only be computed once frame
+    k + L + c has arrived (L = kinematics.lag_frames, c = gait.confirm_frames: the contact state
+    waits for the gait-event confirmation), the pack wrench once frame k + L has arrived;
+    nominally (L + c) / rate and L / rate;
+  * compute + transport = arrival of frame k's output - publication of the frame that released
+    it (k + L + c or k + L), i.e. the mocap -> source -> kinematics -> pack -> inverse dynamics
+    -> probe path and all the computation on it. Target p99 <= 5 ms.
+total = arrival - publication of frame k's own poses. The last L + c frames (released by the
+end-of-stream flush, not by a frame) are left out.
+Peers: OpenSimRT ~30 ms for real-time inverse dynamics, RTOSIM < 31.5 ms; gait biofeedback
+wants < 75 ms in total.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+import _util as U
+
+PROBE = Path(__file__).resolve().parent / "live_probe.py"
+
+
+def prepare(work: Path, cycles: int, rate: float):
+    from loadcarriage_ros.core.pipeline import loop_frames
+    from loadcarriage_ros.io.mocap import config_for_bag
+    cfg = U.config()
+    f = U.resample(U.load_bag(), rate)
+    i0, i1 = U.cycle_rows(f, cfg)
+    lf = loop_frames(f, i0, i1, cycles)
+    np.savez(work / "frames.npz", t=lf.t, names=np.array(lf.names), proximal=lf.proximal,
+             distal=lf.distal, floor_y=lf.floor_y)
+    live = work / "live120.yaml"
+    live.write_text(yaml.safe_dump(config_for_bag(lf, rate_hz=rate, body_mass=U.BODY_MASS,
+                                                  idle_end_s=1.0)))
+    return lf, live, cfg
+
+
+def one_run(mode: str, work: Path, live: Path, domain: int, tag: str, start_delay: float,
+            with_rerun: bool = False) -> dict:
+    from loadcarriage_ros.ros.graph import GraphSpec, run_in_process, run_processes
+    out = work / f"probe_{tag}.json"
+    probe = subprocess.Popen([sys.executable, str(PROBE), str(work / "frames.npz"), str(live),
+                              str(domain), str(out), "--start-delay", str(start_delay)],
+                             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+    try:
+        spec = GraphSpec(output=str(work / f"out_{tag}"), live=str(live), pack_mass=U.PACK_MASS,
+                         domain_id=domain, rerun=with_rerun)
+        res = (run_in_process if mode == "one process" else run_processes)(spec, timeout=300)
+        _o, err = probe.communicate(timeout=120)
+    finally:
+        if probe.poll() is None:
+            probe.kill()
+    if probe.returncode != 0:
+        raise RuntimeError(f"live probe failed: {err[-2000:]}")
+    return {"probe": json.loads(out.read_text()), "source": res["nodes"]["source"]}
+
+
+def latencies(probe: dict, rate: float, L: int, c: int) -> dict:
+    t = np.asarray(probe["t"])
+    pub = np.array([np.nan if w is None else w for w in probe["publish_wall"]])
+    n = len(t)
+    out = {}
+    for kind, release in (("joint_loads", L + c), ("pack_wrench", L)):
+        total, ct, seen = [], [], 0
+        for key, w in probe["recv"][kind].items():
+            tk = int(key) * 1e-9
+            k = int(round((tk - t[0]) * rate))
+            if not (0 <= k < n) or abs(t[k] - tk) > 1e-6:
+                continue
+            seen += 1
+            if k + release < n:
+                total.append(w - pub[k])
+                ct.append(w - pub[k + release])
+        ct = np.array(ct) * 1e3
+        # backlog: does compute + transport grow through the run (the graph not keeping up)?
+        half = len(ct) // 2
+        growth = float(np.median(ct[half:]) - np.median(ct[:half])) if half > 10 else np.nan
+        out[kind] = {"total_ms": np.array(total) * 1e3, "ct_ms": ct, "received": seen,
+                     "frames": n, "ct_growth_ms": growth}
+    return out
+
+
+def stats(x) -> dict:
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    if not x.size:
+        return {"n": 0}
+    return {"n": int(x.size), "p50": U.pct(x, 50), "p99": U.pct(x, 99), "max": float(x.max()),
+            "min": float(x.min())}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", default=str(U.REPO / "bench" / "_parts" / "latency.json"))
+    ap.add_argument("--cycles", type=int, default=8)
+    ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--rate", type=float, default=U.REALTIME_HZ)
+    ap.add_argument("--domain", type=int, default=U.DOMAINS["latency"])
+    args = ap.parse_args(argv)
+    work = Path(tempfile.mkdtemp(prefix="lc_bench_latency_"))
+    t_all = time.monotonic()
+    lf, live, cfg = prepare(work, args.cycles, args.rate)
+    L, c = cfg.lag_frames, int(cfg.gait["confirm_frames"])
+    modes = ["one process", "processes"]
+    pooled = {m: {"joint_loads": {"total_ms": [], "ct_ms": []},
+                  "pack_wrench": {"total_ms": [], "ct_ms": []}} for m in modes}
+    runs = []
+    for rep in range(args.repeats):
+        for j, mode in enumerate(modes if rep % 2 == 0 else modes[::-1]):
+            tag = f"{rep}_{j}"
+            r = one_run(mode, work, live, args.domain + (0 if mode == "one process" else 1), tag,
+                        start_delay=5.0 if mode == "one process" else 9.0)
+            lat = latencies(r["probe"], args.rate, L, c)
+            src = r["source"]
+            info = {"mode": mode, "frames": len(lf), "source_frames": src.get("frames"),
+                    "incomplete_frames": src.get("incomplete_frames"),
+                    "late_poses": src.get("late_poses")}
+            for kind in ("joint_loads", "pack_wrench"):
+                for part in ("total_ms", "ct_ms"):
+                    pooled[mode][kind][part].extend(lat[kind][part].tolist())
+                info[kind] = {"received": lat[kind]["received"],
+                              "ct_growth_second_half_ms": lat[kind]["ct_growth_ms"],
+                              "compute_transport_ms": stats(lat[kind]["ct_ms"]),
+                              "total_ms": stats(lat[kind]["total_ms"])}
+            runs.append(info)
+            jl = info["joint_loads"]["compute_transport_ms"]
+            print(f"{mode:12s}: joint loads compute+transport p50 {jl.get('p50', np.nan):.2f} ms "
+                  f"p99 {jl.get('p99', np.nan):.2f} ms max {jl.get('max', np.nan):.2f} ms; "
+                  f"received {info['joint_loads']['received']}/{len(lf)}", flush=True)
+    summary = {}
+    for mode in modes:
+        summary[mode] = {}
+        for kind, release in (("joint_loads", L + c), ("pack_wrench", L)):
+            summary[mode][kind] = {
+                "algorithmic_lag_ms": release * 1000.0 / args.rate,
+                "algorithmic_lag_frames": release,
+                "compute_transport_ms": stats(pooled[mode][kind]["ct_ms"]),
+                "total_ms": stats(pooled[mode][kind]["total_ms"])}
+    doc = {"machine": U.machine(), "rate_hz": args.rate, "lag_frames": L, "confirm_frames": c,
+           "frames_per_run": len(lf), "repeats": args.repeats, "summary": summary,
+           "runs": runs, "peers_ms": {"OpenSimRT inverse dynamics": 30.0, "RTOSIM": 31.5,
+                                      "biofeedback total budget": 75.0},
+           "elapsed_s": time.monotonic() - t_all}
+    U.write_json(args.out, doc)
+    print(f"wrote {args.out} ({doc['elapsed_s']:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,273 @@
+#!/usr/bin/env python3
+"""Run every benchmark of bench/ and write bench/results.json and bench/results.md.
+
+    .venv/bin/python bench/run_all.py [--quick] [--only core,accuracy,graph,latency,sweep,memory]
+
+Each measurement runs in its own process (bench_core.py, bench_accuracy.py, bench_graph.py,
+bench_latency.py, bench_sweep.py when present, bench_memory.py last: it is the longest and does
+not time anything), writes bench/_parts/NAME.json, and is merged here; a part that fails is
+recorded with its error and the others still run. ROS graphs use domains 201-230 with
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST. ``--quick`` shrinks every size (a smoke run of a few
+minutes; its numbers are not the published ones).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+import _util as U  # noqa: E402
+
+PARTS = {
+    "core": ["bench_core.py"],
+    "accuracy": ["bench_accuracy.py"],
+    "graph": ["bench_graph.py"],
+    "latency": ["bench_latency.py"],
+    "sweep": None,                    # bench_sweep.py (another engineer's) when present
+    "memory": ["bench_memory.py"],
+}
+QUICK = {
+    "core": ["--batch-frames", "5000", "--id-frames", "1500", "--stream-frames", "1500",
+             "--repeats", "3", "--profile-frames", "800"],
+    "accuracy": ["--loop", "6"],
+    "graph": ["--loop", "4", "--repeats", "1", "--profile-loop", "2"],
+    "latency": ["--cycles", "3", "--repeats", "1"],
+    "memory": ["--stream-frames", "20000", "--sample-every", "2000", "--graph-loop", "8"],
+}
+
+
+def run_part(name: str, quick: bool, env: dict) -> dict:
+    t0 = time.monotonic()
+    if name == "sweep":
+        script = HERE / "bench_sweep.py"
+        if not script.exists():
+            return {"skipped": "bench/bench_sweep.py not present"}
+        cmd = [sys.executable, str(script)] + (["--no-large", "--repeats", "2"] if quick else [])
+        print(f"== sweep: {' '.join(str(c) for c in cmd[1:])}", flush=True)
+        proc = subprocess.run(cmd, env=env, cwd=U.REPO)
+        res = HERE / "results_sweep.json"
+        doc = json.loads(res.read_text()) if res.exists() else {}
+        if proc.returncode != 0:
+            doc = {"error": f"bench_sweep.py exited with {proc.returncode}", "partial": doc}
+        doc["runner_elapsed_s"] = time.monotonic() - t0
+        return doc
+    out = HERE / "_parts" / f"{name}.json"
+    out.unlink(missing_ok=True)
+    cmd = [sys.executable, str(HERE / PARTS[name][0]), "--out", str(out)]
+    cmd += QUICK.get(name, []) if quick else []
+    print(f"== {name}: {' '.join(cmd[1:])}", flush=True)
+    proc = subprocess.run(cmd, env=env, cwd=U.REPO)
+    if proc.returncode != 0 or not out.exists():
+        return {"error": f"{PARTS[name][0]} exited with {proc.returncode}",
+                "runner_elapsed_s": time.monotonic() - t0}
+    doc = json.loads(out.read_text())
+    doc["runner_elapsed_s"] = time.monotonic() - t0
+    doc["command"] = " ".join(["python"] + [str(Path(c).relative_to(U.REPO))
+                                            if str(c).startswith(str(U.REPO)) else c
+                                            for c in cmd[1:]])
+    return doc
+
+
+# ----------------------------------------------------------------------------- table
+def _f(x, digits=0, unit=""):
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "n/a"
+    return f"{x:,.{digits}f}{unit}"
+
+
+def _met(ok):
+    return "n/a" if ok is None else ("yes" if ok else "**no**")
+
+
+def table(doc: dict) -> str:
+    rows = []
+
+    def row(what, value, reference="", ratio="", target="", met=None):
+        rows.append(f"| {what} | {value} | {reference} | {ratio} | {target} | {_met(met)} |")
+
+    c = doc.get("core", {})
+    if "batch" in c:
+        b = c["batch"]
+        for key, label in (("zero_phase_fps_median", "zero-phase"),
+                           ("fixed_lag_fps_median", f"fixed lag ({b['lag_frames_fixed']} frames)")):
+            row(f"Batch pipeline, {label}, {b['frames']:,} frames", _f(b[key], 0, " frames/s"),
+                "target 50 000 frames/s", _f(b[key] / 50_000, 3, "x"), ">= 50 000 frames/s",
+                b[key] >= 50_000)
+    if "id_vs_pinocchio" in c:
+        p = c["id_vs_pinocchio"]
+        row(f"Inverse dynamics per frame, batch call ({p['frames']:,} frames)",
+            _f(p["ours_batch_us_per_frame"], 2, " µs"),
+            f"Pinocchio RNEA {_f(p['pinocchio_rnea_us_per_frame'], 2, ' µs')}",
+            _f(p["ratio_batch_to_pinocchio"], 2, "x"), "<= 3x Pinocchio",
+            p["ratio_batch_to_pinocchio"] <= 3)
+        row("Inverse dynamics per frame, streaming call (N = 1)",
+            _f(p["ours_stream_us_per_frame"], 1, " µs"),
+            f"Pinocchio RNEA {_f(p['pinocchio_rnea_us_per_frame'], 2, ' µs')}",
+            _f(p["ratio_stream_to_pinocchio"], 1, "x"), "<= 3x Pinocchio",
+            p["ratio_stream_to_pinocchio"] <= 3)
+    if "streaming" in c:
+        s = c["streaming"]
+        row(f"Streaming compute per frame (core, {s['rate_hz']:.0f} Hz), p50 / p99",
+            f"{_f(s['p50_us'], 0)} / {_f(s['p99_us'], 0)} µs",
+            f"frame interval {_f(s['frame_budget_us'], 0)} µs",
+            _f(s["p99_us"] / s["frame_budget_us"], 2, "x of interval (p99)"), "", None)
+    g = doc.get("graph", {})
+    if "summary" in g:
+        S, R = g["summary"], g["ratios"]
+        for mode in ("one process", "processes"):
+            gs, fs = S[f"graph / {mode}"], S[f"floor / {mode}"]
+            row(f"Graph replay, {mode} ({gs['frames']} frames)",
+                _f(gs["fps_median"], 0, " frames/s"),
+                f"transport floor {_f(fs['fps_median'], 0, ' frames/s')}",
+                _f(R[mode]["graph_to_floor"] * 100, 0, " % of floor"), ">= 50 % of floor",
+                R[mode]["graph_to_floor"] >= 0.5)
+            row(f"Graph replay, {mode}: real-time factor for 120 Hz input",
+                _f(gs["realtime_x_120hz"], 2, "x"), "120 frames/s = 1x",
+                _f(gs["realtime_x_120hz"], 2, "x"), ">= 10x", gs["realtime_x_120hz"] >= 10)
+        if "graph+rerun / one process" in S:
+            gr = S["graph+rerun / one process"]
+            row("Graph replay + Rerun node, one process", _f(gr["fps_median"], 0, " frames/s"),
+                f"graph without Rerun {_f(S['graph / one process']['fps_median'], 0)}",
+                _f(R["rerun cost"]["graph+rerun_to_graph"] * 100, 0, " %"), "", None)
+        elif "rerun_node" in g:
+            row("Graph replay + Rerun node", "not measured", "ros/rerun_node.py absent", "", "",
+                None)
+    lt = doc.get("latency", {})
+    if "summary" in lt:
+        for mode, m in lt["summary"].items():
+            for kind, label in (("joint_loads", "joint loads"), ("pack_wrench", "pack wrench")):
+                k = m[kind]
+                ct, tot = k["compute_transport_ms"], k["total_ms"]
+                if not ct.get("n"):
+                    row(f"Live latency 120 Hz, {mode}, {label}", "no data", "", "", "", None)
+                    continue
+                row(f"Live 120 Hz, {mode}, pose -> {label}: compute + transport p50 / p99 / max",
+                    f"{_f(ct['p50'], 2)} / {_f(ct['p99'], 2)} / {_f(ct['max'], 1)} ms",
+                    "OpenSimRT ~30 ms, RTOSIM < 31.5 ms",
+                    _f(ct["p99"] / 5.0, 2, "x of target (p99)"), "p99 <= 5 ms", ct["p99"] <= 5.0)
+                row(f"Live 120 Hz, {mode}, pose -> {label}: total p50 / p99 "
+                    f"(algorithmic lag {_f(k['algorithmic_lag_ms'], 1)} ms)",
+                    f"{_f(tot['p50'], 1)} / {_f(tot['p99'], 1)} ms", "biofeedback < 75 ms",
+                    _f(tot["p99"] / 75.0, 2, "x of budget (p99)"), "< 75 ms", tot["p99"] < 75.0)
+    me = doc.get("memory", {})
+    if "stream" in me:
+        s = me["stream"]
+        row(f"Memory, core streaming, {s['frames']:,} frames "
+            f"({s['input_hours_at_120hz']:.2f} h of 120 Hz)",
+            _f(s["growth_after_warmup_mb"], 1, " MB growth"),
+            f"RSS {_f(s['rss_after_warmup_mb'], 1)} -> {_f(s['rss_end_mb'], 1)} MB",
+            _f(s["slope_mb_per_100k_frames"], 2, " MB/100k frames"), "flat", None)
+    if "graph" in me:
+        s = me["graph"]
+        row(f"Memory, graph one process, {s['frames']:,} frames "
+            f"({s['input_minutes_at_120hz']:.1f} min of 120 Hz)",
+            _f(s["growth_after_warmup_mb"], 1, " MB growth"),
+            f"RSS {_f(s['rss_after_warmup_mb'], 1)} -> {_f(s['rss_end_mb'], 1)} MB",
+            _f(s["slope_mb_per_100k_frames"], 1, " MB/100k frames") +
+            f" (1 h extrapolated: {_f(s['extrapolated_growth_mb_per_432k_frames'], 0)} MB)",
+            "flat", None)
+    sw = doc.get("sweep", {})
+    if sw:
+        if "skipped" in sw:
+            row("Sweep of the paper's grid", "not measured", sw["skipped"], "", "", None)
+        elif "error" in sw:
+            row("Sweep of the paper's grid", "failed", sw["error"], "", "", None)
+        else:
+            for gr in sw.get("grids", []):
+                w = gr["wall_s_median"]
+                row(f"Sweep, {gr['grid']} grid ({gr['sets']} parameter sets x {gr['frames']} "
+                    f"frames), CLI default (auto, {gr['workers_auto']} process(es))",
+                    _f(w["auto"], 2, " s"),
+                    f"naive run_batch per set {_f(w['naive'], 2, ' s')}; serial "
+                    f"{_f(w['serial'], 2, ' s')}; parallel ({gr['workers_parallel']}) "
+                    f"{_f(w['parallel'], 2, ' s')}",
+                    _f(w["naive"] / w["auto"], 1, "x faster than naive"), "", None)
+    head = ("| measurement | value | reference (same run) | ratio | target | met |\n"
+            "| --- | --- | --- | --- | --- | --- |")
+    out = [head] + rows
+    acc = doc.get("accuracy", {})
+    if "curves" in acc:
+        out.append("")
+        out.append("Accuracy against lag: RMS error of streaming vs zero-phase batch, % of each "
+                   "signal's range (mean over channels: ground Fx/Fy of both feet, 12 joint "
+                   "moments, pack Fx/Fy)")
+        out.append("")
+        hdr = "| lag (ms) |" + "".join(f" {c['rate_hz']:.0f} Hz: lag frames / ground / moments /"
+                                       f" pack |" for c in acc["curves"])
+        out.append(hdr)
+        out.append("| --- |" + " --- |" * len(acc["curves"]))
+        n = len(acc["curves"][0]["points"])
+        for i in range(n):
+            ms = acc["curves"][0]["points"][i]["lag_ms"]
+            cells = []
+            for cv in acc["curves"]:
+                p = cv["points"][i]
+                e = p["errors"]
+                cells.append(f" {p['lag_frames']} / {e['ground']['mean_pct']:.2f} / "
+                             f"{e['moments']['mean_pct']:.2f} / {e['pack']['mean_pct']:.2f} |")
+            out.append(f"| {ms:.1f} |" + "".join(cells))
+        for cv in acc["curves"]:
+            r = cv["recommended"]
+            out.append("")
+            out.append(f"Recommended at {cv['rate_hz']:.0f} Hz ({cv['rule']}): "
+                       + ("none in range" if r is None else
+                          f"{r['lag_frames']} frames = {r['lag_ms']:.1f} ms"))
+    return "\n".join(out) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--only", default=",".join(PARTS))
+    ap.add_argument("--results", default=str(HERE / "results.json"))
+    ap.add_argument("--table", default=str(HERE / "results.md"))
+    ap.add_argument("--merge", action="store_true",
+                    help="keep the parts of the existing results file that are not re-run")
+    args = ap.parse_args(argv)
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    env.setdefault("ROS_DOMAIN_ID", "230")
+    wanted = [p for p in args.only.split(",") if p]
+    unknown = set(wanted) - set(PARTS)
+    if unknown:
+        ap.error(f"unknown parts {sorted(unknown)}; known: {list(PARTS)}")
+    t0 = time.monotonic()
+    doc = {"command": "python bench/run_all.py" + (" --quick" if args.quick else "")
+           + ("" if args.only == ",".join(PARTS) else f" --only {args.only}"),
+           "quick": args.quick, "machine_start": U.machine()}
+    if args.merge and Path(args.results).exists():
+        old = json.loads(Path(args.results).read_text())
+        for name in PARTS:
+            if name not in wanted and name in old:
+                doc[name] = old[name]
+                doc.setdefault("merged_from_earlier_run", []).append(name)
+        doc["command"] += " --merge"
+    for name in PARTS:
+        if name in wanted:
+            doc[name] = run_part(name, args.quick, env)
+    doc["machine_end"] = U.machine()
+    doc["elapsed_s"] = time.monotonic() - t0
+    U.write_json(args.results, doc)
+    merged = doc.get("merged_from_earlier_run")
+    note = (f" Parts {merged} are from an earlier run of the same command." if merged else "")
+    md = (f"# Benchmark results\n\nCommand: `{doc['command']}` (from the repository root, "
+          f"project venv). Machine: {doc['machine_start'].get('cpus')} CPUs "
+          f"({doc['machine_start'].get('cpu', '?')}), shared: load average "
+          f"{doc['machine_start'].get('loadavg')} at the start, "
+          f"{doc['machine_end'].get('loadavg')} at the end. Run {doc['machine_start']['time_utc']}"
+          f" UTC, {doc['elapsed_s'] / 60:.1f} min.{note}\n\n" + table(doc))
+    Path(args.table).write_text(md)
+    print(md)
+    print(f"wrote {args.results} and {args.table}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
