@@ -158,6 +158,7 @@ def _scan_figure(rows, info, path):
 
 def render(paper, scan, meta, args, total_s, alt=()) -> str:
     """The Markdown text of the report from the two sweeps (numbers only from their rows)."""
+    import numpy as np
     from .. import study
     from ..core.pack import G
 
@@ -202,7 +203,8 @@ def render(paper, scan, meta, args, total_s, alt=()) -> str:
         "kinematics, gait events and contact are computed once and every set only changes the pack "
         "(this is the paper's simulation method, which neglects gait changes caused by the load; "
         "the paper's subject did walk both conditions, at 1.12 and 1.17 m/s, so its loaded-minus-"
-        "unloaded differences also contain gait changes, ours do not).\n"
+        "unloaded differences also contain gait changes, ours do not). Each row of the sweep "
+        "equals a direct `run_batch` for the same parameters (`test/test_sweep.py`).\n"
         f"* Pack: {mp:g} kg, COM {abs(meta['pack_geometry']['d_x']):.2f} m behind and "
         f"{meta['pack_geometry']['d_y']:.2f} m above the trunk COM, I_p = "
         f"{meta['pack_geometry']['inertia']:g} kg m^2 (assumed: the paper gives none). K0 = "
@@ -282,14 +284,19 @@ def render(paper, scan, meta, args, total_s, alt=()) -> str:
     hr = [ref[c] - un[c] for c in ("peak_ground_Fx_r_N", "peak_hip_r_shear_N",
                                    "peak_knee_r_shear_N", "peak_ankle_r_shear_N")]
     vmin, vmax, hmin, hmax = min(vr), max(vr), min(hr), max(hr)
+    h = paper.histories[ref["label"]]
+    m = h["in_cycle"] > 0.5
+    i = int(np.argmax(np.abs(h["ground_Fy_r_N"][m])))
+    pk_pct, pk_fy = float(h["cycle_pct"][m][i]), float(h["pack_Fy_N"][m][i])
     add("Paper: horizontal and vertical ground reactions and lower-limb joint forces increase with "
         "the pack. Here the same, and by construction of the method: with identical kinematics "
         "the whole-body balance (eq. 3a) makes the total ground force grow by exactly the pack's "
         "load on the trunk at every frame, and each leg joint's force (r + l) by the same amount "
         "(tested frame by frame in `test/test_sweep.py`), so on average by the pack weight. "
-        f"The vertical peaks grow by {vmin:.2f}-{vmax:.2f} times the pack weight: more than the "
-        "weight, because the pack's dynamic load at this suspension is large near the ground "
-        f"force peak; the horizontal and shear peaks by {hmin:.0f}-{hmax:.0f} N. The paper's "
+        f"The vertical peaks grow by {vmin:.2f}-{vmax:.2f} times the pack weight, because at "
+        f"the frame of the loaded right ground-force peak ({pk_pct:.0f} % of the cycle) the pack "
+        f"presses on the trunk with {-pk_fy:.0f} N, not its mean {W:.0f} N; the horizontal and "
+        f"shear peaks grow by {hmin:.0f}-{hmax:.0f} N. The paper's "
         "loaded and unloaded trials differ also in gait (speed 1.12 vs 1.17 m/s), so its "
         "differences are not pure pack load.\n")
 
