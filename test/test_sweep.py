@@ -260,3 +260,14 @@ def test_bad_arguments_exit_2(argv, needle, tmp_path, capsys):
     assert len(err.splitlines()) == 1, err
     assert err.startswith("loadcarriage sweep: error:") and needle in err, err
     assert not (tmp_path / "o" / "sweep.csv").exists()
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["sweep", "--help"], ["figures", "--help"],
+                                  ["report", "--help"]])
+def test_help_renders(argv, capsys):
+    """argparse %-expands help strings: a stray '%' in a HELP crashes `loadcarriage --help`."""
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert "sweep" in out or "--k" in out or "--sweep" in out or "--bag" in out

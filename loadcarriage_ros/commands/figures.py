@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-HELP = ("figures of a sweep folder in the paper's form (Figs 5-11, 0-100 % of the gait cycle), "
+HELP = ("figures of a sweep folder in the paper's form (Figs 5-11, normalised to the gait cycle), "
         "as PNG files")
 
 
