@@ -138,6 +138,9 @@ def pinocchio_inputs(model, jid, rb, st, res, pack):
         q[:, jj.idx_q] = st.angle[:, ic] - st.angle[:, ip]
         v[:, jj.idx_v] = st.omega[:, ic] - st.omega[:, ip]
         a[:, jj.idx_v] = st.alpha[:, ic] - st.alpha[:, ip]
+    origins = np.array(st.proximal)              # body-frame origins: proximal-side joints
+    for joint in rb.joints:
+        origins[:, joint[2]] = [_joint_point(st, n, joint, rb) for n in range(N)]
     feet = [st.index("foot_r"), st.index("foot_l")]
     ti = st.index("trunk")
     gf = np.nan_to_num(res.ground_force)
@@ -149,10 +152,12 @@ def pinocchio_inputs(model, jid, rb, st, res, pack):
             R = _rot2(st.angle[n, i]).T
             lin = R @ gf[n, k]
             fl[jid[i]] = pin.Force(np.r_[lin, 0.0], np.array([0.0, 0.0, gm[n, k]]))
-        if pack is not None:
+        if pack is not None:           # force at the trunk COM -> moment about the frame origin
             R = _rot2(st.angle[n, ti]).T
-            fl[jid[ti]] = pin.Force(np.r_[R @ pack.force[n], 0.0],
-                                    np.array([0.0, 0.0, pack.moment[n]]))
+            F = pack.force[n]
+            d = st.com[n, ti] - origins[n, ti]
+            fl[jid[ti]] = pin.Force(np.r_[R @ F, 0.0], np.array(
+                [0.0, 0.0, pack.moment[n] + d[0] * F[1] - d[1] * F[0]]))
         fext.append(fl)
     return q, v, a, fext
 
