@@ -172,10 +172,6 @@ def _stamp_ns(stamp) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-def _arr(x) -> np.ndarray:
-    return np.asarray(x, dtype=np.float64)
-
-
 class DashboardLogger:
     """Logs batches of graph messages to a Rerun recording (see the module docstring).
 
