@@ -131,6 +131,14 @@ class GraphNode(Node):
 
         return self.create_subscription(msg_type, topic, _cb, DATA_QOS, raw=raw)
 
+    def reject(self, what: str, exc: Exception) -> None:
+        """Count a message the node could not use and log why (at most once a second)."""
+        self.rejected += 1
+        now = time.monotonic()
+        if now - getattr(self, "_last_reject_log", 0.0) > 1.0:
+            self._last_reject_log = now
+            self.get_logger().warning(f"{what}: {exc} (rejected so far: {self.rejected})")
+
     def send(self, pub, msg) -> None:
         pub.publish(msg)
         self.published[pub.topic_name] += 1

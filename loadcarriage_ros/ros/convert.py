@@ -96,8 +96,20 @@ def frame_to_msg(frames: SegmentFrames, k: int, frame_index: int | None = None):
     return msg
 
 
+def _check_lengths(msg, fields) -> int:
+    from ..core.errors import DataError
+    n = len(msg.names)
+    bad = [f for f in fields if len(getattr(msg, f)) != n]
+    if bad:
+        raise DataError(f"SegmentKinematics frame {msg.frame}: {len(msg.names)} names but "
+                        f"{[len(getattr(msg, f)) for f in bad]} values in {bad}")
+    return n
+
+
 def raw_from_msg(msg) -> tuple[float, tuple[str, ...], np.ndarray, np.ndarray, float]:
-    """(t, names, proximal (S,2), distal (S,2), floor_y) of a raw SegmentKinematics message."""
+    """(t, names, proximal (S,2), distal (S,2), floor_y) of a raw SegmentKinematics message.
+    DataError when the arrays do not have one value per name."""
+    _check_lengths(msg, ("proximal_x", "proximal_y", "distal_x", "distal_y"))
     prox = np.stack([_np(msg.proximal_x), _np(msg.proximal_y)], axis=-1)
     dist = np.stack([_np(msg.distal_x), _np(msg.distal_y)], axis=-1)
     return from_time(msg.header.stamp), tuple(msg.names), prox, dist, float(msg.floor_y)
@@ -126,7 +138,11 @@ def states_to_msg(states: SegmentStates, i: int, frame_index: int):
 
 
 def states_from_msg(msg) -> SegmentStates:
-    """A filtered SegmentKinematics message as SegmentStates with N = 1 (bit-exact floats)."""
+    """A filtered SegmentKinematics message as SegmentStates with N = 1 (bit-exact floats).
+    DataError when an array does not have one value per name."""
+    _check_lengths(msg, ("proximal_x", "proximal_y", "distal_x", "distal_y", "com_x", "com_y",
+                         "angle", "com_vx", "com_vy", "omega", "com_ax", "com_ay", "alpha"))
+
     def xy(a, b):
         return np.stack([_np(a), _np(b)], axis=-1)[None]
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections import OrderedDict
 
+from ..core.errors import LoadCarriageError
 from ..core.inverse_dynamics import InverseDynamicsStream
 from ..core.pipeline import PipelineConfig
 from . import convert
@@ -67,10 +68,14 @@ class InverseDynamicsNode(GraphNode):
 
     def _solve(self, parts: dict) -> None:
         kin = parts["kin"]
-        states = convert.states_from_msg(kin)
-        contact = convert.contact_from_msg(parts["phase"])
-        wrench = convert.wrench_from_msg(parts["pack"]) if "pack" in parts else None
-        res = self.stream.step(states, contact, wrench)
+        try:
+            states = convert.states_from_msg(kin)
+            contact = convert.contact_from_msg(parts["phase"])
+            wrench = convert.wrench_from_msg(parts["pack"]) if "pack" in parts else None
+            res = self.stream.step(states, contact, wrench)
+        except LoadCarriageError as exc:
+            self.reject(f"frame {kin.frame}", exc)
+            return
         if res.rejected[0]:
             self.rejected += 1
         for reason, n in res.counts.items():

@@ -9,7 +9,7 @@ out: /loadcarriage/kinematics   SegmentKinematics (filtered, with derivatives; f
 
 from __future__ import annotations
 
-from ..core.errors import DataError
+from ..core.errors import DataError, LoadCarriageError
 from ..core.gait import ContactTracker
 from ..core.kinematics import FixedLagKinematics
 from ..core.pipeline import PipelineConfig
@@ -41,20 +41,17 @@ class KinematicsNode(GraphNode):
                                       names=names, floor_y=floor_y)
 
     def on_frame(self, msg) -> None:
-        t, names, prox, dist, floor_y = convert.raw_from_msg(msg)
-        if self.kin is None:
-            self._make(names, floor_y)
-        elif names != self.kin.names:
-            self.rejected += 1
-            self.get_logger().warning(f"frame {msg.frame}: segment names changed; frame skipped")
-            return
         try:
+            t, names, prox, dist, floor_y = convert.raw_from_msg(msg)
+            if self.kin is None:
+                self._make(names, floor_y)
+            elif names != self.kin.names:
+                raise DataError(f"segment names changed from {self.kin.names} to {names}")
             if self.screen is not None:
                 prox, dist = self.screen.step(t, prox, dist)
             states = self.kin.step(t, prox, dist)
-        except DataError as exc:
-            self.rejected += 1
-            self.get_logger().warning(f"frame {msg.frame}: {exc}; frame skipped")
+        except LoadCarriageError as exc:
+            self.reject(f"frame {msg.frame}", exc)
             return
         if states is not None:
             self._emit(states)

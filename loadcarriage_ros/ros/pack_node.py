@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.errors import DataError
+from ..core.errors import DataError, LoadCarriageError
 from ..core.pack import PackIntegrator, PackModel, strap_forces
 from . import convert
 from .common import T_KINEMATICS, T_PACK_STATE, T_PACK_STRAPS, T_PACK_WRENCH, GraphNode
@@ -30,24 +30,22 @@ class PackNode(GraphNode):
         self.pub_wrench = self.output(T_PACK_WRENCH, WrenchStamped)
         self.pub_straps = self.output(T_PACK_STRAPS, StrapForces)
         self.input(T_KINEMATICS, SegmentKinematics, self.on_states, upstream)
-        self._trunk = None
 
     def on_states(self, msg) -> None:
         if not msg.valid:
             self.rejected += 1          # no trunk motion for this frame: no pack output
             return
-        if self._trunk is None:
-            self._trunk = list(msg.names).index("trunk")
-        st = convert.states_from_msg(msg)
-        i = self._trunk
-        ax, ay = st.com_acc[0, i]
-        theta = float(st.angle[0, i])
         try:
+            st = convert.states_from_msg(msg)
+            i = list(msg.names).index("trunk") if "trunk" in msg.names else None
+            if i is None:
+                raise DataError("no trunk segment in the kinematics")
+            ax, ay = st.com_acc[0, i]
+            theta = float(st.angle[0, i])
             sample = self.integrator.step(float(st.t[0]), ax, ay, theta, st.omega[0, i],
                                           st.alpha[0, i], st.com[0, i, 0], st.com[0, i, 1])
-        except DataError as exc:
-            self.rejected += 1
-            self.get_logger().warning(f"frame {msg.frame}: {exc}")
+        except LoadCarriageError as exc:
+            self.reject(f"frame {msg.frame}", exc)
             return
         straps = strap_forces(sample.wrench, np.array([theta]), self.model)
         for pub, out in zip((self.pub_state, self.pub_wrench, self.pub_straps),
