@@ -20,8 +20,11 @@ TEST_DOMAIN_ID := $(ROS_DOMAIN_ID)
 endif
 export VENV
 
-# The main job: one CLI command (swap for the real graph here when it exists).
-RUN_CMD ?= selftest
+# The main job: the bundled real trial (OpenSim gait2354, 72.6 kg, treadmill) through the whole
+# node graph with a 10 kg pack, one gait cycle looped six times to a steady pack cycle; writes
+# out/main/recording (MCAP + metadata.yaml), out/main/dashboard.rrd and out/main/summary.json.
+RUN_OUT ?= out/main
+RUN_CMD ?= run --bag bags/gait2354_walk1 --output $(RUN_OUT) --pack-mass 10 --loop 6
 
 .PHONY: setup test run lock clean distclean
 

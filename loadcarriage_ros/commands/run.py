@@ -86,6 +86,11 @@ def run(args: argparse.Namespace) -> int:
     lost = sum(sum(d.values()) for d in s["dropped"].values())
     print(f"  messages complete: {s['complete']}; dropped: {lost}; rejected frames: "
           f"{json.dumps(s['rejected_frames'])}; summary {args.output}/summary.json")
+    from pathlib import Path
+    from ..ros.graph import RRD_NAME
+    rrd = Path(args.output) / RRD_NAME
+    if rrd.exists():
+        print(f"  Rerun dashboard: {rrd} (open with `.venv/bin/rerun {rrd}`)")
     if info.get("interrupted"):
         print("  (stopped before the end of the data; the recording is complete up to there)")
     return 0 if s["complete"] and not info.get("timed_out") else 1
