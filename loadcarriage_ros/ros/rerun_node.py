@@ -94,6 +94,29 @@ class RerunNode(GraphNode):
         self.viewer: subprocess.Popen | None = None
         self.url: str | None = None
         self._closed = False
+        self.dashboard = None
+        # subscribe first: DDS matches them while the (slow) Rerun set-up below runs; what
+        # arrives before the logging thread starts waits in the queue
+        inputs = [(T_KINEMATICS, SegmentKinematics, "kinematics"),
+                  (T_GROUND_RIGHT, GroundReaction, "inverse_dynamics"),
+                  (T_GROUND_LEFT, GroundReaction, "inverse_dynamics"),
+                  (T_JOINT_LOADS, JointLoads, "inverse_dynamics"),
+                  (T_ENERGETICS, GaitCycleEnergetics, "energetics")]
+        if self.with_pack:
+            inputs += [(T_PACK_STATE, PackState, "pack"), (T_PACK_STRAPS, StrapForces, "pack")]
+        for topic, msg_type, upstream in inputs:
+            self.input(topic, msg_type, self._enqueuer(topic), upstream)
+        try:
+            self._set_up_sink(port, web_port)
+        except BaseException:
+            self.destroy_node()
+            raise
+        self.dashboard = dash.DashboardLogger(self.rec, with_pack=self.with_pack)
+        self._thread = threading.Thread(target=self._worker, name=f"{name}-logger", daemon=True)
+        self._thread.start()
+
+    def _set_up_sink(self, port: int, web_port: int) -> None:
+        sink = self.sink
         # pyarrow imports pandas on its first numpy conversion (about 1 s here): pay it now,
         # not in the first batch of the stream
         import numpy as np
@@ -135,18 +158,6 @@ class RerunNode(GraphNode):
             self.url = grpc if sink == "spawn" else \
                 f"http://127.0.0.1:{int(web_port)}/?url={grpc}"
             self.get_logger().info(f"Rerun dashboard: {self.url}")
-        self.dashboard = dash.DashboardLogger(self.rec, with_pack=self.with_pack)
-        inputs = [(T_KINEMATICS, SegmentKinematics, "kinematics"),
-                  (T_GROUND_RIGHT, GroundReaction, "inverse_dynamics"),
-                  (T_GROUND_LEFT, GroundReaction, "inverse_dynamics"),
-                  (T_JOINT_LOADS, JointLoads, "inverse_dynamics"),
-                  (T_ENERGETICS, GaitCycleEnergetics, "energetics")]
-        if self.with_pack:
-            inputs += [(T_PACK_STATE, PackState, "pack"), (T_PACK_STRAPS, StrapForces, "pack")]
-        for topic, msg_type, upstream in inputs:
-            self.input(topic, msg_type, self._enqueuer(topic), upstream)
-        self._thread = threading.Thread(target=self._worker, name=f"{name}-logger", daemon=True)
-        self._thread.start()
 
     # -- callbacks: put and return ------------------------------------------------------------------
     def _enqueuer(self, topic: str):
@@ -246,7 +257,8 @@ class RerunNode(GraphNode):
                 "dropped visual frames": self.dropped_visual,
                 "dropped visual frames by topic": dict(self.dropped_visual_by_topic),
                 "logged messages": self.logged_messages, "logging errors": self.log_errors,
-                "frames not drawn (malformed)": self.dashboard.not_drawn,
+                "frames not drawn (malformed)": self.dashboard.not_drawn if self.dashboard
+                else 0,
                 "logging batches": self.batches, "queue max": self.queue_max,
                 "logging us per message": round(1e6 * self.log_busy_s / n, 2),
                 "logging us per frame": round(1e6 * self.log_busy_s / frames, 1),
