@@ -10,8 +10,10 @@ For each grid and repeat, alternated: ``naive`` = ``run_batch`` per set (kinemat
 contact recomputed every time), ``serial`` = ``run_sweep(workers=1)`` (kinematics once, reused),
 ``parallel`` = ``run_sweep(workers=<cores>)`` (fork pool started inside the timing, as the CLI
 does), ``auto`` = ``run_sweep(workers=None)`` (the CLI default). Wall times are medians over the
-repeats; frames/s = sets x trial frames / wall time. Also checks that serial and parallel rows
-are identical. No ROS.
+repeats; frames/s = sets x trial frames / wall time; CPU s = user + system time of this process
+and its worker processes (cpu/wall near 1 for serial = it had a core to itself; well below 1 =
+it waited for a CPU, i.e. the machine was loaded, see load_average). Also checks that serial and
+parallel rows are identical. No ROS.
 """
 
 from __future__ import annotations
@@ -42,6 +44,14 @@ def _same(rows_a, rows_b) -> bool:
     return len(rows_a) == len(rows_b)
 
 
+def _cpu() -> float:
+    """CPU seconds of this process and its reaped children (user + system)."""
+    import resource
+    a = resource.getrusage(resource.RUSAGE_SELF)
+    b = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
+
+
 def bench_grid(name, frames, cfg, base, ks, zetas, repeats, cores) -> dict:
     from loadcarriage_ros import study
     from loadcarriage_ros.core.pipeline import run_batch
@@ -49,35 +59,43 @@ def bench_grid(name, frames, cfg, base, ks, zetas, repeats, cores) -> dict:
     sets = study.parameter_grid(ks, zetas, base=base)
     n = len(frames)
     times = {"naive": [], "serial": [], "parallel": [], "auto": [], "prepare": []}
+    cpu = {"naive": [], "serial": [], "parallel": [], "auto": []}
     identical = True
     auto_workers = None
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        c0, t0 = _cpu(), time.perf_counter()
         for s in sets:
             run_batch(frames, cfg.with_pack(s.pack_model(base)), pack_cycle=True)
         times["naive"].append(time.perf_counter() - t0)
+        cpu["naive"].append(_cpu() - c0)
 
-        t0 = time.perf_counter()
+        c0, t0 = _cpu(), time.perf_counter()
         prep = study.prepare_trial(frames, cfg)
         times["prepare"].append(time.perf_counter() - t0)
         ser = study.run_sweep(prep, sets, base, workers=1)
-        times["serial"].append(times["prepare"][-1] + ser.wall_s)
+        times["serial"].append(time.perf_counter() - t0)
+        cpu["serial"].append(_cpu() - c0)
 
-        t0 = time.perf_counter()
+        c0, t0 = _cpu(), time.perf_counter()
         prep_p = study.prepare_trial(frames, cfg)
         par = study.run_sweep(prep_p, sets, base, workers=cores)
         times["parallel"].append(time.perf_counter() - t0)
+        cpu["parallel"].append(_cpu() - c0)
 
-        t0 = time.perf_counter()
+        c0, t0 = _cpu(), time.perf_counter()
         prep_a = study.prepare_trial(frames, cfg)
         aut = study.run_sweep(prep_a, sets, base, workers=None)
         times["auto"].append(time.perf_counter() - t0)
+        cpu["auto"].append(_cpu() - c0)
         auto_workers = aut.workers
         identical &= _same(ser.rows, par.rows) and _same(ser.rows, aut.rows)
     med = {k: statistics.median(v) for k, v in times.items()}
     out = {"grid": name, "sets": len(sets), "k": list(ks), "zeta": list(zetas), "frames": n,
            "repeats": repeats, "workers_parallel": cores, "workers_auto": auto_workers,
            "wall_s_median": med, "wall_s_all": times,
+           "cpu_s_median": {k: statistics.median(v) for k, v in cpu.items()},
+           "cpu_s_all": cpu,
+           "cpu_share_of_wall": {k: statistics.median(v) / med[k] for k, v in cpu.items()},
            "frames_per_s": {k: len(sets) * n / med[k] for k in ("naive", "serial", "parallel", "auto")},
            "sets_per_s": {k: len(sets) / med[k] for k in ("naive", "serial", "parallel", "auto")},
            "speedup_parallel_vs_serial": med["serial"] / med["parallel"],
@@ -119,7 +137,7 @@ def main(argv=None) -> int:
 
     print(f"sweep benchmark: {BAG.name}, {results[0]['frames']} frames, {cores} core(s), "
           f"median of {args.repeats}; load average {doc['load_average_1min_at_end']:.1f}")
-    print(f"{'grid':6} {'sets':>4}  {'mode':9} {'wall s':>8} {'frames/s':>10} {'sets/s':>8}")
+    print(f"{'grid':6} {'sets':>4}  {'mode':9} {'wall s':>8} {'cpu s':>7} {'frames/s':>10} {'sets/s':>8}")
     for r in results:
         for mode in ("naive", "serial", "parallel", "auto"):
             extra = ""
@@ -130,6 +148,7 @@ def main(argv=None) -> int:
             if mode == "serial":
                 extra = f"  (kinematics once: {r['speedup_reuse_vs_naive']:.2f}x naive)"
             print(f"{r['grid']:6} {r['sets']:4d}  {mode:9} {r['wall_s_median'][mode]:8.3f} "
+                  f"{r['cpu_s_median'][mode]:7.3f} "
                   f"{r['frames_per_s'][mode]:10.0f} {r['sets_per_s'][mode]:8.1f}{extra}")
         print(f"{'':6} {'':4}  serial and parallel rows identical: {r['serial_equals_parallel']}")
     print(f"wrote {args.out}")

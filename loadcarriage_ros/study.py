@@ -480,8 +480,8 @@ def run_sweep(prep: PreparedTrial, sets: Sequence[SuspensionSet], base: PackMode
     """Evaluate every set on the prepared trial (same kinematics) and collect the tidy rows and
     the time histories of the sets whose label is in ``history`` ("unloaded" included).
 
-    ``workers``: 1 = serial in this process; N > 1 = N worker processes (fork; each evaluates a
-    contiguous chunk of sets); None = automatic: the first loaded set is timed, and the rest run
+    ``workers``: 1 = serial in this process; N > 1 = N worker processes (fork; worker w evaluates
+    sets w, w + N, ...); None = automatic: the first loaded set is timed, and the rest run
     serially if the estimate for all of them is under AUTO_SERIAL_BELOW_S seconds, else over
     min(cores, sets) processes. Rows come back in set order either way, identical numbers."""
     sets = list(sets)
@@ -531,12 +531,17 @@ def _parallel(prep, base, tasks, n_workers):
 
     methods = mp.get_all_start_methods()
     ctx = mp.get_context("fork" if "fork" in methods else "spawn")
-    chunks = [list(c) for c in np.array_split(np.array(tasks, dtype=object), n_workers) if len(c)]
-    chunks = [[tuple(t) for t in c] for c in chunks]
-    with ProcessPoolExecutor(max_workers=len(chunks), mp_context=ctx, initializer=_worker_init,
+    # interleaved chunks (worker w gets sets w, w + n, ...): soft, lightly damped sets need
+    # more repeats to reach the steady cycle and sit together on the grid
+    n = min(n_workers, len(tasks))
+    chunks = [tasks[w::n] for w in range(n)]
+    with ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_worker_init,
                              initargs=(prep, base)) as ex:
         parts = list(ex.map(_worker_chunk, chunks))
-    return [item for part in parts for item in part]
+    out = [None] * len(tasks)
+    for w, part in enumerate(parts):
+        out[w::n] = part
+    return out
 
 
 def sweep_trial(frames: SegmentFrames, cfg: PipelineConfig, sets: Sequence[SuspensionSet],
