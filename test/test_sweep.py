@@ -21,7 +21,7 @@ import pytest
 from loadcarriage_ros import study
 from loadcarriage_ros.cli import main
 from loadcarriage_ros.core.pack import G, PackModel
-from loadcarriage_ros.core.pipeline import load_config, run_batch
+from loadcarriage_ros.core.pipeline import run_batch
 
 REPO = Path(__file__).resolve().parents[1]
 BAG = REPO / "bags" / "gait2354_walk1"
