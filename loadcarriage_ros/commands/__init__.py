@@ -19,6 +19,8 @@ COMMANDS: tuple[tuple[str, str], ...] = (
     ("selftest", "selftest"),
     ("convert", "convert"),
     ("validate", "validate"),
+    ("rig-sim", "rig_sim"),
+    ("identify", "identify"),
     ("rerun", "rerun"),
     ("sweep", "sweep"),
     ("figures", "figures"),
