@@ -77,3 +77,24 @@ def test_impossible_screen_parameters_are_refused():
         FrameScreen(3, max_speed=0)
     with pytest.raises(ConfigError, match="screening.max_speed"):
         load_config(body_mass=70, overrides={"screening": {"max_speed": -1}})
+
+
+def test_batch_screen_makes_the_streaming_decisions_on_random_walks():
+    rng = np.random.default_rng(7)
+    n, s = 400, 4
+    t = np.cumsum(rng.uniform(0.007, 0.009, n))
+    p = np.cumsum(rng.normal(0, 0.01, (n, s, 2)), axis=0)
+    ang = np.cumsum(rng.normal(0, 0.05, (n, s)), axis=0)
+    d = p + 0.4 * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
+    d[50:53, 1] += 0.5                                   # jumps
+    p[200, 2], d[200, 2] = d[200, 2].copy(), p[200, 2].copy()   # a swap
+    d[300:303, 3] *= 1.4                                 # a length change
+    p[120:124, 0] = np.nan                               # a gap
+    fr = SegmentFrames(t=t, names=("head", "trunk", "pelvis", "foot_r"), proximal=p, distal=d)
+    out, scr = screen_frames(fr)
+    stream = FrameScreen(s)
+    for k in range(n):
+        sp, sd = stream.step(t[k], p[k], d[k])
+        assert np.array_equal(np.isnan(sp), np.isnan(out.proximal[k]))
+        assert np.array_equal(sd[~np.isnan(sd)], out.distal[k][~np.isnan(sd)])
+    assert np.array_equal(stream.rejected, scr.rejected) and scr.rejected[1:].min() > 0

@@ -236,17 +236,30 @@ def double_supports(events: list[GaitEvent]):
     event before is a HS, or its next event is a TO) and ends at the other foot's next toe-off.
     """
     ev = sorted(events, key=lambda e: e.t)
+    n = len(ev)
+    # one backward scan: for every position, the next event of each foot and its next toe-off
+    nxt_any: list[list[GaitEvent | None]] = [[None] * n for _ in FEET]
+    nxt_to: list[list[GaitEvent | None]] = [[None] * n for _ in FEET]
+    cur_any: list[GaitEvent | None] = [None, None]
+    cur_to: list[GaitEvent | None] = [None, None]
+    for i in range(n - 1, -1, -1):
+        for f in range(2):
+            nxt_any[f][i], nxt_to[f][i] = cur_any[f], cur_to[f]
+        fi = FEET.index(ev[i].foot)
+        cur_any[fi] = ev[i]
+        if ev[i].kind == TO:
+            cur_to[fi] = ev[i]
     out = []
     for i, e in enumerate(ev):
         if e.kind != HS:
             continue
-        other = FEET[1 - FEET.index(e.foot)]
-        nxt = next((x for x in ev[i + 1:] if x.foot == other), None)
+        f = FEET.index(e.foot)
+        nxt = nxt_any[1 - f][i]
         if nxt is not None and nxt.kind == TO:
             # it must come before this foot's own next toe-off
-            own = next((x for x in ev[i + 1:] if x.foot == e.foot and x.kind == TO), None)
+            own = nxt_to[f][i]
             if own is None or own.t > nxt.t:
-                out.append((e.t, nxt.t, FEET.index(e.foot)))
+                out.append((e.t, nxt.t, f))
     return out
 
 
@@ -268,14 +281,16 @@ class _ContactRule:
         self.times = [[e.t for e in lst] for lst in self.by_foot]
         self.ds = double_supports(self.ev)       # sorted by start
         self.ds_end_sorted = sorted(self.ds, key=lambda d: d[1])
+        self._ds_ends = [d[1] for d in self.ds_end_sorted]
+        self._ds_durs = [d[1] - d[0] for d in self.ds_end_sorted]
         self.ds_mean_all = (float(np.mean([d[1] - d[0] for d in self.ds])) if self.ds
                             else self.ds_default)
 
     def _predicted(self, t_hs: float) -> float:
-        done = [d[1] - d[0] for d in self.ds_end_sorted if d[1] <= t_hs]
-        if not done:
+        j = bisect.bisect_right(self._ds_ends, t_hs)    # double supports ended by t_hs
+        if j == 0:
             return self.ds_default
-        return float(np.mean(done[-self.ds_history:]))
+        return float(np.mean(self._ds_durs[max(0, j - self.ds_history):j]))
 
     def at(self, tau: float):
         stance = [False, False]
@@ -298,7 +313,8 @@ class _ContactRule:
             trail = 1 - lead
             dur = None
             if not self.predict:
-                nxt = next((e for e in self.by_foot[trail] if e.t > t_hs and e.kind == TO), None)
+                j0 = bisect.bisect_right(self.times[trail], t_hs)
+                nxt = next((e for e in self.by_foot[trail][j0:j0 + 4] if e.kind == TO), None)
                 if nxt is not None:
                     dur = nxt.t - t_hs
             if dur is None:
@@ -357,6 +373,7 @@ class ContactTracker:
         self.detector = GaitDetector(rate_hz, confirm_frames, window_s, min_excursion,
                                      hs_offset_s, to_offset_s)
         self.rule = _ContactRule(True, ds_default_s, ds_history)
+        self.max_events = 8 * (int(ds_history) + 4)
         self.reference = reference
         self.events: list[GaitEvent] = []
         self.delay_frames = self.detector.delay_frames
@@ -386,6 +403,10 @@ class ContactTracker:
             if self.t_out is not None:
                 self.stats["late_events"] += sum(e.t <= self.t_out for e in new)
             self.events.extend(new)
+            # only recent events matter to the contact of frames still to come (the last
+            # event of each foot and the last ds_history double supports): keep a bounded window
+            if len(self.events) > self.max_events:
+                del self.events[:len(self.events) - self.max_events]
             self.rule.prepare(self.events)
         keep = self.delay_frames + 2
         if len(self._times) > keep:

@@ -1,19 +1,24 @@
 """Screening of raw segment frames for jumps (marker swaps, mislabelled markers), before filtering.
 
 A marker swap or a mislabelled marker makes a segment's endpoints jump: its length departs from
-the segment's recent length, or an endpoint moves faster than a body point can. Such a segment's
-endpoints in that frame are replaced by NaN (unseen), so the kinematics fills them as a gap (up
-to ``max_gap`` frames) or marks the frames invalid; nothing is invented and every rejection is
-counted per segment.
+the segment's recent length, an endpoint moves faster than a body point can, or the segment
+flips. Such a segment's endpoints in that frame are replaced by NaN (unseen), so the kinematics
+fills them as a gap (up to ``max_gap`` frames) or marks the frames invalid; nothing is invented
+and every rejection is counted per segment and per reason.
 
-Rules, per segment and frame (streaming and batch run the same ``FrameScreen.step``):
+Rules, per segment and frame (each segment is screened on its own):
   * length jump: |L - L_ref| > max(length_tol_m, length_tol_frac * L_ref), with L_ref the median
     of the last ``history`` accepted lengths (no length test before ``min_history`` of them);
   * speed jump: an endpoint moved more than ``max_speed`` * (t - t_last) from its last accepted
     position (t_last: that segment's last accepted frame);
   * flip: the segment's angle turned by more than ``max_omega`` * (t - t_last) (a heel-toe or
     proximal-distal swap turns it by 180 deg while keeping its length).
-The first frames of a segment are accepted as they are (nothing to compare with).
+The first frame of a segment is accepted as it is (nothing to compare with).
+
+Streaming (``FrameScreen.step``) and batch (``screen_frames``) make the same decisions with the
+same per-segment rule (``_SegmentScreen.accept``); batch first checks a whole segment at once
+under the hypothesis that nothing is rejected and runs the rule frame by frame only for segments
+where that check finds a suspect frame.
 """
 
 from __future__ import annotations
@@ -26,79 +31,159 @@ import numpy as np
 from .errors import ConfigError
 from .types import SegmentFrames
 
+REASONS = ("length", "speed", "flip")
+
+
+def _median(values) -> float:
+    s = sorted(values)
+    n = len(s)
+    return s[n // 2] if n % 2 else (s[n // 2 - 1] + s[n // 2]) / 2
+
+
+class _SegmentScreen:
+    """The rule for one segment (module docstring); state = its last accepted frame."""
+
+    __slots__ = ("p", "lengths", "last", "rejected", "reasons")
+
+    def __init__(self, params: dict):
+        self.p = params
+        self.lengths: deque = deque(maxlen=params["history"])
+        self.last: tuple | None = None            # (t, px, py, dx, dy, theta)
+        self.rejected = 0
+        self.reasons = dict.fromkeys(REASONS, 0)
+
+    def accept(self, t: float, px: float, py: float, dx: float, dy: float) -> bool:
+        if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(dx)
+                and math.isfinite(dy)):
+            return True                            # unseen stays unseen (not a rejection)
+        p = self.p
+        L = math.hypot(dx - px, dy - py)
+        th = math.atan2(dy - py, dx - px)
+        bad = None
+        if len(self.lengths) >= p["min_history"]:
+            ref = _median(self.lengths)
+            if abs(L - ref) > max(p["length_tol_m"], p["length_tol_frac"] * ref):
+                bad = "length"
+        if bad is None and self.last is not None:
+            t0, px0, py0, dx0, dy0, th0 = self.last
+            dt = t - t0
+            reach = p["max_speed"] * dt
+            if math.hypot(px - px0, py - py0) > reach or math.hypot(dx - dx0, dy - dy0) > reach:
+                bad = "speed"
+            elif abs((th - th0 + math.pi) % (2 * math.pi) - math.pi) > p["max_omega"] * dt:
+                bad = "flip"
+        if bad is not None:
+            self.rejected += 1
+            self.reasons[bad] += 1
+            return False
+        self.lengths.append(L)
+        self.last = (t, px, py, dx, dy, th)
+        return True
+
+
+def _params(length_tol_frac, length_tol_m, max_speed, max_omega, history, min_history) -> dict:
+    for name, v in (("length_tol_frac", length_tol_frac), ("length_tol_m", length_tol_m),
+                    ("max_speed", max_speed), ("max_omega", max_omega)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ConfigError(f"screening: {name} = {v!r}, expected a number > 0")
+    if not (isinstance(history, int) and history >= 1 and isinstance(min_history, int)
+            and 1 <= min_history <= history):
+        raise ConfigError(f"screening: history {history!r} / min_history {min_history!r}, "
+                          "expected integers with 1 <= min_history <= history")
+    return {"length_tol_frac": float(length_tol_frac), "length_tol_m": float(length_tol_m),
+            "max_speed": float(max_speed), "max_omega": float(max_omega),
+            "history": history, "min_history": min_history}
+
 
 class FrameScreen:
+    """Streaming screen of S segments: ``step(t, proximal (S,2), distal (S,2))``."""
+
     def __init__(self, n_segments: int, *, length_tol_frac: float = 0.15,
                  length_tol_m: float = 0.03, max_speed: float = 12.0, max_omega: float = 40.0,
                  history: int = 31, min_history: int = 5):
-        for name, v in (("length_tol_frac", length_tol_frac), ("length_tol_m", length_tol_m),
-                        ("max_speed", max_speed), ("max_omega", max_omega)):
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ConfigError(f"screening: {name} = {v!r}, expected a number > 0")
-        if not (isinstance(history, int) and history >= 1 and isinstance(min_history, int)
-                and 1 <= min_history <= history):
-            raise ConfigError(f"screening: history {history!r} / min_history {min_history!r}, "
-                              "expected integers with 1 <= min_history <= history")
+        self.params = _params(length_tol_frac, length_tol_m, max_speed, max_omega, history,
+                              min_history)
         self.S = int(n_segments)
-        self.frac, self.tol_m, self.vmax = float(length_tol_frac), float(length_tol_m), \
-            float(max_speed)
-        self.wmax = float(max_omega)
-        self.min_history = min_history
-        self._len = [deque(maxlen=history) for _ in range(self.S)]
-        self._last_p = np.full((self.S, 2), np.nan)
-        self._last_d = np.full((self.S, 2), np.nan)
-        self._last_t = np.full(self.S, np.nan)
-        self.rejected = np.zeros(self.S, int)        # per segment: frames rejected
-        self.reasons = {"length": 0, "speed": 0, "flip": 0}
-        self._last_th = np.full(self.S, np.nan)
+        self.segments = [_SegmentScreen(self.params) for _ in range(self.S)]
 
     def step(self, t: float, proximal: np.ndarray, distal: np.ndarray):
         """Screen one frame: returns (proximal, distal) copies with rejected segments NaN."""
         p = np.array(proximal, float, copy=True).reshape(self.S, 2)
         d = np.array(distal, float, copy=True).reshape(self.S, 2)
-        for i in range(self.S):
-            pi, di = p[i], d[i]
-            if not (np.isfinite(pi).all() and np.isfinite(di).all()):
-                continue
-            L = math.hypot(di[0] - pi[0], di[1] - pi[1])
-            bad = None
-            hist = self._len[i]
-            if len(hist) >= self.min_history:
-                ref = float(np.median(hist))
-                if abs(L - ref) > max(self.tol_m, self.frac * ref):
-                    bad = "length"
-            th = math.atan2(di[1] - pi[1], di[0] - pi[0])
-            if bad is None and math.isfinite(self._last_t[i]):
-                dt = t - self._last_t[i]
-                reach = self.vmax * dt
-                if (math.hypot(*(pi - self._last_p[i])) > reach or
-                        math.hypot(*(di - self._last_d[i])) > reach):
-                    bad = "speed"
-                else:
-                    turn = abs((th - self._last_th[i] + math.pi) % (2 * math.pi) - math.pi)
-                    if turn > self.wmax * dt:
-                        bad = "flip"
-            if bad is not None:
-                self.rejected[i] += 1
-                self.reasons[bad] += 1
+        pl, dl = p.tolist(), d.tolist()
+        t = float(t)
+        for i, seg in enumerate(self.segments):
+            if not seg.accept(t, pl[i][0], pl[i][1], dl[i][0], dl[i][1]):
                 p[i] = d[i] = np.nan
-                continue
-            hist.append(L)
-            self._last_p[i], self._last_d[i], self._last_t[i] = pi, di, t
-            self._last_th[i] = th
         return p, d
+
+    @property
+    def rejected(self) -> np.ndarray:
+        """(S,) frames rejected per segment."""
+        return np.array([s.rejected for s in self.segments], int)
+
+    @property
+    def reasons(self) -> dict[str, int]:
+        return {r: sum(s.reasons[r] for s in self.segments) for r in REASONS}
 
     @property
     def total_rejected(self) -> int:
         return int(self.rejected.sum())
 
 
+def _segment_is_clean(t, p, d, params) -> bool:
+    """True if no frame of one segment breaks a rule when nothing before it was rejected (then
+    the frame-by-frame rule accepts every frame, and the segment needs no further work)."""
+    ok = np.isfinite(p).all(axis=1) & np.isfinite(d).all(axis=1)
+    if not ok.all():
+        return False                     # gaps change which frame is "last accepted"
+    n = t.shape[0]
+    v = d - p
+    L = np.hypot(v[:, 0], v[:, 1])
+    th = np.arctan2(v[:, 1], v[:, 0])
+    dt = np.diff(t)
+    reach = params["max_speed"] * dt
+    if np.any(np.hypot(*np.diff(p, axis=0).T) > reach) or \
+            np.any(np.hypot(*np.diff(d, axis=0).T) > reach):
+        return False
+    turn = np.abs((np.diff(th) + np.pi) % (2 * np.pi) - np.pi)
+    if np.any(turn > params["max_omega"] * dt):
+        return False
+    h, m = params["history"], params["min_history"]
+    for k in range(m, min(h, n)):        # growing window at the start
+        ref = _median(L[:k].tolist())
+        if abs(L[k] - ref) > max(params["length_tol_m"], params["length_tol_frac"] * ref):
+            return False
+    if n > h:
+        win = np.lib.stride_tricks.sliding_window_view(L[:-1], h)     # windows before k = h..
+        ref = np.median(win, axis=1)
+        if np.any(np.abs(L[h:] - ref) > np.maximum(params["length_tol_m"],
+                                                   params["length_tol_frac"] * ref)):
+            return False
+    return True
+
+
 def screen_frames(frames: SegmentFrames, **params) -> tuple[SegmentFrames, FrameScreen]:
-    """Batch form: every frame through one FrameScreen (identical to streaming)."""
+    """Batch form: the same decisions as feeding every frame to one FrameScreen."""
     scr = FrameScreen(len(frames.names), **params)
-    prox = np.empty_like(frames.proximal)
-    dist = np.empty_like(frames.distal)
-    for k in range(len(frames)):
-        prox[k], dist[k] = scr.step(float(frames.t[k]), frames.proximal[k], frames.distal[k])
+    prox = frames.proximal.copy()
+    dist = frames.distal.copy()
+    t = np.asarray(frames.t, float)
+    tl = t.tolist()
+    for i, seg in enumerate(scr.segments):
+        if _segment_is_clean(t, prox[:, i], dist[:, i], scr.params):
+            seg.rejected = 0
+            # bring the state to the end of the trial, as streaming would have
+            n = len(tl)
+            h = scr.params["history"]
+            v = dist[:, i] - prox[:, i]
+            seg.lengths.extend(np.hypot(v[max(0, n - h):, 0], v[max(0, n - h):, 1]).tolist())
+            seg.last = (tl[-1], *prox[-1, i].tolist(), *dist[-1, i].tolist(),
+                        math.atan2(v[-1, 1], v[-1, 0]))
+            continue
+        pl, dl = prox[:, i].tolist(), dist[:, i].tolist()
+        for k in range(len(tl)):
+            if not seg.accept(tl[k], pl[k][0], pl[k][1], dl[k][0], dl[k][1]):
+                prox[k, i] = dist[k, i] = np.nan
     return SegmentFrames(t=frames.t, names=frames.names, proximal=prox, distal=dist,
                          floor_y=frames.floor_y), scr

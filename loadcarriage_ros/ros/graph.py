@@ -175,7 +175,7 @@ def recorded_topics(cfg: PipelineConfig):
     return topics
 
 
-def expected_subscribers(cfg: PipelineConfig) -> dict[str, int]:
+def expected_subscribers(cfg: PipelineConfig, spec: GraphSpec | None = None) -> dict[str, int]:
     """Subscriptions each graph topic has once the whole graph is up (the source waits for them)."""
     from . import common as c
     pack = cfg.pack is not None
@@ -184,6 +184,10 @@ def expected_subscribers(cfg: PipelineConfig) -> dict[str, int]:
             c.T_ENERGETICS: 1}
     if pack:
         subs.update({c.T_PACK_STATE: 1, c.T_PACK_WRENCH: 2, c.T_PACK_STRAPS: 1})
+    if spec is not None and spec.rerun:       # the Rerun node listens to the outputs too
+        for t in (c.T_KINEMATICS, c.T_GROUND_RIGHT, c.T_GROUND_LEFT, c.T_JOINT_LOADS,
+                  c.T_ENERGETICS) + ((c.T_PACK_STATE, c.T_PACK_STRAPS) if pack else ()):
+            subs[t] += 1
     return subs
 
 
@@ -198,7 +202,7 @@ def build_node(name: str, spec: GraphSpec, cfg: PipelineConfig, frames: SegmentF
     outputs will have, so it can announce when it is ready)."""
     node = _build_node(name, spec, cfg, frames, rate_hz)
     if name != "source":
-        node.expect_subscribers(expected_subscribers(cfg))
+        node.expect_subscribers(expected_subscribers(cfg, spec))
     return node
 
 
@@ -213,8 +217,9 @@ def _build_node(name: str, spec: GraphSpec, cfg: PipelineConfig, frames: Segment
     if name == "source":
         from .source_node import ReplaySource
         return ReplaySource(frames, speed=spec.speed, window=spec.window,
-                            expected_subscribers={t: n for t, n in expected_subscribers(cfg).items()
-                                                  if t == c.T_SEGMENTS},
+                            expected_subscribers={
+                                t: n for t, n in expected_subscribers(cfg, spec).items()
+                                if t == c.T_SEGMENTS},
                             wait_ready=tuple(n for n in node_names(cfg, spec)
                                              if n not in ("source", "rerun")), **kw)
     if name == "kinematics":
