@@ -61,7 +61,7 @@ from typing import Sequence
 import numpy as np
 
 from .core.errors import ConfigError, DataError
-from .core.pack import G, PackModel, TrunkMotion, simulate_pack, static_equilibrium
+from .core.pack import G, PackModel, TrunkMotion, simulate_pack
 
 REQUIRED = ("time", "acc_mannequin", "acc_pack", "force_load_cell")
 OPTIONAL = ("test", "disp_rel")
@@ -78,6 +78,7 @@ FREQ_TOL = 0.02           #: tests within 2 % in frequency count as one frequenc
 AMP_TOL = 0.10            #: amplitude levels closer than 10 % count as one level
 SINE_FRACTION = 0.95      #: harmonics of f must hold >= 95 % of the mannequin acceleration power
 SAT_MIN_SAMPLES = 5       #: a rail value held by >= 5 samples (and >= 0.5 % of a test) = saturation
+ACC_MEAN_MAX = 0.5        #: m/s^2: larger mean acceleration over whole periods = gravity/offset
 GRID = 256                #: points per period for evaluating the nonlinear terms
 
 
@@ -362,6 +363,14 @@ def analyse_test(test: RigTest, pack_mass: float, skip: float = 3.0, harmonics: 
     tw = ts[w]
     ch = {c: v[sel][w] for c, v in test.channels().items()}
     X = {c: _fourier_fit(tw, v, f, H, t0) for c, v in ch.items()}
+    for c in ("acc_mannequin", "acc_pack"):
+        mean = float(X[c][0].real)
+        if abs(mean) > ACC_MEAN_MAX:
+            hint = (" (it looks like gravity is included: subtract g = 9.81)"
+                    if abs(abs(mean) - G) < 1.0 else " (accelerometer offset or wrong units?)")
+            raise DataError(f"{where}: {c} averages {mean:.3g} m/s^2 over {periods} whole periods; "
+                            f"a bounded motion averages 0 and the rig format wants the kinematic "
+                            f"acceleration with gravity removed{hint}")
     Mx = X["acc_mannequin"]
     pw = np.var(ch["acc_mannequin"])
     fit_pw = 0.5 * float(np.sum(np.abs(Mx[1:]) ** 2))
@@ -630,38 +639,30 @@ def identify(rig_tests: Sequence[RigTest], pack_mass: float, terms: Sequence[str
     def jac(x):
         return jac_raw(x) * wrow[:, None]
 
-    def theta_for(u0):
-        """Variable projection: for offsets u0 the model is linear in theta (weighted LS)."""
+    def projected(u0):
+        """Variable projection: for offsets u0 the model is linear in theta (weighted LS);
+        returns theta and the weighted residual."""
         Js = np.concatenate([np.stack([_rows(P) for P in _model_harmonics(
             h, terms, None, u0[i], grids[i], deriv=False)[0]]).T for i, h in enumerate(hs)])
         Js = Js * wrow[:, None]
         y = -np.concatenate(Frows) * wrow
         th, *_ = np.linalg.lstsq(Js, y, rcond=None)
-        return th
+        return th, Js @ th - y
+
+    def theta_for(u0):
+        return projected(u0)[0]
 
     def resid_vp(u0):
-        Js = np.concatenate([np.stack([_rows(P) for P in _model_harmonics(
-            h, terms, None, u0[i], grids[i], deriv=False)[0]]).T for i, h in enumerate(hs)])
-        Js = Js * wrow[:, None]
-        y = -np.concatenate(Frows) * wrow
-        th, *_ = np.linalg.lstsq(Js, y, rcond=None)
-        return Js @ th - y
+        return projected(u0)[1]
 
     x = np.concatenate([theta0, u0_init])
     for _ in range(2):      # weights from the current coefficients (noise model), then refit
         sd = np.concatenate([_row_sd(h, terms, x[:nt], x[nt + i], grids[i], pack_mass)
                              for i, h in enumerate(hs)])
         wrow = 1.0 / sd if np.all(sd > 0) else np.ones_like(sd)
-        if any(tm in terms for tm in ("a2", "a3")):
-            sol = least_squares(resid_vp, x[nt:], method="lm", x_scale=0.01, xtol=1e-12,
-                                ftol=1e-12, gtol=1e-12, max_nfev=200 * (ntest + 1))
-            u0 = sol.x
-        else:   # u0 only enters as a1 u0 in the mean rows: any u0 with the LS theta is optimal
-            u0 = x[nt:]
-            for _ in range(3):
-                th = theta_for(u0)
-                a1 = th[terms.index("a1")]
-                u0 = np.array([-h.F[0].real / a1 for h in hs]) if a1 != 0 else u0
+        sol = least_squares(resid_vp, x[nt:], method="lm", x_scale=0.01, xtol=1e-12,
+                            ftol=1e-12, gtol=1e-12, max_nfev=200 * (ntest + 1))
+        u0 = sol.x
         x = np.concatenate([theta_for(u0), u0])
     J = jac(x)
     r = resid(x)
@@ -856,8 +857,11 @@ def build_pack(ident: "Identification", base: PackModel | None = None,
         return ident.pack_model(base, source=source)
     except ConfigError as e:
         est = ", ".join(f"{tm} = {ident.coef[tm]:.4g} +- {ident.sigma[tm]:.2g}" for tm in ident.terms)
+        zero = [tm for tm in ident.terms if abs(ident.coef[tm]) < 2 * ident.sigma[tm]]
+        hint = (f"terms consistent with zero (|estimate| < 2 sigma): {', '.join(zero)}; drop them "
+                "and fit again" if zero else "try fewer terms")
         raise FitRefused(f"the fitted suspension is not a usable pack model ({est}): {e}; "
-                         "drop the terms that are consistent with zero and fit again") from None
+                         f"{hint}") from None
 
 
 def pack_yaml_text(ident: Identification, model: PackModel, sources: Sequence[str]) -> str:

@@ -178,6 +178,17 @@ def test_refuses_ill_conditioned_design():
     assert ok.cond < COND_MAX
 
 
+def test_invalid_fitted_pack_is_refused_with_the_estimates():
+    import dataclasses
+    from loadcarriage_ros.identify import build_pack
+    recs = simulate_rig(LINEAR, parse_tests(LIN_DESIGN), seed=0)
+    ident = identify(as_tests(recs), 10.0, "a1,b1,b3")
+    assert abs(ident.coef["b3"]) < 3 * ident.sigma["b3"]         # truth 0
+    bad = dataclasses.replace(ident, coef={**ident.coef, "b3": -abs(ident.sigma["b3"])})
+    with pytest.raises(FitRefused, match=r"damper must dissipate.*consistent with zero.*b3"):
+        build_pack(bad)
+
+
 def test_parse_terms():
     assert parse_terms("linear") == ("a1", "b1", "c1")
     assert parse_terms("b2,a1") == ("a1", "b2")
@@ -316,6 +327,14 @@ def test_bad_rig_files(tmp_path, capsys, rig_csv):
     recs = simulate_rig(LINEAR, parse_tests("f=1,A=0.02,T=5;f=2,A=0.01"))
     p = write_rig_csv(tmp_path / "short.csv", recs)
     _one_line_error(capsys, base + [str(p)], "short.csv", "test 1", "too short", "periods")
+
+
+def test_gravity_in_accelerometer_is_refused():
+    rec = simulate_rig(LINEAR, parse_tests("f=2,A=0.01"))[0]
+    t = as_tests([rec])[0]
+    t.acc_pack = t.acc_pack + G
+    with pytest.raises(DataError, match="gravity is included"):
+        analyse_test(t, 10.0)
 
 
 def test_cli_refusal_exit_2(tmp_path, capsys):

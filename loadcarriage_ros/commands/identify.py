@@ -88,8 +88,8 @@ def run(args: argparse.Namespace) -> int:
         out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(pack_yaml_text(ident, model, args.rig))
     PackModel.from_yaml(out)       # what run / sweep / the pack node will read
-    print(f"identify: wrote {out} (mass {model.mass:g} kg, K = a1 = {model.a1:.5g} N/m, zeta = "
-          f"{model.zeta:.4f}, f_n = {model.natural_frequency:.4f} Hz)")
+    print(f"identify: wrote {out} (mass {model.mass:g} kg; at u = 0: a1 = {model.a1:.5g} N/m, "
+          f"zeta = {model.zeta:.4f}, f_n = {model.natural_frequency:.4f} Hz)")
     if args.json:
         doc = {"terms": list(ident.terms), "pack_mass": ident.pack_mass,
                "coefficients": {tm: ident.coef[tm] for tm in ident.terms},
