@@ -34,7 +34,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", type=_kv, action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override a pipeline parameter, e.g. --set kinematics.lag_frames=20")
     p.add_argument("--timeout", type=float, default=None, help="stop after this many seconds")
-    p.add_argument("--no-rerun", action="store_true", help="do not write the Rerun .rrd file")
+    p.add_argument("--no-rerun", action="store_true", help="no Rerun dashboard")
+    p.add_argument("--rerun", choices=("save", "spawn", "serve"), default="save",
+                   help="Rerun sink: save OUTPUT/dashboard.rrd (default), spawn a local viewer, "
+                        "or serve the web viewer on 127.0.0.1")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -55,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
     spec = GraphSpec(output=args.output, bag=args.bag, live=args.live, body_mass=args.mass,
                      pipeline_config=args.config, overrides=overrides, pack=not args.no_pack,
                      pack_config=args.pack_config, pack_mass=args.pack_mass, loop=args.loop,
-                     speed=args.speed, rerun=not args.no_rerun)
+                     speed=args.speed, rerun=not args.no_rerun, rerun_sink=args.rerun)
     result = (run_processes if args.processes else run_in_process)(spec, timeout=args.timeout)
     try:
         s = summarize(args.output, result)

@@ -48,6 +48,7 @@ class GraphSpec:
     window: int = 48
     end_timeout: float = 10.0
     rerun: bool = False
+    rerun_sink: str = "save"                # save (OUTPUT/dashboard.rrd) | spawn | serve
     domain_id: int | None = None            # ROS_DOMAIN_ID for this graph (None: environment)
     # --processes: a command prefix per node, e.g. {"source": ["ip", "netns", "exec", "lab1"]}
     # or ["ssh", "host2"] to start a node on another machine of a lab network
@@ -239,7 +240,8 @@ def _build_node(name: str, spec: GraphSpec, cfg: PipelineConfig, frames: Segment
         return RecorderNode(Path(spec.output) / "recording", recorded_topics(cfg), **kw)
     if name == "rerun":
         from .rerun_node import RerunNode
-        return RerunNode(Path(spec.output) / RRD_NAME, with_pack=cfg.pack is not None, **kw)
+        return RerunNode(Path(spec.output) / RRD_NAME, with_pack=cfg.pack is not None,
+                         sink=spec.rerun_sink, **kw)
     raise ConfigError(f"unknown node {name!r}; known: {NODE_NAMES}")
 
 
