@@ -400,7 +400,9 @@ def analyse_test(test: RigTest, pack_mass: float, skip: float = 3.0, harmonics: 
         U[1:] = wd * X["disp_rel"][1:] + (1.0 - wd) * U[1:]
     V = jkw * U
     F = pack_mass * X["acc_pack"]
-    F[0] = pack_mass * (X["acc_pack"][0].real + G)
+    # over whole periods of a steady motion the pack's true mean acceleration is 0: the mean force
+    # is m_p g exactly, and the accelerometer's mean (its offset) is not used
+    F[0] = pack_mass * G
     # stationarity: fundamental of u'' in each half of the window; the change counts only when
     # it exceeds 4 standard errors of the difference (noise level of u'' over half the window)
     half = periods // 2

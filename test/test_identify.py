@@ -153,6 +153,22 @@ def test_nonlinear_round_trip():
     assert cub.sigma["a3"] < 0.05 * 1.5e6 and cub.sigma["b2"] < 0.1 * 150
 
 
+def test_accelerometer_offsets_do_no_harm():
+    """Offsets (< 0.5 m/s^2) on both accelerometers carry no information on the suspension: the
+    nonlinear fit still brackets the truth and is unchanged by them."""
+    recs = simulate_rig(NONLINEAR, parse_tests(NL_DESIGN), seed=11, displacement=False)
+    tests = as_tests(recs, disp=False)
+    ref = identify(tests, 10.0, "a1,a3,b1,b2")
+    for t in tests:
+        t.acc_pack = t.acc_pack + 0.3
+        t.acc_mannequin = t.acc_mannequin - 0.2
+    off = identify(tests, 10.0, "a1,a3,b1,b2")
+    check_recovered(off, NONLINEAR, {"a1": 0.08 * 1600, "a3": 0.03 * 1.5e6, "b1": 0.02 * 60,
+                                     "b2": 0.03 * 150})
+    for tm in off.terms:
+        assert off.coef[tm] == pytest.approx(ref.coef[tm], rel=1e-6)
+
+
 # --------------------------------------------------------------------------- refusals
 def test_refuses_cubic_with_one_frequency():
     recs = simulate_rig(LINEAR, parse_tests("f=2,A=0.005;f=2,A=0.01;f=2,A=0.02"), seed=1)
