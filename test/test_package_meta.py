@@ -30,6 +30,7 @@ IMPORT_TO_DEP = {
     "mcap": ("python3-mcap-pip", "mcap"),
     "mcap_ros2": ("python3-mcap-ros2-support-pip", "mcap-ros2-support"),
     "rerun": ("python3-rerun-sdk-pip", "rerun-sdk"),
+    "pyarrow": ("python3-pyarrow", "pyarrow"),
     "matplotlib": ("python3-matplotlib", "matplotlib"),
     "pinocchio": ("pinocchio", "pin"),
 }
