@@ -169,6 +169,15 @@ def test_accelerometer_offsets_do_no_harm():
         assert off.coef[tm] == pytest.approx(ref.coef[tm], rel=1e-6)
 
 
+def test_load_cell_flags_a_wrong_pack_mass():
+    recs = simulate_rig(LINEAR, parse_tests(LIN_DESIGN), seed=12)
+    right = identify(as_tests(recs), 10.0, "linear")
+    assert not any("load cell" in n for n in right.notes)
+    wrong = identify(as_tests(recs), 12.0, "linear")
+    assert any("load cell disagrees with --pack-mass 12" in n for n in wrong.notes)
+    assert abs(wrong.load_cell["pack_mass"] - 10.0) < 3 * wrong.load_cell["pack_mass_sigma"]
+
+
 # --------------------------------------------------------------------------- refusals
 def test_refuses_cubic_with_one_frequency():
     recs = simulate_rig(LINEAR, parse_tests("f=2,A=0.005;f=2,A=0.01;f=2,A=0.02"), seed=1)
