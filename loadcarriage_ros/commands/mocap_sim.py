@@ -28,15 +28,15 @@ def run(args: argparse.Namespace) -> int:
     import yaml
 
     from ..core.errors import ConfigError
-    from ..io.bag import bag_custom_data, read_segment_bag
+    from ..io.bag import read_segment_bag
     from ..io.mocap import LiveConfig, config_for_bag
 
     frames = read_segment_bag(args.bag)
     if args.write_config:
         mass = args.mass
-        if mass is None:
-            m = bag_custom_data(args.bag).get("loadcarriage.body_mass_kg")
-            mass = float(m) if m is not None else None
+        if mass is None and Path(args.bag).is_dir():
+            from ..io.trial import bag_body_mass
+            mass = bag_body_mass(args.bag)
         doc = config_for_bag(frames, rate_hz=round(frames.rate, 6), body_mass=mass,
                              idle_end_s=args.idle_end)
         Path(args.write_config).write_text(

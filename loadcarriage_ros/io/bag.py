@@ -170,18 +170,3 @@ def read_segment_bag(path: str | Path, topic: str = SEGMENTS_TOPIC) -> SegmentFr
     return SegmentFrames(t=t_arr, names=names, proximal=np.asarray(prox),
                          distal=np.asarray(dist), floor_y=floor)
 
-
-def bag_custom_data(path: str | Path) -> dict[str, str]:
-    """The ``custom_data`` of a bag folder's metadata.yaml ({} for a bare .mcap or none)."""
-    import yaml
-
-    meta = Path(path) / "metadata.yaml"
-    if not meta.is_file():
-        return {}
-    try:
-        doc = yaml.safe_load(meta.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise DataError(f"{meta}: not valid YAML: {exc}") from None
-    info = doc.get("rosbag2_bagfile_information", {}) if isinstance(doc, dict) else {}
-    custom = info.get("custom_data") or {}
-    return {str(k): str(v) for k, v in custom.items()} if isinstance(custom, dict) else {}

@@ -69,16 +69,9 @@ def pipeline_config(spec: GraphSpec) -> PipelineConfig:
     if mass is None and spec.live:
         from ..io.mocap import LiveConfig
         mass = LiveConfig.from_yaml(spec.live).body_mass
-    if mass is None and spec.bag:
-        from ..io.bag import bag_custom_data
-        meta = bag_custom_data(spec.bag)
-        key = "loadcarriage.body_mass_kg"
-        if key in meta:
-            try:
-                mass = float(meta[key])
-            except ValueError:
-                raise DataError(f"{spec.bag}: metadata {key} = {meta[key]!r} is not "
-                                "a number") from None
+    if mass is None and spec.bag and Path(spec.bag).is_dir():
+        from ..io.trial import bag_body_mass
+        mass = bag_body_mass(spec.bag)
     if mass is None:
         raise ConfigError("the body mass is not known: pass --mass (the bag does not say)")
     pack: PackModel | None | str
