@@ -34,6 +34,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", type=_kv, action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override a pipeline parameter, e.g. --set kinematics.lag_frames=20")
     p.add_argument("--timeout", type=float, default=None, help="stop after this many seconds")
+    p.add_argument("--window", type=int, default=48,
+                   help="replay: frames in flight before the source waits for their joint loads")
+    p.add_argument("--end-timeout", type=float, default=10.0,
+                   help="seconds without progress after an upstream's end before a node counts "
+                        "the missing messages and finishes (default 10)")
+    p.add_argument("--domain-id", type=int, default=None,
+                   help="ROS_DOMAIN_ID of the graph (default: the environment's)")
     p.add_argument("--no-rerun", action="store_true", help="no Rerun dashboard")
     p.add_argument("--rerun", choices=("save", "spawn", "serve"), default="save",
                    help="Rerun sink: save OUTPUT/dashboard.rrd (default), spawn a local viewer, "
@@ -48,6 +55,11 @@ def run(args: argparse.Namespace) -> int:
 
     if args.loop < 1:
         raise ConfigError(f"--loop {args.loop}: expected an integer >= 1")
+    if args.window < 1 or not args.end_timeout > 0:
+        raise ConfigError(f"--window {args.window} / --end-timeout {args.end_timeout}: expected "
+                          "an integer >= 1 and seconds > 0")
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        raise ConfigError(f"--domain-id {args.domain_id}: expected 0..232")
     if args.speed < 0:
         raise ConfigError(f"--speed {args.speed}: expected 0 (as fast as possible) or > 0")
     if args.live and args.loop != 1:
@@ -58,7 +70,8 @@ def run(args: argparse.Namespace) -> int:
     spec = GraphSpec(output=args.output, bag=args.bag, live=args.live, body_mass=args.mass,
                      pipeline_config=args.config, overrides=overrides, pack=not args.no_pack,
                      pack_config=args.pack_config, pack_mass=args.pack_mass, loop=args.loop,
-                     speed=args.speed, rerun=not args.no_rerun, rerun_sink=args.rerun)
+                     speed=args.speed, rerun=not args.no_rerun, rerun_sink=args.rerun,
+                     window=args.window, end_timeout=args.end_timeout, domain_id=args.domain_id)
     result = (run_processes if args.processes else run_in_process)(spec, timeout=args.timeout)
     try:
         s = summarize(args.output, result)
