@@ -124,6 +124,17 @@ def machine() -> dict:
             "platform": platform.platform(), "time_utc": time.strftime("%Y-%m-%d %H:%M:%S",
                                                                         time.gmtime())}
     try:
+        import subprocess
+        info["git_head"] = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short",
+                                           "HEAD"], capture_output=True, text=True,
+                                          timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(REPO), "status", "--porcelain",
+                                "loadcarriage_ros"], capture_output=True, text=True,
+                               timeout=10).stdout.split("\n")
+        info["uncommitted_package_files"] = [ln[3:] for ln in dirty if ln.strip()]
+    except (OSError, subprocess.SubprocessError):
+        pass
+    try:
         info["loadavg"] = [round(x, 2) for x in os.getloadavg()]
         with open("/proc/cpuinfo") as f:
             for line in f:

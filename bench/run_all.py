@@ -262,7 +262,9 @@ def main(argv=None) -> int:
           f"({doc['machine_start'].get('cpu', '?')}), shared: load average "
           f"{doc['machine_start'].get('loadavg')} at the start, "
           f"{doc['machine_end'].get('loadavg')} at the end. Run {doc['machine_start']['time_utc']}"
-          f" UTC, {doc['elapsed_s'] / 60:.1f} min.{note}\n\n" + table(doc))
+          f" UTC, {doc['elapsed_s'] / 60:.1f} min, code at commit "
+          f"{doc['machine_start'].get('git_head', '?')} (at the end: "
+          f"{doc['machine_end'].get('git_head', '?')}).{note}\n\n" + table(doc))
     Path(args.table).write_text(md)
     print(md)
     print(f"wrote {args.results} and {args.table}")
