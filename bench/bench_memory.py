@@ -61,7 +61,11 @@ def part_stream(n_frames: int, every: int) -> dict:
     produced += len(sp.flush())
     dt = time.perf_counter() - t0
     samples.append((n_frames, U.rss_mb()))
+    import pickle
+    # what the pipeline keeps by design: the completed gait cycles (MEE) until a caller takes them
+    kept = len(pickle.dumps(sp.completed)) / 2 ** 20
     return _growth(samples, every, {"frames": n_frames, "produced": produced,
+                                    "completed_cycles_pickled_mb": kept,
                                     "input_hours_at_120hz": n_frames / rate / 3600.0,
                                     "elapsed_s": dt, "mean_us_per_frame": dt / n_frames * 1e6,
                                     "completed_cycles": len(sp.completed)})
