@@ -16,10 +16,10 @@ Split of the latency of frame k:
     k + L + c has arrived (L = kinematics.lag_frames, c = gait.confirm_frames: the contact state
     waits for the gait-event confirmation), the pack wrench once frame k + L has arrived;
     nominally (L + c) / rate and L / rate;
-  * compute + transport = arrival of frame k's output - publication of the frame that released
-    it (k + L + c or k + L), i.e. the mocap -> source -> kinematics -> pack -> inverse dynamics
+  * compute + transport = arrival of frame k's output - publication of the first pose of the
+    frame that released it (k + L + c or k + L), i.e. the mocap -> source -> kinematics -> pack -> inverse dynamics
     -> probe path and all the computation on it. Target p99 <= 5 ms.
-total = arrival - publication of frame k's own poses. The last L + c frames (released by the
+total = arrival - publication of frame k's first pose. The last L + c frames (released by the
 end-of-stream flush, not by a frame) are left out.
 Peers: OpenSimRT ~30 ms for real-time inverse dynamics, RTOSIM < 31.5 ms; gait biofeedback
 wants < 75 ms in total.

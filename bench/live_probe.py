@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The mocap side of the live-latency benchmark, in its own process: the mocap simulator
-(ros/mocap_sim.py, one PoseStamped per segment and frame, paced in real time, recording the
-wall time at which each frame's poses went out) and a probe that subscribes to the joint loads
+(ros/mocap_sim.py, one PoseStamped per segment and frame, paced in real time; the time of each
+frame's first pose is recorded) and a probe that subscribes to the joint loads
 and the pack wrench as any consumer of the graph would (DATA_QOS), recording when each frame's
 message arrives. Both clocks are time.monotonic() (CLOCK_MONOTONIC, shared by all processes).
 
@@ -45,6 +45,16 @@ def main() -> int:
     cfg = LiveConfig.from_yaml(args.live)
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO, domain_id=args.domain)
     sim = MocapSimulator(frames, cfg, speed=1.0, start_delay=args.start_delay)
+    # the simulator stamps a frame after handing its 13 poses to DDS; the latency is measured
+    # from the first pose of the frame instead (the publisher of the first segment, wrapped)
+    first_pose: list[float] = []
+    pub0 = sim.pubs[0]
+    orig_publish = pub0.publish
+
+    def publish_first(msg):
+        first_pose.append(time.monotonic())
+        orig_publish(msg)
+    pub0.publish = publish_first
     probe = Node("latency_probe")
     recv = {"joint_loads": {}, "pack_wrench": {}}
 
@@ -79,7 +89,10 @@ def main() -> int:
         sim.destroy_node()
         probe.destroy_node()
         rclpy.try_shutdown()
-    doc = {"t": frames.t.tolist(), "publish_wall": [sim.publish_wall.get(k) for k in range(n)],
+    if len(first_pose) != n:
+        raise SystemExit(f"live_probe: {len(first_pose)} first poses for {n} frames")
+    doc = {"t": frames.t.tolist(), "publish_wall": first_pose,
+           "publish_wall_after_poses": [sim.publish_wall.get(k) for k in range(n)],
            "recv": {k: {str(s): w for s, w in v.items()} for k, v in recv.items()}}
     with open(args.out, "w") as f:
         json.dump(doc, f)
