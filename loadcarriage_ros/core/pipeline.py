@@ -18,6 +18,7 @@ Two batch flavours:
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping
@@ -314,11 +315,13 @@ class StreamingPipeline:
     """Frame-by-frame form of :func:`run_batch` with ``lag_frames = L`` (same classes as the nodes).
 
     ``step(t, proximal, distal)`` returns the FrameResults that fell due (usually one, for the
-    frame ``L + confirm_frames`` frames back) and the cycles completed (``completed``).
+    frame ``L + confirm_frames`` frames back) and the cycles completed (``completed``: the last
+    ``keep_cycles`` of them, so a long stream keeps bounded memory).
     ``flush()`` drains the frames held at the end of the data.
     """
 
-    def __init__(self, cfg: PipelineConfig, names, rate_hz: float, floor_y: float = 0.0):
+    def __init__(self, cfg: PipelineConfig, names, rate_hz: float, floor_y: float = 0.0,
+                 keep_cycles: int = 1000):
         if cfg.lag_frames is None:
             raise ConfigError("StreamingPipeline needs a fixed lag (lag_frames), not zero-phase")
         self.cfg = cfg
@@ -334,7 +337,7 @@ class StreamingPipeline:
         rb = cfg.body.resolve(self.names)
         self.mee = MeeAccumulator(len(rb.joints), rb.joint_names)
         self._held: dict[float, tuple] = {}   # t -> (states, pack sample, straps)
-        self.completed: list = []
+        self.completed: deque = deque(maxlen=int(keep_cycles))
         self._cycle_foot = cfg.gait["cycle_foot"]
         self._trunk = self.names.index("trunk")
 

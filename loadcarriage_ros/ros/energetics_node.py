@@ -22,7 +22,8 @@ class EnergeticsNode(GraphNode):
         self.foot = "right" if cycle_foot == "r" else "left"
         self.acc: MeeAccumulator | None = None
         self.joint_names: tuple[str, ...] = ()
-        self.cycles: list = []
+        self.n_cycles = 0               # cycles published (only the last is kept: bounded memory)
+        self.last_cycle = None
         self._pending_bounds: list[float] = []
         self.pub = self.output(T_ENERGETICS, GaitCycleEnergetics)
         self.input(T_JOINT_LOADS, JointLoads, self.on_loads, id_node)
@@ -32,8 +33,9 @@ class EnergeticsNode(GraphNode):
     def _publish(self, cycle) -> None:
         if cycle is None:
             return
-        self.send(self.pub, convert.cycle_to_msg(cycle, len(self.cycles), self.joint_names))
-        self.cycles.append(cycle)
+        self.send(self.pub, convert.cycle_to_msg(cycle, self.n_cycles, self.joint_names))
+        self.n_cycles += 1
+        self.last_cycle = cycle
 
     def on_loads(self, msg) -> None:
         t, power = convert.joint_power_from_msg(msg)
@@ -64,5 +66,5 @@ class EnergeticsNode(GraphNode):
             self.get_logger().warning(f"gait event at {t:.3f} s: {exc}")
 
     def status_values(self):
-        return {"cycles": len(self.cycles),
-                "last MEE (J)": round(self.cycles[-1].total, 2) if self.cycles else "none"}
+        return {"cycles": self.n_cycles,
+                "last MEE (J)": round(self.last_cycle.total, 2) if self.last_cycle else "none"}
