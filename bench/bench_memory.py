@@ -11,10 +11,12 @@
    after the first 10 000 frames (warm-up: imports, caches, first allocations).
 2. Graph: the whole graph in one process (ros/graph.py run_in_process, MCAP recorder
    included) replaying the trial looped --graph-loop times as fast as it goes; RSS sampled
-   every 0.5 s by a thread, progress from the joint-loads count (timing_shim.py). The graph runs
-   at a few hundred frames/s at most, so an hour of 120 Hz input (432 000 frames) is not
-   practical in minutes: the growth over the run and its slope (MB per 100 000 frames) are
-   reported, the hour an extrapolation of that slope, said so.
+   every 0.5 s by a thread, progress from the joint-loads count (timing_shim.py); growth is
+   counted after the first 2 500 frames (the DDS histories of depth 2000 fill first). The graph
+   runs at a few hundred frames/s, so an hour of 120 Hz input (432 000 frames) is not practical
+   in minutes: --graph-loop 300 = 22 200 frames (3 min of 120 Hz input); the growth over the
+   run and its slope (MB per 100 000 frames) are reported, the hour an extrapolation of that
+   slope, said so.
 Each part runs in its own process (``--part``) so one does not inherit the other's heap.
 """
 
@@ -114,7 +116,10 @@ def part_graph(loop: int, domain: int) -> dict:
     n = int(res["info"]["frames"])
     # keep the samples while frames were flowing (before the end-of-stream / recorder close)
     flow = [s for s in samples if 0 < s[0] < n] or samples
-    doc = _growth(flow, max(200, n // 10), {"frames": n, "wall_s": wall,
+    # warm-up: every publisher's DDS history (DATA_QOS, depth QUEUE_DEPTH = 2000 messages per
+    # topic) fills during the first 2000 frames; growth is counted after that
+    from loadcarriage_ros.ros.common import QUEUE_DEPTH
+    doc = _growth(flow, max(QUEUE_DEPTH + 500, n // 10), {"frames": n, "wall_s": wall,
                                             "input_minutes_at_120hz": n / U.REALTIME_HZ / 60})
     doc["extrapolated_growth_mb_per_432k_frames"] = doc["slope_mb_per_100k_frames"] * 4.32
     doc["rss_after_run_mb"] = U.rss_mb()
@@ -128,7 +133,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(U.REPO / "bench" / "_parts" / "memory.json"))
     ap.add_argument("--stream-frames", type=int, default=432_000)
     ap.add_argument("--sample-every", type=int, default=10_000)
-    ap.add_argument("--graph-loop", type=int, default=100)
+    ap.add_argument("--graph-loop", type=int, default=300)
     ap.add_argument("--domain", type=int, default=U.DOMAINS["memory"])
     ap.add_argument("--part", choices=("stream", "graph"))
     args = ap.parse_args(argv)

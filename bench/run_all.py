@@ -40,7 +40,7 @@ QUICK = {
     "accuracy": ["--loop", "6"],
     "graph": ["--loop", "4", "--repeats", "1", "--profile-loop", "2"],
     "latency": ["--cycles", "3", "--repeats", "1"],
-    "memory": ["--stream-frames", "20000", "--sample-every", "2000", "--graph-loop", "8"],
+    "memory": ["--stream-frames", "20000", "--sample-every", "2000", "--graph-loop", "40"],
 }
 
 
