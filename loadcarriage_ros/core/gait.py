@@ -123,18 +123,17 @@ class GaitDetector:
 
     def update(self, t: float, heel_x, toe_x, ref_x: float) -> list[GaitEvent]:
         self._k += 1
-        heel_x = np.asarray(heel_x, float).reshape(2)
-        toe_x = np.asarray(toe_x, float).reshape(2)
-        rel_h = heel_x - ref_x
-        rel_t = toe_x - ref_x
-        if not (np.all(np.isfinite(rel_h)) and np.all(np.isfinite(rel_t))):
+        ref = float(ref_x)
+        rel_h = (float(heel_x[0]) - ref, float(heel_x[1]) - ref)
+        rel_t = (float(toe_x[0]) - ref, float(toe_x[1]) - ref)
+        if not all(math.isfinite(v) for v in rel_h + rel_t):
             # unseen/invalid frame: events may have been missed, so forget the alternation
             self.stats["nan_frames"] += 1
             self.last_kind = [None, None]
         self._t.append(float(t))
         for f in range(2):
-            self._sig[HS][f].append(float(rel_h[f]))
-            self._sig[TO][f].append(float(rel_t[f]))
+            self._sig[HS][f].append(rel_h[f])
+            self._sig[TO][f].append(rel_t[f])
         if len(self._t) > self.maxlen:
             del self._t[0]
             for kind in (HS, TO):
@@ -155,28 +154,35 @@ class GaitDetector:
         return events
 
     def _candidate(self, kind: str, f: int, i: int, frame: int) -> GaitEvent | None:
-        s = np.asarray(self._sig[kind][f])
+        """An extremum at buffer index i (module docstring), checked cheapest test first."""
+        s = self._sig[kind][f]
         sign = 1.0 if kind == HS else -1.0     # HS: maximum; TO: minimum (max of -s)
-        v = sign * s
-        centre = v[i]
-        if not np.isfinite(centre):
+        centre = sign * s[i]
+        if not math.isfinite(centre):
             return None
-        fwd = v[i + 1:i + 1 + self.w]
+        prev = sign * s[i - 1]
+        if not (math.isfinite(prev) and centre > prev):
+            return None
         lo = max(0, i - self.w)
-        if not (np.all(np.isfinite(v[lo:i + 1 + self.w])) and centre > v[i - 1]
-                and np.all(centre > v[lo:i - 1]) and np.all(centre >= fwd)):
-            return None
-        past = v[max(0, i - self.back):i + 1]
-        past = past[np.isfinite(past)]
-        if centre - past.min() < self.min_excursion:
+        for j in range(lo, i - 1):              # strictly above the frames before i - 1
+            v = sign * s[j]
+            if not (math.isfinite(v) and centre > v):
+                return None
+        for j in range(i + 1, i + 1 + self.w):  # not below the confirming frames after i
+            v = sign * s[j]
+            if not (math.isfinite(v) and centre >= v):
+                return None
+        past = [sign * s[j] for j in range(max(0, i - self.back), i + 1)]
+        past = [v for v in past if math.isfinite(v)]
+        if centre - min(past) < self.min_excursion:
             return None
         if self.last_kind[f] == kind:
             self.stats["rejected_same_kind"] += 1
             return None
         self.last_kind[f] = kind
-        a, b, c = v[i - 1], v[i], v[i + 1]
+        a, b, c = sign * s[i - 1], centre, sign * s[i + 1]
         den = a - 2 * b + c
-        delta = 0.0 if den == 0 else float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
+        delta = 0.0 if den == 0 else min(max(0.5 * (a - c) / den, -0.5), 0.5)
         t = self._t
         step = (t[i + 1] - t[i]) if delta > 0 else (t[i] - t[i - 1])
         return GaitEvent(t=t[i] + delta * step + self.offsets[kind], frame=frame,

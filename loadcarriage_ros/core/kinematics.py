@@ -295,15 +295,22 @@ def _derive(win: np.ndarray, com_fraction: np.ndarray, dt: float):
     com = prox + com_fraction[None, :, None] * (dist - prox)
     ax = dist - prox
     ang = np.arctan2(ax[..., 1], ax[..., 0])
-    idx = np.arange(mm)[:, None] + np.arange(5)[None, :]  # (M, 5)
-    cw = com[idx]                                          # (M, 5, S, 2)
-    com_vel = np.tensordot(cw, _D1, axes=([1], [0])) / dt
-    com_acc = np.tensordot(cw, _D2, axes=([1], [0])) / dt ** 2
-    aw = ang[idx]                                          # (M, 5, S)
-    centre = aw[:, 2:3, :]
-    aw = centre + _wrap(aw - centre)
-    omega = np.tensordot(aw, _D1, axes=([1], [0])) / dt
-    alpha = np.tensordot(aw, _D2, axes=([1], [0])) / dt ** 2
+    def stencil(rows, coef):
+        # sum_k coef[k] rows[k] over the 5 shifted copies (slices: no (M, 5, ...) copy)
+        out = coef[0] * rows[0]
+        for k in range(1, 5):
+            if coef[k] != 0.0:
+                out = out + coef[k] * rows[k]
+        return out
+
+    cw = [com[k:k + mm] for k in range(5)]
+    com_vel = stencil(cw, _D1) / dt
+    com_acc = stencil(cw, _D2) / dt ** 2
+    centre = ang[2:2 + mm]
+    # unwrap each window about its centre sample before differentiating
+    aw = [centre + _wrap(ang[k:k + mm] - centre) for k in range(5)]
+    omega = stencil(aw, _D1) / dt
+    alpha = stencil(aw, _D2) / dt ** 2
     c = slice(2, 2 + mm)
     return prox[c], dist[c], com[c], com_vel, com_acc, ang[c], omega, alpha
 
