@@ -231,7 +231,12 @@ def main(argv=None) -> int:
     ap.add_argument("--table", default=str(HERE / "results.md"))
     ap.add_argument("--merge", action="store_true",
                     help="keep the parts of the existing results file that are not re-run")
+    ap.add_argument("--render", action="store_true",
+                    help="only rewrite the table from the existing results file")
     args = ap.parse_args(argv)
+    if args.render:
+        write_table(json.loads(Path(args.results).read_text()), args.table)
+        return 0
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
     env.setdefault("ROS_DOMAIN_ID", "230")
     wanted = [p for p in args.only.split(",") if p]
@@ -255,8 +260,25 @@ def main(argv=None) -> int:
     doc["machine_end"] = U.machine()
     doc["elapsed_s"] = time.monotonic() - t0
     U.write_json(args.results, doc)
+    write_table(doc, args.table)
+    print(f"wrote {args.results} and {args.table}")
+    return 0
+
+
+def _part_when(part: dict) -> str:
+    m = part.get("machine") or {}
+    if m:
+        return f"{m.get('time_utc', '?')} UTC, commit {m.get('git_head', '?')}"
+    return f"{part.get('timestamp_utc', '?')}"
+
+
+def write_table(doc: dict, path) -> None:
+    """results.md from a results document (also ``--render``)."""
     merged = doc.get("merged_from_earlier_run")
-    note = (f" Parts {merged} are from an earlier run of the same command." if merged else "")
+    note = ""
+    if merged:
+        note = (" Kept from the earlier run (time and commit as each part recorded them): "
+                + "; ".join(f"{p} {_part_when(doc[p])}" for p in merged if p in doc) + ".")
     md = (f"# Benchmark results\n\nCommand: `{doc['command']}` (from the repository root, "
           f"project venv). Machine: {doc['machine_start'].get('cpus')} CPUs "
           f"({doc['machine_start'].get('cpu', '?')}), shared: load average "
@@ -265,10 +287,8 @@ def main(argv=None) -> int:
           f" UTC, {doc['elapsed_s'] / 60:.1f} min, code at commit "
           f"{doc['machine_start'].get('git_head', '?')} (at the end: "
           f"{doc['machine_end'].get('git_head', '?')}).{note}\n\n" + table(doc))
-    Path(args.table).write_text(md)
+    Path(path).write_text(md)
     print(md)
-    print(f"wrote {args.results} and {args.table}")
-    return 0
 
 
 if __name__ == "__main__":
