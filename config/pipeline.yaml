@@ -12,6 +12,8 @@ gait:
   confirm_frames: 2        # frames after an extremum before a gait event is confirmed
   window_s: 1.0            # look-back window for the excursion test, s
   min_excursion: 0.1       # foot-to-pelvis excursion that makes an extremum an event, m
+  hs_offset_s: 0.0         # shift of detected heel strikes, s (validate --fit-transfer measures
+  to_offset_s: 0.0         #   it on a trial with force plates: about +0.022 s for these trials)
   ds_default_s: 0.12       # double-support duration assumed before one is measured, s
   ds_history: 3            # double supports averaged to predict the next one (streaming)
   cycle_foot: r            # gait cycles (for MEE) run heel strike to heel strike of this foot

@@ -45,6 +45,7 @@ _DEFAULTS: dict[str, dict[str, Any]] = {
     "body": {"model": "body_model.yaml", "mass": None},
     "kinematics": {"cutoff_hz": 6.0, "order": 4, "max_gap": 15, "lag_frames": 12},
     "gait": {"confirm_frames": 2, "window_s": 1.0, "min_excursion": 0.1,
+             "hs_offset_s": 0.0, "to_offset_s": 0.0,
              "ds_default_s": 0.12, "ds_history": 3, "cycle_foot": "r"},
     "pack": {"enabled": True, "model": "pack.yaml", "substeps": 4, "start": "rest"},
     "inverse_dynamics": {"transfer": "linear", "r_to": 0.35, "cop_rule": "cop"},
@@ -83,7 +84,8 @@ class PipelineConfig:
 
     @property
     def detector_params(self) -> dict[str, Any]:
-        return {k: self.gait[k] for k in ("confirm_frames", "window_s", "min_excursion")}
+        return {k: self.gait[k] for k in ("confirm_frames", "window_s", "min_excursion",
+                                           "hs_offset_s", "to_offset_s") if k in self.gait}
 
     @property
     def contact_params(self) -> dict[str, Any]:
