@@ -54,15 +54,12 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .core.energetics import mee_per_cycle
 from .core.errors import ConfigError, DataError
-from .core.gait import contact_state, cycle_bounds, detect_events
-from .core.inverse_dynamics import inverse_dynamics
-from .core.kinematics import estimate_rate, segment_states
-from .core.pack import G, PackModel, TrunkMotion, simulate_pack, strap_forces
-from .core.pipeline import PipelineConfig, TrialResult, first_cycle_rows, heel_strikes
-from .core.screening import screen_frames
-from .core.types import BodyWrench, ContactState, SegmentFrames, SegmentStates
+from .core.kinematics import estimate_rate
+from .core.pack import G, PackModel, TrunkMotion
+from .core.pipeline import (PipelineConfig, TrialResult, finish_batch, first_cycle_rows,
+                            prepare_batch)
+from .core.types import ContactState, SegmentFrames, SegmentStates
 
 #: Keys allowed in ``nonlinear`` (a1 and b1 are set by k and zeta).
 NONLINEAR_KEYS: tuple[str, ...] = ("a2", "a3", "b2", "b3", "c1", "c2", "c3")
@@ -185,8 +182,7 @@ def parameter_grid(k_values: Iterable[float], zeta_values: Iterable[float], *,
 @dataclass
 class PreparedTrial:
     """What every set shares: the zero-phase kinematics, gait events, contact and the steady
-    cycle's rows ``cycle = (i0, i1)`` (``run_batch``'s front half, computed once; a copy of its
-    steps: ``test_evaluate_equals_run_batch_everything`` fails if run_batch changes)."""
+    cycle's rows ``cycle = (i0, i1)`` (``core.pipeline.prepare_batch``, computed once)."""
 
     cfg: PipelineConfig
     states: SegmentStates
@@ -198,6 +194,7 @@ class PreparedTrial:
     trunk: TrunkMotion | None
     report: Any = None
     screen: Any = None
+    inputs: Any = None       # the core.pipeline.BatchInputs behind the fields above
 
     @property
     def window(self) -> slice:
@@ -220,53 +217,27 @@ def prepare_trial(frames: SegmentFrames, cfg: PipelineConfig,
     if cfg.lag_frames is not None:
         raise ConfigError("the sweep uses the zero-phase batch pipeline (the paper's method): "
                           f"give a config with lag_frames=None, not {cfg.lag_frames}")
-    rate = float(rate_hz) if rate_hz is not None else estimate_rate(frames.t)
-    screen = None
-    if cfg.screening is not None:
-        frames, screen = screen_frames(frames, **cfg.screening)
-    f = cfg.body.com_fractions(frames.names)
-    states, report = segment_states(frames, f, cfg.cutoff_hz, cfg.order, cfg.max_gap,
-                                    lag=None, rate_hz=rate, return_report=True)
-    events = detect_events(states, rate, **cfg.detector_params)
-    contact = contact_state(events, states.t, predict=False, **cfg.contact_params)
-    bounds = cycle_bounds(events, cfg.gait["cycle_foot"])
-    strikes = heel_strikes(events, cfg.gait["cycle_foot"])
-    cycle = first_cycle_rows(states.t, bounds)
+    inp = prepare_batch(frames, cfg, rate_hz)
+    cycle = first_cycle_rows(inp.states.t, inp.bounds)
     if cycle is None:
         raise DataError("sweep: no complete gait cycle (heel strike to heel strike of the "
-                        f"{cfg.gait['cycle_foot']} foot) in the trial's {len(states)} frames; the "
-                        "steady pack cycle needs one")
-    good = np.asarray(states.valid, bool)
-    trunk = TrunkMotion.from_states(states) if good.all() else None
-    return PreparedTrial(cfg=cfg, states=states, events=events, contact=contact, bounds=bounds,
-                         strikes=strikes, cycle=cycle, trunk=trunk, report=report, screen=screen)
+                        f"{cfg.gait['cycle_foot']} foot) in the trial's {len(inp.states)} frames; "
+                        "the steady pack cycle needs one")
+    return PreparedTrial(cfg=cfg, states=inp.states, events=inp.events, contact=inp.contact,
+                         bounds=inp.bounds, strikes=inp.strikes, cycle=cycle, trunk=inp.trunk,
+                         report=inp.report, screen=inp.screen, inputs=inp)
 
 
 def evaluate(prep: PreparedTrial, pack: PackModel | None) -> TrialResult:
-    """``run_batch(frames, cfg.with_pack(pack), pack_cycle=True)`` on the prepared kinematics:
-    the steady pack cycle (eqs 4-9), reused periodically outside the cycle, its strap forces,
-    the inverse dynamics (eqs 1, 3, transfer rules) and MEE per cycle (Aleshinsky)."""
-    cfg = prep.cfg.with_pack(pack)
-    states = prep.states
-    p = straps = wrench = pack_rows = None
-    if pack is not None:
-        if prep.trunk is None:
-            bad = int((~np.asarray(states.valid, bool)).sum())
-            raise DataError(f"sweep: {bad} frame(s) without valid kinematics; the pack integrator "
-                            "needs an unbroken trunk motion (fill or trim)")
-        p = simulate_pack(prep.trunk, pack, substeps=cfg.substeps, cycle=prep.cycle,
-                          start=cfg.pack_start)
-        i0, i1 = prep.cycle
-        idx = i0 + (np.arange(len(states)) - i0) % (i1 - i0)
-        wrench = BodyWrench(segment="trunk", force=p.wrench.force[idx - i0],
-                            moment=p.wrench.moment[idx - i0])
-        pack_rows = idx
-        straps = strap_forces(wrench, prep.trunk.theta, pack)
-    res = inverse_dynamics(cfg.body, states, prep.contact, wrench, **cfg.id_params)
-    mee = mee_per_cycle(states.t, res.joint_power, prep.strikes, joint_names=res.joint_names)
-    return TrialResult(config=cfg, states=states, events=prep.events, contact=prep.contact,
-                       pack=p, straps=straps, id=res, cycles=prep.bounds, mee=mee,
-                       pack_rows=pack_rows, report=prep.report, screen=prep.screen)
+    """``run_batch(frames, cfg.with_pack(pack), pack_cycle=True)`` on the prepared kinematics
+    (``core.pipeline.finish_batch``): the steady pack cycle (eqs 4-9), reused periodically outside
+    the cycle, its strap forces, the inverse dynamics (eqs 1, 3, transfer rules) and MEE per
+    cycle (Aleshinsky)."""
+    try:
+        return finish_batch(prep.inputs, prep.cfg.with_pack(pack), pack_cycle=True,
+                            cycle=prep.cycle)
+    except DataError as exc:
+        raise DataError(f"sweep: {exc}") from None
 
 
 # ----------------------------------------------------------------------------- the tidy row

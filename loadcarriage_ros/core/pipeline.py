@@ -238,10 +238,82 @@ def first_cycle_rows(t: np.ndarray, bounds: list[tuple[float, float]]) -> tuple[
     return None
 
 
-def _pack_over_rows(cfg: PipelineConfig, states: SegmentStates, cycle) -> PackResult:
-    trunk = TrunkMotion.from_states(states)
-    return simulate_pack(trunk, cfg.pack, substeps=cfg.substeps, cycle=cycle,
-                         start=cfg.pack_start)
+@dataclass
+class BatchInputs:
+    """The front half of the batch pipeline (what every pack set of a sweep shares): screened
+    frames' kinematics, gait events, contact, cycle bounds and heel strikes, and the trunk motion
+    (None when some frame has no valid kinematics)."""
+
+    states: SegmentStates
+    events: list[GaitEvent]
+    contact: ContactState
+    bounds: list[tuple[float, float]]
+    strikes: list[float]
+    trunk: TrunkMotion | None
+    predict: bool
+    report: Any = None
+    screen: FrameScreen | None = None
+
+
+def prepare_batch(frames: SegmentFrames, cfg: PipelineConfig,
+                  rate_hz: float | None = None) -> BatchInputs:
+    """Screening, kinematics, gait events and contact of a trial (``run_batch``'s first half)."""
+    rate = float(rate_hz) if rate_hz is not None else estimate_rate(frames.t)
+    screen = None
+    if cfg.screening is not None:
+        frames, screen = screen_frames(frames, **cfg.screening)
+    f = cfg.body.com_fractions(frames.names)
+    states, report = segment_states(frames, f, cfg.cutoff_hz, cfg.order, cfg.max_gap,
+                                    lag=cfg.lag_frames, rate_hz=rate, return_report=True)
+    events = detect_events(states, rate, **cfg.detector_params)
+    predict = cfg.lag_frames is not None
+    contact = contact_state(events, states.t, predict=predict, **cfg.contact_params)
+    trunk = TrunkMotion.from_states(states) if np.asarray(states.valid, bool).all() else None
+    return BatchInputs(states=states, events=events, contact=contact,
+                       bounds=cycle_bounds(events, cfg.gait["cycle_foot"]),
+                       strikes=heel_strikes(events, cfg.gait["cycle_foot"]), trunk=trunk,
+                       predict=predict, report=report, screen=screen)
+
+
+def finish_batch(inp: BatchInputs, cfg: PipelineConfig, *, pack_cycle: bool = True,
+                 cycle: tuple[int, int] | None = None) -> TrialResult:
+    """Pack (eqs 4-9), strap forces, inverse dynamics (eqs 1, 3) and MEE on prepared inputs
+    (``run_batch``'s second half). ``cycle`` overrides the steady cycle's rows."""
+    states = inp.states
+    pack = straps = None
+    wrench = None
+    pack_rows = None
+    if cfg.pack is not None:
+        if inp.trunk is None:
+            bad = int((~np.asarray(states.valid, bool)).sum())
+            raise DataError(f"run_batch: {bad} frame(s) without valid kinematics; the pack "
+                            "integrator needs an unbroken trunk motion (fill or trim)")
+        steady = pack_cycle and not inp.predict
+        if steady and cycle is None:
+            cycle = first_cycle_rows(states.t, inp.bounds)
+            if cycle is None:
+                raise DataError("run_batch: no complete gait cycle found for the steady-state "
+                                "pack; use pack_cycle=False to integrate from rest")
+        if not steady:
+            cycle = None
+        pack = simulate_pack(inp.trunk, cfg.pack, substeps=cfg.substeps, cycle=cycle,
+                             start=cfg.pack_start)
+        if cycle is None:
+            force, moment = pack.wrench.force, pack.wrench.moment
+            pack_rows = np.arange(len(states))
+        else:
+            i0, i1 = cycle
+            idx = i0 + (np.arange(len(states)) - i0) % (i1 - i0)
+            force = pack.wrench.force[idx - i0]
+            moment = pack.wrench.moment[idx - i0]
+            pack_rows = idx
+        wrench = BodyWrench(segment="trunk", force=force, moment=moment)
+        straps = strap_forces(wrench, inp.trunk.theta, cfg.pack)
+    res = inverse_dynamics(cfg.body, states, inp.contact, wrench, **cfg.id_params)
+    mee = mee_per_cycle(states.t, res.joint_power, inp.strikes, joint_names=res.joint_names)
+    return TrialResult(config=cfg, states=states, events=inp.events, contact=inp.contact,
+                       pack=pack, straps=straps, id=res, cycles=inp.bounds, mee=mee,
+                       pack_rows=pack_rows, report=inp.report, screen=inp.screen)
 
 
 def run_batch(frames: SegmentFrames, cfg: PipelineConfig, *, pack_cycle: bool = True,
@@ -253,51 +325,7 @@ def run_batch(frames: SegmentFrames, cfg: PipelineConfig, *, pack_cycle: bool = 
     outside that cycle reuse the steady cycle periodically (same phase of the cycle), which is the
     paper's treatment ("the gait cycle is repeated until the pack motion reaches a steady state").
     """
-    rate = float(rate_hz) if rate_hz is not None else estimate_rate(frames.t)
-    screen = None
-    if cfg.screening is not None:
-        frames, screen = screen_frames(frames, **cfg.screening)
-    f = cfg.body.com_fractions(frames.names)
-    states, report = segment_states(frames, f, cfg.cutoff_hz, cfg.order, cfg.max_gap,
-                                    lag=cfg.lag_frames, rate_hz=rate, return_report=True)
-    events = detect_events(states, rate, **cfg.detector_params)
-    predict = cfg.lag_frames is not None
-    contact = contact_state(events, states.t, predict=predict, **cfg.contact_params)
-    bounds = cycle_bounds(events, cfg.gait["cycle_foot"])
-    strikes = heel_strikes(events, cfg.gait["cycle_foot"])
-
-    pack = straps = None
-    wrench = None
-    pack_rows = None
-    if cfg.pack is not None:
-        good = np.asarray(states.valid, bool)
-        if not good.all():
-            raise DataError(f"run_batch: {int((~good).sum())} frame(s) without valid kinematics; "
-                            "the pack integrator needs an unbroken trunk motion (fill or trim)")
-        cycle = first_cycle_rows(states.t, bounds) if (pack_cycle and not predict) else None
-        if pack_cycle and not predict and cycle is None:
-            raise DataError("run_batch: no complete gait cycle found for the steady-state pack; "
-                            "use pack_cycle=False to integrate from rest")
-        pack = _pack_over_rows(cfg, states, cycle)
-        if cycle is None:
-            force, moment = pack.wrench.force, pack.wrench.moment
-            pack_rows = np.arange(len(states))
-        else:
-            i0, i1 = cycle
-            period = i1 - i0
-            idx = i0 + (np.arange(len(states)) - i0) % period
-            force = pack.wrench.force[idx - i0]
-            moment = pack.wrench.moment[idx - i0]
-            pack_rows = idx
-        wrench = BodyWrench(segment="trunk", force=force, moment=moment)
-        theta = TrunkMotion.from_states(states).theta
-        straps = strap_forces(wrench, theta, cfg.pack)
-
-    res = inverse_dynamics(cfg.body, states, contact, wrench, **cfg.id_params)
-    mee = mee_per_cycle(states.t, res.joint_power, strikes, joint_names=res.joint_names)
-    return TrialResult(config=cfg, states=states, events=events, contact=contact, pack=pack,
-                       straps=straps, id=res, cycles=bounds, mee=mee, pack_rows=pack_rows,
-                       report=report, screen=screen)
+    return finish_batch(prepare_batch(frames, cfg, rate_hz), cfg, pack_cycle=pack_cycle)
 
 
 # ----------------------------------------------------------------------------- streaming
