@@ -46,3 +46,21 @@ def shared_data_dir() -> Path:
     if not SHARED_DATA.is_dir():
         pytest.skip(f"../shared/data not found: {SHARED_DATA}")
     return SHARED_DATA
+
+
+_GAIT2354_CACHE: dict = {}
+
+
+def gait2354_frames():
+    """The gait2354 walking trial as SegmentFrames (TRC + static trial + the shipped marker map,
+    CAST knees and ankles), read once per session; skips when ../shared/data is absent."""
+    data = SHARED_DATA / "gait2354"
+    if not (data / "subject01_walk1.trc").exists():
+        pytest.skip(f"../shared/data not found: {data}")
+    if "frames" not in _GAIT2354_CACHE:
+        from loadcarriage_ros.io.segments import markers_to_segments
+        from loadcarriage_ros.io.trc import read_trc
+        _GAIT2354_CACHE["frames"] = markers_to_segments(
+            read_trc(data / "subject01_walk1.trc"), REPO / "config" / "markers_gait2354.yaml",
+            read_trc(data / "subject01_static.trc"))
+    return _GAIT2354_CACHE["frames"]

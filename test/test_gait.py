@@ -293,16 +293,11 @@ def test_real_treadmill_events_against_force_plates():
     walk = DATA / "gait2354" / "subject01_walk1.trc"
     if not walk.exists():
         pytest.skip(f"../shared/data not found: {walk}")
-    try:
-        from loadcarriage_ros.io.trc import read_trc
-        from loadcarriage_ros.io.segments import markers_to_segments, contact_intervals
-        from loadcarriage_ros.io.opensim import read_grf_mot
-        from loadcarriage_ros.core.body import BodyModel
-    except ImportError as exc:
-        pytest.skip(f"io layer not available: {exc}")
-    repo = Path(__file__).resolve().parents[1]
-    fr = markers_to_segments(read_trc(walk), repo / "config" / "markers_gait2354.yaml",
-                             read_trc(walk.parent / "subject01_static.trc"))
+    from conftest import gait2354_frames
+    from loadcarriage_ros.io.segments import contact_intervals
+    from loadcarriage_ros.io.opensim import read_grf_mot
+    from loadcarriage_ros.core.body import BodyModel
+    fr = gait2354_frames()
     cf = BodyModel.default(72.6).com_fractions(fr.names)
     fp = read_grf_mot(walk.parent / "subject01_walk1_grf.mot")
     plates = contact_intervals(fp, threshold=20.0)

@@ -570,12 +570,8 @@ def real_trial():
         pytest.skip(f"../shared/data not found: {data}")
     from loadcarriage_ros.core.gait import contact_state, detect_events
     from loadcarriage_ros.core.kinematics import segment_states
-    from loadcarriage_ros.io.segments import markers_to_segments
-    from loadcarriage_ros.io.trc import read_trc
-    repo = Path(__file__).resolve().parents[1]
-    frames = markers_to_segments(read_trc(data / "subject01_walk1.trc"),
-                                 repo / "config" / "markers_gait2354.yaml",
-                                 read_trc(data / "subject01_static.trc"))
+    from conftest import gait2354_frames
+    frames = gait2354_frames()
     body = BodyModel.default(72.6)
     states = segment_states(frames, body.com_fractions(frames.names))
     contact = contact_state(detect_events(states), states.t)

@@ -425,12 +425,8 @@ def _real_trunk():
         pytest.skip(f"../shared/data not found: {data}")
     from loadcarriage_ros.core.body import BodyModel
     from loadcarriage_ros.core.kinematics import segment_states
-    from loadcarriage_ros.io.segments import markers_to_segments
-    from loadcarriage_ros.io.trc import read_trc
-    repo = Path(__file__).resolve().parents[1]
-    frames = markers_to_segments(read_trc(data / "subject01_walk1.trc"),
-                                 repo / "config" / "markers_gait2354.yaml",
-                                 read_trc(data / "subject01_static.trc"))
+    from conftest import gait2354_frames
+    frames = gait2354_frames()
     states = segment_states(frames, BodyModel.default(72.6).com_fractions(frames.names))
     return TrunkMotion.from_states(states)
 

@@ -295,12 +295,8 @@ def test_real_trial_per_frame_models_match_rnea():
     from loadcarriage_ros.core.gait import contact_state, detect_events
     from loadcarriage_ros.core.kinematics import segment_states
     from loadcarriage_ros.core.types import BodyWrench
-    from loadcarriage_ros.io.segments import markers_to_segments
-    from loadcarriage_ros.io.trc import read_trc
-    repo = Path(__file__).resolve().parents[1]
-    frames = markers_to_segments(read_trc(data / "subject01_walk1.trc"),
-                                 repo / "config" / "markers_gait2354.yaml",
-                                 read_trc(data / "subject01_static.trc"))
+    from conftest import gait2354_frames
+    frames = gait2354_frames()
     body = BodyModel.default(72.6)
     st = rigidify(segment_states(frames, body.com_fractions(frames.names)))
     contact = contact_state(detect_events(st), st.t)

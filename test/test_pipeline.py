@@ -15,15 +15,8 @@ DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "gait2354"
 
 @pytest.fixture(scope="module")
 def frames():
-    if not DATA.is_dir():
-        pytest.skip(f"../shared/data not found ({DATA}): the real gait2354 trial is needed")
-    from loadcarriage_ros.io.marker_map import MarkerMap
-    from loadcarriage_ros.io.segments import markers_to_segments
-    from loadcarriage_ros.io.trc import read_trc
-    root = Path(__file__).resolve().parents[1]
-    mmap = MarkerMap.from_yaml(root / "config" / "markers_gait2354.yaml")
-    return markers_to_segments(read_trc(DATA / "subject01_walk1.trc"), mmap,
-                               read_trc(DATA / "subject01_static.trc"))
+    from conftest import gait2354_frames
+    return gait2354_frames()
 
 
 @pytest.fixture(scope="module")
