@@ -2,16 +2,20 @@
 """The transport floor of the graph: a bare rclpy chain with the graph's hops, topics, message
 types and sizes, and nothing else (no filtering, no dynamics, no MCAP writing).
 
-Six pass-through nodes mirror the graph's six (bench_graph.py runs them in one process or one
+Pass-through nodes mirror the graph's (bench_graph.py runs them in one process or one
 process each, like the graph):
 
     source --segments,clock--> kinematics --kinematics,gait_phase,gait_events--> pack
     pack --pack/state,wrench,straps--> ; inverse_dynamics joins kinematics + gait_phase +
     pack/wrench by stamp --ground/right,left, joint_loads--> energetics (+ gait_events)
+    viz (when the graph ran its TF node, i.e. its recording has the markers topic): joins
+    kinematics + ground/right,left + pack/state,straps by stamp --/tf, markers,
+    ground/right/wrench, ground/left/wrench-->
     recorder: raw (CDR) subscriptions to every data topic, counting
 
 Every message is one the real graph published (the raw CDR of a graph recording, deserialized
-once before the run), so sizes are identical; each node publishes frame k's messages when its
+once before the run; the SegmentKinematics topics, which the graph's nodes write and read as
+CDR bytes, published as those bytes and received raw), so sizes are identical; each node publishes frame k's messages when its
 inputs of frame k have arrived. Same executor (ros.executor.make_executor, spun with a timeout),
 same QoS (ros.common.DATA_QOS), the same source flow control as ros/source_node.py (a 1 ms timer,
 at most ``window`` frames in flight against the joint-loads acknowledgement, 64 frames per
@@ -47,11 +51,41 @@ TOPICS = {   # topic -> (type module, type name); the graph's (ros.graph.recorde
     f"{T}/joint_loads": ("loadcarriage_ros.msg", "JointLoads"),
     f"{T}/energetics": ("loadcarriage_ros.msg", "GaitCycleEnergetics"),
 }
-NODES = ("recorder", "energetics", "inverse_dynamics", "pack", "kinematics", "source")
+#: the TF / MarkerArray node's topics (ros/tf_node.py; the graph runs it by default, GraphSpec.tf)
+VIZ_TOPICS = {
+    "/tf": ("tf2_msgs.msg", "TFMessage"),
+    f"{T}/markers": ("visualization_msgs.msg", "MarkerArray"),
+    f"{T}/ground/right/wrench": ("geometry_msgs.msg", "WrenchStamped"),
+    f"{T}/ground/left/wrench": ("geometry_msgs.msg", "WrenchStamped"),
+}
+TOPICS.update(VIZ_TOPICS)
+NODES = ("recorder", "viz", "energetics", "inverse_dynamics", "pack", "kinematics", "source")
 EXPECTED_SUBS = {f"{T}/segments": 2, f"{T}/kinematics": 3, f"{T}/gait_phase": 2,
                  f"{T}/gait_events": 2, f"{T}/joint_loads": 3, f"{T}/ground/right": 1,
                  f"{T}/ground/left": 1, f"{T}/energetics": 1, f"{T}/pack/state": 1,
                  f"{T}/pack/wrench": 2, f"{T}/pack/straps": 1}
+#: what the viz node adds: it listens to kinematics, ground reactions, pack state and straps;
+#: the recorder records its outputs
+VIZ_SUBS = {f"{T}/kinematics": 1, f"{T}/ground/right": 1, f"{T}/ground/left": 1,
+            f"{T}/pack/state": 1, f"{T}/pack/straps": 1, "/tf": 1, f"{T}/markers": 1,
+            f"{T}/ground/right/wrench": 1, f"{T}/ground/left/wrench": 1}
+
+
+def topics_of(data: dict) -> list[str]:
+    """The topics of this floor run: the viz node's only when the graph's recording has them."""
+    return [t for t in TOPICS if t not in VIZ_TOPICS or data.get("viz")]
+
+
+def nodes_of(data: dict) -> tuple[str, ...]:
+    return tuple(n for n in NODES if n != "viz" or data.get("viz"))
+
+
+def expected_subs(data: dict) -> dict[str, int]:
+    subs = dict(EXPECTED_SUBS)
+    if data.get("viz"):
+        for t, k in VIZ_SUBS.items():
+            subs[t] = subs.get(t, 0) + k
+    return subs
 
 
 def msg_type(topic):
@@ -68,11 +102,15 @@ def prepare(recording: str | Path, n_frames: int | None = None) -> dict:
     raw: dict[str, list[bytes]] = {t: [] for t in TOPICS}
     with Reader(recording) as r:
         conns = [c for c in r.connections if c.topic in TOPICS]
+        viz = any(c.topic == f"{T}/markers" for c in r.connections)
         for c, _ts, data in r.messages(connections=conns):
             raw[c.topic].append(bytes(data))
+    if not viz:
+        for t in VIZ_TOPICS:
+            del raw[t]
     n = len(raw[f"{T}/joint_loads"]) if n_frames is None else int(n_frames)
-    per_frame = [t for t in TOPICS if t not in (f"{T}/gait_events", f"{T}/energetics",
-                                                 "/clock")]   # /clock is rebuilt from frames
+    per_frame = [t for t in raw if t not in (f"{T}/gait_events", f"{T}/energetics",
+                                              "/clock")]   # /clock is rebuilt from frames
     for t in per_frame:
         if len(raw[t]) < n:
             raise RuntimeError(f"{recording}: {t} has {len(raw[t])} < {n} messages")
@@ -91,11 +129,34 @@ def prepare(recording: str | Path, n_frames: int | None = None) -> dict:
     for t in (f"{T}/gait_events", f"{T}/energetics"):
         placed = [(frame_at(b, t), b) for b in raw[t]]
         raw[t] = [(k, b) for k, b in placed if k is not None]
-    return {"n": n, "raw": raw}
+    return {"n": n, "raw": raw, "viz": viz}
 
 
 def _key(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+#: topics the graph's nodes publish and receive as CDR bytes (SegmentKinematics: ros/common.py
+#: GraphNode.input reads it raw, ros/convert.py writes and reads its CDR)
+RAW_TOPICS = (f"{T}/segments", f"{T}/kinematics")
+
+
+def _cdr_key(b: bytes) -> int:
+    """The header stamp (ns) of a stamped message's CDR (after the 4-byte encapsulation)."""
+    import struct
+    sec, nsec = struct.unpack_from("<iI", b, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+class _Stamped:
+    """What a floor node needs of a raw message: its frame and its stamp."""
+    __slots__ = ("frame", "header")
+
+    def __init__(self, frame: int, key: int):
+        import types
+        self.frame = frame
+        self.header = types.SimpleNamespace(stamp=types.SimpleNamespace(
+            sec=key // 1_000_000_000, nanosec=key % 1_000_000_000))
 
 
 def build(name: str, data: dict, window: int = 48):
@@ -107,7 +168,25 @@ def build(name: str, data: dict, window: int = 48):
     n = data["n"]
 
     def msgs(t):
+        if t in RAW_TOPICS:            # published as the CDR bytes, as the graph does
+            return list(raw[t])
         return [deserialize_message(b, msg_type(t)) for b in raw[t]]
+
+    stamp_frame = {}                   # stamp (ns) -> frame of the raw topics' messages
+    for t in RAW_TOPICS:
+        for k, b in enumerate(raw[t]):
+            stamp_frame.setdefault(_cdr_key(b), k)
+
+    def subscribe(t, cb):
+        """A subscription as the graph's: raw for RAW_TOPICS (the callback gets the frame and
+        stamp read from the bytes, the graph's nodes a view read from them)."""
+        if t not in RAW_TOPICS:
+            return node.create_subscription(msg_type(t), t, cb, DATA_QOS)
+
+        def raw_cb(b):
+            key = _cdr_key(b)
+            cb(_Stamped(stamp_frame[key], key))
+        return node.create_subscription(msg_type(t), t, raw_cb, DATA_QOS, raw=True)
 
     def placed(t):
         out: dict[int, list] = {}
@@ -127,7 +206,8 @@ def build(name: str, data: dict, window: int = 48):
     if name == "source":
         seg = msgs(f"{T}/segments")
         # recordings no longer hold /clock (a player regenerates it): rebuild it from the frames
-        clk = [msg_type("/clock")(clock=m.header.stamp) for m in seg]
+        clk = [msg_type("/clock")(clock=deserialize_message(b, msg_type(f"{T}/segments"))
+                                  .header.stamp) for b in raw[f"{T}/segments"]]
         out(f"{T}/segments")
         out("/clock")
         state = {"next": 0, "acked": -1, "t0": None}
@@ -140,7 +220,7 @@ def build(name: str, data: dict, window: int = 48):
             if node.done:
                 return
             if state["t0"] is None:
-                if any(node.count_subscribers(t) < c for t, c in EXPECTED_SUBS.items()):
+                if any(node.count_subscribers(t) < c for t, c in expected_subs(data).items()):
                     return
                 state["t0"] = time.monotonic()
                 node.report["t_first"] = state["t0"]
@@ -166,7 +246,7 @@ def build(name: str, data: dict, window: int = 48):
             for e in ev.get(k, ()):
                 pub[f"{T}/gait_events"].publish(e)
             pub[f"{T}/gait_phase"].publish(phase[k])
-        node.create_subscription(msg_type(f"{T}/segments"), f"{T}/segments", on_seg, DATA_QOS)
+        subscribe(f"{T}/segments", on_seg)
     elif name == "pack":
         st, wr, sp = msgs(f"{T}/pack/state"), msgs(f"{T}/pack/wrench"), msgs(f"{T}/pack/straps")
         for t in (f"{T}/pack/state", f"{T}/pack/wrench", f"{T}/pack/straps"):
@@ -177,8 +257,7 @@ def build(name: str, data: dict, window: int = 48):
             pub[f"{T}/pack/state"].publish(st[k])
             pub[f"{T}/pack/wrench"].publish(wr[k])
             pub[f"{T}/pack/straps"].publish(sp[k])
-        node.create_subscription(msg_type(f"{T}/kinematics"), f"{T}/kinematics", on_kin,
-                                 DATA_QOS)
+        subscribe(f"{T}/kinematics", on_kin)
     elif name == "inverse_dynamics":
         gr, gl, jl = msgs(f"{T}/ground/right"), msgs(f"{T}/ground/left"), \
             msgs(f"{T}/joint_loads")
@@ -200,7 +279,7 @@ def build(name: str, data: dict, window: int = 48):
                 node.report["t_last"] = time.monotonic()
         for t, kind in ((f"{T}/kinematics", "kin"), (f"{T}/gait_phase", "phase"),
                         (f"{T}/pack/wrench", "pack")):
-            node.create_subscription(msg_type(t), t, lambda m, kind=kind: part(m, kind), DATA_QOS)
+            subscribe(t, lambda m, kind=kind: part(m, kind))
     elif name == "energetics":
         cyc = placed(f"{T}/energetics")
         out(f"{T}/energetics")
@@ -212,19 +291,46 @@ def build(name: str, data: dict, window: int = 48):
                                  DATA_QOS)
         node.create_subscription(msg_type(f"{T}/gait_events"), f"{T}/gait_events",
                                  lambda m: None, DATA_QOS)
+    elif name == "viz":
+        # the TF node: joins kinematics, both ground reactions, pack state and straps by stamp,
+        # then publishes /tf, the MarkerArray and the two foot wrenches of that frame
+        tf, mk = msgs("/tf"), msgs(f"{T}/markers")
+        wr_r, wr_l = msgs(f"{T}/ground/right/wrench"), msgs(f"{T}/ground/left/wrench")
+        frame_of = {_key(m.header.stamp): k for k, m in enumerate(msgs(f"{T}/joint_loads"))}
+        for t in VIZ_TOPICS:
+            out(t)
+        vparts: dict[int, set] = {}
+        vtopics = ((f"{T}/kinematics", "kin"), (f"{T}/ground/right", "right"),
+                   (f"{T}/ground/left", "left"), (f"{T}/pack/state", "state"),
+                   (f"{T}/pack/straps", "straps"))
+
+        def vpart(m, kind):
+            key = _key(m.header.stamp)
+            p = vparts.setdefault(key, set())
+            p.add(kind)
+            if len(p) == len(vtopics):
+                del vparts[key]
+                k = frame_of[key]
+                pub[f"{T}/ground/right/wrench"].publish(wr_r[k])
+                pub[f"{T}/ground/left/wrench"].publish(wr_l[k])
+                pub["/tf"].publish(tf[k])
+                pub[f"{T}/markers"].publish(mk[k])
+        for t, kind in vtopics:
+            subscribe(t, lambda m, kind=kind: vpart(m, kind))
     elif name == "recorder":
-        expected = {t: len(raw[t]) for t in TOPICS}
-        got = {t: 0 for t in TOPICS}
+        rec_topics = topics_of(data)
+        expected = {t: len(raw[t]) for t in rec_topics}
+        got = {t: 0 for t in rec_topics}
         node.report["expected"] = expected
 
         def make_cb(t):
             def cb(_data):
                 got[t] += 1
-                if got[t] == expected[t] and all(got[x] >= expected[x] for x in TOPICS):
+                if got[t] == expected[t] and all(got[x] >= expected[x] for x in rec_topics):
                     node.done = True
                     node.report["t_last"] = time.monotonic()
             return cb
-        for t in TOPICS:
+        for t in rec_topics:
             node.create_subscription(msg_type(t), t, make_cb(t), DATA_QOS, raw=True)
         node.report["received"] = got
     else:
@@ -242,7 +348,7 @@ def run_in_process(data: dict, domain: int, timeout: float = 120.0) -> dict:
     ex = make_executor()
     nodes = {}
     try:
-        for name in NODES:
+        for name in nodes_of(data):
             nodes[name] = build(name, data)
             ex.add_node(nodes[name])
         deadline = time.monotonic() + timeout
@@ -268,11 +374,12 @@ def run_processes(data_path: Path, n: int, domain: int, workdir: Path,
     t_start = time.monotonic()
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     procs = {}
-    reports = {nm: workdir / f"floor_{nm}.json" for nm in NODES}
+    data = pickle.loads(Path(data_path).read_bytes())
+    reports = {nm: workdir / f"floor_{nm}.json" for nm in nodes_of(data)}
     for p in reports.values():
         p.unlink(missing_ok=True)
     try:
-        for nm in NODES:
+        for nm in reports:
             procs[nm] = subprocess.Popen([sys.executable, str(Path(__file__)), nm, str(data_path),
                                           str(domain), str(reports[nm])], env=env,
                                          stdin=subprocess.DEVNULL, start_new_session=True)
@@ -280,10 +387,10 @@ def run_processes(data_path: Path, n: int, domain: int, workdir: Path,
             procs["recorder"].wait(timeout=timeout)
         except subprocess.TimeoutExpired:
             pass
-        for nm in NODES:
+        for nm in reports:
             if procs[nm].poll() is None:
                 procs[nm].send_signal(signal.SIGINT)
-        for nm in NODES:
+        for nm in reports:
             try:
                 procs[nm].wait(timeout=10)
             except subprocess.TimeoutExpired:

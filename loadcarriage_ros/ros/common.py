@@ -94,6 +94,7 @@ class GraphNode(Node):
         self._last_frame: dict[str, int] = {}
         self._inputs: dict[str, str] = {}          # resolved topic -> upstream node role
         self._outputs: dict[str, object] = {}      # topic as given (relative) -> publisher
+        self._pub_names: dict[object, str] = {}    # publisher -> its resolved topic name
         self.ready_nodes: set[str] = set()
         self._expected: dict[str, int] = {}
         self._ended_upstream: set[str] = set()
@@ -260,12 +261,20 @@ class GraphNode(Node):
         self._inputs[resolved] = upstream
         self.received.setdefault(resolved, 0)
         gap_counted = topic != T_GAIT_EVENTS      # events are sparse: no frame-gap counting
+        # SegmentKinematics arrives as its CDR bytes and is read into a read-only view
+        # (convert.kinematics_from_cdr: same fields, bit-exact, without rclpy's message objects)
+        view = not raw and _is_segment_kinematics(msg_type)
+        if view:
+            from .convert import kinematics_from_cdr
+        received = self.received
 
         def _cb(msg, _topic=resolved):
             if self.finished:
                 self.late[_topic] += 1          # after our end of stream: counted, not used
                 return
-            self.received[_topic] += 1
+            if view:
+                msg = kinematics_from_cdr(msg, msg_type)
+            dict.__setitem__(received, _topic, dict.__getitem__(received, _topic) + 1)
             self._last_input = time.monotonic()
             self._stalled = False
             frame = None if raw else getattr(msg, "frame", None)
@@ -275,9 +284,10 @@ class GraphNode(Node):
                     self.dropped[_topic] += frame - last - 1
                 self._last_frame[_topic] = max(frame, last if last is not None else frame)
             callback(msg)
-            self._check_end()
+            if self._ended_upstream:            # nothing can be complete before an end notice
+                self._check_end()
 
-        return self.create_subscription(msg_type, topic, _cb, DATA_QOS, raw=raw)
+        return self.create_subscription(msg_type, topic, _cb, DATA_QOS, raw=raw or view)
 
     def foreign_publishers(self) -> dict[str, list[str]]:
         """Input topics with more publishers than the one upstream node of the graph: the
@@ -298,8 +308,12 @@ class GraphNode(Node):
             self.get_logger().warning(f"{what}: {exc} (rejected so far: {self.rejected})")
 
     def send(self, pub, msg) -> None:
+        """Publish ``msg`` (a message, or its CDR bytes) and count it."""
         pub.publish(msg)
-        self.published[pub.topic_name] += 1
+        name = self._pub_names.get(pub)
+        if name is None:
+            name = self._pub_names[pub] = pub.topic_name
+        dict.__setitem__(self.published, name, dict.get(self.published, name, 0) + 1)
 
     # -- end of stream ----------------------------------------------------------------------------
     def announce_end(self) -> None:
@@ -475,6 +489,11 @@ class _TopicCounts(defaultdict):
 
     def __reduce__(self):                     # dict(...) / json see plain resolved keys
         return (dict, (dict(self),))
+
+
+def _is_segment_kinematics(msg_type) -> bool:
+    return getattr(msg_type, "__name__", "") == "SegmentKinematics" and \
+        getattr(msg_type, "__module__", "").startswith("loadcarriage_ros.msg")
 
 
 def _fq(namespace: str, name: str) -> str:

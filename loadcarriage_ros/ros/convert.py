@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import array
 import math
+import struct
 
 import numpy as np
 
@@ -142,8 +143,13 @@ def states_from_msg(msg) -> SegmentStates:
     _check_lengths(msg, ("proximal_x", "proximal_y", "distal_x", "distal_y", "com_x", "com_y",
                          "angle", "com_vx", "com_vy", "omega", "com_ax", "com_ay", "alpha"))
 
+    n = len(msg.names)
+
     def xy(a, b):
-        return np.stack([_np(a), _np(b)], axis=-1)[None]
+        out = np.empty((1, n, 2))
+        out[0, :, 0] = _np(a)
+        out[0, :, 1] = _np(b)
+        return out
 
     return SegmentStates(
         t=np.array([from_time(msg.header.stamp)]), names=tuple(msg.names),
@@ -153,6 +159,191 @@ def states_from_msg(msg) -> SegmentStates:
         omega=_np(msg.omega)[None].copy(), alpha=_np(msg.alpha)[None].copy(),
         valid=np.array([bool(msg.valid)]), filled=np.array([int(msg.filled)]),
         floor_y=float(msg.floor_y))
+
+
+# ----------------------------------------------------------------------------- segments as CDR
+# SegmentKinematics is the graph's largest and most frequent message (published twice a frame,
+# received by up to five subscriptions). rclpy builds a Python message object for every
+# publish and receive (about 10 constructor and 20 property calls, 14 array copies); the
+# functions below write and read its CDR (the bytes on the wire, the same as rclpy's
+# serialize_message, checked in test/test_convert_cdr.py) directly, so a node publishes the bytes
+# (``Publisher.publish`` accepts them) and its subscribers read them into a light read-only
+# view. Float64 values are copied bit for bit, so the view holds exactly what the message holds.
+#: the float64[] fields of SegmentKinematics, in message order (msg/SegmentKinematics.msg)
+KIN_ARRAYS = ("proximal_x", "proximal_y", "distal_x", "distal_y", "com_x", "com_y", "angle",
+              "com_vx", "com_vy", "omega", "com_ax", "com_ay", "alpha")
+_CDR_LE = b"\x00\x01\x00\x00"        #: encapsulation header: plain CDR, little endian
+_U32 = struct.Struct("<I")
+_STAMP = struct.Struct("<iI")
+_PAD = b"\x00" * 8
+_names_cdr: dict = {}
+_names_read: dict = {}     #: buffer length -> the layout of its frame_id and names
+
+
+def _cdr_string(out: bytearray, text: str) -> None:
+    b = text.encode()
+    out += b"\x00" * (-(len(out) - 4) % 4)
+    out += _U32.pack(len(b) + 1)
+    out += b
+    out += b"\x00"
+
+
+def _kin_prefix(frame_id: str, names) -> tuple[bytes, int]:
+    """The CDR from the frame_id to the end of the names (constant for a stream, cached) and
+    the offset of the frame field in it."""
+    key = (frame_id, tuple(names))
+    hit = _names_cdr.get(key)
+    if hit is None:
+        out = bytearray(_CDR_LE + b"\x00" * 8)          # stamp, written per message
+        _cdr_string(out, frame_id)
+        out += b"\x00" * (-(len(out) - 4) % 4)
+        at = len(out)
+        out += b"\x00" * 4                                 # frame, written per message
+        out += _U32.pack(len(key[1]))
+        for n in key[1]:
+            _cdr_string(out, n)
+        hit = _names_cdr[key] = (bytes(out), at)
+        if len(_names_cdr) > 64:                           # bounded (a stream has one key)
+            _names_cdr.pop(next(iter(_names_cdr)))
+    return hit
+
+
+def kinematics_cdr(ns: int, frame: int, names, arrays, floor_y: float, filtered: bool,
+                   valid: bool, filled: int, frame_id: str = SAGITTAL_FRAME) -> bytes:
+    """The CDR of a SegmentKinematics message (stamp ``ns`` integer ns; ``arrays``: a mapping
+    of the KIN_ARRAYS fields present to 1-D float sequences, the others empty)."""
+    prefix, at = _kin_prefix(frame_id, names)
+    out = bytearray(prefix)
+    _STAMP.pack_into(out, 4, ns // 1_000_000_000, ns % 1_000_000_000)
+    _U32.pack_into(out, at, int(frame))
+    for f in KIN_ARRAYS:
+        a = arrays.get(f)
+        n = 0 if a is None else len(a)
+        out += _PAD[:-(len(out) - 4) % 4]
+        out += _U32.pack(n)
+        if n:
+            out += _PAD[:-(len(out) - 4) % 8]
+            out += np.ascontiguousarray(a, dtype="<f8").tobytes()
+    out += _PAD[:-(len(out) - 4) % 8]
+    out += struct.pack("<d??", float(floor_y), bool(filtered), bool(valid))
+    out += _PAD[:-(len(out) - 4) % 4]
+    out += _U32.pack(int(filled))
+    return bytes(out)
+
+
+class _Stamp:
+    __slots__ = ("sec", "nanosec")
+
+    def __init__(self, sec: int, nanosec: int):
+        self.sec, self.nanosec = sec, nanosec
+
+
+class _Header:
+    __slots__ = ("stamp", "frame_id")
+
+    def __init__(self, stamp, frame_id: str):
+        self.stamp, self.frame_id = stamp, frame_id
+
+
+class KinematicsView:
+    """A received SegmentKinematics read from its CDR: the message's field names, the float64[]
+    fields as read-only float64 numpy arrays (bit-exact), ``names`` a list of str."""
+
+    __slots__ = ("header", "frame", "names", *KIN_ARRAYS, "floor_y", "filtered", "valid",
+                 "filled")
+
+
+def _cdr_str_at(data, o: int) -> tuple[str, int]:
+    o += -(o - 4) % 4
+    n = _U32.unpack_from(data, o)[0]
+    if n == 0 or o + 4 + n > len(data):
+        raise ValueError(f"bad string length {n} at byte {o}")
+    return bytes(data[o + 4:o + 3 + n]).decode(), o + 4 + n
+
+
+def kinematics_from_cdr(data, msg_type=None):
+    """A SegmentKinematics CDR (as a raw subscription receives it) -> KinematicsView. Bytes in
+    another encapsulation than little-endian plain CDR, or too short for the fields they
+    declare, are deserialised by rclpy (``msg_type``) instead, which raises on a malformed
+    buffer. (Fast-CDR's buffers may be longer than their fields: its size is an upper bound.)"""
+    if bytes(data[:2]) != _CDR_LE[:2]:
+        from rclpy.serialization import deserialize_message
+        if msg_type is None:
+            from loadcarriage_ros.msg import SegmentKinematics as msg_type
+        return deserialize_message(bytes(data), msg_type)
+    try:
+        v = KinematicsView()
+        sec, nsec = _STAMP.unpack_from(data, 4)
+        # frame_id and names are the same in every message of a stream: compare their bytes
+        # with the last stream's (two memcmp) instead of decoding 14 strings
+        hit = _names_read.get(len(data))
+        if hit is not None and data[12:hit[0]] == hit[2] and data[hit[0] + 4:hit[1]] == hit[3]:
+            at, o, _h, _t, frame_id, names = hit
+            v.frame = _U32.unpack_from(data, at)[0]
+        else:
+            frame_id, o = _cdr_str_at(data, 12)
+            o += -(o - 4) % 4
+            at = o
+            v.frame, count = struct.unpack_from("<II", data, o)
+            o += 8
+            names = []
+            for _ in range(count):
+                name, o = _cdr_str_at(data, o)
+                names.append(name)
+            if len(_names_read) > 8:
+                _names_read.clear()
+            _names_read[len(data)] = (at, o, bytes(data[12:at]), bytes(data[at + 4:o]),
+                                      frame_id, tuple(names))
+        v.header = _Header(_Stamp(sec, nsec), frame_id)
+        v.names = list(names)
+        for f in KIN_ARRAYS:
+            o += -(o - 4) % 4
+            n = _U32.unpack_from(data, o)[0]
+            o += 4
+            if n:
+                o += -(o - 4) % 8
+            setattr(v, f, np.frombuffer(data, "<f8", count=n, offset=o))
+            o += 8 * n
+        o += -(o - 4) % 8
+        v.floor_y, v.filtered, v.valid = struct.unpack_from("<d??", data, o)
+        o += 10
+        o += -(o - 4) % 4
+        v.filled = _U32.unpack_from(data, o)[0]
+    except (struct.error, ValueError):
+        v = None
+    if v is None or o + 4 > len(data):
+        # truncated, or not laid out as CDR lays it out: rclpy's reader (raises on bad bytes)
+        from rclpy.serialization import deserialize_message
+        if msg_type is None:
+            from loadcarriage_ros.msg import SegmentKinematics as msg_type
+        return deserialize_message(bytes(data), msg_type)
+    return v
+
+
+def frame_to_cdr(frames: SegmentFrames, k: int, frame_index: int | None = None,
+                 ns: int | None = None) -> bytes:
+    """frame_to_msg as CDR bytes (``ns``: the stamp in integer ns, default the frame's time)."""
+    prox, dist = frames.proximal[k], frames.distal[k]
+    return kinematics_cdr(stamp_ns(frames.t[k]) if ns is None else int(ns),
+                          int(k if frame_index is None else frame_index), frames.names,
+                          {"proximal_x": prox[:, 0], "proximal_y": prox[:, 1],
+                           "distal_x": dist[:, 0], "distal_y": dist[:, 1]},
+                          frames.floor_y, False,
+                          bool(np.isfinite(prox).all() and np.isfinite(dist).all()), 0)
+
+
+def states_to_cdr(states: SegmentStates, i: int, frame_index: int) -> bytes:
+    """states_to_msg as CDR bytes."""
+    return kinematics_cdr(
+        stamp_ns(float(states.t[i])), int(frame_index), states.names,
+        {"proximal_x": states.proximal[i, :, 0], "proximal_y": states.proximal[i, :, 1],
+         "distal_x": states.distal[i, :, 0], "distal_y": states.distal[i, :, 1],
+         "com_x": states.com[i, :, 0], "com_y": states.com[i, :, 1], "angle": states.angle[i],
+         "com_vx": states.com_vel[i, :, 0], "com_vy": states.com_vel[i, :, 1],
+         "omega": states.omega[i], "com_ax": states.com_acc[i, :, 0],
+         "com_ay": states.com_acc[i, :, 1], "alpha": states.alpha[i]},
+        states.floor_y, True, bool(np.asarray(states.valid)[i]),
+        int(np.asarray(states.filled)[i]))
 
 
 # ----------------------------------------------------------------------------- gait

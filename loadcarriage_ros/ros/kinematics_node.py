@@ -62,7 +62,7 @@ class KinematicsNode(GraphNode):
             k = self._next_frame
             self._next_frame += 1
             self._frame_of[t] = k
-            self.send(self.pub_kin, convert.states_to_msg(st, 0, k))
+            self.send(self.pub_kin, convert.states_to_cdr(st, 0, k))
             contact, events = self.tracker.step(st)
             for ev in events:
                 self.send(self.pub_events, convert.event_to_msg(ev, self._frame_near(ev.t)))

@@ -207,9 +207,7 @@ class MocapSource(GraphNode):
     def _send_frame(self, f, t, prox, dist) -> None:
         frames = SegmentFrames(t=np.array([t]), names=self.names, proximal=prox[None],
                                distal=dist[None], floor_y=self.floor_y)
-        msg = convert.frame_to_msg(frames, 0, f.index)
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(f.t_ns, 1_000_000_000)
-        self.send(self.pub, msg)
+        self.send(self.pub, convert.frame_to_cdr(frames, 0, f.index, ns=f.t_ns))
         self._frame += 1
         self.notes["frames"] = self._frame
 

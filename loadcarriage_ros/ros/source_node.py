@@ -127,14 +127,14 @@ class ReplaySource(GraphNode):
             k = self.next
             if self.speed > 0 and (self.frames.t[k] - t0) / self.speed > now - self._t_wall0:
                 break
-            msg = convert.frame_to_msg(self.frames, k)
-            self.send(self.pub, msg)
+            ns = convert.stamp_ns(self.frames.t[k])
+            self.send(self.pub, convert.frame_to_cdr(self.frames, k, ns=ns))
             if self.pub_clock is None:
                 self.next += 1
                 budget -= 1
                 continue
             clock = self._clock_type()
-            clock.clock = msg.header.stamp
+            clock.clock.sec, clock.clock.nanosec = divmod(ns, 1_000_000_000)
             self.pub_clock.publish(clock)
             self.notes["clock_published"] += 1
             self.next += 1

@@ -154,17 +154,24 @@ class TfNode(GraphNode):
         self.notes["tf_messages"] = self.tf_messages
 
     # -- output ------------------------------------------------------------------------------
+    # The messages of a frame are built from objects kept between frames (one TransformStamped
+    # per child frame, one Marker per (ns, id) and action, the points of the stick figure):
+    # rclpy serialises a message when it is published, so re-filling the same objects gives the
+    # same bytes as building new ones, without constructing ~60 message objects a frame (the
+    # constructors were most of this node's time, docs/benchmarks.md).
     def _transform(self, stamp, child: str, x: float, y: float, z: float, q=(0.0, 0.0, 0.0, 1.0),
                    parent: str | None = None):
-        from geometry_msgs.msg import TransformStamped
-        t = TransformStamped()
+        cache = self.__dict__.setdefault("_tf_cache", {})
+        t = cache.get((child, parent))
+        if t is None:
+            from geometry_msgs.msg import TransformStamped
+            t = cache[(child, parent)] = TransformStamped()
+            t.header.frame_id = parent or self.lab_frame
+            t.child_frame_id = child
         t.header.stamp = stamp
-        t.header.frame_id = parent or self.lab_frame
-        t.child_frame_id = child
-        t.transform.translation.x, t.transform.translation.y, t.transform.translation.z = \
-            float(x), float(y), float(z)
-        (t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z,
-         t.transform.rotation.w) = (float(v) for v in q)
+        tr, r = t.transform.translation, t.transform.rotation
+        tr.x, tr.y, tr.z = float(x), float(y), float(z)
+        r.x, r.y, r.z, r.w = float(q[0]), float(q[1]), float(q[2]), float(q[3])
         return t
 
     def _send_static(self, stamp) -> None:
@@ -176,8 +183,6 @@ class TfNode(GraphNode):
         self._static_sent = True
 
     def _publish(self, parts: dict) -> None:
-        from tf2_msgs.msg import TFMessage
-        from visualization_msgs.msg import MarkerArray
         kin = parts["kin"]
         stamp = kin.header.stamp
         if not self._static_sent:
@@ -186,13 +191,18 @@ class TfNode(GraphNode):
         tfs = []
         lines = []
         names = list(kin.names)
+        prox_x, prox_y, dist_x, dist_y = kin.proximal_x, kin.proximal_y, kin.distal_x, kin.distal_y
+        seg_frames = self.__dict__.setdefault("_seg_frames", {})
         for i, name in enumerate(names):
-            px, py = kin.proximal_x[i], kin.proximal_y[i]
-            dx, dy = kin.distal_x[i], kin.distal_y[i]
+            px, py = prox_x[i], prox_y[i]
+            dx, dy = dist_x[i], dist_y[i]
             if not _finite(px, py, dx, dy):
                 continue
             theta = math.atan2(dy - py, dx - px)
-            tfs.append(self._transform(stamp, f"{p}/{name}", px, 0.0, py,
+            child = seg_frames.get(name)
+            if child is None:
+                child = seg_frames[name] = f"{p}/{name}"
+            tfs.append(self._transform(stamp, child, px, 0.0, py,
                                        sagittal_angle_to_lab_rotation(theta)))
             lines += [(px, py), (dx, dy)]
         markers = [self._stick(stamp, lines)]
@@ -202,8 +212,7 @@ class TfNode(GraphNode):
                                        kin.com_y[trunk]))
         if self.with_pack and "state" in parts and trunk is not None:
             st, sf = parts["state"], parts["straps"]
-            theta = math.atan2(kin.distal_y[trunk] - kin.proximal_y[trunk],
-                               kin.distal_x[trunk] - kin.proximal_x[trunk])
+            theta = math.atan2(dist_y[trunk] - prox_y[trunk], dist_x[trunk] - prox_x[trunk])
             if _finite(st.pack_com_x, st.pack_com_y, theta):
                 q = sagittal_angle_to_lab_rotation(theta)
                 tfs.append(self._transform(stamp, f"{p}/pack", st.pack_com_x, 0.0,
@@ -218,56 +227,81 @@ class TfNode(GraphNode):
             markers.append(self._arrow(stamp, "ground_reaction", k, (g.cop_x, g.cop_y),
                                        (g.force_x, g.force_y), ok, (0.1, 0.8, 0.2)))
             self.send(self.pub_wrench[foot], self._foot_wrench(g, foot))
-        msg = TFMessage()
-        msg.transforms = tfs
-        self.pub_tf.publish(msg)
+        msg = self._frame_msgs()
+        msg[0].transforms = tfs
+        self.pub_tf.publish(msg[0])
         self.tf_messages += 1
-        arr = MarkerArray()
-        arr.markers = markers
-        self.send(self.pub_markers, arr)
+        msg[1].markers = markers
+        self.send(self.pub_markers, msg[1])
+
+    def _frame_msgs(self):
+        """The TFMessage and MarkerArray re-filled every frame."""
+        msgs = self.__dict__.get("_frame_msg_pair")
+        if msgs is None:
+            from tf2_msgs.msg import TFMessage
+            from visualization_msgs.msg import MarkerArray
+            msgs = self._frame_msg_pair = (TFMessage(), MarkerArray())
+        return msgs
 
     def _foot_wrench(self, g, foot: str):
         """The foot's ground reaction in the frame where it acts (<p>/cop_<foot>, lab axes):
         force (Fx, 0, Fy) REP-103; no torque about the CoP in the sagittal model (the moment
         about the ankle is GroundReaction.moment_ankle)."""
-        from geometry_msgs.msg import WrenchStamped
-        w = WrenchStamped()
+        cache = self.__dict__.setdefault("_wrench_cache", {})
+        w = cache.get(foot)
+        if w is None:
+            from geometry_msgs.msg import WrenchStamped
+            w = cache[foot] = WrenchStamped()
+            w.header.frame_id = f"{self.prefix}/cop_{foot}"
         w.header.stamp = g.header.stamp
-        w.header.frame_id = f"{self.prefix}/cop_{foot}"
         fx, fy = (g.force_x, g.force_y) if g.in_contact else (0.0, 0.0)
         w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = convert.sagittal_to_lab_vector(fx, fy)
         return w
 
     # -- markers -----------------------------------------------------------------------------
-    def _marker(self, stamp, ns: str, mid: int, mtype: int, color):
-        from visualization_msgs.msg import Marker
-        m = Marker()
+    def _marker(self, stamp, ns: str, mid: int, mtype: int, color, action: int = 0):
+        """The kept Marker of (ns, id, action) with this frame's stamp (``action`` 0 = ADD,
+        2 = DELETE: kept apart, so a DELETE never carries an ADD's points or scale)."""
+        cache = self.__dict__.setdefault("_marker_cache", {})
+        m = cache.get((ns, mid, mtype, action))
+        if m is None:
+            from visualization_msgs.msg import Marker
+            m = cache[(ns, mid, mtype, action)] = Marker()
+            m.header.frame_id = self.lab_frame
+            m.ns = f"{self.prefix}/{ns}"
+            m.id = int(mid)
+            m.type = mtype
+            m.action = int(action)
+            m.pose.orientation.w = 1.0
+            m.color.r, m.color.g, m.color.b = color
+            m.color.a = 1.0
         m.header.stamp = stamp
-        m.header.frame_id = self.lab_frame
-        m.ns = f"{self.prefix}/{ns}"
-        m.id = int(mid)
-        m.type = mtype
-        m.action = Marker.ADD
-        m.pose.orientation.w = 1.0
-        m.color.r, m.color.g, m.color.b = color
-        m.color.a = 1.0
         return m
 
-    def _point(self, x: float, y: float):
-        from geometry_msgs.msg import Point
-        return Point(x=float(x), y=0.0, z=float(y))
+    def _points(self, key, xy):
+        """Kept Point objects for ``key``, set to the sagittal points ``xy`` (lab x = X, z = Y)."""
+        cache = self.__dict__.setdefault("_point_cache", {})
+        pool = cache.get(key)
+        if pool is None or len(pool) < len(xy):
+            from geometry_msgs.msg import Point
+            pool = cache[key] = [Point() for _ in range(max(len(xy), 2 * len(pool or ())))]
+        out = pool[:len(xy)]
+        for pt, (x, y) in zip(out, xy):
+            pt.x, pt.z = float(x), float(y)
+        return out
 
     def _stick(self, stamp, lines):
         from visualization_msgs.msg import Marker
         m = self._marker(stamp, "stick_figure", 0, Marker.LINE_LIST, (0.9, 0.9, 0.9))
         m.scale.x = 0.02
-        m.points = [self._point(x, y) for x, y in lines]
+        m.points = self._points("stick_figure", lines)
         return m
 
     def _pack_marker(self, stamp, x: float, y: float, q):
         from visualization_msgs.msg import Marker
         m = self._marker(stamp, "pack", 0, Marker.CUBE, (0.8, 0.4, 0.1))
-        m.pose.position = self._point(x, y)
+        pos = m.pose.position
+        pos.x, pos.y, pos.z = float(x), 0.0, float(y)
         (m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z,
          m.pose.orientation.w) = q
         m.scale.x, m.scale.y, m.scale.z = self.pack_size
@@ -278,12 +312,11 @@ class TfNode(GraphNode):
         """An ARROW from ``at`` along ``force`` (sagittal, N) scaled by ``force_scale``; DELETE
         when there is nothing to draw (foot in the air, or non-finite values)."""
         from visualization_msgs.msg import Marker
-        m = self._marker(stamp, ns, mid, Marker.ARROW, color)
         if not ok:
-            m.action = Marker.DELETE
-            return m
+            return self._marker(stamp, ns, mid, Marker.ARROW, color, Marker.DELETE)
+        m = self._marker(stamp, ns, mid, Marker.ARROW, color)
         s = self.force_scale
-        m.points = [self._point(*at), self._point(at[0] + s * force[0], at[1] + s * force[1])]
+        m.points = self._points((ns, mid), (at, (at[0] + s * force[0], at[1] + s * force[1])))
         m.scale.x, m.scale.y, m.scale.z = 0.02, 0.04, 0.06   # shaft and head diameter, head
         return m
 
