@@ -44,35 +44,43 @@ from loadcarriage_ros.commands.run import section_key_value, set_overrides
 PROBE = Path(__file__).resolve().parent / "live_probe.py"
 
 
-def prepare(work: Path, cycles: int, rate: float, overrides: dict | None = None):
+def prepare(work: Path, cycles: int, rate: float, overrides: dict | None = None,
+            kind: str = "pose_stamped", seconds: float | None = None):
+    """The looped, resampled trial as frames.npz and its live config (``kind``: the driver's
+    message layout; ``seconds``: loop at least this long instead of ``cycles`` cycles)."""
     from loadcarriage_ros.core.pipeline import loop_frames
     from loadcarriage_ros.io.mocap import config_for_bag
     cfg = U.config(**(overrides or {}))
     f = U.resample(U.load_bag(), rate)
     i0, i1 = U.cycle_rows(f, cfg)
+    if seconds is not None:
+        cycles = max(1, int(np.ceil(seconds * rate / (i1 - i0))))
     lf = loop_frames(f, i0, i1, cycles)
     np.savez(work / "frames.npz", t=lf.t, names=np.array(lf.names), proximal=lf.proximal,
              distal=lf.distal, floor_y=lf.floor_y)
     live = work / "live120.yaml"
     live.write_text(yaml.safe_dump(config_for_bag(lf, rate_hz=rate, body_mass=U.BODY_MASS,
-                                                  idle_end_s=1.0)))
+                                                  idle_end_s=1.0, kind=kind)))
     return lf, live, cfg
 
 
 def one_run(mode: str, work: Path, live: Path, domain: int, tag: str, start_delay: float,
-            with_rerun: bool = False, overrides: dict | None = None, tf: bool = True) -> dict:
+            with_rerun: bool = False, overrides: dict | None = None, tf: bool = True,
+            probe_args: tuple = (), timeout: float = 300) -> dict:
     from loadcarriage_ros.ros.graph import GraphSpec, run_in_process, run_processes
     out = work / f"probe_{tag}.json"
     probe = subprocess.Popen([sys.executable, str(PROBE), str(work / "frames.npz"), str(live),
-                              str(domain), str(out), "--start-delay", str(start_delay)],
+                              str(domain), str(out), "--start-delay", str(start_delay),
+                              *map(str, probe_args)],
                              stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True)
     try:
         spec = GraphSpec(output=str(work / f"out_{tag}"), live=str(live), pack_mass=U.PACK_MASS,
                          domain_id=domain, rerun=with_rerun, overrides=dict(overrides or {}),
                          tf=tf)
-        res = (run_in_process if mode == "one process" else run_processes)(spec, timeout=300)
-        _o, err = probe.communicate(timeout=120)
+        res = (run_in_process if mode == "one process" else run_processes)(spec,
+                                                                          timeout=timeout)
+        _o, err = probe.communicate(timeout=max(120, timeout))
     finally:
         if probe.poll() is None:
             probe.kill()

@@ -27,6 +27,10 @@ def main() -> int:
     ap.add_argument("out")
     ap.add_argument("--start-delay", type=float, default=5.0)
     ap.add_argument("--tail", type=float, default=4.0, help="s to listen after the last pose")
+    ap.add_argument("--driver", default="vrpn", help="simulated driver: vrpn (one PoseStamped "
+                    "per body) or mocap4r2 (one RigidBodies array per camera frame)")
+    ap.add_argument("--hard-end", type=float, default=60.0,
+                    help="s to listen at most after the last pose")
     args = ap.parse_args()
     import rclpy
     from rclpy.node import Node
@@ -47,12 +51,13 @@ def main() -> int:
     # vrpn_mocap as a lab should configure it for this camera: update_freq at least twice the
     # camera rate (its 100 Hz default delivers a 120 Hz camera's frames in pairs, which no
     # receiver can place on the camera's grid by their stamps)
-    sim = MocapSimulator(frames, cfg, speed=1.0, start_delay=args.start_delay,
-                         update_freq=max(100.0, 2.0 * cfg.rate_hz))
+    sim = MocapSimulator(frames, cfg, driver=args.driver, speed=1.0,
+                         start_delay=args.start_delay, update_freq=max(100.0, 2.0 * cfg.rate_hz))
     # the simulator stamps a frame after handing its 13 poses to DDS; the latency is measured
-    # from the first pose of the frame instead (the publisher of the first segment, wrapped)
+    # from the first pose of the frame instead (the publisher of the first segment, wrapped;
+    # with an array driver the frame's one message)
     first_pose: list[float] = []
-    pub0 = sim.pubs[0]
+    pub0 = sim.pub_array if args.driver == "mocap4r2" else sim.pubs[0]
     orig_publish = pub0.publish
 
     def publish_first(msg):
@@ -87,7 +92,7 @@ def main() -> int:
         while not sim.done:
             ex.spin_once(timeout_sec=0.001)
         # listen until every frame's joint loads arrived, or nothing new for --tail s (60 s max)
-        hard_end = time.monotonic() + 60.0
+        hard_end = time.monotonic() + args.hard_end
         last, quiet_since = -1, time.monotonic()
         while len(recv["joint_loads"]) < n and time.monotonic() < hard_end:
             ex.spin_once(timeout_sec=0.01)

@@ -248,8 +248,18 @@ def quat_rotate(q_xyzw: np.ndarray, v: np.ndarray) -> np.ndarray:
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     u, w = q[..., :3], q[..., 3:4]
     v = np.asarray(v, float)
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    t = 2.0 * _cross(u, v)
+    return v + w * t + _cross(u, t)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis of 3-vectors (broadcast): np.cross's products and differences
+    written out, without its axis handling, which cost ~100 us a call on one frame's 13 bodies
+    (the live source rotates every frame's bodies twice)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack(np.broadcast_arrays(a1 * b2 - a2 * b1, a2 * b0 - a0 * b2,
+                                        a0 * b1 - a1 * b0), axis=-1)
 
 
 def sagittal_quat(theta: np.ndarray, forward: np.ndarray, up: np.ndarray) -> np.ndarray:

@@ -56,6 +56,13 @@ def header(t: float, frame_id: str = SAGITTAL_FRAME):
     return Header(stamp=to_time(t), frame_id=frame_id)
 
 
+def set_header(h, t: float, frame_id: str = SAGITTAL_FRAME) -> None:
+    """Fill a message's own (freshly constructed) header with what ``header(t, frame_id)``
+    holds, without building a new Header and Time (three constructors a message)."""
+    h.stamp.sec, h.stamp.nanosec = divmod(stamp_ns(t), 1_000_000_000)
+    h.frame_id = frame_id
+
+
 def _darr(x) -> array.array:
     a = array.array("d")
     a.frombytes(np.ascontiguousarray(x, dtype=np.float64).tobytes())
@@ -84,7 +91,7 @@ def frame_to_msg(frames: SegmentFrames, k: int, frame_index: int | None = None):
     from loadcarriage_ros.msg import SegmentKinematics
     prox, dist = frames.proximal[k], frames.distal[k]
     msg = SegmentKinematics()
-    msg.header = header(frames.t[k])
+    set_header(msg.header, frames.t[k])
     msg.frame = int(k if frame_index is None else frame_index)
     msg.names = list(frames.names)
     msg.proximal_x, msg.proximal_y = _darr(prox[:, 0]), _darr(prox[:, 1])
@@ -119,7 +126,7 @@ def states_to_msg(states: SegmentStates, i: int, frame_index: int):
     """Row i of filtered SegmentStates as a SegmentKinematics message (with derivatives)."""
     from loadcarriage_ros.msg import SegmentKinematics
     msg = SegmentKinematics()
-    msg.header = header(float(states.t[i]))
+    set_header(msg.header, float(states.t[i]))
     msg.frame = int(frame_index)
     msg.names = list(states.names)
     msg.proximal_x, msg.proximal_y = _darr(states.proximal[i, :, 0]), _darr(states.proximal[i, :, 1])
@@ -350,7 +357,7 @@ def states_to_cdr(states: SegmentStates, i: int, frame_index: int) -> bytes:
 def contact_to_msg(t: float, contact: ContactState, frame_index: int):
     from loadcarriage_ros.msg import GaitPhase
     msg = GaitPhase()
-    msg.header = header(t)
+    set_header(msg.header, t)
     msg.frame = int(frame_index)
     msg.stance_right = bool(contact.stance[0, 0])
     msg.stance_left = bool(contact.stance[0, 1])
@@ -370,7 +377,7 @@ def contact_from_msg(msg) -> ContactState:
 def event_to_msg(ev, frame_index: int):
     from loadcarriage_ros.msg import GaitEvent
     msg = GaitEvent()
-    msg.header = header(ev.t)
+    set_header(msg.header, ev.t)
     msg.type = GaitEvent.HEEL_STRIKE if ev.kind == "HS" else GaitEvent.TOE_OFF
     msg.foot = FOOT_NAMES[0] if ev.foot == "r" else FOOT_NAMES[1]
     msg.frame = int(frame_index)
@@ -394,7 +401,7 @@ def pack_to_msgs(sample, straps, frame_index: int):
     from loadcarriage_ros.msg import PackState, StrapForces
     t = sample.t
     st = PackState()
-    st.header = header(t)
+    set_header(st.header, t)
     st.frame = int(frame_index)
     st.u, st.u_dot, st.u_ddot = float(sample.u), float(sample.ud), float(sample.udd)
     if hasattr(st, "u_rel"):
@@ -410,12 +417,12 @@ def pack_to_msgs(sample, straps, frame_index: int):
     fx, fy = (float(v) for v in np.asarray(sample.wrench.force).reshape(2))
     mz = float(np.asarray(sample.wrench.moment).reshape(-1)[0])
     w = WrenchStamped()
-    w.header = header(t, LAB_FRAME)
+    set_header(w.header, t, LAB_FRAME)
     w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = sagittal_to_lab_vector(fx, fy)
     w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z = sagittal_to_lab_moment(mz)
 
     sf = StrapForces()
-    sf.header = header(t)
+    set_header(sf.header, t)
     sf.frame = int(frame_index)
     sf.shoulder_normal, sf.hip_normal = (float(v) for v in straps.normal[0])
     sf.shoulder_tangential, sf.hip_tangential = (float(v) for v in straps.tangential[0])
@@ -437,7 +444,7 @@ def id_to_msgs(res, t: float, frame_index: int, contact: ContactState):
     out = []
     for f, name in enumerate(FOOT_NAMES):
         g = GroundReaction()
-        g.header = header(t)
+        set_header(g.header, t)
         g.frame = int(frame_index)
         g.foot = name
         g.in_contact = bool(contact.stance[0, f])
@@ -447,7 +454,7 @@ def id_to_msgs(res, t: float, frame_index: int, contact: ContactState):
         g.ds_progress = float(contact.ds_progress[0])
         out.append(g)
     j = JointLoads()
-    j.header = header(t)
+    set_header(j.header, t)
     j.frame = int(frame_index)
     j.names = list(res.joint_names)
     j.force_x, j.force_y = _darr(res.joint_force[0, :, 0]), _darr(res.joint_force[0, :, 1])
@@ -467,7 +474,7 @@ def joint_power_from_msg(msg) -> tuple[float, np.ndarray]:
 def cycle_to_msg(cycle, index: int, joint_names):
     from loadcarriage_ros.msg import GaitCycleEnergetics
     m = GaitCycleEnergetics()
-    m.header = header(cycle.end)
+    set_header(m.header, cycle.end)
     m.cycle = int(index)
     m.start, m.end = to_time(cycle.start), to_time(cycle.end)
     m.joints = list(joint_names)

@@ -43,7 +43,7 @@ import numpy as np
 from ..core.types import SegmentFrames
 from ..io import timebase
 from ..io.frame_assembly import FrameAssembler
-from ..io.mocap import LiveConfig, endpoints_from_poses, quat_rotate
+from ..io.mocap import LiveConfig, endpoints_from_poses
 from ..io.mocap4r2 import body_name, body_valid, bodies_of, marker_arrays, package_name
 from . import convert
 from .common import T_SEGMENTS, GraphNode
@@ -91,6 +91,11 @@ class MocapSource(GraphNode):
         self._other_frame_ids: set[str] = set()
         self._warned: set[str] = set()
         self._trunk = self.names.index("trunk")
+        # length of the trunk body's local axis (rigid bodies; a marker config has no bodies)
+        self._trunk_len = float(np.linalg.norm(
+            np.asarray(cfg.segments[self._trunk].distal, float)
+            - np.asarray(cfg.segments[self._trunk].proximal, float))) \
+            if self._trunk < len(cfg.segments) else 0.0
         qos = sensor_qos()
         if cfg.type == "markers":
             from ..io.mocap4r2 import markers_type
@@ -200,8 +205,8 @@ class MocapSource(GraphNode):
             pos[i], quat[i] = vals[:3], vals[3:]
         if not f.complete:
             self.notes["incomplete_frames"] += 1
-        self._check_axes(f, pos, quat)
         prox, dist = endpoints_from_poses(self.cfg, pos, quat)
+        self._check_axes(f, prox, dist)
         self._send_frame(f, t, prox, dist)
 
     def _send_frame(self, f, t, prox, dist) -> None:
@@ -211,19 +216,21 @@ class MocapSource(GraphNode):
         self._frame += 1
         self.notes["frames"] = self._frame
 
-    def _check_axes(self, f, pos, quat) -> None:  # noqa: C901 (rigid bodies only)
-        """Count frames whose trunk axis is not along the config's up axis (lab axes check)."""
+    def _check_axes(self, f, prox, dist) -> None:  # noqa: C901 (rigid bodies only)
+        """Count frames whose trunk axis is not along the config's up axis (lab axes check).
+        The trunk's axis in the lab is its rotated local axis (distal - proximal): its
+        components along the config's forward and up are the sagittal endpoints' difference
+        (io.mocap.endpoints_from_poses projects on exactly those), its length the local
+        axis's (a rotation keeps lengths)."""
         i = self._trunk
         if i not in f.samples:
             return
-        seg = self.cfg.segments[i]
-        axis = quat_rotate(quat[i], seg.distal - seg.proximal)
-        n = float(np.linalg.norm(axis))
+        n = self._trunk_len
         if not n > 0:
             return
         self.notes["axes_checked"] += 1
-        up = float(axis @ self.cfg.up) / n
-        fwd = float(axis @ self.cfg.forward) / n
+        up = float(dist[i, 1] - prox[i, 1]) / n
+        fwd = float(dist[i, 0] - prox[i, 0]) / n
         if up < math.cos(math.radians(45)):
             self.notes["trunk_not_up"] += 1
         if math.hypot(up, fwd) < 0.7:

@@ -1,0 +1,121 @@
+#!/usr/bin/env python3
+"""A live 1 kHz mocap stream through the live path: does the graph keep up (no growing backlog)?
+
+    .venv/bin/python bench/bench_live_1khz.py [--out bench/_parts/live_1khz.json] [--seconds 20]
+
+Input: the bundled 60 Hz trial resampled to ``--rate`` (default 1000 Hz; cubic spline, the same
+walking), its first gait cycle looped to at least ``--seconds`` s, played in real time by the
+mocap simulator in its own process (live_probe.py) as a ``--driver`` publishes it: ``mocap4r2``
+(default: one RigidBodies array per camera frame, as mocap4r2_optitrack_driver publishes, i.e.
+1 000 messages/s) or ``vrpn`` (one PoseStamped per body and frame, 13 000 messages/s from a
+Python simulator). The graph (live source, kinematics, pack, inverse dynamics, energetics,
+TF, recorder; the default pipeline config) runs in one process or with --processes.
+
+Backlog of frame k = arrival of its joint loads at the probe - publication of the frame that
+releases it (k + lag + confirmation frames): the compute + transport time of bench_latency.py.
+A graph that keeps up holds it flat; one that falls behind makes it grow by (its cost per frame
+x rate - 1) s per s of stream. Reported: its p50 / p99 / max, its growth (slope of a straight
+line through (publication time, backlog), ms per s of stream, and the median of the last 2 s
+minus that of the first 2 s after the first 2 s), the frames whose joint loads arrived, and
+the throughput the graph reached (frames / time from the first to the last joint loads).
+Held = every frame's joint loads arrived and the backlog's slope below 1 ms per s with a p99
+below 100 ms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import _util as U
+import bench_latency as BL
+
+
+def backlog(probe: dict, rate: float, release: int) -> dict:
+    """Backlog (ms) per frame against the publication time of the releasing frame (s)."""
+    pub = np.array([np.nan if w is None else w for w in probe["publish_wall"]])
+    n = len(pub)
+    seg = sorted((int(s), int(k)) for s, k in probe.get("segment_frames", {}).items())
+    k_of = dict(seg)
+    t_rel, ct, arrived = [], [], []
+    for key, w in probe["recv"]["joint_loads"].items():
+        k = k_of.get(int(key))
+        if k is None or not 0 <= k < n:
+            continue
+        arrived.append(w)
+        if k + release < n:
+            t_rel.append(pub[k + release] - pub[0])
+            ct.append((w - pub[k + release]) * 1e3)
+    order = np.argsort(t_rel)
+    t_rel, ct = np.asarray(t_rel)[order], np.asarray(ct)[order]
+    out = {"frames": n, "joint_loads_received": len(arrived), "stream_s": float(pub[-1] - pub[0])}
+    if len(ct) < 10:
+        return out
+    slope = float(np.polyfit(t_rel, ct, 1)[0])
+    first = ct[(t_rel >= 2.0) & (t_rel < 4.0)]
+    last = ct[t_rel >= t_rel[-1] - 2.0]
+    arrived = np.sort(arrived)
+    out.update({
+        "backlog_ms": {"p50": U.pct(ct, 50), "p99": U.pct(ct, 99), "max": float(ct.max())},
+        "growth_ms_per_s": slope,
+        "last_2s_minus_first_2s_ms": (float(np.median(last) - np.median(first))
+                                      if first.size and last.size else None),
+        "graph_fps": float((len(arrived) - 1) / (arrived[-1] - arrived[0]))
+        if len(arrived) > 1 else None,
+        "per_second_median_ms": [float(np.median(ct[(t_rel >= s) & (t_rel < s + 1)]))
+                                 for s in range(int(t_rel[-1]))
+                                 if ((t_rel >= s) & (t_rel < s + 1)).any()],
+    })
+    out["held"] = bool(len(arrived) == n and slope < 1.0 and out["backlog_ms"]["p99"] < 100.0)
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", default=str(U.REPO / "bench" / "_parts" / "live_1khz.json"))
+    ap.add_argument("--rate", type=float, default=1000.0)
+    ap.add_argument("--seconds", type=float, default=20.0)
+    ap.add_argument("--driver", default="mocap4r2", choices=("mocap4r2", "vrpn"))
+    ap.add_argument("--modes", default="one process",
+                    help="comma-separated: 'one process', 'processes' (domain +1)")
+    ap.add_argument("--no-tf", action="store_true", help="leave the TF / MarkerArray node out")
+    ap.add_argument("--domain", type=int, default=U.DOMAINS["latency"] + 2)
+    args = ap.parse_args(argv)
+    work = Path(tempfile.mkdtemp(prefix="lc_bench_1khz_"))
+    t_all = time.monotonic()
+    kind = "mocap4r2" if args.driver == "mocap4r2" else "pose_stamped"
+    lf, live, cfg = BL.prepare(work, 1, args.rate, kind=kind, seconds=args.seconds)
+    from loadcarriage_ros.core.gait import ContactTracker
+    release = cfg.lag_frames + ContactTracker(args.rate, **cfg.detector_params,
+                                              **cfg.contact_params).delay_frames
+    runs = {}
+    for i, mode in enumerate(m.strip() for m in args.modes.split(",") if m.strip()):
+        r = BL.one_run(mode, work, live, args.domain + i, f"1khz_{i}",
+                       start_delay=6.0 if mode == "one process" else 10.0, tf=not args.no_tf,
+                       probe_args=("--driver", args.driver, "--hard-end", 600),
+                       timeout=60.0 + 40.0 * args.seconds)
+        res = backlog(r["probe"], args.rate, release)
+        res["source"] = {k: r["source"].get(k) for k in ("frames", "incomplete_frames",
+                                                          "late_samples", "dropped")}
+        runs[mode] = res
+        b = res.get("backlog_ms", {})
+        print(f"{mode:12s}: {res['joint_loads_received']}/{res['frames']} joint loads, backlog "
+              f"p50 {b.get('p50', np.nan):.1f} p99 {b.get('p99', np.nan):.1f} max "
+              f"{b.get('max', np.nan):.1f} ms, growth {res.get('growth_ms_per_s', np.nan):.1f} "
+              f"ms/s, graph {res.get('graph_fps') or np.nan:.0f} frames/s -> held: "
+              f"{res.get('held')}", flush=True)
+    doc = {"machine": U.machine(), "rate_hz": args.rate, "driver": args.driver,
+           "seconds": args.seconds, "frames": len(lf), "lag_frames": cfg.lag_frames,
+           "release_frames": release, "tf": not args.no_tf, "runs": runs,
+           "elapsed_s": time.monotonic() - t_all}
+    U.write_json(args.out, doc)
+    print(f"wrote {args.out} ({doc['elapsed_s']:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
