@@ -39,12 +39,19 @@ def backlog(probe: dict, rate: float, release: int) -> dict:
     """Backlog (ms) per frame against the publication time of the releasing frame (s)."""
     pub = np.array([np.nan if w is None else w for w in probe["publish_wall"]])
     n = len(pub)
+    # outputs are placed on camera frames by their stamp (the segments' stamp -> frame; the
+    # downstream stamps are the same time to within the ns rounding of the core's seconds)
     seg = sorted((int(s), int(k)) for s, k in probe.get("segment_frames", {}).items())
-    k_of = dict(seg)
+    seg_ns = np.array([s for s, _ in seg], dtype=np.int64)
     t_rel, ct, arrived = [], [], []
     for key, w in probe["recv"]["joint_loads"].items():
-        k = k_of.get(int(key))
-        if k is None or not 0 <= k < n:
+        i = int(np.searchsorted(seg_ns, int(key)))
+        cand = [j for j in (i - 1, i) if 0 <= j < len(seg)]
+        j = min(cand, key=lambda j: abs(int(seg_ns[j]) - int(key))) if cand else None
+        if j is None or abs(int(seg_ns[j]) - int(key)) > 1000:
+            continue
+        k = seg[j][1]
+        if not 0 <= k < n:
             continue
         arrived.append(w)
         if k + release < n:
@@ -52,7 +59,9 @@ def backlog(probe: dict, rate: float, release: int) -> dict:
             ct.append((w - pub[k + release]) * 1e3)
     order = np.argsort(t_rel)
     t_rel, ct = np.asarray(t_rel)[order], np.asarray(ct)[order]
-    out = {"frames": n, "joint_loads_received": len(arrived), "stream_s": float(pub[-1] - pub[0])}
+    out = {"frames": n, "joint_loads_received": len(arrived),
+           "segments_published": len(seg), "stream_s": float(pub[-1] - pub[0]),
+           "pack_wrench_received": len(probe["recv"].get("pack_wrench", {}))}
     if len(ct) < 10:
         return out
     slope = float(np.polyfit(t_rel, ct, 1)[0])

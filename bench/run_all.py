@@ -31,6 +31,7 @@ PARTS = {
     "accuracy": ["bench_accuracy.py"],
     "graph": ["bench_graph.py"],
     "latency": ["bench_latency.py"],
+    "live_1khz": ["bench_live_1khz.py"],
     "sweep": None,                    # bench_sweep.py (another engineer's) when present
     "optimize": ["bench_optimize.py"],
     "memory": ["bench_memory.py"],
@@ -41,6 +42,7 @@ QUICK = {
     "accuracy": ["--loop", "6"],
     "graph": ["--loop", "4", "--repeats", "1", "--profile-loop", "2"],
     "latency": ["--cycles", "3", "--repeats", "1"],
+    "live_1khz": ["--seconds", "5"],
     "optimize": ["--trials", "4", "--popsize", "8", "--maxiter", "20"],
     "memory": ["--stream-frames", "20000", "--sample-every", "2000", "--graph-loop", "40"],
 }
@@ -159,6 +161,19 @@ def table(doc: dict) -> str:
                     f"(algorithmic lag {_f(k['algorithmic_lag_ms'], 1)} ms)",
                     f"{_f(tot['p50'], 1)} / {_f(tot['p99'], 1)} ms", "biofeedback < 75 ms",
                     _f(tot["p99"] / 75.0, 2, "x of budget (p99)"), "< 75 ms", tot["p99"] < 75.0)
+    lk = doc.get("live_1khz", {})
+    for mode, r in lk.get("runs", {}).items():
+        b = r.get("backlog_ms")
+        if not b:
+            row(f"Live {_f(lk['rate_hz'], 0)} Hz ({lk['driver']}), {mode}", "no data", "", "",
+                "", None)
+            continue
+        row(f"Live {_f(lk['rate_hz'], 0)} Hz ({lk['driver']}), {mode}, {_f(lk['seconds'], 0)} s: "
+            f"backlog p50 / p99, growth",
+            f"{_f(b['p50'], 1)} / {_f(b['p99'], 1)} ms, {_f(r['growth_ms_per_s'], 1)} ms/s",
+            f"{r['joint_loads_received']:,} of {r['frames']:,} frames' joint loads; graph "
+            f"{_f(r.get('graph_fps') or float('nan'), 0)} frames/s",
+            "", "no growing backlog", bool(r.get("held")))
     me = doc.get("memory", {})
     if "stream" in me:
         s = me["stream"]
