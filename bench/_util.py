@@ -62,14 +62,8 @@ def config(lag_frames="default", **overrides):
 
 def cycle_rows(frames, cfg):
     """(i0, i1) rows of the first complete right gait cycle (as the graph's --loop uses)."""
-    from loadcarriage_ros.core.gait import detect_events
-    from loadcarriage_ros.core.kinematics import segment_states
-    from loadcarriage_ros.core.pipeline import first_cycle_rows, heel_strikes
-    st = segment_states(frames, cfg.body.com_fractions(frames.names), cfg.cutoff_hz, cfg.order,
-                        cfg.max_gap)
-    ev = detect_events(st, **cfg.detector_params)
-    hs = heel_strikes(ev, cfg.gait["cycle_foot"])
-    rows = first_cycle_rows(st.t, list(zip(hs[:-1], hs[1:])))
+    from loadcarriage_ros.core.pipeline import loop_cycle_rows
+    rows = loop_cycle_rows(frames, cfg)
     if rows is None:
         raise RuntimeError("no complete gait cycle in the bundled bag")
     return rows

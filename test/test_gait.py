@@ -16,7 +16,7 @@ import pytest
 from loadcarriage_ros.core import gait as G
 from loadcarriage_ros.core import kinematics as K
 from loadcarriage_ros.core.errors import ConfigError, DataError
-from loadcarriage_ros.core.types import SegmentFrames, SegmentStates
+from loadcarriage_ros.core.types import ContactState, SegmentFrames, SegmentStates
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 NAMES = ("pelvis", "foot_r", "foot_l")
@@ -234,12 +234,16 @@ def test_streaming_tracker_equals_batch_predict():
     got_t, rows = [], []
     ev_stream = []
     for k in range(len(st)):
-        c, new = tr.step(st.take([k]))
-        ev_stream += new
-        if c is not None:
-            got_t.append(tr.t_out)
-            rows.append(c)
-    ts, tail = tr.flush()
+        out = tr.step(st.take([k]))
+        ev_stream += out.events
+        if out.contact is not None:
+            got_t.append(out.t)
+            rows.append(out.contact)
+    flushed = tr.flush()
+    assert all(f.events == () for f in flushed)
+    ts = [f.t for f in flushed]
+    tail = ContactState(*(np.concatenate([getattr(f.contact, k) for f in flushed])
+                          for k in ("stance", "ds_progress", "leading", "ds_duration")))
     assert ev_stream == ev_batch and tr.stats["late_events"] == 0
     assert np.allclose(got_t, st.t[:len(st) - 2]) and np.allclose(ts, st.t[-2:])
     ref = G.contact_state(ev_batch, st.t, predict=True)
@@ -292,8 +296,8 @@ def test_track_contact_is_the_streaming_tracker_with_predictions():
     st = _states(rate=rate, lag=6)
     ev, contact, stats = G.track_contact(st, rate, predict_frames=1)
     tr = G.ContactTracker(rate, predict_frames=1)
-    rows = [tr.step(st.take([k]))[0] for k in range(len(st))]
-    assert all(r is not None for r in rows) and tr.flush() == ([], None)
+    rows = [tr.step(st.take([k])).contact for k in range(len(st))]
+    assert all(r is not None for r in rows) and tr.flush() == []
     assert np.array_equal(np.concatenate([r.stance for r in rows]), contact.stance)
     assert np.array_equal(np.concatenate([r.ds_progress for r in rows]), contact.ds_progress,
                           equal_nan=True)

@@ -272,3 +272,194 @@ def test_pack_frame_is_trunk_step_straps():
         np.testing.assert_array_equal(sample.com, ref.com)
         np.testing.assert_array_equal(straps.force, strap_forces(ref.wrench, [x.theta],
                                                                  PackModel()).force)
+
+
+# ---------------------------------------------------------------- kinematics
+from loadcarriage_ros.core import gait as G                                     # noqa: E402
+from loadcarriage_ros.core.kinematics import (FixedLagKinematics, KinematicsParams,  # noqa: E402
+                                              KinematicsStage, segment_states)
+from loadcarriage_ros.core.types import ContactState, SegmentStates             # noqa: E402
+
+GAIT_NAMES = ("pelvis", "foot_r", "foot_l")
+GAIT_CF = (0.6115, 0.4415, 0.4415)
+_FIELDS = ("t", "proximal", "distal", "com", "com_vel", "com_acc", "angle", "omega", "alpha",
+           "valid", "filled")
+
+
+def _gait_frames(rate=100.0, dur=4.0, gaps=True):
+    """The synthetic walker of test_gait (pelvis, feet), with a short gap, a long gap and a
+    dropped frame when ``gaps``."""
+    from test_gait import _points
+    t = np.arange(int(round(dur * rate))) / rate
+    prox, dist = _points(t)
+    if gaps:
+        prox[60:64, 1] = np.nan               # fillable
+        dist[200:230, 2, 0] = np.nan          # too long: a run break
+        keep = np.ones(len(t), bool)
+        keep[150] = False                     # a dropped frame
+        t, prox, dist = t[keep], prox[keep], dist[keep]
+    return SegmentFrames(t, GAIT_NAMES, prox, dist)
+
+
+def _cat(rows: list) -> SegmentStates:
+    return SegmentStates(*(np.concatenate([getattr(r, k) for r in rows])
+                           for k in _FIELDS[:1]), GAIT_NAMES,
+                         *(np.concatenate([getattr(r, k) for r in rows]) for k in _FIELDS[1:]))
+
+
+def _assert_states_equal(a: SegmentStates, b: SegmentStates):
+    for k in _FIELDS:
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k), err_msg=k)
+
+
+def _kin_params(fr, lag, estimator="butterworth"):
+    return KinematicsParams(GAIT_CF, 100.0, fr.names, lag_frames=lag, estimator=estimator)
+
+
+def _raw(fr):
+    return [RawFrame(fr.t[k], fr.proximal[k], fr.distal[k]) for k in range(len(fr))]
+
+
+@pytest.mark.parametrize("lag", [4, 16])
+def test_kinematics_is_a_stage_step_by_step_equals_segment_states_and_flush(lag):
+    fr = _gait_frames()
+    stage = KinematicsStage.from_params(_kin_params(fr, lag))
+    assert isinstance(stage, Stage)
+    outs, tail = run_stage(stage, _raw(fr))
+    assert all(len(r) == 1 for o in outs for r in o) and len(tail) == lag
+    assert sum(len(o) for o in outs[:lag]) == 0          # the lag fills first
+    rows = [r for o in outs for r in o] + tail
+    _assert_states_equal(_cat(rows), segment_states(fr, GAIT_CF, lag=lag, rate_hz=100.0))
+    assert stage.stats["dropped_frames"] == 1 and stage.gaps
+
+
+@pytest.mark.parametrize("estimator", ["butterworth", "kalman"])
+@pytest.mark.parametrize("cut", [1, 3, 62, 151, 215, 399])
+def test_kinematics_state_round_trip(estimator, cut):
+    fr = _gait_frames()
+    params = _kin_params(fr, 12, estimator)
+    frames = _raw(fr)
+    ref = KinematicsStage(params)
+    whole = [r for f in frames for r in ref.step(f)] + ref.flush()
+    first = KinematicsStage(params)
+    head = [r for f in frames[:cut] for r in first.step(f)]
+    snap = first.state
+    second = KinematicsStage.from_state(params, snap)
+    tail = [r for f in frames[cut:] for r in second.step(f)] + second.flush()
+    _assert_states_equal(_cat(whole), _cat(head + tail))
+    assert second.stats == ref.stats and [str(g) for g in second.gaps] == \
+        [str(g) for g in ref.gaps]
+    # the snapshot shares nothing mutable: stepping the first stage on leaves it as it was
+    for f in frames[cut:]:
+        first.step(f)
+    third = KinematicsStage.from_state(params, snap)
+    again = [r for f in frames[cut:] for r in third.step(f)] + third.flush()
+    _assert_states_equal(_cat(head + tail), _cat(head + again))
+
+
+def test_default_lag_is_one_value_everywhere():
+    import inspect
+    from loadcarriage_ros.core.pipeline import _DEFAULTS, PipelineConfig
+    lag = KinematicsParams.lag_frames
+    sig = inspect.signature(FixedLagKinematics).parameters
+    assert sig["lag_frames"].default == lag == _DEFAULTS["kinematics"]["lag_frames"]
+    assert PipelineConfig.__dataclass_fields__["lag_frames"].default == lag
+    assert _DEFAULTS["gait"]["confirm_frames"] == G.GaitParams.confirm_frames
+    assert _DEFAULTS["gait"]["ds_history"] == G.ContactParams.ds_history
+    assert _DEFAULTS["screening"]["max_speed"] == ScreenParams.max_speed
+    assert _DEFAULTS["inverse_dynamics"]["r_to"] == IDOptions.r_to
+
+
+# ---------------------------------------------------------------- gait events and contact
+def _gait_states(lag=10, gaps=False):
+    return segment_states(_gait_frames(gaps=gaps), GAIT_CF, lag=lag, rate_hz=100.0)
+
+
+def _foot_samples(st):
+    heel, toe, refx = G._foot_signals(st, "pelvis")
+    return [G.FootSample(st.t[k], tuple(heel[k]), tuple(toe[k]), refx[k]) for k in range(len(st))]
+
+
+def test_gait_detector_is_a_stage_step_by_step_equals_detect_events():
+    st = _gait_states(gaps=True)
+    det = G.GaitDetector.from_params(G.GaitParams(100.0))
+    assert isinstance(det, Stage)
+    outs, tail = run_stage(det, _foot_samples(st))
+    assert tail == []
+    events = [e for o in outs for e in o]
+    assert events == G.detect_events(st, 100.0) and len(events) >= 10
+
+
+@pytest.mark.parametrize("predict", [0, 1])
+@pytest.mark.parametrize("cut", [1, 2, 57, 128, 250])
+def test_gait_detector_state_round_trip(predict, cut):
+    samples = _foot_samples(_gait_states())
+    params = G.GaitParams(100.0, predict_frames=predict)
+    ref = G.GaitDetector.from_params(params)
+    whole = [ref.step(x) for x in samples]
+    first = G.GaitDetector.from_params(params)
+    head = [first.step(x) for x in samples[:cut]]
+    snap = first.state
+    second = G.GaitDetector.from_state(params, snap)
+    assert head + [second.step(x) for x in samples[cut:]] == whole
+    assert second.stats == ref.stats and second.pending == ref.pending
+    first.step(samples[cut])                     # the snapshot shares nothing mutable
+    third = G.GaitDetector.from_state(params, snap)
+    assert [third.step(x) for x in samples[cut:]] == whole[cut:]
+
+
+def _contact_rows(outs):
+    got = [o for o in outs if o.contact is not None]
+    return [o.t for o in got], ContactState(*(np.concatenate([getattr(o.contact, k)
+                                                              for o in got])
+                                              for k in ("stance", "ds_progress", "leading",
+                                                        "ds_duration")))
+
+
+def _assert_contact_equal(a: ContactState, b: ContactState):
+    for k in ("stance", "ds_progress", "leading", "ds_duration"):
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k), err_msg=k)
+
+
+@pytest.mark.parametrize("predict", [0, 1])
+def test_contact_tracker_is_a_stage_step_by_step_equals_its_batch_kernel(predict):
+    st = _gait_states(gaps=True)
+    params = G.ContactParams(G.GaitParams(100.0, predict_frames=predict))
+    tr = G.ContactTracker.from_params(params)
+    assert isinstance(tr, Stage) and tr.params == params
+    outs, tail = run_stage(tr, [st.take([k]) for k in range(len(st))])
+    assert len(tail) == tr.delay_frames == (0 if predict else 2)
+    assert all(o.events == () and o.contact is not None for o in tail)
+    ts, contact = _contact_rows(outs + tail)
+    np.testing.assert_array_equal(ts, st.t)
+    events = [e for o in outs for e in o.events]
+    if predict:
+        ev, ref, _ = G.track_contact(st, 100.0, predict_frames=1)
+        assert sorted(events, key=lambda e: e.t) == ev
+    else:
+        assert events == G.detect_events(st, 100.0)
+        ref = G.contact_state(events, st.t, predict=True)
+    _assert_contact_equal(contact, ref)
+
+
+@pytest.mark.parametrize("predict", [0, 1])
+@pytest.mark.parametrize("cut", [1, 2, 3, 101, 299])
+def test_contact_tracker_state_round_trip(predict, cut):
+    st = _gait_states()
+    rows = [st.take([k]) for k in range(len(st))]
+    params = G.ContactParams(G.GaitParams(100.0, predict_frames=predict), ds_history=2)
+    ref = G.ContactTracker.from_params(params)
+    whole = [ref.step(r) for r in rows] + ref.flush()
+    first = G.ContactTracker.from_params(params)
+    head = [first.step(r) for r in rows[:cut]]
+    snap = first.state
+    second = G.ContactTracker.from_state(params, snap)
+    tail = [second.step(r) for r in rows[cut:]] + second.flush()
+    got = head + tail
+    assert [(o.t, o.events) for o in got] == [(o.t, o.events) for o in whole]
+    _assert_contact_equal(_contact_rows(got)[1], _contact_rows(whole)[1])
+    assert second.stats == ref.stats and second.events == ref.events
+    first.step(rows[cut])
+    third = G.ContactTracker.from_state(params, snap)
+    assert [(o.t, o.events) for o in (third.step(r) for r in rows[cut:])] == \
+        [(o.t, o.events) for o in tail[:len(rows) - cut]]

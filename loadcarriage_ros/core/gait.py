@@ -73,10 +73,13 @@ import numpy as np
 
 from .errors import ConfigError, DataError
 from .kinematics import estimate_rate
+from .stages import AttrState, capture_attrs, restore_attrs
 from .types import FEET, ContactState, SegmentStates
 
-__all__ = ["GaitEvent", "GaitDetector", "ContactTracker", "detect_events", "contact_state",
-           "cycle_bounds", "double_supports", "track_contact"]
+__all__ = ["GaitEvent", "GaitParams", "FootSample", "DetectorState", "GaitDetector",
+           "ContactParams", "ContactStep", "ContactTrackerState", "ContactTracker",
+           "detect_events", "contact_state", "cycle_bounds", "double_supports", "track_contact",
+           "heel_strikes"]
 
 HS, TO = "HS", "TO"
 
@@ -98,16 +101,24 @@ def _foot_index(foot: str) -> int:
     return FEET.index(foot)
 
 
-class GaitDetector:
-    """Causal heel-strike/toe-off detector (module docstring), fed one frame at a time.
+@dataclass(frozen=True)
+class GaitParams:
+    """Parameters of the gait-event detector (module docstring), validated; the defaults live
+    here (config/pipeline.yaml's gait section reads them). ``rate_hz``: frame rate of the
+    filtered states."""
 
-    ``update(t, heel_x (2,), toe_x (2,), ref_x)`` with the (right, left) heel and toe X and the
-    reference (pelvis) X of one frame; returns the events confirmed by this frame.
-    """
+    rate_hz: float
+    confirm_frames: int = 2
+    window_s: float = 1.0
+    min_excursion: float = 0.1
+    hs_offset_s: float = 0.0
+    to_offset_s: float = 0.0
+    predict_frames: int = 0
 
-    def __init__(self, rate_hz: float, confirm_frames: int = 2, window_s: float = 1.0,
-                 min_excursion: float = 0.1, hs_offset_s: float = 0.0, to_offset_s: float = 0.0,
-                 predict_frames: int = 0):
+    def __post_init__(self) -> None:
+        rate_hz, predict_frames = self.rate_hz, self.predict_frames
+        confirm_frames, window_s, min_excursion = (self.confirm_frames, self.window_s,
+                                                   self.min_excursion)
         if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
             raise ConfigError(f"gait: rate_hz={rate_hz!r}, expected a positive frame rate")
         if not (isinstance(predict_frames, (int, np.integer)) and not isinstance(
@@ -119,9 +130,50 @@ class GaitDetector:
         if not (window_s > 0 and min_excursion >= 0):
             raise ConfigError(f"gait: window_s={window_s!r} must be > 0 and "
                               f"min_excursion={min_excursion!r} >= 0")
-        for key, val in (("hs_offset_s", hs_offset_s), ("to_offset_s", to_offset_s)):
+        for key in ("hs_offset_s", "to_offset_s"):
+            val = getattr(self, key)
             if not (math.isfinite(val) and abs(val) <= 0.2):
                 raise ConfigError(f"gait: {key}={val!r}, expected |offset| <= 0.2 s")
+
+
+_GP = GaitParams
+
+
+@dataclass(frozen=True)
+class FootSample:
+    """The detector's input for one frame: time, (right, left) heel X, (right, left) toe X and
+    the reference (pelvis) X (NaN on an invalid frame)."""
+
+    t: float
+    heel_x: tuple
+    toe_x: tuple
+    ref_x: float
+
+
+@dataclass(frozen=True, eq=False)
+class DetectorState(AttrState):
+    """State of the gait detector: its signal buffers, frame count, last event kind per foot,
+    pending predictions and counters (a generic snapshot, core/stages.py ``AttrState``)."""
+
+
+class GaitDetector:
+    """Causal heel-strike/toe-off detector (module docstring), fed one frame at a time; the gait
+    stage (core/stages.py): ``step(FootSample)`` returns the events confirmed by this frame,
+    ``flush()`` -> [] (an extremum needs its confirming frames), ``params`` (GaitParams),
+    ``state`` (DetectorState), ``from_state``. The older shape ``update(t, heel_x (2,),
+    toe_x (2,), ref_x)`` is the same step with the frame's values.
+    """
+
+    #: attributes of the params alone (not snapshotted)
+    _SHARED = ("params", "rate_hz", "w", "back", "min_excursion", "offsets", "maxlen",
+               "predict_frames")
+
+    def __init__(self, rate_hz: float, confirm_frames: int = _GP.confirm_frames,
+                 window_s: float = _GP.window_s, min_excursion: float = _GP.min_excursion,
+                 hs_offset_s: float = _GP.hs_offset_s, to_offset_s: float = _GP.to_offset_s,
+                 predict_frames: int = _GP.predict_frames):
+        self.params = GaitParams(rate_hz, confirm_frames, window_s, min_excursion, hs_offset_s,
+                                 to_offset_s, predict_frames)
         self.rate_hz = float(rate_hz)
         self.w = int(confirm_frames)
         self.back = max(int(round(window_s * rate_hz)), self.w + 1)
@@ -140,6 +192,27 @@ class GaitDetector:
         if self.predict_frames:
             self.stats.update(predicted=0, confirmed=0, retracted=0, unpredicted=0,
                               correction_abs_ms_sum=0.0, correction_abs_ms_max=0.0)
+
+    @classmethod
+    def from_params(cls, params: GaitParams) -> "GaitDetector":
+        return cls(params.rate_hz, params.confirm_frames, params.window_s, params.min_excursion,
+                   params.hs_offset_s, params.to_offset_s, params.predict_frames)
+
+    @property
+    def state(self) -> DetectorState:
+        return DetectorState(capture_attrs(self, self._SHARED))
+
+    @classmethod
+    def from_state(cls, params: GaitParams, state: DetectorState) -> "GaitDetector":
+        return restore_attrs(cls.from_params(params), state)
+
+    def step(self, x: FootSample) -> list[GaitEvent]:
+        """The events confirmed by this frame (module docstring)."""
+        return self.update(x.t, x.heel_x, x.toe_x, x.ref_x)
+
+    def flush(self) -> list:
+        """Nothing to complete: a candidate without its confirming frames is no event."""
+        return []
 
     @property
     def delay_frames(self) -> int:
@@ -301,9 +374,10 @@ def _foot_signals(states: SegmentStates, reference: str):
 
 
 def detect_events(states: SegmentStates, rate_hz: float | None = None, *,
-                  reference: str = "pelvis", confirm_frames: int = 2, window_s: float = 1.0,
-                  min_excursion: float = 0.1, hs_offset_s: float = 0.0,
-                  to_offset_s: float = 0.0, predict_frames: int = 0) -> list[GaitEvent]:
+                  reference: str = "pelvis", confirm_frames: int = _GP.confirm_frames,
+                  window_s: float = _GP.window_s, min_excursion: float = _GP.min_excursion,
+                  hs_offset_s: float = _GP.hs_offset_s, to_offset_s: float = _GP.to_offset_s,
+                  predict_frames: int = _GP.predict_frames) -> list[GaitEvent]:
     """Heel strikes and toe-offs of both feet from foot and pelvis kinematics (Zeni et al. 2008).
 
     The contact events that switch single/double support for eqs 3a/3b (MODEL.md, double support).
@@ -431,8 +505,47 @@ class _ContactRule:
         return stance, prog, 1 - trail, dur
 
 
+@dataclass(frozen=True)
+class ContactParams:
+    """Parameters of the contact stage (module docstring), validated; the defaults live here:
+    the detector's (GaitParams), the reference segment of the foot signals, the double-support
+    duration assumed before one is measured and the double supports averaged to predict one."""
+
+    gait: GaitParams
+    reference: str = "pelvis"
+    ds_default_s: float = 0.12
+    ds_history: int = 3
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.gait, GaitParams):
+            raise ConfigError(f"ContactTracker: gait must be GaitParams, got "
+                              f"{type(self.gait).__name__}")
+        _ContactRule(True, self.ds_default_s, self.ds_history)      # validates both
+
+
+_CP = ContactParams
+
+
+@dataclass(frozen=True)
+class ContactStep:
+    """One output of the contact stage: the events this input confirmed, and the contact
+    (ContactState, N = 1) of the frame at time ``t`` that fell due (``delay_frames`` inputs
+    back; ``t`` and ``contact`` None while the first frames are held)."""
+
+    t: float | None
+    contact: ContactState | None
+    events: tuple[GaitEvent, ...] = ()
+
+
+@dataclass(frozen=True, eq=False)
+class ContactTrackerState(AttrState):
+    """State of the contact stage: the detector's state, the recent events, pending predictions
+    and the times of the frames held (a generic snapshot, core/stages.py ``AttrState``)."""
+
+
 def contact_state(events: list[GaitEvent], t, predict: bool = False, *,
-                  ds_default_s: float = 0.12, ds_history: int = 3) -> ContactState:
+                  ds_default_s: float = _CP.ds_default_s,
+                  ds_history: int = _CP.ds_history) -> ContactState:
     """Per-frame foot contact at times ``t`` (N,) from gait events (module docstring).
 
     The support phase and double-support progress that drive the transfer rules of the ground
@@ -455,21 +568,27 @@ def contact_state(events: list[GaitEvent], t, predict: bool = False, *,
 
 
 class ContactTracker:
-    """Streaming gait events and contact state, one filtered frame at a time.
+    """Streaming gait events and contact state, one filtered frame at a time; the contact stage
+    (core/stages.py).
 
-    ``step(state)`` with a SegmentStates of N = 1 returns ``(contact, new_events)``: ``contact``
-    is the ContactState (N = 1) of the frame ``delay_frames`` steps earlier (its time in
-    ``t_out``; None during the first ``delay_frames`` steps), computed with the streaming rule
-    (``predict=True``), so it equals ``contact_state(events, t, predict=True)`` of the same events.
-    ``flush()`` returns the contact of the frames still held at the end of the data.
+    ``step(state)`` with a SegmentStates of N = 1 returns a :class:`ContactStep`: the events
+    this frame confirmed and the ContactState (N = 1) of the frame ``delay_frames`` steps
+    earlier with its time (both None during the first ``delay_frames`` steps), computed with the
+    streaming rule (``predict=True``), so it equals ``contact_state(events, t, predict=True)`` of
+    the same events. ``flush()`` returns the ContactSteps of the frames still held at the end of
+    the data (one per frame, no new events). ``params`` (ContactParams), ``state``
+    (ContactTrackerState), ``from_state(params, state)``.
     """
 
-    def __init__(self, rate_hz: float, *, reference: str = "pelvis", confirm_frames: int = 2,
-                 window_s: float = 1.0, min_excursion: float = 0.1, hs_offset_s: float = 0.0,
-                 to_offset_s: float = 0.0, ds_default_s: float = 0.12, ds_history: int = 3,
-                 predict_frames: int = 0):
-        self.detector = GaitDetector(rate_hz, confirm_frames, window_s, min_excursion,
-                                     hs_offset_s, to_offset_s, predict_frames)
+    def __init__(self, rate_hz: float, *, reference: str = _CP.reference,
+                 confirm_frames: int = _GP.confirm_frames, window_s: float = _GP.window_s,
+                 min_excursion: float = _GP.min_excursion, hs_offset_s: float = _GP.hs_offset_s,
+                 to_offset_s: float = _GP.to_offset_s, ds_default_s: float = _CP.ds_default_s,
+                 ds_history: int = _CP.ds_history, predict_frames: int = _GP.predict_frames):
+        self.params = ContactParams(GaitParams(rate_hz, confirm_frames, window_s, min_excursion,
+                                               hs_offset_s, to_offset_s, predict_frames),
+                                    reference, ds_default_s, ds_history)
+        self.detector = GaitDetector.from_params(self.params.gait)
         self.rule = _ContactRule(True, ds_default_s, ds_history)
         self.max_events = 8 * (int(ds_history) + 4)
         self.reference = reference
@@ -479,16 +598,44 @@ class ContactTracker:
         self._pending_seen: tuple = ()
         self._times: list[float] = []
         self._k = -1
-        self.t_out: float | None = None
+        self._t_out: float | None = None       # time of the last frame whose contact was given
         self.stats = {"late_events": 0}
         self.rule.prepare(self.events)
+
+    @classmethod
+    def from_params(cls, params: ContactParams) -> "ContactTracker":
+        g = params.gait
+        return cls(g.rate_hz, reference=params.reference, confirm_frames=g.confirm_frames,
+                   window_s=g.window_s, min_excursion=g.min_excursion,
+                   hs_offset_s=g.hs_offset_s, to_offset_s=g.to_offset_s,
+                   ds_default_s=params.ds_default_s, ds_history=params.ds_history,
+                   predict_frames=g.predict_frames)
+
+    #: attributes of the params alone (not snapshotted; the detector and the rule are)
+    _SHARED = ("params", "max_events", "reference", "delay_frames")
+
+    @property
+    def state(self) -> ContactTrackerState:
+        attrs = capture_attrs(self, self._SHARED + ("detector", "rule"))
+        attrs["detector"] = self.detector.state
+        return ContactTrackerState(attrs)
+
+    @classmethod
+    def from_state(cls, params: ContactParams, state: ContactTrackerState) -> "ContactTracker":
+        tr = cls.from_params(params)
+        attrs = dict(state.attrs)
+        tr.detector = GaitDetector.from_state(params.gait, attrs.pop("detector"))
+        restore_attrs(tr, ContactTrackerState(attrs))
+        # the rule is derived: the events and pending predictions it was last prepared with
+        tr.rule.prepare(tr.events + list(tr._pending_seen))
+        return tr
 
     def _contact(self, tau: float) -> ContactState:
         s, p, ld, d = self.rule.at(tau)
         return ContactState(stance=np.array([s], bool), ds_progress=np.array([p]),
                             leading=np.array([ld]), ds_duration=np.array([d]))
 
-    def step(self, state: SegmentStates):
+    def step(self, state: SegmentStates) -> ContactStep:
         if len(state) != 1:
             raise DataError(f"ContactTracker.step: expected a SegmentStates with N = 1, "
                             f"got N = {len(state)}")
@@ -502,8 +649,8 @@ class ContactTracker:
             # batch; the delay is chosen so that this cannot happen, but count it if it does
             # (with predicted events every confirmation comes after its frame: what counts there
             # is the detector's 'unpredicted' and the corrections)
-            if self.t_out is not None and not self.detector.predict_frames:
-                self.stats["late_events"] += sum(e.t <= self.t_out for e in new)
+            if self._t_out is not None and not self.detector.predict_frames:
+                self.stats["late_events"] += sum(e.t <= self._t_out for e in new)
             self.events.extend(new)
             # only recent events matter to the contact of frames still to come (the last
             # event of each foot and the last ds_history double supports): keep a bounded window
@@ -519,20 +666,20 @@ class ContactTracker:
         if len(self._times) > keep:
             del self._times[0]
         if self._k < self.delay_frames:
-            self.t_out = None
-            return None, new
-        self.t_out = self._times[-(self.delay_frames + 1)]
-        return self._contact(self.t_out), new
+            self._t_out = None
+            return ContactStep(None, None, tuple(new))
+        self._t_out = self._times[-(self.delay_frames + 1)]
+        return ContactStep(self._t_out, self._contact(self._t_out), tuple(new))
 
-    def flush(self) -> tuple[list[float], ContactState | None]:
-        """End of data: (times, ContactState) of the last ``delay_frames`` frames."""
+    def flush(self) -> list[ContactStep]:
+        """End of data: the contact of each of the last ``delay_frames`` frames (N = 1 each)."""
         n = min(self.delay_frames, self._k + 1)
         ts = self._times[len(self._times) - n:] if n > 0 else []
         if not ts:
-            return [], None
-        return ts, contact_state(self.events, ts, predict=True,
-                                 ds_default_s=self.rule.ds_default,
-                                 ds_history=self.rule.ds_history)
+            return []
+        c = contact_state(self.events, ts, predict=True, ds_default_s=self.rule.ds_default,
+                          ds_history=self.rule.ds_history)
+        return [ContactStep(t, c.take(slice(i, i + 1))) for i, t in enumerate(ts)]
 
 
 def track_contact(states: SegmentStates, rate_hz: float | None = None, *,
@@ -553,24 +700,26 @@ def track_contact(states: SegmentStates, rate_hz: float | None = None, *,
     dur = np.full(n, np.nan)
     events: list[GaitEvent] = []
     row = 0
-    for k in range(n):
-        contact, new = tr.step(states.take(slice(k, k + 1)))
-        events.extend(new)
+    steps = [tr.step(states.take(slice(k, k + 1))) for k in range(n)]
+    for out in steps + tr.flush():
+        events.extend(out.events)
+        contact = out.contact
         if contact is not None:
             stance[row] = contact.stance[0]
             prog[row], lead[row], dur[row] = (contact.ds_progress[0], contact.leading[0],
                                               contact.ds_duration[0])
             row += 1
-    ts, tail = tr.flush()
-    for i in range(len(ts)):
-        stance[row] = tail.stance[i]
-        prog[row], lead[row], dur[row] = tail.ds_progress[i], tail.leading[i], tail.ds_duration[i]
-        row += 1
     if row != n:
         raise AssertionError(f"track_contact: {row} contact rows for {n} frames")
     stats = dict(tr.stats, **tr.detector.stats)
     return sorted(events, key=lambda e: e.t), ContactState(stance=stance, ds_progress=prog,
                                                            leading=lead, ds_duration=dur), stats
+
+
+def heel_strikes(events: list[GaitEvent], foot: str = "r") -> list[float]:
+    """Times of one foot's heel strikes: the bounds of the gait cycles for MEE (the streaming
+    energetics closes a cycle at each of them, so batch and streaming agree)."""
+    return [e.t for e in events if e.foot == foot and e.kind == HS]
 
 
 def cycle_bounds(events: list[GaitEvent], foot: str = "r") -> list[tuple[float, float]]:

@@ -67,15 +67,119 @@ import numpy as np
 from scipy.signal import butter, lfilter, lfilter_zi
 
 from .errors import ConfigError, DataError
+from .screening import RawFrame
+from .stages import AttrState, capture_attrs, restore_attrs
 from .types import SEGMENTS, SegmentFrames, SegmentStates
 
 __all__ = [
+    "KinematicsParams", "KinematicsState", "KinematicsStage",
     "Gap", "KinematicsReport", "FixedLagKinematics", "butter_coefficients", "edge_frames",
     "zero_phase_filter", "fill_gaps", "segment_states", "estimate_rate",
 ]
 
 _ENDPOINTS = ("proximal", "distal")
 _AXES = ("x", "y")
+
+
+# ----------------------------------------------------------------------------- stage protocol
+@dataclass(frozen=True)
+class KinematicsParams:
+    """Parameters of the kinematics stage (core/stages.py protocol); the defaults live here
+    (config/pipeline.yaml's kinematics section and ``FixedLagKinematics`` read them): the stream
+    (segment COM fractions, frame rate, names, floor height) and the treatment (module docstring:
+    Butterworth ``order`` at ``cutoff_hz``, gaps up to ``max_gap`` frames, ``lag_frames`` of
+    fixed lag, odd-reflection ``padlen`` (None = ``edge_frames``), ``min_run``, the time-base
+    tolerance, the filter stage ``estimator`` and its parameters, core/estimators.py).
+    Validated when the stage is built (``FixedLagKinematics``'s checks)."""
+
+    com_fraction: tuple
+    rate_hz: float
+    names: tuple
+    floor_y: float = 0.0
+    cutoff_hz: float = 6.0
+    order: int = 4
+    lag_frames: int | None = 12
+    max_gap: int = 15
+    padlen: int | None = None
+    min_run: int = 3
+    time_tol: float = 0.25
+    estimator: str = "butterworth"
+    estimator_params: tuple = ()          # (key, value) pairs
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "com_fraction",
+                           tuple(float(v) for v in np.asarray(self.com_fraction, float).ravel()))
+        object.__setattr__(self, "names", tuple(self.names))
+        ep = self.estimator_params
+        items = ep.items() if hasattr(ep, "items") else (ep or ())
+        object.__setattr__(self, "estimator_params", tuple(sorted(dict(items).items())))
+
+
+@dataclass(frozen=True, eq=False)
+class KinematicsState(AttrState):
+    """State of the kinematics stage: the time base, the per-frame records of the gap stage, the
+    open filter run and the counters of a ``FixedLagKinematics`` (a generic snapshot, deep copies
+    of its mutable attributes: core/stages.py ``AttrState``)."""
+
+
+def _rows(states: SegmentStates | None) -> list[SegmentStates]:
+    """The N = 1 rows of an emission (N > 1 only right after dropped frames)."""
+    if states is None:
+        return []
+    n = len(states)
+    return [states] if n == 1 else [states.take(slice(i, i + 1)) for i in range(n)]
+
+
+class KinematicsStage:
+    """The kinematics stage (core/stages.py) around a :class:`FixedLagKinematics`:
+    ``step(RawFrame)`` returns the N = 1 SegmentStates that fell due (usually one, the frame
+    ``lag_frames`` back; none while the lag fills, several after dropped frames); ``flush()``
+    the held frames' rows; ``state`` (KinematicsState) / ``from_state(params, state)``.
+    ``segment_states(..., lag=L)`` is its batch kernel (the same class run over a trial)."""
+
+    #: FixedLagKinematics attributes built from the params alone (not snapshotted)
+    _SHARED = ("estimator", "estimator_params", "com_fraction", "S", "C", "rate_hz", "dt",
+               "cutoff_hz", "order", "lag", "max_gap", "min_run", "time_tol", "floor_y", "b",
+               "a", "edge_frames", "padlen", "names", "_keep")
+
+    def __init__(self, params: KinematicsParams):
+        self.params = params
+        self.kin = FixedLagKinematics(
+            params.com_fraction, params.rate_hz, params.cutoff_hz, params.order,
+            lag_frames=params.lag_frames, max_gap=params.max_gap, names=params.names,
+            floor_y=params.floor_y, padlen=params.padlen, min_run=params.min_run,
+            time_tol=params.time_tol, estimator=params.estimator,
+            estimator_params=dict(params.estimator_params))
+
+    from_params = classmethod(lambda cls, params: cls(params))
+
+    @property
+    def state(self) -> KinematicsState:
+        return KinematicsState(capture_attrs(self.kin, self._SHARED))
+
+    @classmethod
+    def from_state(cls, params: KinematicsParams, state: KinematicsState) -> "KinematicsStage":
+        stage = cls(params)
+        restore_attrs(stage.kin, state)
+        return stage
+
+    def step(self, x: RawFrame) -> list[SegmentStates]:
+        return _rows(self.kin.step(x.t, x.proximal, x.distal))
+
+    def flush(self) -> list[SegmentStates]:
+        return _rows(self.kin.flush())
+
+    @property
+    def names(self) -> tuple:
+        return self.kin.names
+
+    @property
+    def stats(self) -> dict:
+        return self.kin.stats
+
+    @property
+    def gaps(self) -> list:
+        return self.kin.gaps
 
 
 # ----------------------------------------------------------------------------- filter design
@@ -446,8 +550,9 @@ class FixedLagKinematics:
     ``max_gap + 1`` lets every fillable gap be filled before its frames fall due.
     """
 
-    def __init__(self, com_fraction, rate_hz: float, cutoff_hz: float = 6.0, order: int = 4,
-                 lag_frames: int = 20, max_gap: int = 15, *, names=None, floor_y: float = 0.0,
+    def __init__(self, com_fraction, rate_hz: float, cutoff_hz: float = KinematicsParams.cutoff_hz,
+                 order: int = KinematicsParams.order, lag_frames: int = KinematicsParams.lag_frames,
+                 max_gap: int = KinematicsParams.max_gap, *, names=None, floor_y: float = 0.0,
                  padlen: int | None = None, min_run: int = 3, time_tol: float = 0.25,
                  estimator: str = "butterworth", estimator_params=None):
         from .estimators import check_estimator

@@ -19,7 +19,7 @@ Two batch flavours:
 from __future__ import annotations
 
 import math
-from collections import deque
+from collections import OrderedDict, deque
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping
@@ -30,14 +30,17 @@ import yaml
 from .body import BodyModel
 from .energetics import MeeAccumulator, MeeResult, MeeSample, mee_per_cycle
 from .errors import ConfigError, DataError
-from .gait import (ContactTracker, GaitEvent, contact_state, cycle_bounds, detect_events,
+from .gait import (ContactParams, ContactStep, ContactTracker, ContactTrackerState, GaitEvent,
+                   GaitParams, contact_state, cycle_bounds, detect_events, heel_strikes,
                    track_contact)
-from .inverse_dynamics import IDResult, InverseDynamicsStream, inverse_dynamics
+from .inverse_dynamics import IDOptions, IDResult, InverseDynamicsStream, inverse_dynamics
 from .estimators import ESTIMATOR_DEFAULTS, check_estimator
-from .kinematics import FixedLagKinematics, estimate_rate, segment_states
-from .screening import FrameScreen, screen_frames
-from .pack import PackIntegrator, PackModel, PackResult, StrapForces, TrunkMotion, pack_frame, \
-    simulate_pack, strap_forces
+from .kinematics import (FixedLagKinematics, KinematicsParams, KinematicsStage, KinematicsState,
+                         estimate_rate, segment_states)
+from .screening import FrameScreen, RawFrame, ScreenParams, ScreenState, screen_frames
+from .pack import PackIntegrator, PackModel, PackParams, PackResult, StrapForces, TrunkMotion, \
+    pack_frame, simulate_pack, strap_forces
+from .stages import field_defaults
 from .types import BodyWrench, ContactState, SegmentFrames, SegmentStates
 
 def _config_dir() -> Path:
@@ -60,19 +63,43 @@ def _config_dir() -> Path:
 CONFIG_DIR = _config_dir()
 DEFAULT_PIPELINE_CONFIG = CONFIG_DIR / "pipeline.yaml"
 
-#: Keys of the pipeline YAML and their defaults (config/pipeline.yaml documents each one).
+@dataclass(frozen=True)
+class CycleParams:
+    """Parameters of the cycle-energetics stage (:class:`CycleEnergetics`), defaults held here:
+    the foot whose heel strikes bound the gait cycles, and the MEE's NaN treatment and history
+    (core/energetics.py ``MeeParams``)."""
+
+    cycle_foot: str = "r"
+    nan: str = "propagate"
+    history: float = 10.0
+
+    def __post_init__(self) -> None:
+        if self.cycle_foot not in ("r", "l"):
+            raise ConfigError(f"gait.cycle_foot = {self.cycle_foot!r}, expected r or l")
+
+
+_KIN_KEYS = ("cutoff_hz", "order", "max_gap", "lag_frames", "estimator")
+_GAIT_KEYS = ("confirm_frames", "window_s", "min_excursion", "hs_offset_s", "to_offset_s",
+              "predict_frames")
+_CONTACT_KEYS = ("ds_default_s", "ds_history")
+_ID_KEYS = ("transfer", "r_to", "cop_rule")
+_SCREEN_KEYS = ("length_tol_frac", "length_tol_m", "max_speed", "max_omega")
+_KD = field_defaults(KinematicsParams, _KIN_KEYS)
+_PD = field_defaults(PackParams, ("substeps", "start"))
+_ID = field_defaults(IDOptions, _ID_KEYS)
+
+#: Keys of the pipeline YAML and their defaults (config/pipeline.yaml documents each one). The
+#: values are the stages' params defaults (KinematicsParams, GaitParams, ContactParams,
+#: CycleParams, PackParams, IDOptions, ScreenParams): one place for each default.
 _DEFAULTS: dict[str, dict[str, Any]] = {
     "body": {"model": "body_model.yaml", "mass": None},
-    "kinematics": {"cutoff_hz": 6.0, "order": 4, "max_gap": 15, "lag_frames": 12,
-                   "estimator": "butterworth",
-                   **{k: v for d in ESTIMATOR_DEFAULTS.values() for k, v in d.items()}},
-    "gait": {"confirm_frames": 2, "window_s": 1.0, "min_excursion": 0.1,
-             "hs_offset_s": 0.0, "to_offset_s": 0.0, "predict_frames": 0,
-             "ds_default_s": 0.12, "ds_history": 3, "cycle_foot": "r"},
-    "pack": {"enabled": True, "model": "pack.yaml", "substeps": 4, "start": "rest"},
-    "inverse_dynamics": {"transfer": "linear", "r_to": 0.35, "cop_rule": "cop"},
-    "screening": {"enabled": True, "length_tol_frac": 0.15, "length_tol_m": 0.03,
-                  "max_speed": 12.0, "max_omega": 40.0},
+    "kinematics": {**_KD, **{k: v for d in ESTIMATOR_DEFAULTS.values() for k, v in d.items()}},
+    "gait": {**field_defaults(GaitParams, _GAIT_KEYS),
+             **field_defaults(ContactParams, _CONTACT_KEYS),
+             **field_defaults(CycleParams, ("cycle_foot",))},
+    "pack": {"enabled": True, "model": "pack.yaml", **_PD},
+    "inverse_dynamics": dict(_ID),
+    "screening": {"enabled": True, **field_defaults(ScreenParams, _SCREEN_KEYS)},
 }
 
 
@@ -82,33 +109,51 @@ class PipelineConfig:
 
     body: BodyModel
     pack: PackModel | None
-    cutoff_hz: float = 6.0
-    order: int = 4
-    max_gap: int = 15
-    lag_frames: int | None = 12
-    estimator: str = "butterworth"
+    cutoff_hz: float = _KD["cutoff_hz"]
+    order: int = _KD["order"]
+    max_gap: int = _KD["max_gap"]
+    lag_frames: int | None = _KD["lag_frames"]
+    estimator: str = _KD["estimator"]
     estimator_params: Mapping[str, Any] = field(default_factory=dict)
-    substeps: int = 4
-    pack_start: str = "rest"
-    transfer: str = "linear"
-    r_to: float = 0.35
-    cop_rule: str = "cop"
+    substeps: int = _PD["substeps"]
+    pack_start: str = _PD["start"]
+    transfer: str = _ID["transfer"]
+    r_to: float = _ID["r_to"]
+    cop_rule: str = _ID["cop_rule"]
     gait: Mapping[str, Any] = field(default_factory=lambda: dict(_DEFAULTS["gait"]))
     screening: Mapping[str, Any] | None = field(
         default_factory=lambda: {k: v for k, v in _DEFAULTS["screening"].items()
                                  if k != "enabled"})
 
-    def make_kinematics(self, names, rate_hz: float, floor_y: float = 0.0) -> FixedLagKinematics:
-        """The streaming kinematics stage of this config (estimator, lag; core/estimators.py)."""
+    def kinematics_params(self, names, rate_hz: float, floor_y: float = 0.0) -> KinematicsParams:
+        """The kinematics stage's params for a stream of segments ``names`` at ``rate_hz``."""
         names = tuple(names)
-        return FixedLagKinematics(self.body.com_fractions(names), rate_hz, self.cutoff_hz,
-                                  self.order, lag_frames=self.lag_frames, max_gap=self.max_gap,
-                                  names=names, floor_y=floor_y, estimator=self.estimator,
-                                  estimator_params=self.estimator_params)
+        return KinematicsParams(self.body.com_fractions(names), rate_hz, names, floor_y,
+                                self.cutoff_hz, self.order, self.lag_frames, self.max_gap,
+                                estimator=self.estimator,
+                                estimator_params=self.estimator_params)
+
+    def contact_stage_params(self, rate_hz: float) -> ContactParams:
+        """The contact stage's params (gait events and contact state) at ``rate_hz``."""
+        return ContactParams(GaitParams(rate_hz, **self.detector_params), **self.contact_params)
+
+    @property
+    def screen_params(self) -> ScreenParams | None:
+        """The jump screen's params, or None when screening is disabled."""
+        return None if self.screening is None else ScreenParams(**self.screening)
+
+    @property
+    def cycle_params(self) -> CycleParams:
+        return CycleParams(self.gait["cycle_foot"])
+
+    def make_kinematics(self, names, rate_hz: float, floor_y: float = 0.0) -> FixedLagKinematics:
+        """The streaming kinematics of this config (estimator, lag; core/estimators.py)."""
+        return KinematicsStage(self.kinematics_params(names, rate_hz, floor_y)).kin
 
     def make_screen(self, n_segments: int) -> FrameScreen | None:
         """The jump screen of raw frames (core/screening.py), or None when disabled."""
-        return None if self.screening is None else FrameScreen(n_segments, **self.screening)
+        p = self.screen_params
+        return None if p is None else FrameScreen.from_params(n_segments, p)
 
     @property
     def id_params(self) -> dict[str, Any]:
@@ -262,12 +307,6 @@ class TrialResult:
         return self.states.t
 
 
-def heel_strikes(events: list[GaitEvent], foot: str = "r") -> list[float]:
-    """Times of one foot's heel strikes: the bounds of the gait cycles for MEE (the streaming
-    energetics closes a cycle at each of them, so batch and streaming agree)."""
-    return [e.t for e in events if e.foot == foot and e.kind == "HS"]
-
-
 def first_cycle_rows(t: np.ndarray, bounds: list[tuple[float, float]]) -> tuple[int, int] | None:
     """Frame rows (i0, i1) nearest the first complete gait cycle's bounds, or None."""
     for a, b in bounds:
@@ -386,9 +425,304 @@ class FrameResult:
     id: IDResult                     # N = 1
 
 
-class StreamingPipeline:
-    """Frame-by-frame form of :func:`run_batch` with ``lag_frames = L`` (same classes as the nodes).
+@dataclass(frozen=True)
+class MocapFrame:
+    """One raw frame as it arrives: time, segment names, proximal and distal endpoints (S, 2)
+    and the floor height (the input of :class:`KinematicsContact`)."""
 
+    t: float
+    proximal: Any
+    distal: Any
+    names: tuple
+    floor_y: float = 0.0
+
+
+@dataclass(frozen=True)
+class KinematicsRow:
+    """One output row of :class:`KinematicsContact`: the filtered states of the frame that fell
+    due from the kinematics (N = 1; None for the contact-only rows of ``flush``) and what the
+    contact stage answered to it (events confirmed, the contact of the frame that fell due)."""
+
+    states: SegmentStates | None
+    contact: ContactStep
+
+
+@dataclass(frozen=True)
+class KinematicsContactParams:
+    """Parameters of :class:`KinematicsContact`: the analysis config (screening, kinematics,
+    gait sections; the body's COM fractions) and the frame rate."""
+
+    config: PipelineConfig
+    rate_hz: float
+
+    def __post_init__(self) -> None:
+        if self.config.lag_frames is None:
+            raise ConfigError("streaming kinematics need a fixed lag (kinematics.lag_frames), "
+                              "not zero-phase")
+
+
+@dataclass(frozen=True, eq=False)
+class KinematicsContactState:
+    """State of :class:`KinematicsContact`: the segment names and floor it was bound to (None
+    before the first frame), and its three stages' states."""
+
+    names: tuple | None
+    floor_y: float
+    screen: ScreenState | None
+    kinematics: KinematicsState | None
+    contact: ContactTrackerState
+
+
+class KinematicsContact:
+    """The front of the streaming chain, one composite stage (core/stages.py): jump screening
+    (``FrameScreen``) -> fixed-lag kinematics (``KinematicsStage``) -> gait events and contact
+    (``ContactTracker``). What the kinematics node runs, and the first link of
+    :class:`StreamingPipeline`.
+
+    ``step(MocapFrame)`` returns the :class:`KinematicsRow` of each frame the kinematics emitted
+    (usually one); ``flush()`` the rows of the frames still held (kinematics, then contact).
+    The stages are set up from the first frame (its names and floor; a later change of names
+    is refused, DataError), or at once when ``names`` is given.
+    """
+
+    def __init__(self, params: KinematicsContactParams, names=None, floor_y: float = 0.0):
+        self.params = params
+        self.names: tuple | None = None
+        self.floor_y = float(floor_y)
+        self.screen: FrameScreen | None = None
+        self.kinematics: KinematicsStage | None = None
+        self.contact = ContactTracker.from_params(params.config.contact_stage_params(
+            params.rate_hz))
+        if names is not None:
+            self._bind(tuple(names), float(floor_y))
+
+    from_params = classmethod(lambda cls, params: cls(params))
+
+    def _bind(self, names: tuple, floor_y: float) -> None:
+        cfg = self.params.config
+        self.names, self.floor_y = names, floor_y
+        sp = cfg.screen_params
+        self.screen = None if sp is None else FrameScreen.from_params(len(names), sp)
+        self.kinematics = KinematicsStage(cfg.kinematics_params(names, self.params.rate_hz,
+                                                                floor_y))
+
+    @property
+    def state(self) -> KinematicsContactState:
+        return KinematicsContactState(
+            self.names, self.floor_y, None if self.screen is None else self.screen.state,
+            None if self.kinematics is None else self.kinematics.state, self.contact.state)
+
+    @classmethod
+    def from_state(cls, params: KinematicsContactParams,
+                   state: KinematicsContactState) -> "KinematicsContact":
+        st = cls(params, state.names, state.floor_y)
+        if state.screen is not None:
+            st.screen = FrameScreen.from_state(st.screen.params, state.screen)
+        if state.kinematics is not None:
+            st.kinematics = KinematicsStage.from_state(st.kinematics.params, state.kinematics)
+        st.contact = ContactTracker.from_state(st.contact.params, state.contact)
+        return st
+
+    def _rows(self, states: list[SegmentStates]) -> list[KinematicsRow]:
+        return [KinematicsRow(st, self.contact.step(st)) for st in states]
+
+    def step(self, x: MocapFrame) -> list[KinematicsRow]:
+        names = tuple(x.names)
+        if self.names is None:
+            self._bind(names, float(x.floor_y))
+        elif names != self.names:
+            raise DataError(f"segment names changed from {self.names} to {names}")
+        frame = RawFrame(x.t, x.proximal, x.distal)
+        if self.screen is not None:
+            frame = RawFrame(x.t, *self.screen.step(frame))
+        return self._rows(self.kinematics.step(frame))
+
+    def flush(self) -> list[KinematicsRow]:
+        if self.kinematics is None:
+            return []
+        rows = self._rows(self.kinematics.flush())
+        return rows + [KinematicsRow(None, c) for c in self.contact.flush()]
+
+
+@dataclass(frozen=True)
+class JoinParams:
+    """Parameters of :class:`FrameJoin`: whether a pack wrench is part of a frame, and how many
+    partial frames are held before the oldest is evicted (counted)."""
+
+    with_pack: bool
+    cache_frames: int = 240
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.cache_frames, int) and self.cache_frames >= 1):
+            raise ConfigError(f"FrameJoin: cache_frames = {self.cache_frames!r}, expected an "
+                              "integer >= 1")
+
+
+@dataclass(frozen=True)
+class FramePart:
+    """One part of a frame for :class:`FrameJoin`: the frame's stamp ``key`` (its time, or the
+    stamp in integer ns), ``kind`` "kin" (filtered states), "phase" (contact) or "pack" (pack
+    output), the value, and for "kin" whether the kinematics are valid (invalid kinematics have
+    no pack output: the frame completes without it)."""
+
+    key: Any
+    kind: str
+    value: Any
+    valid: bool = True
+
+
+@dataclass(frozen=True)
+class JoinState:
+    """State of :class:`FrameJoin`: the partial frames held, oldest first, and the evictions."""
+
+    held: tuple = ()
+    evicted: int = 0
+
+
+class FrameJoin:
+    """The parts of each frame (states, contact, pack) joined by stamp, the stage before the
+    inverse dynamics (core/stages.py). ``step(FramePart)`` returns the frames this part
+    completed (a list of {kind: value}; a frame is complete with its states and its contact,
+    plus its pack output when a pack is carried and the states are valid); the oldest partial
+    frame beyond ``cache_frames`` is evicted and counted (``evicted``). ``flush()`` -> [] and
+    counts the partial frames left as evicted."""
+
+    def __init__(self, params: JoinParams):
+        self.params = params
+        self.held: OrderedDict = OrderedDict()     # key -> {kind: value}
+        self._valid: dict = {}
+        self.evicted = 0
+
+    from_params = classmethod(lambda cls, params: cls(params))
+
+    @property
+    def state(self) -> JoinState:
+        return JoinState(tuple((k, tuple(v.items()), self._valid.get(k, True))
+                               for k, v in self.held.items()), self.evicted)
+
+    @classmethod
+    def from_state(cls, params: JoinParams, state: JoinState) -> "FrameJoin":
+        j = cls(params)
+        for k, parts, valid in state.held:
+            j.held[k] = dict(parts)
+            j._valid[k] = valid
+        j.evicted = state.evicted
+        return j
+
+    def _complete(self, key, parts: dict) -> bool:
+        if "kin" not in parts or "phase" not in parts:
+            return False
+        return not self.params.with_pack or "pack" in parts or not self._valid.get(key, True)
+
+    def step(self, x: FramePart) -> list[dict]:
+        parts = self.held.setdefault(x.key, {})
+        parts[x.kind] = x.value
+        if x.kind == "kin":
+            self._valid[x.key] = bool(x.valid)
+        out = []
+        if self._complete(x.key, parts):
+            del self.held[x.key]
+            self._valid.pop(x.key, None)
+            out.append(parts)
+        while len(self.held) > self.params.cache_frames:
+            k, _ = self.held.popitem(last=False)
+            self._valid.pop(k, None)
+            self.evicted += 1
+        return out
+
+    def flush(self) -> list:
+        self.evicted += len(self.held)
+        self.held.clear()
+        self._valid.clear()
+        return []
+
+
+@dataclass(frozen=True)
+class CycleInput:
+    """Input of :class:`CycleEnergetics`: gait events that became known and/or one joint-power
+    sample (t, (J,) W) with the joints' names (both None for events alone)."""
+
+    t: float | None = None
+    power: Any = None
+    events: tuple = ()
+    joint_names: tuple | None = None
+
+
+@dataclass(frozen=True)
+class CycleState:
+    """State of :class:`CycleEnergetics`: the MEE accumulator's state and joints (None before
+    the first power sample) and the cycle bounds received before it."""
+
+    mee: Any = None
+    joint_names: tuple | None = None
+    n_joints: int | None = None
+    pending: tuple = ()
+
+
+class CycleEnergetics:
+    """MEE per gait cycle from joint power and gait events, the last stage (core/stages.py):
+    the heel strikes of ``cycle_foot`` bound the cycles (the batch's rule:
+    ``gait.heel_strikes`` -> ``mee_per_cycle``), fed to a :class:`MeeAccumulator` with the
+    power samples. ``step(CycleInput)`` returns the cycles completed. The accumulator is set up
+    from the first power sample (its joints) unless ``joint_names`` is given; bounds that come
+    before are held and applied first. ``flush()`` -> [] (a cycle without its closing heel
+    strike is not complete; the accumulator counts it)."""
+
+    def __init__(self, params: CycleParams, joint_names=None, n_joints: int | None = None):
+        self.params = params
+        self.acc: MeeAccumulator | None = None
+        self._pending: list[float] = []
+        if joint_names is not None or n_joints is not None:
+            self._bind(joint_names, n_joints)
+
+    from_params = classmethod(lambda cls, params: cls(params))
+
+    def _bind(self, joint_names, n_joints) -> None:
+        names = None if joint_names is None else tuple(joint_names)
+        J = len(names) if names is not None else int(n_joints)
+        self.acc = MeeAccumulator(J, names, self.params.nan, self.params.history)
+
+    @property
+    def state(self) -> CycleState:
+        if self.acc is None:
+            return CycleState(pending=tuple(self._pending))
+        return CycleState(self.acc.state, self.acc.joint_names, self.acc.J)
+
+    @classmethod
+    def from_state(cls, params: CycleParams, state: CycleState) -> "CycleEnergetics":
+        c = cls(params)
+        c._pending = list(state.pending)
+        if state.mee is not None:
+            c.acc = MeeAccumulator.from_state(
+                MeeAccumulator(state.n_joints, state.joint_names, params.nan,
+                               params.history).params, state.mee)
+        return c
+
+    def step(self, x: CycleInput) -> list:
+        bounds = heel_strikes(x.events, self.params.cycle_foot)
+        if self.acc is None:
+            if x.power is None:
+                self._pending.extend(bounds)
+                return []
+            self._bind(x.joint_names, len(x.power))
+            held, self._pending = tuple(self._pending), []
+            out = list(self.acc.step(MeeSample(bounds=held))) if held else []
+            return out + list(self.acc.step(MeeSample(x.t, x.power, tuple(bounds))))
+        if x.power is None and not bounds:
+            return []
+        return list(self.acc.step(MeeSample(x.t, x.power, tuple(bounds))))
+
+    def flush(self) -> list:
+        return []
+
+
+class StreamingPipeline:
+    """Frame-by-frame form of :func:`run_batch` with ``lag_frames = L``: the chain of stages the
+    graph's nodes run, one per node.
+
+    :class:`KinematicsContact` (screening, kinematics, contact) -> ``pack_frame`` (pack, eqs
+    4-9, and straps) -> :class:`FrameJoin` (states + contact + pack of a frame) ->
+    ``InverseDynamicsStream`` (eqs 1, 3) -> :class:`CycleEnergetics` (MEE per cycle).
     ``step(t, proximal, distal)`` returns the FrameResults that fell due (usually one, for the
     frame ``L + confirm_frames`` frames back) and the cycles completed (``completed``: the last
     ``keep_cycles`` of them, so a long stream keeps bounded memory).
@@ -401,65 +735,67 @@ class StreamingPipeline:
             raise ConfigError("StreamingPipeline needs a fixed lag (lag_frames), not zero-phase")
         self.cfg = cfg
         self.names = tuple(names)
-        self.kin = cfg.make_kinematics(self.names, rate_hz, floor_y)
-        self.contact = ContactTracker(rate_hz, **cfg.detector_params, **cfg.contact_params)
-        self.pack = PackIntegrator(cfg.pack, cfg.substeps, cfg.pack_start) \
+        self.floor_y = float(floor_y)
+        self.front = KinematicsContact(KinematicsContactParams(cfg, rate_hz), self.names,
+                                       self.floor_y)
+        self.pack = PackIntegrator.from_params(PackParams(cfg.pack, cfg.substeps, cfg.pack_start)) \
             if cfg.pack is not None else None
+        self.join = FrameJoin(JoinParams(with_pack=self.pack is not None))
         self.id = InverseDynamicsStream(cfg.body, self.names, **cfg.id_params)
-        self.screen = cfg.make_screen(len(self.names))
-        rb = cfg.body.resolve(self.names)
-        self.mee = MeeAccumulator(len(rb.joints), rb.joint_names)
-        self._held: dict[float, tuple] = {}   # t -> (states, pack sample, straps)
+        self.cycles = CycleEnergetics(cfg.cycle_params, cfg.body.resolve(self.names).joint_names)
         self.completed: deque = deque(maxlen=int(keep_cycles))
-        self._cycle_foot = cfg.gait["cycle_foot"]
-        self._bounds: list[float] = []       # cycle bounds (heel strikes) not yet given to MEE
 
-    def _after_kinematics(self, states: SegmentStates) -> list[FrameResult]:
+    # the stages inside, by their older names
+    kin = property(lambda self: self.front.kinematics.kin)
+    screen = property(lambda self: self.front.screen)
+    contact = property(lambda self: self.front.contact)
+    mee = property(lambda self: self.cycles.acc)
+    _held = property(lambda self: self.join.held)
+
+    def _chain(self, rows: list[KinematicsRow]) -> list[FrameResult]:
         out: list[FrameResult] = []
-        for i in range(len(states)):
-            st = states.take(slice(i, i + 1))
-            sample = straps = None
-            if self.pack is not None and bool(st.valid[0]):
-                sample, straps = pack_frame(self.pack, st)
-            self._held[float(st.t[0])] = (st, sample, straps)
-            contact, events = self.contact.step(st)
-            self._bounds.extend(heel_strikes(events, self._cycle_foot))   # the batch's rule
-            if contact is not None:
-                out.append(self._finish(self.contact.t_out, contact))
-        if self._bounds:                 # bounds with no frame due yet: close them now
-            self.completed.extend(self.mee.step(MeeSample(bounds=tuple(self._bounds))))
-            self._bounds.clear()
+        for row in rows:
+            st = row.states
+            if st is not None:
+                t = float(st.t[0])
+                valid = bool(st.valid[0])
+                self.join.step(FramePart(t, "kin", st, valid))
+                if self.pack is not None and valid:
+                    self.join.step(FramePart(t, "pack", pack_frame(self.pack, st)))
+            c = row.contact
+            if c.events:
+                self.completed.extend(self.cycles.step(CycleInput(events=c.events)))
+            if c.contact is not None:
+                for parts in self.join.step(FramePart(c.t, "phase", c.contact)):
+                    out.append(self._finish(c.t, parts))
         return out
 
-    def _finish(self, t: float, contact: ContactState) -> FrameResult:
-        st, sample, straps = self._held.pop(t)
-        wrench = sample.wrench if sample is not None else None
-        res = self.id.step(st, contact, wrench)
-        self.completed.extend(self.mee.step(MeeSample(t, res.joint_power[0],
-                                                      tuple(self._bounds))))
-        self._bounds.clear()
+    def _finish(self, t: float, parts: dict) -> FrameResult:
+        st, contact = parts["kin"], parts["phase"]
+        sample, straps = parts.get("pack", (None, None))
+        res = self.id.step(st, contact, sample.wrench if sample is not None else None)
+        self.completed.extend(self.cycles.step(CycleInput(t, res.joint_power[0])))
         return FrameResult(t=t, states=st, contact=contact, pack=sample, straps=straps, id=res)
 
     def step(self, t: float, proximal, distal) -> list[FrameResult]:
-        if self.screen is not None:
-            proximal, distal = self.screen.step(t, proximal, distal)
-        states = self.kin.step(t, proximal, distal)
-        return self._after_kinematics(states) if states is not None else []
+        return self._chain(self.front.step(MocapFrame(t, proximal, distal, self.names,
+                                                      self.floor_y)))
 
     def flush(self) -> list[FrameResult]:
-        out: list[FrameResult] = []
-        states = self.kin.flush()
-        if states is not None:
-            out.extend(self._after_kinematics(states))
-        ts, contact = self.contact.flush()
-        for i, t in enumerate(ts):
-            out.append(self._finish(t, ContactState(
-                stance=contact.stance[i:i + 1], ds_progress=contact.ds_progress[i:i + 1],
-                leading=contact.leading[i:i + 1], ds_duration=contact.ds_duration[i:i + 1])))
-        return out
+        return self._chain(self.front.flush())
 
 
 # ----------------------------------------------------------------------------- looping
+def loop_cycle_rows(frames: SegmentFrames, cfg: PipelineConfig) -> tuple[int, int] | None:
+    """Rows (i0, i1) of the first complete gait cycle of a trial, the cycle a looped replay
+    repeats: zero-phase kinematics (``segment_states``), gait events (``detect_events``), the
+    heel strikes of ``gait.cycle_foot`` and :func:`first_cycle_rows`; None when there is none."""
+    st = segment_states(frames, cfg.body.com_fractions(frames.names), cfg.cutoff_hz, cfg.order,
+                        cfg.max_gap)
+    hs = heel_strikes(detect_events(st, **cfg.detector_params), cfg.gait["cycle_foot"])
+    return first_cycle_rows(st.t, list(zip(hs[:-1], hs[1:])))
+
+
 def loop_frames(frames: SegmentFrames, i0: int, i1: int, repeats: int) -> SegmentFrames:
     """Frames i0..i1-1 (one gait cycle) repeated ``repeats`` times, seamlessly stitched.
 

@@ -169,6 +169,13 @@ class ContactState:
     def __len__(self) -> int:
         return int(np.asarray(self.stance).shape[0])
 
+    def take(self, rows) -> "ContactState":
+        """A new ContactState holding the given frame rows (slice, index array or mask)."""
+        return ContactState(stance=np.asarray(self.stance)[rows],
+                            ds_progress=np.asarray(self.ds_progress)[rows],
+                            leading=np.asarray(self.leading)[rows],
+                            ds_duration=np.asarray(self.ds_duration)[rows])
+
 
 @dataclass
 class BodyWrench:

@@ -31,7 +31,7 @@ from pathlib import Path
 
 from ..core.errors import ConfigError, DataError
 from ..core.pack import PackModel
-from ..core.pipeline import (PipelineConfig, first_cycle_rows, load_config, loop_frames)
+from ..core.pipeline import PipelineConfig, load_config, loop_cycle_rows, loop_frames
 from ..core.types import SegmentFrames
 
 NODE_NAMES = ("source", "kinematics", "pack", "inverse_dynamics", "energetics", "viz",
@@ -125,14 +125,7 @@ def loop_bag(frames: SegmentFrames, spec: GraphSpec, cfg: PipelineConfig):
     """The bag's frames, or (``spec.loop`` > 1) its first complete gait cycle looped."""
     info: dict = {"bag": str(spec.bag), "bag_frames": len(frames), "loop": spec.loop}
     if spec.loop and spec.loop > 1:
-        from ..core.gait import detect_events
-        from ..core.kinematics import segment_states
-        from ..core.pipeline import heel_strikes
-        st = segment_states(frames, cfg.body.com_fractions(frames.names), cfg.cutoff_hz,
-                            cfg.order, cfg.max_gap)
-        ev = detect_events(st, **cfg.detector_params)
-        hs = heel_strikes(ev, cfg.gait["cycle_foot"])
-        rows = first_cycle_rows(st.t, list(zip(hs[:-1], hs[1:])))
+        rows = loop_cycle_rows(frames, cfg)
         if rows is None:
             raise DataError(f"{spec.bag}: no complete gait cycle to loop (--loop needs one)")
         frames = loop_frames(frames, rows[0], rows[1], int(spec.loop))

@@ -15,11 +15,9 @@ every frame of the stream has an answer.
 
 from __future__ import annotations
 
-from collections import OrderedDict
-
 from ..core.errors import LoadCarriageError
 from ..core.inverse_dynamics import InverseDynamicsStream
-from ..core.pipeline import PipelineConfig
+from ..core.pipeline import FrameJoin, FramePart, JoinParams, PipelineConfig
 from . import convert
 from .common import (T_GAIT_PHASE, T_GROUND_LEFT, T_GROUND_RIGHT, T_JOINT_LOADS, T_KINEMATICS,
                      T_PACK_WRENCH, GraphNode, declare_pipeline_params)
@@ -39,7 +37,7 @@ class InverseDynamicsNode(GraphNode):
         self.cfg = cfg
         self.stream = InverseDynamicsStream(cfg.body, **cfg.id_params)
         self.with_pack = bool(with_pack)
-        self._parts: OrderedDict[int, dict] = OrderedDict()
+        self.join = FrameJoin(JoinParams(self.with_pack, self.cache_frames))   # core's join
         self.pub_right = self.output(T_GROUND_RIGHT, GroundReaction)
         self.pub_left = self.output(T_GROUND_LEFT, GroundReaction)
         self.pub_joints = self.output(T_JOINT_LOADS, JointLoads)
@@ -50,24 +48,12 @@ class InverseDynamicsNode(GraphNode):
             self.input(T_PACK_WRENCH, WrenchStamped, lambda m: self._part(m, "pack"), pack_node)
         self.notes["join_evicted"] = 0
 
-    def _needed(self, parts: dict) -> bool:
-        if "kin" not in parts or "phase" not in parts:
-            return False
-        if not self.with_pack:
-            return True
-        # invalid kinematics have no pack output: solve (and reject) without it
-        return "pack" in parts or not parts["kin"].valid
-
     def _part(self, msg, kind: str) -> None:
         key = convert.time_key(msg.header.stamp)
-        parts = self._parts.setdefault(key, {})
-        parts[kind] = msg
-        if self._needed(parts):
-            del self._parts[key]
+        valid = bool(msg.valid) if kind == "kin" else True
+        for parts in self.join.step(FramePart(key, kind, msg, valid)):
             self._solve(parts)
-        while len(self._parts) > self.cache_frames:
-            self._parts.popitem(last=False)
-            self.notes["join_evicted"] += 1
+        self.notes["join_evicted"] = self.join.evicted
 
     def _solve(self, parts: dict) -> None:
         kin = parts["kin"]
@@ -90,19 +76,18 @@ class InverseDynamicsNode(GraphNode):
         self.send(self.pub_joints, joints)
 
     def finish(self) -> None:
-        if self._parts:
-            self.notes["join_evicted"] += len(self._parts)
-            self._parts.clear()
+        self.join.flush()                      # partial frames left: counted as evicted
+        self.notes["join_evicted"] = self.join.evicted
 
     def status_values(self):
         waiting = {}
-        for parts in self._parts.values():
+        for parts in self.join.held.values():
             for kind in ("kin", "phase", "pack"):
                 if kind == "pack" and not self.with_pack:
                     continue
                 if kind not in parts:
                     waiting[kind] = waiting.get(kind, 0) + 1
         names = {"kin": "kinematics", "phase": "gait_phase", "pack": "pack/wrench"}
-        out = {"join cache": len(self._parts), "join evicted": self.notes["join_evicted"]}
+        out = {"join cache": len(self.join.held), "join evicted": self.join.evicted}
         out.update({f"frames waiting for {names[k]}": n for k, n in waiting.items()})
         return out

@@ -9,16 +9,18 @@ out: /loadcarriage/kinematics   SegmentKinematics (filtered, with derivatives; f
 
 from __future__ import annotations
 
-from ..core.errors import DataError, LoadCarriageError
-from ..core.gait import ContactTracker
-from ..core.kinematics import FixedLagKinematics
-from ..core.pipeline import PipelineConfig
+from ..core.errors import LoadCarriageError
+from ..core.pipeline import KinematicsContact, KinematicsContactParams, MocapFrame, PipelineConfig
 from . import convert
 from .common import (T_GAIT_EVENTS, T_GAIT_PHASE, T_KINEMATICS, T_SEGMENTS, GraphNode,
                      declare_pipeline_params)
 
 
 class KinematicsNode(GraphNode):
+    """Message conversion around one core stage, ``core.pipeline.KinematicsContact``
+    (screening -> fixed-lag kinematics -> gait events and contact), as StreamingPipeline runs
+    it."""
+
     def __init__(self, cfg: PipelineConfig, rate_hz: float, *, upstream: str = "source",
                  name: str = "kinematics", **kw):
         super().__init__(name, role="kinematics", **kw)
@@ -26,8 +28,7 @@ class KinematicsNode(GraphNode):
         cfg = declare_pipeline_params(self, cfg)   # kinematics.*, gait.*, screening.*
         self.cfg = cfg
         self.rate_hz = float(rate_hz)
-        self.kin: FixedLagKinematics | None = None
-        self.tracker = ContactTracker(self.rate_hz, **cfg.detector_params, **cfg.contact_params)
+        self.stage = KinematicsContact(KinematicsContactParams(cfg, self.rate_hz))
         self.pub_kin = self.output(T_KINEMATICS, SegmentKinematics)
         self.pub_events = self.output(T_GAIT_EVENTS, GaitEvent)
         self.pub_phase = self.output(T_GAIT_PHASE, GaitPhase)
@@ -35,39 +36,27 @@ class KinematicsNode(GraphNode):
         self._frame_of: dict[float, int] = {}   # emitted time -> frame number (bounded below)
         self._next_frame = 0
 
-    def _make(self, names, floor_y):
-        self.screen = self.cfg.make_screen(len(names))
-        self.kin = self.cfg.make_kinematics(names, self.rate_hz, floor_y)
-
     def on_frame(self, msg) -> None:
         try:
             t, names, prox, dist, floor_y = convert.raw_from_msg(msg)
-            if self.kin is None:
-                self._make(names, floor_y)
-            elif names != self.kin.names:
-                raise DataError(f"segment names changed from {self.kin.names} to {names}")
-            if self.screen is not None:
-                prox, dist = self.screen.step(t, prox, dist)
-            states = self.kin.step(t, prox, dist)
+            rows = self.stage.step(MocapFrame(t, prox, dist, names, floor_y))
         except LoadCarriageError as exc:
             self.reject(f"frame {msg.frame}", exc)
             return
-        if states is not None:
-            self._emit(states)
+        self._emit(rows)
 
-    def _emit(self, states) -> None:
-        for i in range(len(states)):
-            st = states.take(slice(i, i + 1))
-            t = float(st.t[0])
-            k = self._next_frame
-            self._next_frame += 1
-            self._frame_of[t] = k
-            self.send(self.pub_kin, convert.states_to_msg(st, 0, k))
-            contact, events = self.tracker.step(st)
-            for ev in events:
+    def _emit(self, rows) -> None:
+        for row in rows:
+            if row.states is not None:
+                t = float(row.states.t[0])
+                k = self._next_frame
+                self._next_frame += 1
+                self._frame_of[t] = k
+                self.send(self.pub_kin, convert.states_to_msg(row.states, 0, k))
+            for ev in row.contact.events:
                 self.send(self.pub_events, convert.event_to_msg(ev, self._frame_near(ev.t)))
-            if contact is not None:
-                self._send_phase(self.tracker.t_out, contact)
+            if row.contact.contact is not None:
+                self._send_phase(row.contact.t, row.contact.contact)
 
     def _frame_near(self, t: float) -> int:
         return min(self._frame_of, key=lambda s: abs(s - t)) if self._frame_of else 0
@@ -82,26 +71,18 @@ class KinematicsNode(GraphNode):
         self.send(self.pub_phase, convert.contact_to_msg(t, contact, k))
 
     def finish(self) -> None:
-        if self.kin is None:
+        if self.stage.kinematics is None:
             return
-        states = self.kin.flush()
-        if states is not None:
-            self._emit(states)
-        ts, contact = self.tracker.flush()
-        for i, t in enumerate(ts):
-            from ..core.types import ContactState
-            self._send_phase(t, ContactState(
-                stance=contact.stance[i:i + 1], ds_progress=contact.ds_progress[i:i + 1],
-                leading=contact.leading[i:i + 1], ds_duration=contact.ds_duration[i:i + 1]))
-        self.notes["kinematics"] = dict(self.kin.stats)
-        if self.screen is not None:
-            self.notes["screened_segment_frames"] = self.screen.total_rejected
-        self.notes["gait_events"] = len(self.tracker.events)
+        self._emit(self.stage.flush())
+        self.notes["kinematics"] = dict(self.stage.kinematics.stats)
+        if self.stage.screen is not None:
+            self.notes["screened_segment_frames"] = self.stage.screen.total_rejected
+        self.notes["gait_events"] = len(self.stage.contact.events)
 
     def status_values(self):
         out = {"lag (s)": self.cfg.lag_frames / self.rate_hz}
-        if self.kin is not None:
-            out.update({f"kinematics {k}": v for k, v in self.kin.stats.items()})
-        if getattr(self, "screen", None) is not None:
-            out["screened segment-frames (jumps)"] = self.screen.total_rejected
+        if self.stage.kinematics is not None:
+            out.update({f"kinematics {k}": v for k, v in self.stage.kinematics.stats.items()})
+        if self.stage.screen is not None:
+            out["screened segment-frames (jumps)"] = self.stage.screen.total_rejected
         return out
