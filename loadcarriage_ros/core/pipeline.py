@@ -500,11 +500,10 @@ class KinematicsContact:
 
     def _bind(self, names: tuple, floor_y: float) -> None:
         cfg = self.params.config
-        self.names, self.floor_y = names, floor_y
-        sp = cfg.screen_params
+        kin = KinematicsStage(cfg.kinematics_params(names, self.params.rate_hz, floor_y))
+        sp = cfg.screen_params            # (refused names leave the stage unbound: no change)
         self.screen = None if sp is None else FrameScreen.from_params(len(names), sp)
-        self.kinematics = KinematicsStage(cfg.kinematics_params(names, self.params.rate_hz,
-                                                                floor_y))
+        self.kinematics, self.names, self.floor_y = kin, names, floor_y
 
     @property
     def state(self) -> KinematicsContactState:

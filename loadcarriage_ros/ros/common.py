@@ -30,28 +30,11 @@ from rclpy.node import Node
 from ..core.errors import ConfigError
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-NS = "/loadcarriage"          #: default namespace of a graph (``-r __ns:=...`` overrides it)
-T_SEGMENTS = "segments"
-T_KINEMATICS = "kinematics"
-T_GAIT_EVENTS = "gait_events"
-T_GAIT_PHASE = "gait_phase"
-T_PACK_STATE = "pack/state"
-T_PACK_WRENCH = "pack/wrench"
-T_PACK_STRAPS = "pack/straps"
-T_GROUND_RIGHT = "ground/right"
-T_GROUND_LEFT = "ground/left"
-T_JOINT_LOADS = "joint_loads"
-T_ENERGETICS = "energetics"
-CONTROL_TOPIC = "control"
-T_DIAGNOSTICS = "/diagnostics"
-T_CLOCK = "/clock"
-T_TF = "/tf"
-
-#: the data topics of a graph (relative): a publisher on one of them that is not part of the
-#: graph is a foreign feed (another graph, a stray driver) and the graph refuses to start
-DATA_TOPICS = (T_SEGMENTS, T_KINEMATICS, T_GAIT_EVENTS, T_GAIT_PHASE, T_PACK_STATE,
-               T_PACK_WRENCH, T_PACK_STRAPS, T_GROUND_RIGHT, T_GROUND_LEFT, T_JOINT_LOADS,
-               T_ENERGETICS)
+# topic names and the data topics: one place, rclpy-free (ros/topology.py)
+from .topology import (CONTROL_TOPIC, DATA_TOPICS, NS, T_CLOCK, T_DIAGNOSTICS,  # noqa: E402,F401
+                       T_ENERGETICS, T_GAIT_EVENTS, T_GAIT_PHASE, T_GROUND_LEFT, T_GROUND_RIGHT,
+                       T_JOINT_LOADS, T_KINEMATICS, T_PACK_STATE, T_PACK_STRAPS, T_PACK_WRENCH,
+                       T_SEGMENTS, T_TF)
 
 QUEUE_DEPTH = 2000   #: history depth of every data topic (bounded; drops are counted)
 

@@ -33,9 +33,9 @@ from ..core.errors import ConfigError, DataError
 from ..core.pack import PackModel
 from ..core.pipeline import PipelineConfig, load_config, loop_cycle_rows, loop_frames
 from ..core.types import SegmentFrames
+from . import topology
 
-NODE_NAMES = ("source", "kinematics", "pack", "inverse_dynamics", "energetics", "viz",
-              "recorder", "rerun")
+NODE_NAMES = topology.ROLES         #: every node role, in launch order (ros/topology.py)
 RRD_NAME = "dashboard.rrd"   #: the Rerun recording the graph writes into its output folder
 
 
@@ -136,62 +136,22 @@ def loop_bag(frames: SegmentFrames, spec: GraphSpec, cfg: PipelineConfig):
 
 def recorded_topics(cfg: PipelineConfig, *, tf: bool = False):
     """(topic, message class, publishing node) of everything the recorder writes (``tf``: the
-    TF / MarkerArray node runs). /clock is not recorded: it repeats the data's own stamps."""
-    from diagnostic_msgs.msg import DiagnosticArray
-    from geometry_msgs.msg import WrenchStamped
-    from std_msgs.msg import String
-    from loadcarriage_ros.msg import (GaitCycleEnergetics, GaitEvent, GaitPhase, GroundReaction,
-                                      JointLoads, PackState, SegmentKinematics, StrapForces)
-    from . import common as c
-    topics = [(c.T_SEGMENTS, SegmentKinematics, "source"),
-              (c.T_KINEMATICS, SegmentKinematics, "kinematics"),
-              (c.T_GAIT_EVENTS, GaitEvent, "kinematics"), (c.T_GAIT_PHASE, GaitPhase, "kinematics"),
-              (c.T_GROUND_RIGHT, GroundReaction, "inverse_dynamics"),
-              (c.T_GROUND_LEFT, GroundReaction, "inverse_dynamics"),
-              (c.T_JOINT_LOADS, JointLoads, "inverse_dynamics"),
-              (c.T_ENERGETICS, GaitCycleEnergetics, "energetics"),
-              (c.T_DIAGNOSTICS, DiagnosticArray, None), (c.CONTROL_TOPIC, String, None)]
-    if cfg.pack is not None:
-        topics += [(c.T_PACK_STATE, PackState, "pack"), (c.T_PACK_WRENCH, WrenchStamped, "pack"),
-                   (c.T_PACK_STRAPS, StrapForces, "pack")]
-    if tf:
-        from tf2_msgs.msg import TFMessage
-        from visualization_msgs.msg import MarkerArray
-        from . import tf_node as v
-        # /tf and /tf_static are global and shared by every graph of the domain: recorded
-        # like /diagnostics (all of it, not counted as this graph's messages)
-        topics += [(v.T_MARKERS, MarkerArray, "viz"), (v.T_WRENCH_RIGHT, WrenchStamped, "viz"),
-                   (v.T_WRENCH_LEFT, WrenchStamped, "viz"), (v.T_TF, TFMessage, None),
-                   (v.T_TF_STATIC, TFMessage, None)]
-    return topics
+    TF / MarkerArray node runs), from the graph's table (ros/topology.py). /clock is not
+    recorded: it repeats the data's own stamps."""
+    return [(t, topology.message_class(t), pub)
+            for t, pub in topology.recorded_topics(cfg.pack is not None, tf)]
 
 
 def expected_subscribers(cfg: PipelineConfig, spec: GraphSpec | None = None) -> dict[str, int]:
-    """Subscriptions each graph topic has once the whole graph is up (the source waits for them)."""
-    from . import common as c
-    pack = cfg.pack is not None
-    subs = {c.T_SEGMENTS: 2, c.T_KINEMATICS: 3 if pack else 2, c.T_GAIT_PHASE: 2,
-            c.T_GAIT_EVENTS: 2, c.T_JOINT_LOADS: 3, c.T_GROUND_RIGHT: 1, c.T_GROUND_LEFT: 1,
-            c.T_ENERGETICS: 1}
-    if pack:
-        subs.update({c.T_PACK_STATE: 1, c.T_PACK_WRENCH: 2, c.T_PACK_STRAPS: 1})
-    if spec is not None and spec.tf:          # the TF node listens, the recorder records it
-        from . import tf_node as v
-        for t in (c.T_KINEMATICS, c.T_GROUND_RIGHT, c.T_GROUND_LEFT) + \
-                ((c.T_PACK_STATE, c.T_PACK_STRAPS) if pack else ()):
-            subs[t] += 1
-        subs.update({v.T_MARKERS: 1, v.T_WRENCH_RIGHT: 1, v.T_WRENCH_LEFT: 1, v.T_TF: 1,
-                     v.T_TF_STATIC: 1})
-    if spec is not None and spec.rerun:       # the Rerun node listens to the outputs too
-        for t in (c.T_KINEMATICS, c.T_GROUND_RIGHT, c.T_GROUND_LEFT, c.T_JOINT_LOADS,
-                  c.T_ENERGETICS) + ((c.T_PACK_STATE, c.T_PACK_STRAPS) if pack else ()):
-            subs[t] += 1
-    return subs
+    """Subscriptions each graph topic has once the whole graph is up (the source waits for
+    them), from the graph's table (ros/topology.py)."""
+    return topology.expected_subscribers(cfg.pack is not None,
+                                         tf=spec is not None and bool(spec.tf),
+                                         rerun=spec is not None and bool(spec.rerun))
 
 
 def node_names(cfg: PipelineConfig, spec: GraphSpec) -> tuple[str, ...]:
-    return tuple(n for n in NODE_NAMES if (n != "pack" or cfg.pack is not None)
-                 and (n != "rerun" or spec.rerun) and (n != "viz" or spec.tf))
+    return topology.graph_roles(cfg.pack is not None, tf=bool(spec.tf), rerun=bool(spec.rerun))
 
 
 def build_node(name: str, spec: GraphSpec, cfg: PipelineConfig, frames: SegmentFrames | None,

@@ -33,12 +33,8 @@ from ..core.pack import PackModel
 from . import convert
 from .common import (T_GROUND_LEFT, T_GROUND_RIGHT, T_KINEMATICS, T_PACK_STATE, T_PACK_STRAPS,
                      GraphNode)
+from .topology import T_MARKERS, T_TF, T_TF_STATIC, T_WRENCH_LEFT, T_WRENCH_RIGHT  # noqa: F401
 
-T_TF = "/tf"
-T_TF_STATIC = "/tf_static"
-T_MARKERS = "markers"
-T_WRENCH_RIGHT = "ground/right/wrench"
-T_WRENCH_LEFT = "ground/left/wrench"
 WORLD_FRAME = "world"
 
 FORCE_SCALE = 1.0 / 1000.0   #: arrow length per newton in the MarkerArray, m/N (1 m per kN)
