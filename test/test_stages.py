@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from loadcarriage_ros.core.body import BodyModel
+from loadcarriage_ros.core.errors import DataError
 from loadcarriage_ros.core.energetics import MeeAccumulator, MeeParams, MeeSample, mee_per_cycle
 from loadcarriage_ros.core.inverse_dynamics import IDOptions, InverseDynamicsStream
 from loadcarriage_ros.core.pack import (PackIntegrator, PackModel, PackParams, PackState,
@@ -277,7 +278,7 @@ def test_pack_frame_is_trunk_step_straps():
 # ---------------------------------------------------------------- kinematics
 from loadcarriage_ros.core import gait as G                                     # noqa: E402
 from loadcarriage_ros.core.kinematics import (FixedLagKinematics, KinematicsParams,  # noqa: E402
-                                              KinematicsStage, segment_states)
+                                              KinematicsStage, estimate_rate, segment_states)
 from loadcarriage_ros.core.types import ContactState, SegmentStates             # noqa: E402
 
 GAIT_NAMES = ("pelvis", "foot_r", "foot_l")
@@ -463,3 +464,158 @@ def test_contact_tracker_state_round_trip(predict, cut):
     third = G.ContactTracker.from_state(params, snap)
     assert [(o.t, o.events) for o in (third.step(r) for r in rows[cut:])] == \
         [(o.t, o.events) for o in tail[:len(rows) - cut]]
+
+
+# ---------------------------------------------------------------- composite stages (the nodes')
+from loadcarriage_ros.core.pipeline import (CycleEnergetics, CycleInput, CycleParams,  # noqa: E402
+                                            FrameJoin, FramePart, JoinParams, KinematicsContact,
+                                            KinematicsContactParams, MocapFrame, load_config,
+                                            loop_cycle_rows, prepare_batch)
+
+
+def _front_cfg(lag=10, predict=0):
+    return load_config(body_mass=70.0, pack=None,
+                       overrides={"kinematics": {"lag_frames": lag},
+                                  "gait": {"predict_frames": predict}})
+
+
+def _real_frames():
+    """gait2354 (60 Hz, whole body, via the io layer), a jump the screen rejects at row 90."""
+    from conftest import gait2354_frames
+    try:
+        fr = gait2354_frames()
+    except Exception as exc:                     # noqa: BLE001 - ../shared/data not found
+        pytest.skip(f"gait2354 not available: {exc}")
+    prox, dist = fr.proximal.copy(), fr.distal.copy()
+    prox[90, 0] += 0.5
+    dist[90, 0] += 0.5
+    return SegmentFrames(fr.t, fr.names, prox, dist, floor_y=fr.floor_y)
+
+
+def _mocap(fr):
+    return [MocapFrame(fr.t[k], fr.proximal[k], fr.distal[k], fr.names, fr.floor_y)
+            for k in range(len(fr))]
+
+
+@pytest.mark.parametrize("predict", [0, 1])
+def test_kinematics_contact_step_by_step_equals_prepare_batch(predict):
+    """Screening -> kinematics -> contact, frame by frame, is the batch front half with the
+    same lag (screened states, events, each frame's contact), the held frames in flush."""
+    fr = _real_frames()
+    rate = estimate_rate(fr.t)
+    cfg = _front_cfg(predict=predict)
+    stage = KinematicsContact(KinematicsContactParams(cfg, rate))
+    assert isinstance(stage, Stage) and stage.kinematics is None    # bound by the first frame
+    outs, tail = run_stage(stage, _mocap(fr))
+    rows = [r for o in outs for r in o] + tail
+    assert all(r.states is None for r in tail[len(tail) - stage.contact.delay_frames:])
+    ref = prepare_batch(fr, cfg, rate)
+    _assert_states_equal(_cat([r.states for r in rows if r.states is not None]), ref.states)
+    assert stage.screen.total_rejected == ref.screen.total_rejected > 0
+    events = sorted((e for r in rows for e in r.contact.events), key=lambda e: e.t)
+    assert events == ref.events
+    ts, contact = _contact_rows([r.contact for r in rows])
+    np.testing.assert_array_equal(ts, ref.states.t)
+    _assert_contact_equal(contact, ref.contact)
+    with pytest.raises(DataError, match="names changed"):
+        stage.step(MocapFrame(100.0, fr.proximal[0][:2], fr.distal[0][:2], fr.names[:2]))
+
+
+@pytest.mark.parametrize("cut", [1, 5, 91, 160, 299])
+def test_kinematics_contact_state_round_trip(cut):
+    fr = _real_frames()
+    frames = _mocap(fr)
+    params = KinematicsContactParams(_front_cfg(), estimate_rate(fr.t))
+
+    def flat(rows):
+        return [(None if r.states is None else float(r.states.t[0]), r.contact.t,
+                 r.contact.events) for r in rows]
+
+    ref = KinematicsContact(params)
+    whole = [r for f in frames for r in ref.step(f)] + ref.flush()
+    first = KinematicsContact(params)
+    head = [r for f in frames[:cut] for r in first.step(f)]
+    second = KinematicsContact.from_state(params, first.state)
+    got = head + [r for f in frames[cut:] for r in second.step(f)] + second.flush()
+    assert flat(got) == flat(whole)
+    _assert_states_equal(_cat([r.states for r in got if r.states is not None]),
+                         _cat([r.states for r in whole if r.states is not None]))
+    _assert_contact_equal(_contact_rows([r.contact for r in got])[1],
+                          _contact_rows([r.contact for r in whole])[1])
+    assert second.screen.reasons == ref.screen.reasons
+    fresh = KinematicsContact.from_state(params, KinematicsContact(params).state)
+    assert fresh.kinematics is None and fresh.step(frames[0]) == []
+
+
+def test_frame_join_completes_evicts_and_round_trips():
+    join = FrameJoin(JoinParams(with_pack=True, cache_frames=3))
+    assert isinstance(join, Stage)
+    assert join.step(FramePart(1, "kin", "k1")) == []
+    assert join.step(FramePart(1, "phase", "c1")) == []              # waits for the pack
+    assert join.step(FramePart(1, "pack", "p1")) == [{"kin": "k1", "phase": "c1", "pack": "p1"}]
+    assert join.step(FramePart(2, "phase", "c2")) == []              # contact before states
+    # invalid kinematics have no pack output: complete without it
+    assert join.step(FramePart(2, "kin", "k2", valid=False)) == [{"phase": "c2", "kin": "k2"}]
+    for k in range(3, 8):
+        join.step(FramePart(k, "kin", k))
+    assert join.evicted == 2 and list(join.held) == [5, 6, 7]
+    snap = join.state
+    again = FrameJoin.from_state(join.params, snap)
+    assert again.step(FramePart(6, "phase", "c")) == join.step(FramePart(6, "phase", "c")) == []
+    assert again.step(FramePart(6, "pack", "p")) == join.step(FramePart(6, "pack", "p")) == \
+        [{"kin": 6, "phase": "c", "pack": "p"}]
+    assert join.flush() == [] and join.evicted == 4 and not join.held
+    assert FrameJoin(JoinParams(with_pack=False)).step(FramePart(0, "phase", 1)) == []
+
+
+def _events_and_power(seed=3):
+    ev = G.detect_events(_gait_states(), 100.0)
+    t, P = _power(seed, N=400)
+    t = np.arange(400) / 100.0
+    return ev, t, P
+
+
+@pytest.mark.parametrize("late", [0, 4])
+def test_cycle_energetics_equals_mee_per_cycle_of_the_heel_strikes(late):
+    """Heel strikes of the cycle foot close the cycles (the batch's rule): the stage fed the
+    events ``late`` frames after they happened, and events before the first power sample, equals
+    mee_per_cycle on the heel strikes."""
+    ev, t, P = _events_and_power()
+    stage = CycleEnergetics(CycleParams("l"))
+    assert isinstance(stage, Stage) and stage.acc is None
+    ins = [CycleInput(events=tuple(e for e in ev if e.t < 0.5))]      # before any sample
+    for k in range(len(t)):
+        due = tuple(e for e in ev if 0.5 <= e.t and t[k - late] - 0.01 < e.t <= t[k - late]) \
+            if k >= late else ()
+        ins.append(CycleInput(events=due))
+        ins.append(CycleInput(t[k], P[k], joint_names=("a", "b", "c")))
+    outs, tail = run_stage(stage, ins)
+    cycles = [c for o in outs for c in o]
+    ref = mee_per_cycle(t, P, G.heel_strikes(ev, "l"))
+    assert tail == [] and len(cycles) == len(ref) >= 2
+    np.testing.assert_allclose([c.total for c in cycles], ref.total, rtol=1e-13)
+    assert stage.acc.joint_names == ("a", "b", "c")
+    # state round trip, before and after the accumulator exists
+    for cut in (1, 150, 500):
+        a = CycleEnergetics(CycleParams("l"))
+        head = [c for x in ins[:cut] for c in a.step(x)]
+        b = CycleEnergetics.from_state(a.params, a.state)
+        got = head + [c for x in ins[cut:] for c in b.step(x)]
+        np.testing.assert_array_equal([c.total for c in got], [c.total for c in cycles])
+
+
+def test_loop_cycle_rows_is_the_first_heel_strike_cycle():
+    """The cycle a looped replay repeats (ros/graph.py loop_bag) is the zero-phase batch's first
+    gait cycle; a trial shorter than a cycle has none."""
+    from conftest import gait2354_frames
+    from loadcarriage_ros.core.pipeline import first_cycle_rows, run_batch
+    try:
+        fr = gait2354_frames()
+    except Exception as exc:                     # noqa: BLE001 - ../shared/data not found
+        pytest.skip(f"gait2354 not available: {exc}")
+    cfg = load_config(body_mass=72.6, pack=None)
+    rows = loop_cycle_rows(fr, cfg)
+    zp = run_batch(fr, cfg.with_lag(None))
+    assert rows is not None and rows == first_cycle_rows(zp.t, zp.cycles)
+    short = SegmentFrames(fr.t[:40], fr.names, fr.proximal[:40], fr.distal[:40], fr.floor_y)
+    assert loop_cycle_rows(short, cfg) is None
