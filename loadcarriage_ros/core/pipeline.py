@@ -531,9 +531,10 @@ class KinematicsContact:
             self._bind(names, float(x.floor_y))
         elif names != self.names:
             raise DataError(f"segment names changed from {self.names} to {names}")
-        frame = RawFrame(x.t, x.proximal, x.distal)
-        if self.screen is not None:
-            frame = RawFrame(x.t, *self.screen.step(frame))
+        if self.screen is None:
+            frame = RawFrame(x.t, x.proximal, x.distal)
+        else:
+            frame = RawFrame(x.t, *self.screen.step(x.t, x.proximal, x.distal))
         return self._rows(self.kinematics.step(frame))
 
     def flush(self) -> list[KinematicsRow]:
