@@ -15,8 +15,9 @@ import numpy as np
 
 from .io.recording import read_recording
 from .io.timebase import core_time
+from .io.topics import NS
 
-T = "/loadcarriage"
+T = NS
 
 
 def _peak(x: np.ndarray) -> float | None:
@@ -41,7 +42,7 @@ def summarize(output: str | Path, run: dict) -> dict:
     """Build (and write to OUTPUT/summary.json) the summary of a finished run."""
     output = Path(output)
     # the graph's namespace (``--ros-args -r __ns:=/subject1``); topics are recorded under it
-    T = (run.get("info", {}).get("namespace") or "/loadcarriage").rstrip("/")
+    T = (run.get("info", {}).get("namespace") or NS).rstrip("/")
     rec = read_recording(output / "recording")
     s: dict = {"recording": str(output / "recording"), "run": run.get("info", {})}
     cycles = rec.messages.get(f"{T}/energetics", [])

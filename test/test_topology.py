@@ -1,4 +1,4 @@
-"""The graph's node/inputs/outputs table (ros/topology.py): rclpy-free, and what the nodes
+"""The graph's node/inputs/outputs table (io/topics.py): rclpy-free, and what the nodes
 really subscribe to and publish."""
 
 from __future__ import annotations
@@ -9,11 +9,11 @@ import sys
 
 import pytest
 
-from loadcarriage_ros.ros import topology as T
+from loadcarriage_ros.io import topics as T
 
 
 def test_topology_imports_without_rclpy():
-    code = ("import sys; import loadcarriage_ros.ros.topology as t; "
+    code = ("import sys; import loadcarriage_ros.io.topics as t; "
             "assert 'rclpy' not in sys.modules, 'rclpy imported'; print(len(t.NODES))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr

@@ -165,7 +165,8 @@ def run(args: argparse.Namespace) -> int:
               f"recover it with `loadcarriage bag repair {args.output}/recording`")
         return 1
     info = s["run"]
-    ns = (info.get("namespace") or "/loadcarriage").rstrip("/")
+    from ..io.topics import NS
+    ns = (info.get("namespace") or NS).rstrip("/")
     if s.get("no_valid_frames"):
         print(f"run: {s['no_valid_frames']}; summary {args.output}/summary.json")
         return EXIT_NO_VALID_FRAMES

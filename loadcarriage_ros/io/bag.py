@@ -21,10 +21,11 @@ import numpy as np
 
 from ..core.errors import DataError
 from ..core.types import SegmentFrames
+from .topics import T_SEGMENTS, TOPIC_TYPES, absolute
 
 PACKAGE = "loadcarriage_ros"
-SEGMENTS_TOPIC = "/loadcarriage/segments"
-SEGMENTS_TYPE = f"{PACKAGE}/msg/SegmentKinematics"
+SEGMENTS_TOPIC = absolute(T_SEGMENTS)
+SEGMENTS_TYPE = TOPIC_TYPES[T_SEGMENTS]
 
 
 def msg_dir() -> Path:

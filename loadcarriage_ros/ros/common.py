@@ -30,8 +30,8 @@ from rclpy.node import Node
 from ..core.errors import ConfigError
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-# topic names and the data topics: one place, rclpy-free (ros/topology.py)
-from .topology import (CONTROL_TOPIC, DATA_TOPICS, NS, T_CLOCK, T_DIAGNOSTICS,  # noqa: E402,F401
+# topic names and the data topics: one place, rclpy-free (io/topics.py)
+from ..io.topics import (CONTROL_TOPIC, DATA_TOPICS, NS, T_CLOCK, T_DIAGNOSTICS,  # noqa: E402,F401
                        T_ENERGETICS, T_GAIT_EVENTS, T_GAIT_PHASE, T_GROUND_LEFT, T_GROUND_RIGHT,
                        T_JOINT_LOADS, T_KINEMATICS, T_PACK_STATE, T_PACK_STRAPS, T_PACK_WRENCH,
                        T_SEGMENTS, T_TF)

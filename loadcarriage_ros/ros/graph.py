@@ -33,9 +33,9 @@ from ..core.errors import ConfigError, DataError
 from ..core.pack import PackModel
 from ..core.pipeline import PipelineConfig, load_config, loop_cycle_rows, loop_frames
 from ..core.types import SegmentFrames
-from . import topology
+from ..io import topics
 
-NODE_NAMES = topology.ROLES         #: every node role, in launch order (ros/topology.py)
+NODE_NAMES = topics.ROLES         #: every node role, in launch order (io/topics.py)
 RRD_NAME = "dashboard.rrd"   #: the Rerun recording the graph writes into its output folder
 
 
@@ -67,7 +67,7 @@ class GraphSpec:
     # or ["ssh", "host2"] to start a node on another machine of a lab network
     node_prefix: dict = field(default_factory=dict)
     node_env: dict = field(default_factory=dict)   # extra environment of the node processes
-    namespace: str = "/loadcarriage"        # ROS namespace of the nodes (``-r __ns:=`` wins)
+    namespace: str = topics.NS              # ROS namespace of the nodes (``-r __ns:=`` wins)
     ros_args: list = field(default_factory=list)   # ROS arguments (after ``--ros-args``)
     private: bool | None = None             # own domain; None: a replay without domain/namespace
     discovery_s: float = 1.0                # how long the start-up probe listens, s
@@ -136,22 +136,22 @@ def loop_bag(frames: SegmentFrames, spec: GraphSpec, cfg: PipelineConfig):
 
 def recorded_topics(cfg: PipelineConfig, *, tf: bool = False):
     """(topic, message class, publishing node) of everything the recorder writes (``tf``: the
-    TF / MarkerArray node runs), from the graph's table (ros/topology.py). /clock is not
+    TF / MarkerArray node runs), from the graph's table (io/topics.py). /clock is not
     recorded: it repeats the data's own stamps."""
-    return [(t, topology.message_class(t), pub)
-            for t, pub in topology.recorded_topics(cfg.pack is not None, tf)]
+    return [(t, topics.message_class(t), pub)
+            for t, pub in topics.recorded_topics(cfg.pack is not None, tf)]
 
 
 def expected_subscribers(cfg: PipelineConfig, spec: GraphSpec | None = None) -> dict[str, int]:
     """Subscriptions each graph topic has once the whole graph is up (the source waits for
-    them), from the graph's table (ros/topology.py)."""
-    return topology.expected_subscribers(cfg.pack is not None,
+    them), from the graph's table (io/topics.py)."""
+    return topics.expected_subscribers(cfg.pack is not None,
                                          tf=spec is not None and bool(spec.tf),
                                          rerun=spec is not None and bool(spec.rerun))
 
 
 def node_names(cfg: PipelineConfig, spec: GraphSpec) -> tuple[str, ...]:
-    return topology.graph_roles(cfg.pack is not None, tf=bool(spec.tf), rerun=bool(spec.rerun))
+    return topics.graph_roles(cfg.pack is not None, tf=bool(spec.tf), rerun=bool(spec.rerun))
 
 
 def build_node(name: str, spec: GraphSpec, cfg: PipelineConfig, frames: SegmentFrames | None,

@@ -1,5 +1,6 @@
 """Kinematics and gait-events node: raw segment frames in, filtered states, gait events and the
-per-frame contact state out (core.kinematics.FixedLagKinematics + core.gait.ContactTracker).
+per-frame contact state out: one core stage, core.pipeline.KinematicsContact (jump screening ->
+fixed-lag kinematics -> gait events and contact), the first link of StreamingPipeline.
 
 in:  /loadcarriage/segments     SegmentKinematics (raw)
 out: /loadcarriage/kinematics   SegmentKinematics (filtered, with derivatives; fixed lag)

@@ -33,7 +33,7 @@ from ..core.pack import PackModel
 from . import convert
 from .common import (T_GROUND_LEFT, T_GROUND_RIGHT, T_KINEMATICS, T_PACK_STATE, T_PACK_STRAPS,
                      GraphNode)
-from .topology import T_MARKERS, T_TF, T_TF_STATIC, T_WRENCH_LEFT, T_WRENCH_RIGHT  # noqa: F401
+from ..io.topics import T_MARKERS, T_TF, T_TF_STATIC, T_WRENCH_LEFT, T_WRENCH_RIGHT  # noqa: F401
 
 WORLD_FRAME = "world"
 

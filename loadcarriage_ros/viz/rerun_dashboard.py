@@ -36,17 +36,19 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
+from ..io import topics as _topics
+
 APP_ID = "loadcarriage_ros"
 
-# topics (the same strings as ros/common.py; kept here so that this module needs no rclpy)
-NS = "/loadcarriage"
-T_KINEMATICS = f"{NS}/kinematics"
-T_PACK_STATE = f"{NS}/pack/state"
-T_PACK_STRAPS = f"{NS}/pack/straps"
-T_GROUND_RIGHT = f"{NS}/ground/right"
-T_GROUND_LEFT = f"{NS}/ground/left"
-T_JOINT_LOADS = f"{NS}/joint_loads"
-T_ENERGETICS = f"{NS}/energetics"
+# topics, by their names in the default namespace (io/topics.py: the graph's names, no rclpy)
+NS = _topics.NS
+T_KINEMATICS = _topics.absolute(_topics.T_KINEMATICS)
+T_PACK_STATE = _topics.absolute(_topics.T_PACK_STATE)
+T_PACK_STRAPS = _topics.absolute(_topics.T_PACK_STRAPS)
+T_GROUND_RIGHT = _topics.absolute(_topics.T_GROUND_RIGHT)
+T_GROUND_LEFT = _topics.absolute(_topics.T_GROUND_LEFT)
+T_JOINT_LOADS = _topics.absolute(_topics.T_JOINT_LOADS)
+T_ENERGETICS = _topics.absolute(_topics.T_ENERGETICS)
 TOPICS = (T_KINEMATICS, T_PACK_STATE, T_PACK_STRAPS, T_GROUND_RIGHT, T_GROUND_LEFT,
           T_JOINT_LOADS, T_ENERGETICS)
 PACK_TOPICS = (T_PACK_STATE, T_PACK_STRAPS)

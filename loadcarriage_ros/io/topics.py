@@ -1,4 +1,5 @@
-"""The graph's topics and its node/inputs/outputs table, in one rclpy-free place.
+"""The graph's topics and its node/inputs/outputs table, in one rclpy-free place (io: the
+readers of recordings and bags, the Rerun dashboard and the run summary name the same topics).
 
 Every topic name of the graph is written here once (relative names resolve under the node's
 namespace, default :data:`NS`; names starting with ``/`` are global, as ROS tools expect), with
@@ -15,8 +16,10 @@ From it, without rclpy:
 * :func:`expected_subscribers` -- the subscriptions each output has once the graph is up (the
   source waits for them before it sends data).
 
-ros/graph.py derives the launch, the recording and the readiness from these functions; test_topology
-checks that the nodes' own subscriptions and publishers are the table's.
+ros/graph.py derives the launch, the recording and the readiness from these functions;
+test/test_topology.py checks that the nodes' own subscriptions and publishers are the table's.
+:func:`absolute` gives a topic's name in the default namespace (what a recording of a default
+graph shows).
 """
 
 from __future__ import annotations
@@ -143,6 +146,11 @@ def expected_subscribers(pack: bool, tf: bool = False, rerun: bool = False) -> d
             out[t] = int(t in recorded) + sum(
                 t in dict(inputs_of(r, pack, tf, rerun)) for r in roles if r != "recorder")
     return out
+
+
+def absolute(topic: str, namespace: str = NS) -> str:
+    """A relative topic under ``namespace`` (global topics stay as they are)."""
+    return topic if topic.startswith("/") else f"{namespace.rstrip('/')}/{topic}"
 
 
 def message_class(topic: str):
