@@ -122,6 +122,9 @@ class KinematicsState(AttrState):
     of its mutable attributes: core/stages.py ``AttrState``)."""
 
 
+_KP = KinematicsParams     # the defaults FixedLagKinematics's signature reads
+
+
 def _rows(states: SegmentStates | None) -> list[SegmentStates]:
     """The N = 1 rows of an emission (N > 1 only right after dropped frames)."""
     if states is None:
@@ -550,11 +553,12 @@ class FixedLagKinematics:
     ``max_gap + 1`` lets every fillable gap be filled before its frames fall due.
     """
 
-    def __init__(self, com_fraction, rate_hz: float, cutoff_hz: float = KinematicsParams.cutoff_hz,
-                 order: int = KinematicsParams.order, lag_frames: int = KinematicsParams.lag_frames,
-                 max_gap: int = KinematicsParams.max_gap, *, names=None, floor_y: float = 0.0,
-                 padlen: int | None = None, min_run: int = 3, time_tol: float = 0.25,
-                 estimator: str = "butterworth", estimator_params=None):
+    def __init__(self, com_fraction, rate_hz: float, cutoff_hz: float = _KP.cutoff_hz,
+                 order: int = _KP.order, lag_frames: int = _KP.lag_frames,
+                 max_gap: int = _KP.max_gap, *, names=None, floor_y: float = 0.0,
+                 padlen: int | None = None, min_run: int = _KP.min_run,
+                 time_tol: float = _KP.time_tol, estimator: str = _KP.estimator,
+                 estimator_params=None):
         from .estimators import check_estimator
         _check_filter(rate_hz, cutoff_hz, order)
         self.estimator, self.estimator_params = check_estimator(estimator, estimator_params)
@@ -913,11 +917,12 @@ def _frames_to_grid(frames: SegmentFrames, rate_hz: float, max_gap: int, time_to
     return gidx, x
 
 
-def segment_states(frames: SegmentFrames, com_fraction, cutoff_hz: float = 6.0, order: int = 4,
-                   max_gap: int = 15, lag: int | None = None, *, rate_hz: float | None = None,
-                   padlen: int | None = None, min_run: int = 3, strict: bool = False,
-                   time_tol: float = 0.25, return_report: bool = False,
-                   estimator: str = "butterworth", estimator_params=None):
+def segment_states(frames: SegmentFrames, com_fraction, cutoff_hz: float = _KP.cutoff_hz,
+                   order: int = _KP.order, max_gap: int = _KP.max_gap, lag: int | None = None, *,
+                   rate_hz: float | None = None, padlen: int | None = None,
+                   min_run: int = _KP.min_run, strict: bool = False,
+                   time_tol: float = _KP.time_tol, return_report: bool = False,
+                   estimator: str = _KP.estimator, estimator_params=None):
     """Filtered segment states of a whole trial (module docstring, steps 1-5).
 
     Implements the kinematic inputs of eqs 1a/1b (COM acceleration a_i, angular acceleration

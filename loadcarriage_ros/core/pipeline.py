@@ -738,8 +738,8 @@ class StreamingPipeline:
         self.floor_y = float(floor_y)
         self.front = KinematicsContact(KinematicsContactParams(cfg, rate_hz), self.names,
                                        self.floor_y)
-        self.pack = PackIntegrator.from_params(PackParams(cfg.pack, cfg.substeps, cfg.pack_start)) \
-            if cfg.pack is not None else None
+        self.pack = None if cfg.pack is None else PackIntegrator.from_params(
+            PackParams(cfg.pack, cfg.substeps, cfg.pack_start))
         self.join = FrameJoin(JoinParams(with_pack=self.pack is not None))
         self.id = InverseDynamicsStream(cfg.body, self.names, **cfg.id_params)
         self.cycles = CycleEnergetics(cfg.cycle_params, cfg.body.resolve(self.names).joint_names)
