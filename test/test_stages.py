@@ -619,3 +619,41 @@ def test_loop_cycle_rows_is_the_first_heel_strike_cycle():
     assert rows is not None and rows == first_cycle_rows(zp.t, zp.cycles)
     short = SegmentFrames(fr.t[:40], fr.names, fr.proximal[:40], fr.distal[:40], fr.floor_y)
     assert loop_cycle_rows(short, cfg) is None
+
+
+@pytest.mark.parametrize("cut", [3, 120])
+def test_frame_dynamics_equals_the_batch_inverse_dynamics_and_round_trips(cut):
+    """The inverse-dynamics node's stage (join by stamp -> InverseDynamicsStream) on the front's
+    rows equals the batch inverse dynamics of the same states and contact; a snapshot taken with
+    frames still waiting for their contact continues as if never stopped."""
+    from loadcarriage_ros.core.inverse_dynamics import inverse_dynamics
+    from loadcarriage_ros.core.pipeline import DynamicsParams, FrameDynamics
+    fr = _real_frames()
+    cfg = _front_cfg()
+    front = KinematicsContact(KinematicsContactParams(cfg, estimate_rate(fr.t)))
+    rows = [r for f in _mocap(fr) for r in front.step(f)] + front.flush()
+    parts = []
+    for r in rows:
+        if r.states is not None:
+            parts.append(FramePart(float(r.states.t[0]), "kin", r.states,
+                                   bool(r.states.valid[0]), len(parts)))
+        if r.contact.contact is not None:
+            parts.append(FramePart(r.contact.t, "phase", r.contact.contact))
+    params = DynamicsParams(cfg.body, JoinParams(with_pack=False), IDOptions(**cfg.id_params))
+    stage = FrameDynamics.from_params(params)
+    assert isinstance(stage, Stage)
+    outs, tail = run_stage(stage, parts)
+    done = [o for out in outs for o in out]
+    ref = prepare_batch(fr, cfg, estimate_rate(fr.t))
+    batch = inverse_dynamics(cfg.body, ref.states, ref.contact, None, **cfg.id_params)
+    assert tail == [] and len(done) == len(ref.states) and stage.join.evicted == 0
+    np.testing.assert_allclose(np.concatenate([o.id.joint_moment for o in done]),
+                               batch.joint_moment, rtol=1e-9, atol=1e-9)
+    first = FrameDynamics(params)
+    head = [o for p in parts[:cut] for o in first.step(p)]
+    assert first.join.held                                   # frames waiting for a contact
+    second = FrameDynamics.from_state(params, first.state)
+    got = head + [o for p in parts[cut:] for o in second.step(p)]
+    np.testing.assert_array_equal(np.concatenate([o.id.joint_power for o in got]),
+                                  np.concatenate([o.id.joint_power for o in done]))
+    assert [o.parts.get("frame") for o in got] == [o.parts.get("frame") for o in done]

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict, deque
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -569,6 +569,7 @@ class FramePart:
     kind: str
     value: Any
     valid: bool = True
+    frame: int | None = None          # the frame's number (kept with the "kin" part)
 
 
 @dataclass(frozen=True)
@@ -619,6 +620,8 @@ class FrameJoin:
         parts[x.kind] = x.value
         if x.kind == "kin":
             self._valid[x.key] = bool(x.valid)
+            if x.frame is not None:
+                parts["frame"] = x.frame
         out = []
         if self._complete(x.key, parts):
             del self.held[x.key]
@@ -635,6 +638,69 @@ class FrameJoin:
         self.held.clear()
         self._valid.clear()
         return []
+
+
+@dataclass(frozen=True)
+class DynamicsParams:
+    """Parameters of :class:`FrameDynamics`: the body, the join's and the inverse dynamics'
+    options (IDOptions), and the segment names when known in advance."""
+
+    body: BodyModel
+    join: JoinParams
+    options: IDOptions = IDOptions()
+    names: tuple | None = None
+
+
+@dataclass(frozen=True)
+class DynamicsState:
+    """State of :class:`FrameDynamics`: the join's and the inverse dynamics' (DsMemory)."""
+
+    join: JoinState
+    id: Any
+
+
+@dataclass(frozen=True)
+class FrameLoads:
+    """One output of :class:`FrameDynamics`: a completed frame's parts ({kind: value}: "kin"
+    states, "phase" contact, "pack" wrench or absent, and whatever rode along) and its inverse
+    dynamics (IDResult, N = 1)."""
+
+    parts: dict
+    id: IDResult
+
+
+class FrameDynamics:
+    """:class:`FrameJoin` -> ``InverseDynamicsStream`` (eqs 1, 3, transfer rules): the
+    inverse-dynamics node's stage (core/stages.py). ``step(FramePart)`` (values: "kin"
+    SegmentStates N = 1, "phase" ContactState N = 1, "pack" the pack's BodyWrench on the trunk)
+    returns the :class:`FrameLoads` of the frame this part completed (none or one)."""
+
+    def __init__(self, params: DynamicsParams):
+        self.params = params
+        self.join = FrameJoin(params.join)
+        o = params.options
+        self.id = InverseDynamicsStream(params.body, params.names,
+                                        **{f.name: getattr(o, f.name) for f in fields(o)})
+
+    from_params = classmethod(lambda cls, params: cls(params))
+
+    @property
+    def state(self) -> DynamicsState:
+        return DynamicsState(self.join.state, self.id.state)
+
+    @classmethod
+    def from_state(cls, params: DynamicsParams, state: DynamicsState) -> "FrameDynamics":
+        d = cls(params)
+        d.join = FrameJoin.from_state(params.join, state.join)
+        d.id.memory = state.id
+        return d
+
+    def step(self, x: FramePart) -> list[FrameLoads]:
+        return [FrameLoads(parts, self.id.step(parts["kin"], parts["phase"], parts.get("pack")))
+                for parts in self.join.step(x)]
+
+    def flush(self) -> list:
+        return self.join.flush()
 
 
 @dataclass(frozen=True)
@@ -721,8 +787,9 @@ class StreamingPipeline:
     graph's nodes run, one per node.
 
     :class:`KinematicsContact` (screening, kinematics, contact) -> ``pack_frame`` (pack, eqs
-    4-9, and straps) -> :class:`FrameJoin` (states + contact + pack of a frame) ->
-    ``InverseDynamicsStream`` (eqs 1, 3) -> :class:`CycleEnergetics` (MEE per cycle).
+    4-9, and straps) -> :class:`FrameDynamics` (``FrameJoin``: states + contact + pack wrench
+    of a frame, then ``InverseDynamicsStream``, eqs 1, 3) -> :class:`CycleEnergetics` (MEE
+    per cycle).
     ``step(t, proximal, distal)`` returns the FrameResults that fell due (usually one, for the
     frame ``L + confirm_frames`` frames back) and the cycles completed (``completed``: the last
     ``keep_cycles`` of them, so a long stream keeps bounded memory).
@@ -740,8 +807,9 @@ class StreamingPipeline:
                                        self.floor_y)
         self.pack = None if cfg.pack is None else PackIntegrator.from_params(
             PackParams(cfg.pack, cfg.substeps, cfg.pack_start))
-        self.join = FrameJoin(JoinParams(with_pack=self.pack is not None))
-        self.id = InverseDynamicsStream(cfg.body, self.names, **cfg.id_params)
+        self.dynamics = FrameDynamics(DynamicsParams(
+            cfg.body, JoinParams(with_pack=self.pack is not None), IDOptions(**cfg.id_params),
+            self.names))
         self.cycles = CycleEnergetics(cfg.cycle_params, cfg.body.resolve(self.names).joint_names)
         self.completed: deque = deque(maxlen=int(keep_cycles))
 
@@ -750,7 +818,8 @@ class StreamingPipeline:
     screen = property(lambda self: self.front.screen)
     contact = property(lambda self: self.front.contact)
     mee = property(lambda self: self.cycles.acc)
-    _held = property(lambda self: self.join.held)
+    id = property(lambda self: self.dynamics.id)
+    _held = property(lambda self: self.dynamics.join.held)
 
     def _chain(self, rows: list[KinematicsRow]) -> list[FrameResult]:
         out: list[FrameResult] = []
@@ -759,23 +828,25 @@ class StreamingPipeline:
             if st is not None:
                 t = float(st.t[0])
                 valid = bool(st.valid[0])
-                self.join.step(FramePart(t, "kin", st, valid))
                 if self.pack is not None and valid:
-                    self.join.step(FramePart(t, "pack", pack_frame(self.pack, st)))
+                    sample, straps = pack_frame(self.pack, st)
+                    self.dynamics.step(FramePart(t, "pack_out", (sample, straps)))
+                    self.dynamics.step(FramePart(t, "pack", sample.wrench))
+                self.dynamics.step(FramePart(t, "kin", st, valid))
             c = row.contact
             if c.events:
                 self.completed.extend(self.cycles.step(CycleInput(events=c.events)))
             if c.contact is not None:
-                for parts in self.join.step(FramePart(c.t, "phase", c.contact)):
-                    out.append(self._finish(c.t, parts))
+                for done in self.dynamics.step(FramePart(c.t, "phase", c.contact)):
+                    out.append(self._finish(c.t, done))
         return out
 
-    def _finish(self, t: float, parts: dict) -> FrameResult:
-        st, contact = parts["kin"], parts["phase"]
-        sample, straps = parts.get("pack", (None, None))
-        res = self.id.step(st, contact, sample.wrench if sample is not None else None)
+    def _finish(self, t: float, done: FrameLoads) -> FrameResult:
+        parts, res = done.parts, done.id
+        sample, straps = parts.get("pack_out", (None, None))
         self.completed.extend(self.cycles.step(CycleInput(t, res.joint_power[0])))
-        return FrameResult(t=t, states=st, contact=contact, pack=sample, straps=straps, id=res)
+        return FrameResult(t=t, states=parts["kin"], contact=parts["phase"], pack=sample,
+                           straps=straps, id=res)
 
     def step(self, t: float, proximal, distal) -> list[FrameResult]:
         return self._chain(self.front.step(MocapFrame(t, proximal, distal, self.names,

@@ -32,9 +32,9 @@ KinematicsStage` (fixed-lag kinematics: ``KinematicsParams`` / ``KinematicsState
 ``GaitParams`` / ``DetectorState``, input ``FootSample``), :class:`core.gait.ContactTracker`
 (contact: ``ContactParams`` / ``ContactTrackerState``, output ``ContactStep``), and the composite
 stages of core/pipeline.py that the graph's nodes call (``KinematicsContact``: screening +
-kinematics + contact, the kinematics node; ``FrameJoin``: the frame's parts joined by stamp, the
-inverse-dynamics node; ``CycleEnergetics``: heel strikes close the cycles of the MEE, the
-energetics node).  Older call shapes (``step`` with scalars, ``close_cycle``, ``update``) remain
+kinematics + contact, the kinematics node; ``FrameDynamics``: the frame's parts joined by stamp
+(``FrameJoin``) -> inverse dynamics, the inverse-dynamics node; ``CycleEnergetics``: heel strikes
+close the cycles of the MEE, the energetics node).  Older call shapes (``step`` with scalars, ``close_cycle``, ``update``) remain
 as thin wrappers of these.
 
 Stages whose internals are tuned for speed (the kinematics' filter runs, the gait detector's

@@ -16,8 +16,8 @@ every frame of the stream has an answer.
 from __future__ import annotations
 
 from ..core.errors import LoadCarriageError
-from ..core.inverse_dynamics import InverseDynamicsStream
-from ..core.pipeline import FrameJoin, FramePart, JoinParams, PipelineConfig
+from ..core.inverse_dynamics import IDOptions
+from ..core.pipeline import DynamicsParams, FrameDynamics, FramePart, JoinParams, PipelineConfig
 from . import convert
 from .common import (T_GAIT_PHASE, T_GROUND_LEFT, T_GROUND_RIGHT, T_JOINT_LOADS, T_KINEMATICS,
                      T_PACK_WRENCH, GraphNode, declare_pipeline_params)
@@ -35,9 +35,10 @@ class InverseDynamicsNode(GraphNode):
                                        "join waits for its other parts before eviction",
                                        lo=1, hi=100000)
         self.cfg = cfg
-        self.stream = InverseDynamicsStream(cfg.body, **cfg.id_params)
         self.with_pack = bool(with_pack)
-        self.join = FrameJoin(JoinParams(self.with_pack, self.cache_frames))   # core's join
+        # the core stage: parts joined by stamp -> inverse dynamics (as StreamingPipeline)
+        self.stage = FrameDynamics(DynamicsParams(
+            cfg.body, JoinParams(self.with_pack, self.cache_frames), IDOptions(**cfg.id_params)))
         self.pub_right = self.output(T_GROUND_RIGHT, GroundReaction)
         self.pub_left = self.output(T_GROUND_LEFT, GroundReaction)
         self.pub_joints = self.output(T_JOINT_LOADS, JointLoads)
@@ -48,46 +49,49 @@ class InverseDynamicsNode(GraphNode):
             self.input(T_PACK_WRENCH, WrenchStamped, lambda m: self._part(m, "pack"), pack_node)
         self.notes["join_evicted"] = 0
 
+    _FROM_MSG = {"kin": convert.states_from_msg, "phase": convert.contact_from_msg,
+                 "pack": convert.wrench_from_msg}
+
     def _part(self, msg, kind: str) -> None:
         key = convert.time_key(msg.header.stamp)
-        valid = bool(msg.valid) if kind == "kin" else True
-        for parts in self.join.step(FramePart(key, kind, msg, valid)):
-            self._solve(parts)
-        self.notes["join_evicted"] = self.join.evicted
-
-    def _solve(self, parts: dict) -> None:
-        kin = parts["kin"]
+        kin = kind == "kin"
         try:
-            states = convert.states_from_msg(kin)
-            contact = convert.contact_from_msg(parts["phase"])
-            wrench = convert.wrench_from_msg(parts["pack"]) if "pack" in parts else None
-            res = self.stream.step(states, contact, wrench)
+            done = self.stage.step(FramePart(key, kind, self._FROM_MSG[kind](msg),
+                                             bool(msg.valid) if kin else True,
+                                             int(msg.frame) if kin else None))
         except LoadCarriageError as exc:
-            self.reject(f"frame {kin.frame}", exc)
-            return
+            self.reject(f"{kind} at stamp {key} ns", exc)
+            done = []
+        self.notes["join_evicted"] = self.stage.join.evicted
+        for out in done:
+            self._publish(out)
+
+    def _publish(self, out) -> None:
+        res, states, contact, frame = out.id, out.parts["kin"], out.parts["phase"], \
+            out.parts.get("frame", 0)
         if res.rejected[0]:
             self.rejected += 1
         for reason, n in res.counts.items():
             if reason not in ("frames", "rejected") and n:
                 self.notes[f"frames_{reason}"] = self.notes.get(f"frames_{reason}", 0) + int(n)
-        right, left, joints = convert.id_to_msgs(res, float(states.t[0]), kin.frame, contact)
+        right, left, joints = convert.id_to_msgs(res, float(states.t[0]), frame, contact)
         self.send(self.pub_right, right)
         self.send(self.pub_left, left)
         self.send(self.pub_joints, joints)
 
     def finish(self) -> None:
-        self.join.flush()                      # partial frames left: counted as evicted
-        self.notes["join_evicted"] = self.join.evicted
+        self.stage.flush()                     # partial frames left: counted as evicted
+        self.notes["join_evicted"] = self.stage.join.evicted
 
     def status_values(self):
         waiting = {}
-        for parts in self.join.held.values():
+        for parts in self.stage.join.held.values():
             for kind in ("kin", "phase", "pack"):
                 if kind == "pack" and not self.with_pack:
                     continue
                 if kind not in parts:
                     waiting[kind] = waiting.get(kind, 0) + 1
         names = {"kin": "kinematics", "phase": "gait_phase", "pack": "pack/wrench"}
-        out = {"join cache": len(self.join.held), "join evicted": self.join.evicted}
+        out = {"join cache": len(self.stage.join.held), "join evicted": self.stage.join.evicted}
         out.update({f"frames waiting for {names[k]}": n for k, n in waiting.items()})
         return out
