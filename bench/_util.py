@@ -100,6 +100,15 @@ def write_json(path, doc) -> None:
     path.write_text(json.dumps(doc, indent=1, default=_default))
 
 
+def finish(path, doc: dict, t_start: float) -> int:
+    """A bench script's end: its elapsed time into ``doc``, ``doc`` written to ``path`` (JSON),
+    one line said; returns the exit code 0."""
+    doc["elapsed_s"] = time.monotonic() - t_start
+    write_json(path, doc)
+    print(f"wrote {path} ({doc['elapsed_s']:.0f} s)")
+    return 0
+
+
 def _default(o):
     import numpy as np
     if isinstance(o, (np.integer,)):

@@ -200,11 +200,8 @@ def main(argv=None) -> int:
            "estimator": cfg.estimator, "overrides": overrides,
            "frames_per_run": len(lf), "repeats": args.repeats, "summary": summary,
            "runs": runs, "peers_ms": {"OpenSimRT inverse dynamics": 30.0, "RTOSIM": 31.5,
-                                      "biofeedback total budget": 75.0},
-           "elapsed_s": time.monotonic() - t_all}
-    U.write_json(args.out, doc)
-    print(f"wrote {args.out} ({doc['elapsed_s']:.0f} s)")
-    return 0
+                                      "biofeedback total budget": 75.0}}
+    return U.finish(args.out, doc, t_all)
 
 
 if __name__ == "__main__":

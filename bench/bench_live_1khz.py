@@ -80,6 +80,10 @@ def backlog(probe: dict, rate: float, release: int) -> dict:
                                  if ((t_rel >= s) & (t_rel < s + 1)).any()],
     })
     out["held"] = bool(len(arrived) == n and slope < 1.0 and out["backlog_ms"]["p99"] < 100.0)
+    if len(arrived) < 0.9 * n:
+        # most frames never came through: the slope over the few that did says nothing
+        out["growth_ms_per_s"] = None
+        out["growth_note"] = "not computed: fewer than 90 % of the frames' joint loads arrived"
     return out
 
 
@@ -114,16 +118,13 @@ def main(argv=None) -> int:
         b = res.get("backlog_ms", {})
         print(f"{mode:12s}: {res['joint_loads_received']}/{res['frames']} joint loads, backlog "
               f"p50 {b.get('p50', np.nan):.1f} p99 {b.get('p99', np.nan):.1f} max "
-              f"{b.get('max', np.nan):.1f} ms, growth {res.get('growth_ms_per_s', np.nan):.1f} "
+              f"{b.get('max', np.nan):.1f} ms, growth {res.get('growth_ms_per_s') or np.nan:.1f} "
               f"ms/s, graph {res.get('graph_fps') or np.nan:.0f} frames/s -> held: "
               f"{res.get('held')}", flush=True)
     doc = {"machine": U.machine(), "rate_hz": args.rate, "driver": args.driver,
            "seconds": args.seconds, "frames": len(lf), "lag_frames": cfg.lag_frames,
-           "release_frames": release, "tf": not args.no_tf, "runs": runs,
-           "elapsed_s": time.monotonic() - t_all}
-    U.write_json(args.out, doc)
-    print(f"wrote {args.out} ({doc['elapsed_s']:.0f} s)")
-    return 0
+           "release_frames": release, "tf": not args.no_tf, "runs": runs}
+    return U.finish(args.out, doc, t_all)
 
 
 if __name__ == "__main__":

@@ -170,8 +170,11 @@ def table(doc: dict) -> str:
             continue
         row(f"Live {_f(lk['rate_hz'], 0)} Hz ({lk['driver']}), {mode}, {_f(lk['seconds'], 0)} s: "
             f"backlog p50 / p99, growth",
-            f"{_f(b['p50'], 1)} / {_f(b['p99'], 1)} ms, {_f(r['growth_ms_per_s'], 1)} ms/s",
-            f"{r['joint_loads_received']:,} of {r['frames']:,} frames' joint loads; graph "
+            f"{_f(b['p50'], 1)} / {_f(b['p99'], 1)} ms, "
+            + (f"{_f(r['growth_ms_per_s'], 1)} ms/s" if r.get("growth_ms_per_s") is not None
+               else "growth n/a (frames lost)"),
+            f"{r['joint_loads_received']:,} of {r['frames']:,} frames' joint loads "
+            f"({r.get('segments_published', 0):,} assembled by the source); graph "
             f"{_f(r.get('graph_fps') or float('nan'), 0)} frames/s",
             "", "no growing backlog", bool(r.get("held")))
     me = doc.get("memory", {})
