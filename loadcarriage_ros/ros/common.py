@@ -227,10 +227,11 @@ class GraphNode(Node):
         source can wait before it sends data that volatile topics would otherwise lose."""
         self._expected_subs = {t: n for t, n in expected.items() if t in self._outputs}
         self._ready_sent = False
-        self.create_timer(0.05, self._check_ready)
+        self._ready_timer = self.create_timer(0.05, self._check_ready)
 
     def _check_ready(self) -> None:
         if self._ready_sent:
+            self._ready_timer.cancel()       # announced once: no 20 Hz callback for the run
             return
         if all(self._outputs[t].get_subscription_count() >= n
                for t, n in self._expected_subs.items()):
