@@ -289,16 +289,21 @@ def _wrap(a):
 def _derive(win: np.ndarray, com_fraction: np.ndarray, dt: float):
     """Kinematics at the centres of 5-point windows.
 
-    win: (M + 4, C) filtered coordinates, consecutive frames; returns per centre frame (M of them)
-    proximal, distal, com, com_vel, com_acc (M, S, 2) and raw angle, omega, alpha (M, S).
+    win: (..., M + 4, C) filtered coordinates, consecutive frames along the second-to-last axis
+    (any leading axes: the batch fixed-lag path stacks one 5-row window per frame); returns per
+    centre frame (M of them) proximal, distal, com, com_vel, com_acc (..., M, S, 2) and raw
+    angle, omega, alpha (..., M, S). Elementwise operations only, so a frame's numbers do not
+    depend on how many windows are stacked.
     """
-    mm = win.shape[0] - 4
-    s = win.shape[1] // 4
-    prox = win[:, :2 * s].reshape(-1, s, 2)
-    dist = win[:, 2 * s:].reshape(-1, s, 2)
-    com = prox + com_fraction[None, :, None] * (dist - prox)
+    mm = win.shape[-2] - 4
+    s = win.shape[-1] // 4
+    lead = win.shape[:-2]
+    prox = win[..., :2 * s].reshape(*lead, mm + 4, s, 2)
+    dist = win[..., 2 * s:].reshape(*lead, mm + 4, s, 2)
+    com = prox + com_fraction[:, None] * (dist - prox)
     ax = dist - prox
     ang = np.arctan2(ax[..., 1], ax[..., 0])
+
     def stencil(rows, coef):
         # sum_k coef[k] rows[k] over the 5 shifted copies (slices: no (M, 5, ...) copy)
         out = coef[0] * rows[0]
@@ -307,16 +312,36 @@ def _derive(win: np.ndarray, com_fraction: np.ndarray, dt: float):
                 out = out + coef[k] * rows[k]
         return out
 
-    cw = [com[k:k + mm] for k in range(5)]
+    cw = [com[..., k:k + mm, :, :] for k in range(5)]
     com_vel = stencil(cw, _D1) / dt
     com_acc = stencil(cw, _D2) / dt ** 2
-    centre = ang[2:2 + mm]
+    centre = ang[..., 2:2 + mm, :]
     # unwrap each window about its centre sample before differentiating
-    aw = [centre + _wrap(ang[k:k + mm] - centre) for k in range(5)]
+    aw = [centre + _wrap(ang[..., k:k + mm, :] - centre) for k in range(5)]
     omega = stencil(aw, _D1) / dt
     alpha = stencil(aw, _D2) / dt ** 2
-    c = slice(2, 2 + mm)
-    return prox[c], dist[c], com[c], com_vel, com_acc, ang[c], omega, alpha
+    return (prox[..., 2:2 + mm, :, :], dist[..., 2:2 + mm, :, :], com[..., 2:2 + mm, :, :],
+            com_vel, com_acc, centre, omega, alpha)
+
+
+_TWO_PI = 2.0 * np.pi
+
+
+def _unwrap_rows(ang: np.ndarray, last_raw, turns):
+    """Angles unwrapped along a run, emission by emission: ``angle = raw + 2 pi n`` with the
+    whole number of turns n advanced by ``round((previous raw - raw) / 2 pi)`` (the branch
+    nearest the previous emitted angle; n = 0 at the run's first emitted frame, the principal
+    branch). ang (R, S) raw angles of R consecutive emissions; ``last_raw``/``turns`` the run's
+    state before them (None: none emitted yet). Returns (angles, last_raw, turns). The same
+    elementwise operations frame by frame (streaming) and over a block (batch fixed lag): the
+    turn counts are whole numbers, so their cumulative sum is exact."""
+    d = np.round((np.concatenate([ang[:1] if last_raw is None else last_raw[None], ang[:-1]])
+                  - ang) / _TWO_PI)
+    if turns is None:
+        d[0] = 0.0
+        turns = np.zeros(ang.shape[1])
+    n = np.cumsum(d, axis=0) + turns
+    return ang + _TWO_PI * n, ang[-1].copy(), n[-1].copy()
 
 
 def _derive_pva(pos: np.ndarray, vel: np.ndarray, acc: np.ndarray, com_fraction: np.ndarray):
@@ -364,10 +389,89 @@ def _empty_states(t, names, s, floor_y) -> SegmentStates:
 
 
 # ----------------------------------------------------------------------------- streaming
+def _df2t_step(b: np.ndarray, a: np.ndarray, z: np.ndarray, x: np.ndarray):
+    """One sample of ``lfilter(b, a, x[None], axis=0, zi=z)`` (direct form II transposed, the
+    operations of scipy's C loop in its order, so the numbers are the same to the bit; a[0] = 1).
+    Returns (y, new state)."""
+    y = z[0] + b[0] * x
+    zn = np.empty_like(z)
+    zn[:-1] = (z[1:] + x * b[1:-1, None]) - y * a[1:-1, None]
+    zn[-1] = x * b[-1] - y * a[-1]
+    return y, zn
+
+
+def _forward_state(b: np.ndarray, a: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """The DF2T state after the last sample from the last ``order`` inputs x and outputs y
+    (rows, oldest first): z_i = sum_k (b_{i+1+k} x[-1-k] - a_{i+1+k} y[-1-k])."""
+    n = len(a) - 1
+    z = np.zeros((n,) + x.shape[1:])
+    for i in range(n):
+        for k in range(n - i):
+            z[i] += b[i + 1 + k] * x[-1 - k] - a[i + 1 + k] * y[-1 - k]
+    return z
+
+
+def _tail_window(yf_seq: np.ndarray, x_tail: np.ndarray, zf: np.ndarray, b, a, zi, p: int):
+    """The zero-phase values at the frames of ``yf_seq`` (forward output up to the newest
+    sample) with the run truncated at the newest sample: odd-reflection end pad of P samples
+    from ``x_tail`` (the last P + 1 raw samples), forward filter through the pad from the
+    forward state ``zf``, backward pass from the pad end (steady-state start)."""
+    pad = _odd_pad_end(x_tail, p)
+    ypad, _ = lfilter(b, a, pad, axis=0, zi=zf)
+    full = np.concatenate([yf_seq, ypad], axis=0)
+    yb, _ = lfilter(b, a, full[::-1], axis=0, zi=zi[:, None] * full[-1])
+    return yb[::-1]
+
+
+class LagMap:
+    """The fixed-lag emission of a long run as one linear map.
+
+    Far enough from a run start, the frame ``j = m - L`` emitted when frame m is the newest is
+    (module docstring, steps 4-5) the backward pass over [forward output yf[j-2..m], forward
+    filter of the odd-reflection end pad from the forward state after m], and the forward state
+    after m is itself a linear combination of the last ``order`` inputs and forward outputs
+    (:func:`_forward_state`). So the five filtered values at j-2..j+2 are
+    ``yfwin @ My + xwin @ Mx`` with ``yfwin`` the last ``Ly = max(L + 3, order)`` forward
+    outputs and ``xwin`` the last ``Lx = max(P + 1, order)`` raw samples, for every coordinate
+    at once (the matrices are that procedure applied to unit inputs). Evaluated with
+    ``np.einsum`` (elementwise products summed in order, not BLAS), so the streaming frame
+    and the batch over all sliding windows give the same numbers to the bit.
+    """
+
+    def __init__(self, b: np.ndarray, a: np.ndarray, padlen: int, lag: int):
+        order = len(a) - 1
+        self.lag = int(lag)
+        self.Ly = max(self.lag + 3, order)
+        self.Lx = max(int(padlen) + 1, order)
+        ly, lx = self.Ly, self.Lx
+        eye = np.eye(ly + lx)
+        yw, xw = eye[:ly], eye[ly:]                    # rows = time, columns = unit inputs
+        zf = _forward_state(b, a, xw, yw)
+        y = _tail_window(yw[ly - (self.lag + 3):], xw[lx - (int(padlen) + 1):], zf, b, a,
+                         lfilter_zi(b, a), int(padlen))
+        y = y[:5]                                      # (5, Ly + Lx): frames j-2 .. j+2
+        self.My = np.ascontiguousarray(y[:, :ly].T)    # (Ly, 5)
+        self.Mx = np.ascontiguousarray(y[:, ly:].T)    # (Lx, 5)
+
+    def one(self, yfwin: np.ndarray, xwin: np.ndarray) -> np.ndarray:
+        """(5, C) values at j-2..j+2 from (Ly, C) forward outputs and (Lx, C) raw samples."""
+        return (np.einsum("kc,kt->tc", yfwin, self.My)
+                + np.einsum("kc,kt->tc", xwin, self.Mx))
+
+    def many(self, yf: np.ndarray, x: np.ndarray, m0: int, m1: int) -> np.ndarray:
+        """(m1 - m0, 5, C): ``one`` for every newest frame m in m0..m1-1 of the arrays yf, x
+        (n, C) (sliding windows, no copies of them)."""
+        wy = np.lib.stride_tricks.sliding_window_view(yf, self.Ly, axis=0)   # (., C, Ly)
+        wx = np.lib.stride_tricks.sliding_window_view(x, self.Lx, axis=0)
+        sy = wy[m0 - self.Ly + 1:m1 - self.Ly + 1]
+        sx = wx[m0 - self.Lx + 1:m1 - self.Lx + 1]
+        return np.einsum("nck,kt->ntc", sy, self.My) + np.einsum("nck,kt->ntc", sx, self.Mx)
+
+
 class _Run:
     """One run of valid frames in the streaming filter stage."""
 
-    def __init__(self, start: int, b, a, padlen: int, keep: int):
+    def __init__(self, start: int, b, a, padlen: int, keep: int, lagmap: LagMap | None = None):
         self.start = start          # grid index of the first frame
         self.n = 0
         self.b, self.a = b, a
@@ -380,14 +484,18 @@ class _Run:
         self.pad_yf = None               # forward output of the last 2 start-pad samples
         self.offset = 0                  # grid index of x[0] minus start
         self.last_angle = None           # last emitted unwrapped angle (S,)
+        self.last_raw = None             # last emitted raw angle (S,) and whole turns (S,)
+        self.turns = None
         self.zi = lfilter_zi(b, a)
+        self.lagmap = lagmap             # fast emission at the stream's lag (LagMap), or None
+        self.fast = lagmap is not None and type(self) is _Run
 
     def append(self, xk: np.ndarray) -> None:
         self.x.append(xk)
         self.n += 1
         if self.committed:
-            y, self.zf = lfilter(self.b, self.a, xk[None, :], axis=0, zi=self.zf)
-            self.yf.append(y[0])
+            y, self.zf = _df2t_step(self.b, self.a, self.zf, xk)
+            self.yf.append(y)
         elif self.n >= self.padlen + 1:
             xa = np.asarray(self.x)
             p = self.padlen
@@ -406,6 +514,16 @@ class _Run:
         """The P samples that stand in for the future past the newest: odd reflection."""
         return _odd_pad_end(np.asarray(self.x[-(p + 1):]), p)
 
+    def fast_window(self, j0: int, j1: int):
+        """The (1, 5, C) window of frame j0 = j1 from the LagMap, when it applies (one frame at
+        exactly the lag behind the newest, committed run with the map's history), else None."""
+        lm = self.lagmap
+        if not (self.fast and self.committed and j0 == j1
+                and self.start + self.n - 1 - j0 == lm.lag
+                and len(self.yf) >= lm.Ly and len(self.x) >= lm.Lx):
+            return None
+        return lm.one(np.array(self.yf[-lm.Ly:]), np.array(self.x[-lm.Lx:]))[None]
+
     def window(self, j0: int, j1: int) -> np.ndarray:
         """Filtered values (zero-phase, data up to the newest sample) at grid frames
         j0-2 .. j1+2, for start <= j0 <= j1 <= newest frame."""
@@ -416,8 +534,6 @@ class _Run:
             lo = p + (j0 - self.start) - 2
             return y[lo:p + (j1 - self.start) + 3]
         p = self.padlen  # n >= padlen + 1 here
-        pad = self.end_pad(p)
-        ypad, _ = lfilter(self.b, self.a, pad, axis=0, zi=self.zf)
         lo_rel = (j0 - self.start) - 2 - self.offset   # index into self.yf of frame j0-2
         if lo_rel >= 0:
             seq = np.asarray(self.yf[lo_rel:])
@@ -425,9 +541,15 @@ class _Run:
             if lo_rel < -2 or self.pad_yf is None or self.offset > 0:
                 raise AssertionError("kinematics: streaming window outside the kept buffer")
             seq = np.concatenate([self.pad_yf[lo_rel:], np.asarray(self.yf)], axis=0)
-        full = np.concatenate([seq, ypad], axis=0)
-        yb, _ = lfilter(self.b, self.a, full[::-1], axis=0, zi=self.zi[:, None] * full[-1])
-        y = yb[::-1]
+        if type(self).end_pad is _Run.end_pad:
+            y = _tail_window(seq, np.asarray(self.x[-(p + 1):]), self.zf, self.b, self.a,
+                             self.zi, p)
+        else:                      # a subclass's own end extension (core/estimators.py)
+            pad = self.end_pad(p)
+            ypad, _ = lfilter(self.b, self.a, pad, axis=0, zi=self.zf)
+            full = np.concatenate([seq, ypad], axis=0)
+            yb, _ = lfilter(self.b, self.a, full[::-1], axis=0, zi=self.zi[:, None] * full[-1])
+            y = yb[::-1]
         return y[: (j1 - j0) + 5]
 
 
@@ -528,7 +650,8 @@ class FixedLagKinematics:
             cls = E.make_predictive_run(_Run)
             return lambda j: cls(j, self.b, self.a, self.padlen, self._keep, self.rate_hz,
                                  self.estimator_params, self.stats)
-        return lambda j: _Run(j, self.b, self.a, self.padlen, self._keep)
+        lagmap = LagMap(self.b, self.a, self.padlen, self.lag)
+        return lambda j: _Run(j, self.b, self.a, self.padlen, self._keep, lagmap)
 
     # -- public -------------------------------------------------------------------------------
     @property
@@ -717,6 +840,9 @@ class FixedLagKinematics:
         if hasattr(run, "derivatives"):
             prox, dist, com, cv, ca, ang, om, al = _derive_pva(*run.derivatives(j0, j1),
                                                                self.com_fraction)
+        elif (win := run.fast_window(j0, j1)) is not None:     # the LagMap (one frame)
+            prox, dist, com, cv, ca, ang, om, al = (
+                a[0] for a in _derive(win, self.com_fraction, self.dt))
         else:
             win = run.window(j0, j1)
             prox, dist, com, cv, ca, ang, om, al = _derive(win, self.com_fraction, self.dt)
@@ -777,10 +903,9 @@ class FixedLagKinematics:
                 self.stats["invalid"] += 1
                 continue
             prox, dist, com, cv, ca, ang, om, al, run = row
-            if run.last_angle is None:
-                angle = ang
-            else:
-                angle = run.last_angle + _wrap(ang - run.last_angle)
+            angle, run.last_raw, run.turns = _unwrap_rows(
+                ang[None], getattr(run, "last_raw", None), getattr(run, "turns", None))
+            angle = angle[0]
             run.last_angle = angle
             st.proximal[i], st.distal[i], st.com[i] = prox, dist, com
             st.com_vel[i], st.com_acc[i] = cv, ca
@@ -843,7 +968,13 @@ def segment_states(frames: SegmentFrames, com_fraction, cutoff_hz: float = 6.0, 
         raise DataError(f"segment_states: segment(s) {sorted({frames.names[i] for i in all_nan})} "
                         f"never seen in {n} frames; drop them from SegmentFrames.names")
     gidx, xg = _frames_to_grid(frames, rate, int(max_gap), time_tol)
-    if lag is not None:
+    fast = None
+    if lag is not None and estimator == "butterworth":
+        fast = _fixed_lag_batch(frames, f, rate, cutoff_hz, order, lag, max_gap, p, min_run,
+                                time_tol, xg)
+    if fast is not None:
+        states, gaps, stats = fast
+    elif lag is not None:
         kin = FixedLagKinematics(f, rate, cutoff_hz, order, lag_frames=lag, max_gap=max_gap,
                                  names=frames.names, floor_y=frames.floor_y, padlen=p,
                                  min_run=min_run, time_tol=time_tol, estimator=estimator,
@@ -874,6 +1005,76 @@ def segment_states(frames: SegmentFrames, com_fraction, cutoff_hz: float = 6.0, 
                               n_filled_coords=int(states.filled.sum()), gaps=gaps, edge=edge,
                               stats=stats)
     return states, report
+
+
+def _fixed_lag_batch(frames, f, rate, cutoff_hz, order, lag, max_gap, padlen, min_run,
+                     time_tol, xg, block: int = 4096):
+    """``FixedLagKinematics`` (Butterworth) over a whole trial without stepping frame by frame,
+    the same numbers to the bit; None when the trial does not qualify (then the caller steps).
+
+    Qualifies: every coordinate measured in every frame and no dropped frame (one run over the
+    whole trial, newest resolved frame = newest frame). Frames emitted before the stream's
+    LagMap applies (the first ``max(P + 1, Ly, Lx, min_run) - 1 - L``) come from a
+    FixedLagKinematics fed the first frames; the frames emitted at the lag while the run is
+    long enough come from ``LagMap.many`` over all sliding windows of the run's forward output
+    (``lfilter`` over the run: the streaming forward pass to the bit) and raw samples; the last
+    L frames are the complete-run result (``_tail_window``), as ``flush`` gives them; angles
+    unwrapped by ``_unwrap_rows`` continuing the streaming state."""
+    n, C = xg.shape
+    L = int(lag)
+    if n != len(frames) or not np.isfinite(xg).all():
+        return None
+    kin = FixedLagKinematics(f, rate, cutoff_hz, order, lag_frames=L, max_gap=max_gap,
+                             names=frames.names, floor_y=frames.floor_y, padlen=padlen,
+                             min_run=min_run, time_tol=time_tol)
+    lm = LagMap(kin.b, kin.a, kin.padlen, L)
+    P = kin.padlen
+    j_fast = max(0, max(P + 1, lm.Ly, lm.Lx, kin.min_run) - 1 - L)
+    n_fast = n - L - j_fast                    # frames emitted at the lag through the map
+    if n_fast < 1:
+        return None
+    parts = []
+    for i in range(j_fast + L):                # the stream's first frames: its own code
+        out = kin.step(frames.t[i], frames.proximal[i], frames.distal[i])
+        if out is not None:
+            parts.append(out)
+    b, a, zi = kin.b, kin.a, lfilter_zi(kin.b, kin.a)
+    ext = np.concatenate([_odd_pad_start(xg, P), xg], axis=0)
+    yfe, zf = lfilter(b, a, ext, axis=0, zi=zi[:, None] * ext[0])
+    yf = yfe[P:]
+    s = len(frames.names)
+    run = kin._run
+    last_raw, turns = getattr(run, "last_raw", None), getattr(run, "turns", None)
+    j_end = n - L                              # first frame of the flush
+    fields = {k: [] for k in ("proximal", "distal", "com", "com_vel", "com_acc", "angle",
+                              "omega", "alpha")}
+
+    def add(vals):
+        nonlocal last_raw, turns
+        prox, dist, com, cv, ca, ang, om, al = vals
+        angle, last_raw, turns = _unwrap_rows(ang, last_raw, turns)
+        for k, v in zip(fields, (prox, dist, com, cv, ca, angle, om, al)):
+            fields[k].append(v)
+
+    for m0 in range(j_fast + L, n, block):     # newest frame m = j + L
+        m1 = min(m0 + block, n)
+        win = lm.many(yf, xg, m0, m1)          # (B, 5, C)
+        add(tuple(v[:, 0] for v in _derive(win, f, kin.dt)))
+    if L > 0:
+        seq = yf[j_end - 2:]
+        y = _tail_window(seq, xg[n - (P + 1):], zf, b, a, zi, P)
+        add(_derive(y[:L + 4], f, kin.dt))
+    block_st = SegmentStates(
+        t=np.asarray(frames.t[j_fast:], float), names=frames.names,
+        **{k: np.concatenate(v, axis=0) for k, v in fields.items()},
+        valid=np.ones(n - j_fast, bool), filled=np.zeros(n - j_fast, int),
+        floor_y=frames.floor_y)
+    states = _concat(parts + [block_st], frames)
+    stats = dict(kin.stats)
+    stats["frames"] = n
+    stats["emitted"] += n - j_fast
+    gaps = list(kin.gaps)
+    return states, gaps, stats
 
 
 def _edge_mask(valid: np.ndarray, width: int) -> np.ndarray:
