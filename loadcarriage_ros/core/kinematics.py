@@ -488,7 +488,7 @@ class _Run:
         self.turns = None
         self.zi = lfilter_zi(b, a)
         self.lagmap = lagmap             # fast emission at the stream's lag (LagMap), or None
-        self.fast = lagmap is not None and type(self) is _Run
+        self._pad = None                 # a subclass's end pad, computed by fast_window
 
     def append(self, xk: np.ndarray) -> None:
         self.x.append(xk)
@@ -518,10 +518,19 @@ class _Run:
         """The (1, 5, C) window of frame j0 = j1 from the LagMap, when it applies (one frame at
         exactly the lag behind the newest, committed run with the map's history), else None."""
         lm = self.lagmap
-        if not (self.fast and self.committed and j0 == j1
+        if not (lm is not None and self.committed and j0 == j1
                 and self.start + self.n - 1 - j0 == lm.lag
                 and len(self.yf) >= lm.Ly and len(self.x) >= lm.Lx):
             return None
+        if type(self).end_pad is not _Run.end_pad:
+            # a subclass's end extension (core/estimators.py): the map holds only when it
+            # falls back to the odd reflection; otherwise window() uses the pad computed here
+            p = self.padlen
+            pad = self.end_pad(p)
+            if not (pad.shape[0] == p and np.array_equal(
+                    pad, _odd_pad_end(np.asarray(self.x[-(p + 1):]), p))):
+                self._pad = pad
+                return None
         return lm.one(np.array(self.yf[-lm.Ly:]), np.array(self.x[-lm.Lx:]))[None]
 
     def window(self, j0: int, j1: int) -> np.ndarray:
@@ -545,7 +554,8 @@ class _Run:
             y = _tail_window(seq, np.asarray(self.x[-(p + 1):]), self.zf, self.b, self.a,
                              self.zi, p)
         else:                      # a subclass's own end extension (core/estimators.py)
-            pad = self.end_pad(p)
+            pad = self._pad if self._pad is not None else self.end_pad(p)
+            self._pad = None
             ypad, _ = lfilter(self.b, self.a, pad, axis=0, zi=self.zf)
             full = np.concatenate([seq, ypad], axis=0)
             yb, _ = lfilter(self.b, self.a, full[::-1], axis=0, zi=self.zi[:, None] * full[-1])
@@ -646,11 +656,16 @@ class FixedLagKinematics:
                                    self.estimator_params["kalman_order"],
                                    self.estimator_params["kalman_noise_m"])
             return lambda j: E.KalmanRun(j, model, self._keep)
+        lagmap = LagMap(self.b, self.a, self.padlen, self.lag)
         if self.estimator == "predictive":
             cls = E.make_predictive_run(_Run)
-            return lambda j: cls(j, self.b, self.a, self.padlen, self._keep, self.rate_hz,
-                                 self.estimator_params, self.stats)
-        lagmap = LagMap(self.b, self.a, self.padlen, self.lag)
+
+            def predictive(j):
+                run = cls(j, self.b, self.a, self.padlen, self._keep, self.rate_hz,
+                          self.estimator_params, self.stats)
+                run.lagmap = lagmap            # used where its end pad is the odd reflection
+                return run
+            return predictive
         return lambda j: _Run(j, self.b, self.a, self.padlen, self._keep, lagmap)
 
     # -- public -------------------------------------------------------------------------------
