@@ -324,6 +324,28 @@ def _derive(win: np.ndarray, com_fraction: np.ndarray, dt: float):
             com_vel, com_acc, centre, omega, alpha)
 
 
+def _derive5(win: np.ndarray, com_fraction: np.ndarray, dt: float):
+    """:func:`_derive` of one 5-point window per frame, win (B, 5, C) -> per frame (B, ...):
+    the same quantities (COM = p + f (d - p), 5-point first and second derivatives, angles
+    unwrapped about the centre sample) in fewer, larger operations; the stencils as
+    ``np.einsum`` sums in order, so a frame's numbers do not depend on B (the LagMap path of
+    the streaming step, B = 1, and of the batch, B = all frames)."""
+    B = win.shape[0]
+    s = win.shape[-1] // 4
+    p, d = win[..., :2 * s], win[..., 2 * s:]
+    com = p + np.repeat(com_fraction, 2) * (d - p)                      # (B, 5, 2S)
+    w = np.stack([_D1 / dt, _D2 / dt ** 2], axis=1)                     # (5, 2)
+    cva = np.einsum("bkc,kw->bwc", com, w)                              # (B, 2, 2S)
+    ax = d - p
+    ang = np.arctan2(ax[..., 1::2], ax[..., 0::2])                      # (B, 5, S)
+    centre = ang[:, 2:3]
+    aw = centre + _wrap(ang - centre)
+    oa = np.einsum("bks,kw->bws", aw, w)                                # (B, 2, S)
+    return (p[:, 2].reshape(B, s, 2), d[:, 2].reshape(B, s, 2), com[:, 2].reshape(B, s, 2),
+            cva[:, 0].reshape(B, s, 2), cva[:, 1].reshape(B, s, 2), ang[:, 2], oa[:, 0],
+            oa[:, 1])
+
+
 _TWO_PI = 2.0 * np.pi
 
 
@@ -642,6 +664,7 @@ class FixedLagKinematics:
         self._closing = np.full(c, -1)         # first measured frame after an open gap
         self._m0 = np.full(c, np.nan)          # left slope for the open gap
         self._long_kind: dict[int, str] = {}
+        self._quiet = True                     # no gap open in any coordinate
         # filter stage
         self._run: _Run | None = None
         self._final: dict[int, tuple] = {}     # grid index -> finished-run state row
@@ -724,18 +747,22 @@ class FixedLagKinematics:
         self._k += 1
         k = self._k
         self.stats["frames"] += int(t is not None)
-        meas = np.isfinite(x)
-        rec = {"t": t, "x": x.copy(), "status": np.where(meas, 0, 3).astype(np.int8)}
-        self._frames[k] = rec   # status: 0 measured, 1 filled, 2 bad, 3 pending
-        if meas.all() and not (self._closing >= 0).any() and not (self._gap_start >= 0).any() \
-                and not self._long.any():
+        if self._quiet and math.isfinite(x.sum()):
+            # every coordinate measured and no gap open: no per-coordinate work
+            rec = {"t": t, "x": x, "status": np.zeros(self.C, np.int8), "clean": True}
+            self._frames[k] = rec   # status: 0 measured, 1 filled, 2 bad, 3 pending
             self._prev_meas = self._last_idx == k - 1
-            self._prev_val = self._last_val.copy()
-            self._last_val = x.copy()
+            self._prev_val = self._last_val
+            self._last_val = x.copy()            # mutated per coordinate by later gaps
             self._last_idx[:] = k
         else:
+            meas = np.isfinite(x)
+            rec = {"t": t, "x": x.copy(), "status": np.where(meas, 0, 3).astype(np.int8)}
+            self._frames[k] = rec
             for c in range(self.C):
                 self._arrive_coord(c, k, x[c], meas[c])
+            self._quiet = not ((self._closing >= 0).any() or (self._gap_start >= 0).any()
+                               or self._long.any())
         self._advance_resolved()
 
     def _arrive_coord(self, c: int, k: int, v: float, measured: bool) -> None:
@@ -820,10 +847,19 @@ class FixedLagKinematics:
     def _advance_resolved(self) -> None:
         while self._next_resolve <= self._k:
             j = self._next_resolve
-            st = self._frames[j]["status"]
+            rec = self._frames[j]
+            if rec.get("clean"):              # measured on arrival, nothing pending
+                rec["filled"] = 0
+                rec["valid_in"] = True
+                if self._run is None:
+                    self._run = self._new_run(j)
+                self._run.append(rec["x"])
+                rec["run"] = self._run
+                self._next_resolve += 1
+                continue
+            st = rec["status"]
             if (st == 3).any():
                 break
-            rec = self._frames[j]
             rec["filled"] = int((st == 1).sum())
             if (st == 2).any():
                 rec["valid_in"] = False
@@ -856,8 +892,7 @@ class FixedLagKinematics:
             prox, dist, com, cv, ca, ang, om, al = _derive_pva(*run.derivatives(j0, j1),
                                                                self.com_fraction)
         elif (win := run.fast_window(j0, j1)) is not None:     # the LagMap (one frame)
-            prox, dist, com, cv, ca, ang, om, al = (
-                a[0] for a in _derive(win, self.com_fraction, self.dt))
+            prox, dist, com, cv, ca, ang, om, al = _derive5(win, self.com_fraction, self.dt)
         else:
             win = run.window(j0, j1)
             prox, dist, com, cv, ca, ang, om, al = _derive(win, self.com_fraction, self.dt)
@@ -910,6 +945,18 @@ class FixedLagKinematics:
         return self._states(out_rows)
 
     def _states(self, out_rows) -> SegmentStates:
+        if len(out_rows) == 1 and out_rows[0][2] is not None:     # the usual one frame
+            _, rec, (prox, dist, com, cv, ca, ang, om, al, run) = out_rows[0]
+            angle, run.last_raw, run.turns = _unwrap_rows(
+                ang[None], getattr(run, "last_raw", None), getattr(run, "turns", None))
+            run.last_angle = angle[0]
+            filled = rec.get("filled", int((rec["status"] == 1).sum()))
+            self.stats["emitted"] += 1
+            self.stats["filled_coords"] += filled
+            return SegmentStates(np.array([rec["t"]], float), self.names, prox[None],
+                                 dist[None], com[None], cv[None], ca[None], angle,
+                                 om[None], al[None], np.ones(1, bool),
+                                 np.array([filled]), self.floor_y)
         t = [rec["t"] for _, rec, _ in out_rows]
         st = _empty_states(t, self.names, self.S, self.floor_y)
         for i, (j, rec, row) in enumerate(out_rows):
@@ -1073,8 +1120,7 @@ def _fixed_lag_batch(frames, f, rate, cutoff_hz, order, lag, max_gap, padlen, mi
 
     for m0 in range(j_fast + L, n, block):     # newest frame m = j + L
         m1 = min(m0 + block, n)
-        win = lm.many(yf, xg, m0, m1)          # (B, 5, C)
-        add(tuple(v[:, 0] for v in _derive(win, f, kin.dt)))
+        add(_derive5(lm.many(yf, xg, m0, m1), f, kin.dt))
     if L > 0:
         seq = yf[j_end - 2:]
         y = _tail_window(seq, xg[n - (P + 1):], zf, b, a, zi, P)
