@@ -60,6 +60,7 @@ Butterworth with a stride-matched end extension (core/estimators.py documents bo
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -324,6 +325,14 @@ def _derive(win: np.ndarray, com_fraction: np.ndarray, dt: float):
             com_vel, com_acc, centre, omega, alpha)
 
 
+@functools.lru_cache(maxsize=16)
+def _stencils(dt: float) -> np.ndarray:
+    """The first- and second-derivative 5-point stencils over dt, as (5, 2) columns."""
+    w = np.stack([_D1 / dt, _D2 / dt ** 2], axis=1)
+    w.setflags(write=False)
+    return w
+
+
 def _derive5(win: np.ndarray, com_fraction: np.ndarray, dt: float):
     """:func:`_derive` of one 5-point window per frame, win (B, 5, C) -> per frame (B, ...):
     the same quantities (COM = p + f (d - p), 5-point first and second derivatives, angles
@@ -334,7 +343,7 @@ def _derive5(win: np.ndarray, com_fraction: np.ndarray, dt: float):
     s = win.shape[-1] // 4
     p, d = win[..., :2 * s], win[..., 2 * s:]
     com = p + np.repeat(com_fraction, 2) * (d - p)                      # (B, 5, 2S)
-    w = np.stack([_D1 / dt, _D2 / dt ** 2], axis=1)                     # (5, 2)
+    w = _stencils(dt)                                                   # (5, 2)
     cva = np.einsum("bkc,kw->bwc", com, w)                              # (B, 2, 2S)
     ax = d - p
     ang = np.arctan2(ax[..., 1::2], ax[..., 0::2])                      # (B, 5, S)
