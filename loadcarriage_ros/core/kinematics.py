@@ -992,9 +992,15 @@ def _frames_to_grid(frames: SegmentFrames, rate_hz: float, max_gap: int, time_to
     n = len(frames)
     period = 1.0 / rate_hz
     steps = np.ones(n, dtype=int)
-    for i in range(1, n):
-        steps[i] = _grid_steps(float(frames.t[i] - frames.t[i - 1]), period, time_tol, max_gap,
-                               f"SegmentFrames frame {i} (t={frames.t[i]:.6g} s)")
+    if n > 1:        # _grid_steps on every interval at once; the first refused one re-raised
+        dt = np.diff(np.asarray(frames.t, float))
+        m = np.round(dt / period)
+        off = (m < 1) | (np.abs(dt - m * period) > time_tol * period)
+        if off.any():
+            i = int(np.flatnonzero(off)[0]) + 1
+            _grid_steps(float(frames.t[i] - frames.t[i - 1]), period, time_tol, max_gap,
+                        f"SegmentFrames frame {i} (t={frames.t[i]:.6g} s)")
+        steps[1:] = np.minimum(m, max_gap + 3)
     gidx = np.cumsum(steps) - 1
     ng = int(gidx[-1]) + 1 if n else 0
     s = len(frames.names)
