@@ -894,7 +894,7 @@ def _check_substeps(substeps) -> int:
 def _check_step_size(model: PackModel, H, substeps: int) -> None:
     """Refuse sub-steps beyond RK4's stability for the linearised suspension (w_n h > 2)."""
     wn = math.sqrt(model.a1 / (model.mass + model.c1))
-    hmax = float(np.max(H))
+    hmax = float(max(H)) if type(H) is list else float(np.max(H))
     if wn * hmax > 2.0:
         raise ConfigError(
             f"substeps = {substeps}: sub-step {hmax:.4g} s is too long for the suspension "
@@ -1127,6 +1127,32 @@ def _interval_drives_1(model: PackModel, tn: list, ch: list, frac: list):
     dx, dyu = model.d_x, model.d_y_unloaded
     R, Q = [], []
     sin, cos = math.sin, math.cos
+    if p == 4:
+        # the loop below unrolled for four nodes (the steady case), with the node differences
+        # computed once: the same divisions and products in the same order, the same numbers
+        r0, r1, r2, r3 = rel
+        d01, d02, d03 = r0 - r1, r0 - r2, r0 - r3
+        d10, d12, d13 = r1 - r0, r1 - r2, r1 - r3
+        d20, d21, d23 = r2 - r0, r2 - r1, r2 - r3
+        d30, d31, d32 = r3 - r0, r3 - r1, r3 - r2
+        c0, c1, c2, c3 = ch
+        for f in frac:
+            tau = f * span
+            e0, e1, e2, e3 = tau - r0, tau - r1, tau - r2, tau - r3
+            w0 = e1 / d01 * (e2 / d02) * (e3 / d03)
+            w1 = e0 / d10 * (e2 / d12) * (e3 / d13)
+            w2 = e0 / d20 * (e1 / d21) * (e3 / d23)
+            w3 = e0 / d30 * (e1 / d31) * (e2 / d32)
+            ax = 0.0 + w0 * c0[0] + w1 * c1[0] + w2 * c2[0] + w3 * c3[0]
+            ay = 0.0 + w0 * c0[1] + w1 * c1[1] + w2 * c2[1] + w3 * c3[1]
+            th = 0.0 + w0 * c0[2] + w1 * c1[2] + w2 * c2[2] + w3 * c3[2]
+            om = 0.0 + w0 * c0[3] + w1 * c1[3] + w2 * c2[3] + w3 * c3[3]
+            al = 0.0 + w0 * c0[4] + w1 * c1[4] + w2 * c2[4] + w3 * c3[4]
+            sn, cs = sin(th), cos(th)
+            q = om * om
+            R.append(ax * cs + ay * sn + al * dx - q * dyu + G * sn)
+            Q.append(q)
+        return R, Q
     for f in frac:
         tau = f * span
         ws = []
