@@ -366,6 +366,9 @@ def _unwrap_rows(ang: np.ndarray, last_raw, turns):
     state before them (None: none emitted yet). Returns (angles, last_raw, turns). The same
     elementwise operations frame by frame (streaming) and over a block (batch fixed lag): the
     turn counts are whole numbers, so their cumulative sum is exact."""
+    if ang.shape[0] == 1 and turns is not None:   # one emission (the stream): same numbers
+        n = np.round((last_raw - ang[0]) / _TWO_PI) + turns
+        return (ang[0] + _TWO_PI * n)[None], ang[0], n
     d = np.round((np.concatenate([ang[:1] if last_raw is None else last_raw[None], ang[:-1]])
                   - ang) / _TWO_PI)
     if turns is None:
@@ -520,6 +523,7 @@ class _Run:
         self.zi = lfilter_zi(b, a)
         self.lagmap = lagmap             # fast emission at the stream's lag (LagMap), or None
         self._pad = None                 # a subclass's end pad, computed by fast_window
+        self._ring = None                # the last samples for the LagMap (see _ring_init)
 
     def append(self, xk: np.ndarray) -> None:
         self.x.append(xk)
@@ -527,6 +531,8 @@ class _Run:
         if self.committed:
             y, self.zf = _df2t_step(self.b, self.a, self.zf, xk)
             self.yf.append(y)
+            if self._ring is not None:
+                self._ring_put(xk, y)
         elif self.n >= self.padlen + 1:
             xa = np.asarray(self.x)
             p = self.padlen
@@ -535,11 +541,36 @@ class _Run:
             self.pad_yf = y[p - 2:p] if p >= 2 else None
             self.yf = list(y[p:])
             self.committed = True
+            if self.lagmap is not None:
+                self._ring_init()
         if len(self.x) > self.keep and self.committed:
             drop = len(self.x) - self.keep
             del self.x[:drop]
             del self.yf[:drop]
             self.offset += drop
+
+    def _ring_init(self) -> None:
+        """Ring buffers of the last ``cap`` raw samples and forward outputs, each sample written
+        twice (rows i and i + cap), so the last w <= cap samples are always one contiguous
+        block (no list-to-array copy per frame)."""
+        cap = max(self.lagmap.Ly, self.lagmap.Lx)
+        C = self.x[-1].shape[0]
+        self._ring = (np.empty((2 * cap, C)), np.empty((2 * cap, C)))
+        self._cap, self._pos = cap, 0
+        for xk, yk in zip(self.x[-cap:], self.yf[-cap:]):
+            self._ring_put(xk, yk)
+
+    def _ring_put(self, xk: np.ndarray, yk: np.ndarray) -> None:
+        xr, yr = self._ring
+        i, cap = self._pos, self._cap
+        xr[i] = xr[i + cap] = xk
+        yr[i] = yr[i + cap] = yk
+        self._pos = (i + 1) % cap
+
+    def _ring_last(self, w: int):
+        """Views of the last w raw samples and forward outputs, oldest first."""
+        hi = (self._pos - 1) % self._cap + self._cap + 1
+        return self._ring[0][hi - w:hi], self._ring[1][hi - w:hi]
 
     def end_pad(self, p: int) -> np.ndarray:
         """The P samples that stand in for the future past the newest: odd reflection."""
@@ -562,7 +593,7 @@ class _Run:
                     pad, _odd_pad_end(np.asarray(self.x[-(p + 1):]), p))):
                 self._pad = pad
                 return None
-        return lm.one(np.array(self.yf[-lm.Ly:]), np.array(self.x[-lm.Lx:]))[None]
+        return lm.one(self._ring_last(lm.Ly)[1], self._ring_last(lm.Lx)[0])[None]
 
     def window(self, j0: int, j1: int) -> np.ndarray:
         """Filtered values (zero-phase, data up to the newest sample) at grid frames
