@@ -6,7 +6,8 @@ streaming pipeline's per-frame cost.
 
 1. Batch throughput: ``run_batch`` (gap fill + Butterworth + derivatives, gait events, pack RK4,
    inverse dynamics, MEE) on the bundled trial's first gait cycle looped to >= --batch-frames
-   frames, zero-phase and fixed-lag (config default lag), frames per second. Targets: >= 50 000.
+   frames, zero-phase and fixed-lag (config default lag), frames per second. Targets (issue 17):
+   >= 100 000 zero-phase, >= 50 000 fixed-lag.
 2. Inverse dynamics alone per frame, next to Pinocchio's RNEA on the same 13-segment planar
    model (planar floating base at the pelvis + 12 revolute joints, masses / COMs / inertias of
    the same BodyModel, the trial's geometry, our ground forces and the pack wrench as external
@@ -14,7 +15,8 @@ streaming pipeline's per-frame cost.
    over all frames (per frame = time / N) and as the streaming call (N = 1 per call).
    Target: within 3x of Pinocchio per frame.
 3. Streaming compute: ``StreamingPipeline.step`` per frame on the trial resampled to 120 Hz
-   and looped, µs p50 / p99 / max.
+   and looped, µs p50 / p99 / max (target p50 <= 100 µs), and the mean per stage (timers
+   around each stage call of one pipeline, ``streaming.stages``).
 Where a target is missed, a cProfile of the stage goes into the JSON (``profile``).
 """
 
@@ -297,6 +299,51 @@ def streaming_cost(frames, cfg, n_frames: int, rate_hz: float) -> dict:
             "over_budget_frames": int((warm > budget).sum())}
 
 
+def streaming_stages(frames, cfg, n_frames: int, rate_hz: float) -> dict:
+    """Where a streamed frame's time goes, per stage: each stage call of one StreamingPipeline
+    (screen, kinematics, contact, pack, inverse dynamics, MEE; whichever of them the pipeline
+    has) wrapped in a perf_counter timer, µs per input frame (mean over the warm frames; the
+    rest of ``step`` is ``glue``: per-frame SegmentStates slicing, FrameResult, bookkeeping).
+    Timers add ~0.3 µs per call; the total is the wrapped run's mean step."""
+    import loadcarriage_ros.core.pipeline as PL
+    lf = U.looped(U.resample(frames, rate_hz), cfg, n_frames)
+    sp = PL.StreamingPipeline(cfg, lf.names, rate_hz, lf.floor_y)
+    acc: dict = {}
+
+    def timed(fn, key):
+        def w(*a, **k):
+            t0 = time.perf_counter()
+            r = fn(*a, **k)
+            acc[key] = acc.get(key, 0.0) + time.perf_counter() - t0
+            return r
+        return w
+    for attr, key in (("screen", "screening"), ("kin", "kinematics"), ("contact", "gait/contact"),
+                      ("id", "inverse dynamics"), ("mee", "MEE")):
+        stage = getattr(sp, attr, None)
+        if stage is not None and hasattr(stage, "step"):
+            stage.step = timed(stage.step, key)
+    orig_pack = getattr(PL, "pack_frame", None)
+    if orig_pack is not None:
+        PL.pack_frame = timed(orig_pack, "pack (RK4 + straps)")
+    warm = cfg.lag_frames + 10
+    try:
+        gc.collect()
+        for k in range(len(lf)):
+            if k == warm:
+                acc.clear()
+                t_start = time.perf_counter()
+            sp.step(lf.t[k], lf.proximal[k], lf.distal[k])
+        total = time.perf_counter() - t_start
+    finally:
+        if orig_pack is not None:
+            PL.pack_frame = orig_pack
+    n = len(lf) - warm
+    us = {k: v / n * 1e6 for k, v in acc.items()}
+    us["glue"] = total / n * 1e6 - sum(us.values())
+    return {"frames": n, "rate_hz": rate_hz, "total_us_mean": total / n * 1e6,
+            "stages_us_mean": dict(sorted(us.items(), key=lambda kv: -kv[1]))}
+
+
 def streaming_profile(frames, cfg, n_frames: int, rate_hz: float) -> list:
     from loadcarriage_ros.core.pipeline import StreamingPipeline
     lf = U.looped(U.resample(frames, rate_hz), cfg, n_frames)
@@ -347,11 +394,15 @@ def main(argv=None) -> int:
         print(f"streaming: p50 {doc['streaming']['p50_us']:.0f} us, p99 "
               f"{doc['streaming']['p99_us']:.0f} us", flush=True)
         prof["streaming"] = streaming_profile(frames, cfg120, args.profile_frames, rate)
+        doc["streaming"]["stages"] = streaming_stages(frames, cfg120, args.profile_frames, rate)
+        print("  per stage (µs, mean): " + ", ".join(
+            f"{k} {v:.0f}" for k, v in doc["streaming"]["stages"]["stages_us_mean"].items()),
+            flush=True)
     if "batch" in parts:
         doc["batch"] = batch_throughput(frames, cfg, args.batch_frames, args.batch_repeats)
         print(f"batch: zero-phase {doc['batch']['zero_phase_fps_median']:.0f} frames/s, fixed "
               f"lag {doc['batch']['fixed_lag_fps_median']:.0f} frames/s", flush=True)
-        if doc["batch"]["zero_phase_fps_median"] < 50_000 or \
+        if doc["batch"]["zero_phase_fps_median"] < 100_000 or \
                 doc["batch"]["fixed_lag_fps_median"] < 50_000:
             prof["batch"] = batch_profile(frames, cfg, args.profile_frames)
     doc["profile"] = prof

@@ -98,11 +98,13 @@ def table(doc: dict) -> str:
     c = doc.get("core", {})
     if "batch" in c:
         b = c["batch"]
-        for key, label in (("zero_phase_fps_median", "zero-phase"),
-                           ("fixed_lag_fps_median", f"fixed lag ({b['lag_frames_fixed']} frames)")):
+        # targets of issue 17: 100 000 frames/s zero-phase, 50 000 fixed lag
+        for key, label, goal in (
+                ("zero_phase_fps_median", "zero-phase", 100_000),
+                ("fixed_lag_fps_median", f"fixed lag ({b['lag_frames_fixed']} frames)", 50_000)):
             row(f"Batch pipeline, {label}, {b['frames']:,} frames", _f(b[key], 0, " frames/s"),
-                "target 50 000 frames/s", _f(b[key] / 50_000, 3, "x"), ">= 50 000 frames/s",
-                b[key] >= 50_000)
+                f"target {goal:,} frames/s".replace(",", " "), _f(b[key] / goal, 3, "x"),
+                f">= {goal:,} frames/s".replace(",", " "), b[key] >= goal)
     if "id_vs_pinocchio" in c:
         p = c["id_vs_pinocchio"]
         row(f"Inverse dynamics per frame, batch call ({p['frames']:,} frames)",
@@ -110,6 +112,12 @@ def table(doc: dict) -> str:
             f"Pinocchio RNEA {_f(p['pinocchio_rnea_us_per_frame'], 2, ' µs')}",
             _f(p["ratio_batch_to_pinocchio"], 2, "x"), "<= 3x Pinocchio",
             p["ratio_batch_to_pinocchio"] <= 3)
+        if "ours_kernel_us_per_frame" in p:
+            row("Inverse dynamics per frame, one-frame kernel IDModel.solve (inputs prepared)",
+                _f(p["ours_kernel_us_per_frame"], 1, " µs"),
+                f"Pinocchio RNEA {_f(p['pinocchio_rnea_us_per_frame'], 2, ' µs')}",
+                _f(p["ratio_kernel_to_pinocchio"], 1, "x"), "<= 3x Pinocchio",
+                p["ratio_kernel_to_pinocchio"] <= 3)
         row("Inverse dynamics per frame, streaming call (N = 1)",
             _f(p["ours_stream_us_per_frame"], 1, " µs"),
             f"Pinocchio RNEA {_f(p['pinocchio_rnea_us_per_frame'], 2, ' µs')}",
@@ -120,7 +128,8 @@ def table(doc: dict) -> str:
         row(f"Streaming compute per frame (core, {s['rate_hz']:.0f} Hz), p50 / p99",
             f"{_f(s['p50_us'], 0)} / {_f(s['p99_us'], 0)} µs",
             f"frame interval {_f(s['frame_budget_us'], 0)} µs",
-            _f(s["p99_us"] / s["frame_budget_us"], 2, "x of interval (p99)"), "", None)
+            _f(s["p99_us"] / s["frame_budget_us"], 2, "x of interval (p99)"), "p50 <= 100 µs",
+            s["p50_us"] <= 100)
     g = doc.get("graph", {})
     if "summary" in g:
         S, R = g["summary"], g["ratios"]

@@ -333,7 +333,7 @@ def _stencils(dt: float) -> np.ndarray:
     return w
 
 
-def _derive5(win: np.ndarray, com_fraction: np.ndarray, dt: float):
+def _derive5(win: np.ndarray, com_fraction: np.ndarray, dt: float, f2=None):
     """:func:`_derive` of one 5-point window per frame, win (B, 5, C) -> per frame (B, ...):
     the same quantities (COM = p + f (d - p), 5-point first and second derivatives, angles
     unwrapped about the centre sample) in fewer, larger operations; the stencils as
@@ -342,10 +342,10 @@ def _derive5(win: np.ndarray, com_fraction: np.ndarray, dt: float):
     B = win.shape[0]
     s = win.shape[-1] // 4
     p, d = win[..., :2 * s], win[..., 2 * s:]
-    com = p + np.repeat(com_fraction, 2) * (d - p)                      # (B, 5, 2S)
+    ax = d - p
+    com = p + (np.repeat(com_fraction, 2) if f2 is None else f2) * ax  # (B, 5, 2S)
     w = _stencils(dt)                                                   # (5, 2)
     cva = np.einsum("bkc,kw->bwc", com, w)                              # (B, 2, 2S)
-    ax = d - p
     ang = np.arctan2(ax[..., 1::2], ax[..., 0::2])                      # (B, 5, S)
     centre = ang[:, 2:3]
     aw = centre + _wrap(ang - centre)
@@ -531,7 +531,7 @@ class _Run:
         if self.committed:
             y, self.zf = _df2t_step(self.b, self.a, self.zf, xk)
             self.yf.append(y)
-            if self._ring is not None:
+            if getattr(self, "_ring", None) is not None:
                 self._ring_put(xk, y)
         elif self.n >= self.padlen + 1:
             xa = np.asarray(self.x)
@@ -579,7 +579,7 @@ class _Run:
     def fast_window(self, j0: int, j1: int):
         """The (1, 5, C) window of frame j0 = j1 from the LagMap, when it applies (one frame at
         exactly the lag behind the newest, committed run with the map's history), else None."""
-        lm = self.lagmap
+        lm = getattr(self, "lagmap", None)
         if not (lm is not None and self.committed and j0 == j1
                 and self.start + self.n - 1 - j0 == lm.lag
                 and len(self.yf) >= lm.Ly and len(self.x) >= lm.Lx):
@@ -593,6 +593,8 @@ class _Run:
                     pad, _odd_pad_end(np.asarray(self.x[-(p + 1):]), p))):
                 self._pad = pad
                 return None
+        if getattr(self, "_ring", None) is None:
+            self._ring_init()
         return lm.one(self._ring_last(lm.Ly)[1], self._ring_last(lm.Lx)[0])[None]
 
     def window(self, j0: int, j1: int) -> np.ndarray:
@@ -704,11 +706,11 @@ class FixedLagKinematics:
         self._closing = np.full(c, -1)         # first measured frame after an open gap
         self._m0 = np.full(c, np.nan)          # left slope for the open gap
         self._long_kind: dict[int, str] = {}
-        self._quiet = True                     # no gap open in any coordinate
         # filter stage
         self._run: _Run | None = None
         self._final: dict[int, tuple] = {}     # grid index -> finished-run state row
         self._keep = self.lag + self.max_gap + self.padlen + 8
+        self._f2 = np.repeat(self.com_fraction, 2)     # per coordinate (x, y of each segment)
         self._new_run = self._run_factory()
 
     def _run_factory(self):
@@ -787,7 +789,8 @@ class FixedLagKinematics:
         self._k += 1
         k = self._k
         self.stats["frames"] += int(t is not None)
-        if self._quiet and math.isfinite(x.sum()):
+        if math.isfinite(x.sum()) and self._gap_start.max() < 0 and self._closing.max() < 0 \
+                and not self._long.any():
             # every coordinate measured and no gap open: no per-coordinate work
             rec = {"t": t, "x": x, "status": np.zeros(self.C, np.int8), "clean": True}
             self._frames[k] = rec   # status: 0 measured, 1 filled, 2 bad, 3 pending
@@ -801,8 +804,6 @@ class FixedLagKinematics:
             self._frames[k] = rec
             for c in range(self.C):
                 self._arrive_coord(c, k, x[c], meas[c])
-            self._quiet = not ((self._closing >= 0).any() or (self._gap_start >= 0).any()
-                               or self._long.any())
         self._advance_resolved()
 
     def _arrive_coord(self, c: int, k: int, v: float, measured: bool) -> None:
@@ -932,7 +933,8 @@ class FixedLagKinematics:
             prox, dist, com, cv, ca, ang, om, al = _derive_pva(*run.derivatives(j0, j1),
                                                                self.com_fraction)
         elif (win := run.fast_window(j0, j1)) is not None:     # the LagMap (one frame)
-            prox, dist, com, cv, ca, ang, om, al = _derive5(win, self.com_fraction, self.dt)
+            prox, dist, com, cv, ca, ang, om, al = _derive5(win, self.com_fraction, self.dt,
+                                                            self._f2)
         else:
             win = run.window(j0, j1)
             prox, dist, com, cv, ca, ang, om, al = _derive(win, self.com_fraction, self.dt)
@@ -976,19 +978,31 @@ class FixedLagKinematics:
             out_rows.append((j, rec, row))
         self._next_emit = upto + 1
         # forget records no longer needed (emitted and resolved, outside the gap-fill reach)
-        horizon = min(self._next_emit, self._next_resolve) - 2
-        for j in [j for j in self._frames if j < horizon]:
-            if j < self._k - self.max_gap - 3:
-                del self._frames[j]
+        cut = min(min(self._next_emit, self._next_resolve) - 2, self._k - self.max_gap - 3)
+        frames = self._frames
+        while frames:                     # keys are consecutive grid indices, oldest first
+            j = next(iter(frames))
+            if j >= cut:
+                break
+            del frames[j]
         if not out_rows:
             return None
         return self._states(out_rows)
 
+    @staticmethod
+    def _angle_state(run):
+        """(last raw angle, turns) of a run; from ``last_angle`` alone (a run restored with only
+        that) the raw angle is its principal value and the turns the rest."""
+        turns = getattr(run, "turns", None)
+        if turns is None and run.last_angle is not None:
+            raw = _wrap(np.asarray(run.last_angle, float))
+            return raw, np.round((run.last_angle - raw) / _TWO_PI)
+        return getattr(run, "last_raw", None), turns
+
     def _states(self, out_rows) -> SegmentStates:
         if len(out_rows) == 1 and out_rows[0][2] is not None:     # the usual one frame
             _, rec, (prox, dist, com, cv, ca, ang, om, al, run) = out_rows[0]
-            angle, run.last_raw, run.turns = _unwrap_rows(
-                ang[None], getattr(run, "last_raw", None), getattr(run, "turns", None))
+            angle, run.last_raw, run.turns = _unwrap_rows(ang[None], *self._angle_state(run))
             run.last_angle = angle[0]
             filled = rec.get("filled", int((rec["status"] == 1).sum()))
             self.stats["emitted"] += 1
@@ -1005,8 +1019,7 @@ class FixedLagKinematics:
                 self.stats["invalid"] += 1
                 continue
             prox, dist, com, cv, ca, ang, om, al, run = row
-            angle, run.last_raw, run.turns = _unwrap_rows(
-                ang[None], getattr(run, "last_raw", None), getattr(run, "turns", None))
+            angle, run.last_raw, run.turns = _unwrap_rows(ang[None], *self._angle_state(run))
             angle = angle[0]
             run.last_angle = angle
             st.proximal[i], st.distal[i], st.com[i] = prox, dist, com
