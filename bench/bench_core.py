@@ -302,19 +302,24 @@ def streaming_cost(frames, cfg, n_frames: int, rate_hz: float) -> dict:
 def streaming_stages(frames, cfg, n_frames: int, rate_hz: float) -> dict:
     """Where a streamed frame's time goes, per stage: each stage call of one StreamingPipeline
     (screen, kinematics, contact, pack, inverse dynamics, MEE; whichever of them the pipeline
-    has) wrapped in a perf_counter timer, µs per input frame (mean over the warm frames; the
-    rest of ``step`` is ``glue``: per-frame SegmentStates slicing, FrameResult, bookkeeping).
-    Timers add ~0.3 µs per call; the total is the wrapped run's mean step."""
+    has) wrapped in a perf_counter timer, summed per input frame; per stage the median and the
+    mean over the warm frames, µs (``glue``: the rest of ``step``, i.e. per-frame SegmentStates
+    slicing, FrameResult, bookkeeping). The medians are what a p50 frame spends (the means
+    carry the load spikes of a shared machine). Timers add ~0.3 µs per call."""
     import loadcarriage_ros.core.pipeline as PL
     lf = U.looped(U.resample(frames, rate_hz), cfg, n_frames)
     sp = PL.StreamingPipeline(cfg, lf.names, rate_hz, lf.floor_y)
-    acc: dict = {}
+    n = len(lf)
+    per: dict = {}
+    cur = [0]
 
     def timed(fn, key):
+        arr = per.setdefault(key, np.zeros(n))
+
         def w(*a, **k):
             t0 = time.perf_counter()
             r = fn(*a, **k)
-            acc[key] = acc.get(key, 0.0) + time.perf_counter() - t0
+            arr[cur[0]] += time.perf_counter() - t0
             return r
         return w
     for attr, key in (("screen", "screening"), ("kin", "kinematics"), ("contact", "gait/contact"),
@@ -325,23 +330,26 @@ def streaming_stages(frames, cfg, n_frames: int, rate_hz: float) -> dict:
     orig_pack = getattr(PL, "pack_frame", None)
     if orig_pack is not None:
         PL.pack_frame = timed(orig_pack, "pack (RK4 + straps)")
-    warm = cfg.lag_frames + 10
+    total = np.zeros(n)
     try:
         gc.collect()
-        for k in range(len(lf)):
-            if k == warm:
-                acc.clear()
-                t_start = time.perf_counter()
+        for k in range(n):
+            cur[0] = k
+            t0 = time.perf_counter()
             sp.step(lf.t[k], lf.proximal[k], lf.distal[k])
-        total = time.perf_counter() - t_start
+            total[k] = time.perf_counter() - t0
     finally:
         if orig_pack is not None:
             PL.pack_frame = orig_pack
-    n = len(lf) - warm
-    us = {k: v / n * 1e6 for k, v in acc.items()}
-    us["glue"] = total / n * 1e6 - sum(us.values())
-    return {"frames": n, "rate_hz": rate_hz, "total_us_mean": total / n * 1e6,
-            "stages_us_mean": dict(sorted(us.items(), key=lambda kv: -kv[1]))}
+    warm = slice(cfg.lag_frames + 10, n)
+    per["glue"] = total - sum(per.values())
+    med = {k: float(np.median(v[warm])) * 1e6 for k, v in per.items()}
+    mean = {k: float(np.mean(v[warm])) * 1e6 for k, v in per.items()}
+    return {"frames": n - warm.start, "rate_hz": rate_hz,
+            "total_us_p50": float(np.median(total[warm])) * 1e6,
+            "total_us_mean": float(np.mean(total[warm])) * 1e6,
+            "stages_us_p50": dict(sorted(med.items(), key=lambda kv: -kv[1])),
+            "stages_us_mean": dict(sorted(mean.items(), key=lambda kv: -kv[1]))}
 
 
 def streaming_profile(frames, cfg, n_frames: int, rate_hz: float) -> list:
@@ -395,9 +403,9 @@ def main(argv=None) -> int:
               f"{doc['streaming']['p99_us']:.0f} us", flush=True)
         prof["streaming"] = streaming_profile(frames, cfg120, args.profile_frames, rate)
         doc["streaming"]["stages"] = streaming_stages(frames, cfg120, args.profile_frames, rate)
-        print("  per stage (µs, mean): " + ", ".join(
-            f"{k} {v:.0f}" for k, v in doc["streaming"]["stages"]["stages_us_mean"].items()),
-            flush=True)
+        st = doc["streaming"]["stages"]
+        print(f"  per stage (µs, median; total {st['total_us_p50']:.0f}): " + ", ".join(
+            f"{k} {v:.0f}" for k, v in st["stages_us_p50"].items()), flush=True)
     if "batch" in parts:
         doc["batch"] = batch_throughput(frames, cfg, args.batch_frames, args.batch_repeats)
         print(f"batch: zero-phase {doc['batch']['zero_phase_fps_median']:.0f} frames/s, fixed "
