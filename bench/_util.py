@@ -170,7 +170,7 @@ def profile_top(fn, n: int = 12) -> dict:
 
 
 def _short(file: str) -> str:
-    for marker in ("site-packages/", "/work/main/"):
+    for marker in ("site-packages/", f"{REPO}/", "/work/main/"):   # REPO: this checkout
         if marker in file:
             return file.split(marker, 1)[1]
     return file
