@@ -50,8 +50,22 @@ whole-trial result is the end effect of the truncation, which decays like the fi
 response as L grows (see test_kinematics for measured values). Frames whose gap is still open when
 they fall due (possible only when ``L <= max_gap``) are emitted ``valid=False`` and counted
 (``stats['late']``); the filter still uses them once the gap is filled. ``segment_states(...,
-lag=L)`` runs this very class over a trial (and flushes the last L frames at the end of the data
-with the complete-run result), so it equals streaming to the last bit.
+lag=L)`` equals this very class fed frame by frame (the last L frames from its flush, the
+complete-run result) to the last bit.
+
+**The fixed-lag emission as a linear map** (:class:`LagMap`). All of the above is linear in the
+run's data: far enough from a run start, the five filtered values around the frame emitted at
+the lag are one fixed (Ly + Lx, 5) matrix applied to the last ``Ly = max(L + 3, order)`` forward
+outputs and the last ``Lx = max(P + 1, order)`` raw samples (the forward state after the newest
+sample being itself a combination of its last ``order`` inputs and outputs), the same for every
+coordinate. The stream evaluates it once per frame (one small product instead of re-filtering
+pad and window); ``segment_states(lag=L)`` on a trial with every coordinate measured and no
+dropped frame evaluates it over all sliding windows at once (the first frames, before the map
+applies, and the flushed last L frames through the class itself), with ``np.einsum`` on both
+sides so the numbers are the same to the bit; other trials step the class. Angles are unwrapped
+by whole turns, ``angle = raw + 2 pi n`` with n advanced by ``round((previous raw - raw) / 2 pi)``
+per emitted frame (exact integers, so the batch continues the stream's count with a cumulative
+sum).
 
 **Other estimators.** ``FixedLagKinematics(..., estimator='kalman' | 'predictive')`` keeps steps
 1-3 and replaces the filter stage (steps 4-5) by a fixed-lag Kalman/RTS smoother or by the
@@ -71,7 +85,8 @@ from .errors import ConfigError, DataError
 from .types import SEGMENTS, SegmentFrames, SegmentStates
 
 __all__ = [
-    "Gap", "KinematicsReport", "FixedLagKinematics", "butter_coefficients", "edge_frames",
+    "Gap", "KinematicsReport", "FixedLagKinematics", "LagMap", "butter_coefficients",
+    "edge_frames",
     "zero_phase_filter", "fill_gaps", "segment_states", "estimate_rate",
 ]
 
