@@ -237,10 +237,18 @@ def _segment_is_clean(t, p, d, params) -> bool:
             return False
     if n > h:
         win = np.lib.stride_tricks.sliding_window_view(L[:-1], h)     # windows before k = h..
-        ref = np.median(win, axis=1)
-        if np.any(np.abs(L[h:] - ref) > np.maximum(params.length_tol_m,
-                                                   params.length_tol_frac * ref)):
-            return False
+        # the median lies between the window's min and max, so a frame within tol_m (or
+        # frac * min) of both passes for sure: the exact median only for the other frames
+        lo, hi = win.min(axis=1), win.max(axis=1)
+        Lk = L[h:]
+        sure = np.maximum(Lk - lo, hi - Lk) <= np.maximum(params.length_tol_m,
+                                                           params.length_tol_frac * lo)
+        if not sure.all():
+            rest = ~sure
+            ref = np.median(win[rest], axis=1)
+            if np.any(np.abs(Lk[rest] - ref) > np.maximum(params.length_tol_m,
+                                                          params.length_tol_frac * ref)):
+                return False
     return True
 
 
