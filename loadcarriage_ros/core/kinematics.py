@@ -460,12 +460,12 @@ def _forward_state(b: np.ndarray, a: np.ndarray, x: np.ndarray, y: np.ndarray) -
     return z
 
 
-def _tail_window(yf_seq: np.ndarray, x_tail: np.ndarray, zf: np.ndarray, b, a, zi, p: int):
+def _tail_window(yf_seq: np.ndarray, pad: np.ndarray, zf: np.ndarray, b, a, zi):
     """The zero-phase values at the frames of ``yf_seq`` (forward output up to the newest
-    sample) with the run truncated at the newest sample: odd-reflection end pad of P samples
-    from ``x_tail`` (the last P + 1 raw samples), forward filter through the pad from the
-    forward state ``zf``, backward pass from the pad end (steady-state start)."""
-    pad = _odd_pad_end(x_tail, p)
+    sample) with the run truncated at the newest sample: the end extension ``pad`` (the odd
+    reflection of the last P + 1 raw samples, ``_odd_pad_end``, or an estimator's own) run
+    through the forward filter from the forward state ``zf``, then the backward pass from the
+    pad end (steady-state start)."""
     ypad, _ = lfilter(b, a, pad, axis=0, zi=zf)
     full = np.concatenate([yf_seq, ypad], axis=0)
     yb, _ = lfilter(b, a, full[::-1], axis=0, zi=zi[:, None] * full[-1])
@@ -496,8 +496,8 @@ class LagMap:
         eye = np.eye(ly + lx)
         yw, xw = eye[:ly], eye[ly:]                    # rows = time, columns = unit inputs
         zf = _forward_state(b, a, xw, yw)
-        y = _tail_window(yw[ly - (self.lag + 3):], xw[lx - (int(padlen) + 1):], zf, b, a,
-                         lfilter_zi(b, a), int(padlen))
+        y = _tail_window(yw[ly - (self.lag + 3):], _odd_pad_end(xw, int(padlen)), zf, b, a,
+                         lfilter_zi(b, a))
         y = y[:5]                                      # (5, Ly + Lx): frames j-2 .. j+2
         self.My = np.ascontiguousarray(y[:, :ly].T)    # (Ly, 5)
         self.Mx = np.ascontiguousarray(y[:, ly:].T)    # (Lx, 5)
@@ -629,17 +629,11 @@ class _Run:
             if lo_rel < -2 or self.pad_yf is None or self.offset > 0:
                 raise AssertionError("kinematics: streaming window outside the kept buffer")
             seq = np.concatenate([self.pad_yf[lo_rel:], np.asarray(self.yf)], axis=0)
-        if type(self).end_pad is _Run.end_pad:
-            y = _tail_window(seq, np.asarray(self.x[-(p + 1):]), self.zf, self.b, self.a,
-                             self.zi, p)
-        else:                      # a subclass's own end extension (core/estimators.py)
-            pad = self._pad if self._pad is not None else self.end_pad(p)
-            self._pad = None
-            ypad, _ = lfilter(self.b, self.a, pad, axis=0, zi=self.zf)
-            full = np.concatenate([seq, ypad], axis=0)
-            yb, _ = lfilter(self.b, self.a, full[::-1], axis=0, zi=self.zi[:, None] * full[-1])
-            y = yb[::-1]
-        return y[: (j1 - j0) + 5]
+        pad = getattr(self, "_pad", None)
+        if pad is None:
+            pad = self.end_pad(p)
+        self._pad = None           # (a subclass's pad, already computed by fast_window)
+        return _tail_window(seq, pad, self.zf, self.b, self.a, self.zi)[: (j1 - j0) + 5]
 
 
 class FixedLagKinematics:
@@ -1197,7 +1191,7 @@ def _fixed_lag_batch(frames, f, rate, cutoff_hz, order, lag, max_gap, padlen, mi
         add(_derive5(lm.many(yf, xg, m0, m1), f, kin.dt))
     if L > 0:
         seq = yf[j_end - 2:]
-        y = _tail_window(seq, xg[n - (P + 1):], zf, b, a, zi, P)
+        y = _tail_window(seq, _odd_pad_end(xg, P), zf, b, a, zi)
         add(_derive(y[:L + 4], f, kin.dt))
     block_st = SegmentStates(
         t=np.asarray(frames.t[j_fast:], float), names=frames.names,
