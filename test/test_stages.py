@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from loadcarriage_ros.core.body import BodyModel
+from loadcarriage_ros.core.errors import DataError
 from loadcarriage_ros.core.energetics import MeeAccumulator, MeeParams, MeeSample, mee_per_cycle
 from loadcarriage_ros.core.inverse_dynamics import IDOptions, InverseDynamicsStream
 from loadcarriage_ros.core.pack import (PackIntegrator, PackModel, PackParams, PackState,
@@ -272,3 +273,387 @@ def test_pack_frame_is_trunk_step_straps():
         np.testing.assert_array_equal(sample.com, ref.com)
         np.testing.assert_array_equal(straps.force, strap_forces(ref.wrench, [x.theta],
                                                                  PackModel()).force)
+
+
+# ---------------------------------------------------------------- kinematics
+from loadcarriage_ros.core import gait as G                                     # noqa: E402
+from loadcarriage_ros.core.kinematics import (FixedLagKinematics, KinematicsParams,  # noqa: E402
+                                              KinematicsStage, estimate_rate, segment_states)
+from loadcarriage_ros.core.types import ContactState, SegmentStates             # noqa: E402
+
+GAIT_NAMES = ("pelvis", "foot_r", "foot_l")
+GAIT_CF = (0.6115, 0.4415, 0.4415)
+_FIELDS = ("t", "proximal", "distal", "com", "com_vel", "com_acc", "angle", "omega", "alpha",
+           "valid", "filled")
+
+
+def _gait_frames(rate=100.0, dur=4.0, gaps=True):
+    """The synthetic walker of test_gait (pelvis, feet), with a short gap, a long gap and a
+    dropped frame when ``gaps``."""
+    from test_gait import _points
+    t = np.arange(int(round(dur * rate))) / rate
+    prox, dist = _points(t)
+    if gaps:
+        prox[60:64, 1] = np.nan               # fillable
+        dist[200:230, 2, 0] = np.nan          # too long: a run break
+        keep = np.ones(len(t), bool)
+        keep[150] = False                     # a dropped frame
+        t, prox, dist = t[keep], prox[keep], dist[keep]
+    return SegmentFrames(t, GAIT_NAMES, prox, dist)
+
+
+def _cat(rows: list) -> SegmentStates:
+    return SegmentStates(*(np.concatenate([getattr(r, k) for r in rows])
+                           for k in _FIELDS[:1]), GAIT_NAMES,
+                         *(np.concatenate([getattr(r, k) for r in rows]) for k in _FIELDS[1:]))
+
+
+def _assert_states_equal(a: SegmentStates, b: SegmentStates):
+    for k in _FIELDS:
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k), err_msg=k)
+
+
+def _kin_params(fr, lag, estimator="butterworth"):
+    return KinematicsParams(GAIT_CF, 100.0, fr.names, lag_frames=lag, estimator=estimator)
+
+
+def _raw(fr):
+    return [RawFrame(fr.t[k], fr.proximal[k], fr.distal[k]) for k in range(len(fr))]
+
+
+@pytest.mark.parametrize("lag", [4, 16])
+def test_kinematics_is_a_stage_step_by_step_equals_segment_states_and_flush(lag):
+    fr = _gait_frames()
+    stage = KinematicsStage.from_params(_kin_params(fr, lag))
+    assert isinstance(stage, Stage)
+    outs, tail = run_stage(stage, _raw(fr))
+    assert all(len(r) == 1 for o in outs for r in o) and len(tail) == lag
+    assert sum(len(o) for o in outs[:lag]) == 0          # the lag fills first
+    rows = [r for o in outs for r in o] + tail
+    _assert_states_equal(_cat(rows), segment_states(fr, GAIT_CF, lag=lag, rate_hz=100.0))
+    assert stage.stats["dropped_frames"] == 1 and stage.gaps
+
+
+@pytest.mark.parametrize("estimator", ["butterworth", "kalman"])
+@pytest.mark.parametrize("cut", [1, 3, 62, 151, 215, 399])
+def test_kinematics_state_round_trip(estimator, cut):
+    fr = _gait_frames()
+    params = _kin_params(fr, 12, estimator)
+    frames = _raw(fr)
+    ref = KinematicsStage(params)
+    whole = [r for f in frames for r in ref.step(f)] + ref.flush()
+    first = KinematicsStage(params)
+    head = [r for f in frames[:cut] for r in first.step(f)]
+    snap = first.state
+    second = KinematicsStage.from_state(params, snap)
+    tail = [r for f in frames[cut:] for r in second.step(f)] + second.flush()
+    _assert_states_equal(_cat(whole), _cat(head + tail))
+    assert second.stats == ref.stats and [str(g) for g in second.gaps] == \
+        [str(g) for g in ref.gaps]
+    # the snapshot shares nothing mutable: stepping the first stage on leaves it as it was
+    for f in frames[cut:]:
+        first.step(f)
+    third = KinematicsStage.from_state(params, snap)
+    again = [r for f in frames[cut:] for r in third.step(f)] + third.flush()
+    _assert_states_equal(_cat(head + tail), _cat(head + again))
+
+
+def test_default_lag_is_one_value_everywhere():
+    import inspect
+    from loadcarriage_ros.core.pipeline import _DEFAULTS, PipelineConfig
+    lag = KinematicsParams.lag_frames
+    sig = inspect.signature(FixedLagKinematics).parameters
+    assert sig["lag_frames"].default == lag == _DEFAULTS["kinematics"]["lag_frames"]
+    assert PipelineConfig.__dataclass_fields__["lag_frames"].default == lag
+    assert _DEFAULTS["gait"]["confirm_frames"] == G.GaitParams.confirm_frames
+    assert _DEFAULTS["gait"]["ds_history"] == G.ContactParams.ds_history
+    assert _DEFAULTS["screening"]["max_speed"] == ScreenParams.max_speed
+    assert _DEFAULTS["inverse_dynamics"]["r_to"] == IDOptions.r_to
+
+
+# ---------------------------------------------------------------- gait events and contact
+def _gait_states(lag=10, gaps=False):
+    return segment_states(_gait_frames(gaps=gaps), GAIT_CF, lag=lag, rate_hz=100.0)
+
+
+def _foot_samples(st):
+    heel, toe, refx = G._foot_signals(st, "pelvis")
+    return [G.FootSample(st.t[k], tuple(heel[k]), tuple(toe[k]), refx[k]) for k in range(len(st))]
+
+
+def test_gait_detector_is_a_stage_step_by_step_equals_detect_events():
+    st = _gait_states(gaps=True)
+    det = G.GaitDetector.from_params(G.GaitParams(100.0))
+    assert isinstance(det, Stage)
+    outs, tail = run_stage(det, _foot_samples(st))
+    assert tail == []
+    events = [e for o in outs for e in o]
+    assert events == G.detect_events(st, 100.0) and len(events) >= 10
+
+
+@pytest.mark.parametrize("predict", [0, 1])
+@pytest.mark.parametrize("cut", [1, 2, 57, 128, 250])
+def test_gait_detector_state_round_trip(predict, cut):
+    samples = _foot_samples(_gait_states())
+    params = G.GaitParams(100.0, predict_frames=predict)
+    ref = G.GaitDetector.from_params(params)
+    whole = [ref.step(x) for x in samples]
+    first = G.GaitDetector.from_params(params)
+    head = [first.step(x) for x in samples[:cut]]
+    snap = first.state
+    second = G.GaitDetector.from_state(params, snap)
+    assert head + [second.step(x) for x in samples[cut:]] == whole
+    assert second.stats == ref.stats and second.pending == ref.pending
+    first.step(samples[cut])                     # the snapshot shares nothing mutable
+    third = G.GaitDetector.from_state(params, snap)
+    assert [third.step(x) for x in samples[cut:]] == whole[cut:]
+
+
+def _contact_rows(outs):
+    got = [o for o in outs if o.contact is not None]
+    return [o.t for o in got], ContactState(*(np.concatenate([getattr(o.contact, k)
+                                                              for o in got])
+                                              for k in ("stance", "ds_progress", "leading",
+                                                        "ds_duration")))
+
+
+def _assert_contact_equal(a: ContactState, b: ContactState):
+    for k in ("stance", "ds_progress", "leading", "ds_duration"):
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k), err_msg=k)
+
+
+@pytest.mark.parametrize("predict", [0, 1])
+def test_contact_tracker_is_a_stage_step_by_step_equals_its_batch_kernel(predict):
+    st = _gait_states(gaps=True)
+    params = G.ContactParams(G.GaitParams(100.0, predict_frames=predict))
+    tr = G.ContactTracker.from_params(params)
+    assert isinstance(tr, Stage) and tr.params == params
+    outs, tail = run_stage(tr, [st.take([k]) for k in range(len(st))])
+    assert len(tail) == tr.delay_frames == (0 if predict else 2)
+    assert all(o.events == () and o.contact is not None for o in tail)
+    ts, contact = _contact_rows(outs + tail)
+    np.testing.assert_array_equal(ts, st.t)
+    events = [e for o in outs for e in o.events]
+    if predict:
+        ev, ref, _ = G.track_contact(st, 100.0, predict_frames=1)
+        assert sorted(events, key=lambda e: e.t) == ev
+    else:
+        assert events == G.detect_events(st, 100.0)
+        ref = G.contact_state(events, st.t, predict=True)
+    _assert_contact_equal(contact, ref)
+
+
+@pytest.mark.parametrize("predict", [0, 1])
+@pytest.mark.parametrize("cut", [1, 2, 3, 101, 299])
+def test_contact_tracker_state_round_trip(predict, cut):
+    st = _gait_states()
+    rows = [st.take([k]) for k in range(len(st))]
+    params = G.ContactParams(G.GaitParams(100.0, predict_frames=predict), ds_history=2)
+    ref = G.ContactTracker.from_params(params)
+    whole = [ref.step(r) for r in rows] + ref.flush()
+    first = G.ContactTracker.from_params(params)
+    head = [first.step(r) for r in rows[:cut]]
+    snap = first.state
+    second = G.ContactTracker.from_state(params, snap)
+    tail = [second.step(r) for r in rows[cut:]] + second.flush()
+    got = head + tail
+    assert [(o.t, o.events) for o in got] == [(o.t, o.events) for o in whole]
+    _assert_contact_equal(_contact_rows(got)[1], _contact_rows(whole)[1])
+    assert second.stats == ref.stats and second.events == ref.events
+    first.step(rows[cut])
+    third = G.ContactTracker.from_state(params, snap)
+    assert [(o.t, o.events) for o in (third.step(r) for r in rows[cut:])] == \
+        [(o.t, o.events) for o in tail[:len(rows) - cut]]
+
+
+# ---------------------------------------------------------------- composite stages (the nodes')
+from loadcarriage_ros.core.pipeline import (CycleEnergetics, CycleInput, CycleParams,  # noqa: E402
+                                            FrameJoin, FramePart, JoinParams, KinematicsContact,
+                                            KinematicsContactParams, MocapFrame, load_config,
+                                            loop_cycle_rows, prepare_batch)
+
+
+def _front_cfg(lag=10, predict=0):
+    return load_config(body_mass=70.0, pack=None,
+                       overrides={"kinematics": {"lag_frames": lag},
+                                  "gait": {"predict_frames": predict}})
+
+
+def _real_frames():
+    """gait2354 (60 Hz, whole body, via the io layer), a jump the screen rejects at row 90."""
+    from conftest import gait2354_frames
+    try:
+        fr = gait2354_frames()
+    except Exception as exc:                     # noqa: BLE001 - ../shared/data not found
+        pytest.skip(f"gait2354 not available: {exc}")
+    prox, dist = fr.proximal.copy(), fr.distal.copy()
+    prox[90, 0] += 0.5
+    dist[90, 0] += 0.5
+    return SegmentFrames(fr.t, fr.names, prox, dist, floor_y=fr.floor_y)
+
+
+def _mocap(fr):
+    return [MocapFrame(fr.t[k], fr.proximal[k], fr.distal[k], fr.names, fr.floor_y)
+            for k in range(len(fr))]
+
+
+@pytest.mark.parametrize("predict", [0, 1])
+def test_kinematics_contact_step_by_step_equals_prepare_batch(predict):
+    """Screening -> kinematics -> contact, frame by frame, is the batch front half with the
+    same lag (screened states, events, each frame's contact), the held frames in flush."""
+    fr = _real_frames()
+    rate = estimate_rate(fr.t)
+    cfg = _front_cfg(predict=predict)
+    stage = KinematicsContact(KinematicsContactParams(cfg, rate))
+    assert isinstance(stage, Stage) and stage.kinematics is None    # bound by the first frame
+    outs, tail = run_stage(stage, _mocap(fr))
+    rows = [r for o in outs for r in o] + tail
+    assert all(r.states is None for r in tail[len(tail) - stage.contact.delay_frames:])
+    ref = prepare_batch(fr, cfg, rate)
+    _assert_states_equal(_cat([r.states for r in rows if r.states is not None]), ref.states)
+    assert stage.screen.total_rejected == ref.screen.total_rejected > 0
+    events = sorted((e for r in rows for e in r.contact.events), key=lambda e: e.t)
+    assert events == ref.events
+    ts, contact = _contact_rows([r.contact for r in rows])
+    np.testing.assert_array_equal(ts, ref.states.t)
+    _assert_contact_equal(contact, ref.contact)
+    with pytest.raises(DataError, match="names changed"):
+        stage.step(MocapFrame(100.0, fr.proximal[0][:2], fr.distal[0][:2], fr.names[:2]))
+
+
+@pytest.mark.parametrize("cut", [1, 5, 91, 160, 299])
+def test_kinematics_contact_state_round_trip(cut):
+    fr = _real_frames()
+    frames = _mocap(fr)
+    params = KinematicsContactParams(_front_cfg(), estimate_rate(fr.t))
+
+    def flat(rows):
+        return [(None if r.states is None else float(r.states.t[0]), r.contact.t,
+                 r.contact.events) for r in rows]
+
+    ref = KinematicsContact(params)
+    whole = [r for f in frames for r in ref.step(f)] + ref.flush()
+    first = KinematicsContact(params)
+    head = [r for f in frames[:cut] for r in first.step(f)]
+    second = KinematicsContact.from_state(params, first.state)
+    got = head + [r for f in frames[cut:] for r in second.step(f)] + second.flush()
+    assert flat(got) == flat(whole)
+    _assert_states_equal(_cat([r.states for r in got if r.states is not None]),
+                         _cat([r.states for r in whole if r.states is not None]))
+    _assert_contact_equal(_contact_rows([r.contact for r in got])[1],
+                          _contact_rows([r.contact for r in whole])[1])
+    assert second.screen.reasons == ref.screen.reasons
+    fresh = KinematicsContact.from_state(params, KinematicsContact(params).state)
+    assert fresh.kinematics is None and fresh.step(frames[0]) == []
+
+
+def test_frame_join_completes_evicts_and_round_trips():
+    join = FrameJoin(JoinParams(with_pack=True, cache_frames=3))
+    assert isinstance(join, Stage)
+    assert join.step(FramePart(1, "kin", "k1")) == []
+    assert join.step(FramePart(1, "phase", "c1")) == []              # waits for the pack
+    assert join.step(FramePart(1, "pack", "p1")) == [{"kin": "k1", "phase": "c1", "pack": "p1"}]
+    assert join.step(FramePart(2, "phase", "c2")) == []              # contact before states
+    # invalid kinematics have no pack output: complete without it
+    assert join.step(FramePart(2, "kin", "k2", valid=False)) == [{"phase": "c2", "kin": "k2"}]
+    for k in range(3, 8):
+        join.step(FramePart(k, "kin", k))
+    assert join.evicted == 2 and list(join.held) == [5, 6, 7]
+    snap = join.state
+    again = FrameJoin.from_state(join.params, snap)
+    assert again.step(FramePart(6, "phase", "c")) == join.step(FramePart(6, "phase", "c")) == []
+    assert again.step(FramePart(6, "pack", "p")) == join.step(FramePart(6, "pack", "p")) == \
+        [{"kin": 6, "phase": "c", "pack": "p"}]
+    assert join.flush() == [] and join.evicted == 4 and not join.held
+    assert FrameJoin(JoinParams(with_pack=False)).step(FramePart(0, "phase", 1)) == []
+
+
+def _events_and_power(seed=3):
+    ev = G.detect_events(_gait_states(), 100.0)
+    t, P = _power(seed, N=400)
+    t = np.arange(400) / 100.0
+    return ev, t, P
+
+
+@pytest.mark.parametrize("late", [0, 4])
+def test_cycle_energetics_equals_mee_per_cycle_of_the_heel_strikes(late):
+    """Heel strikes of the cycle foot close the cycles (the batch's rule): the stage fed the
+    events ``late`` frames after they happened, and events before the first power sample, equals
+    mee_per_cycle on the heel strikes."""
+    ev, t, P = _events_and_power()
+    stage = CycleEnergetics(CycleParams("l"))
+    assert isinstance(stage, Stage) and stage.acc is None
+    ins = [CycleInput(events=tuple(e for e in ev if e.t < 0.5))]      # before any sample
+    for k in range(len(t)):
+        due = tuple(e for e in ev if 0.5 <= e.t and t[k - late] - 0.01 < e.t <= t[k - late]) \
+            if k >= late else ()
+        ins.append(CycleInput(events=due))
+        ins.append(CycleInput(t[k], P[k], joint_names=("a", "b", "c")))
+    outs, tail = run_stage(stage, ins)
+    cycles = [c for o in outs for c in o]
+    ref = mee_per_cycle(t, P, G.heel_strikes(ev, "l"))
+    assert tail == [] and len(cycles) == len(ref) >= 2
+    np.testing.assert_allclose([c.total for c in cycles], ref.total, rtol=1e-13)
+    assert stage.acc.joint_names == ("a", "b", "c")
+    # state round trip, before and after the accumulator exists
+    for cut in (1, 150, 500):
+        a = CycleEnergetics(CycleParams("l"))
+        head = [c for x in ins[:cut] for c in a.step(x)]
+        b = CycleEnergetics.from_state(a.params, a.state)
+        got = head + [c for x in ins[cut:] for c in b.step(x)]
+        np.testing.assert_array_equal([c.total for c in got], [c.total for c in cycles])
+
+
+def test_loop_cycle_rows_is_the_first_heel_strike_cycle():
+    """The cycle a looped replay repeats (ros/graph.py loop_bag) is the zero-phase batch's first
+    gait cycle; a trial shorter than a cycle has none."""
+    from conftest import gait2354_frames
+    from loadcarriage_ros.core.pipeline import first_cycle_rows, run_batch
+    try:
+        fr = gait2354_frames()
+    except Exception as exc:                     # noqa: BLE001 - ../shared/data not found
+        pytest.skip(f"gait2354 not available: {exc}")
+    cfg = load_config(body_mass=72.6, pack=None)
+    rows = loop_cycle_rows(fr, cfg)
+    zp = run_batch(fr, cfg.with_lag(None))
+    assert rows is not None and rows == first_cycle_rows(zp.t, zp.cycles)
+    short = SegmentFrames(fr.t[:40], fr.names, fr.proximal[:40], fr.distal[:40], fr.floor_y)
+    assert loop_cycle_rows(short, cfg) is None
+
+
+@pytest.mark.parametrize("cut", [3, 120])
+def test_frame_dynamics_equals_the_batch_inverse_dynamics_and_round_trips(cut):
+    """The inverse-dynamics node's stage (join by stamp -> InverseDynamicsStream) on the front's
+    rows equals the batch inverse dynamics of the same states and contact; a snapshot taken with
+    frames still waiting for their contact continues as if never stopped."""
+    from loadcarriage_ros.core.inverse_dynamics import inverse_dynamics
+    from loadcarriage_ros.core.pipeline import DynamicsParams, FrameDynamics
+    fr = _real_frames()
+    cfg = _front_cfg()
+    front = KinematicsContact(KinematicsContactParams(cfg, estimate_rate(fr.t)))
+    rows = [r for f in _mocap(fr) for r in front.step(f)] + front.flush()
+    parts = []
+    for r in rows:
+        if r.states is not None:
+            parts.append(FramePart(float(r.states.t[0]), "kin", r.states,
+                                   bool(r.states.valid[0]), len(parts)))
+        if r.contact.contact is not None:
+            parts.append(FramePart(r.contact.t, "phase", r.contact.contact))
+    params = DynamicsParams(cfg.body, JoinParams(with_pack=False), IDOptions(**cfg.id_params))
+    stage = FrameDynamics.from_params(params)
+    assert isinstance(stage, Stage)
+    outs, tail = run_stage(stage, parts)
+    done = [o for out in outs for o in out]
+    ref = prepare_batch(fr, cfg, estimate_rate(fr.t))
+    batch = inverse_dynamics(cfg.body, ref.states, ref.contact, None, **cfg.id_params)
+    assert tail == [] and len(done) == len(ref.states) and stage.join.evicted == 0
+    np.testing.assert_allclose(np.concatenate([o.id.joint_moment for o in done]),
+                               batch.joint_moment, rtol=1e-9, atol=1e-9)
+    first = FrameDynamics(params)
+    head = [o for p in parts[:cut] for o in first.step(p)]
+    assert first.join.held                                   # frames waiting for a contact
+    second = FrameDynamics.from_state(params, first.state)
+    got = head + [o for p in parts[cut:] for o in second.step(p)]
+    np.testing.assert_array_equal(np.concatenate([o.id.joint_power for o in got]),
+                                  np.concatenate([o.id.joint_power for o in done]))
+    assert [o.parts.get("frame") for o in got] == [o.parts.get("frame") for o in done]
