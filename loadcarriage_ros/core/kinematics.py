@@ -460,7 +460,8 @@ def _derive5(win: np.ndarray, com_fraction: np.ndarray, dt: float, f2=None):
     the same quantities (COM = p + f (d - p), 5-point first and second derivatives, angles
     unwrapped about the centre sample) in fewer, larger operations; the stencils as
     ``np.einsum`` sums in order, so a frame's numbers do not depend on B (the LagMap path of
-    the streaming step, B = 1, and of the batch, B = all frames)."""
+    the streaming step, B = 1, and of the batch, B = all frames). ``f2``: the COM fractions
+    repeated per coordinate (x, y of each segment), when the caller keeps them."""
     B = win.shape[0]
     s = win.shape[-1] // 4
     p, d = win[..., :2 * s], win[..., 2 * s:]
