@@ -6,7 +6,8 @@ streaming pipeline's per-frame cost.
 
 1. Batch throughput: ``run_batch`` (gap fill + Butterworth + derivatives, gait events, pack RK4,
    inverse dynamics, MEE) on the bundled trial's first gait cycle looped to >= --batch-frames
-   frames, zero-phase and fixed-lag (config default lag), frames per second. Targets: >= 50 000.
+   frames, zero-phase and fixed-lag (config default lag), frames per second. Targets (issue 17):
+   >= 100 000 zero-phase, >= 50 000 fixed-lag.
 2. Inverse dynamics alone per frame, next to Pinocchio's RNEA on the same 13-segment planar
    model (planar floating base at the pelvis + 12 revolute joints, masses / COMs / inertias of
    the same BodyModel, the trial's geometry, our ground forces and the pack wrench as external
@@ -14,7 +15,8 @@ streaming pipeline's per-frame cost.
    over all frames (per frame = time / N) and as the streaming call (N = 1 per call).
    Target: within 3x of Pinocchio per frame.
 3. Streaming compute: ``StreamingPipeline.step`` per frame on the trial resampled to 120 Hz
-   and looped, µs p50 / p99 / max.
+   and looped, µs p50 / p99 / max (target p50 <= 100 µs), and the mean per stage (timers
+   around each stage call of one pipeline, ``streaming.stages``).
 Where a target is missed, a cProfile of the stage goes into the JSON (``profile``).
 """
 
@@ -297,6 +299,59 @@ def streaming_cost(frames, cfg, n_frames: int, rate_hz: float) -> dict:
             "over_budget_frames": int((warm > budget).sum())}
 
 
+def streaming_stages(frames, cfg, n_frames: int, rate_hz: float) -> dict:
+    """Where a streamed frame's time goes, per stage: each stage call of one StreamingPipeline
+    (screen, kinematics, contact, pack, inverse dynamics, MEE; whichever of them the pipeline
+    has) wrapped in a perf_counter timer, summed per input frame; per stage the median and the
+    mean over the warm frames, µs (``glue``: the rest of ``step``, i.e. per-frame SegmentStates
+    slicing, FrameResult, bookkeeping). The medians are what a p50 frame spends (the means
+    carry the load spikes of a shared machine). Timers add ~0.3 µs per call."""
+    import loadcarriage_ros.core.pipeline as PL
+    lf = U.looped(U.resample(frames, rate_hz), cfg, n_frames)
+    sp = PL.StreamingPipeline(cfg, lf.names, rate_hz, lf.floor_y)
+    n = len(lf)
+    per: dict = {}
+    cur = [0]
+
+    def timed(fn, key):
+        arr = per.setdefault(key, np.zeros(n))
+
+        def w(*a, **k):
+            t0 = time.perf_counter()
+            r = fn(*a, **k)
+            arr[cur[0]] += time.perf_counter() - t0
+            return r
+        return w
+    for attr, key in (("screen", "screening"), ("kin", "kinematics"), ("contact", "gait/contact"),
+                      ("id", "inverse dynamics"), ("mee", "MEE")):
+        stage = getattr(sp, attr, None)
+        if stage is not None and hasattr(stage, "step"):
+            stage.step = timed(stage.step, key)
+    orig_pack = getattr(PL, "pack_frame", None)
+    if orig_pack is not None:
+        PL.pack_frame = timed(orig_pack, "pack (RK4 + straps)")
+    total = np.zeros(n)
+    try:
+        gc.collect()
+        for k in range(n):
+            cur[0] = k
+            t0 = time.perf_counter()
+            sp.step(lf.t[k], lf.proximal[k], lf.distal[k])
+            total[k] = time.perf_counter() - t0
+    finally:
+        if orig_pack is not None:
+            PL.pack_frame = orig_pack
+    warm = slice(cfg.lag_frames + 10, n)
+    per["glue"] = total - sum(per.values())
+    med = {k: float(np.median(v[warm])) * 1e6 for k, v in per.items()}
+    mean = {k: float(np.mean(v[warm])) * 1e6 for k, v in per.items()}
+    return {"frames": n - warm.start, "rate_hz": rate_hz,
+            "total_us_p50": float(np.median(total[warm])) * 1e6,
+            "total_us_mean": float(np.mean(total[warm])) * 1e6,
+            "stages_us_p50": dict(sorted(med.items(), key=lambda kv: -kv[1])),
+            "stages_us_mean": dict(sorted(mean.items(), key=lambda kv: -kv[1]))}
+
+
 def streaming_profile(frames, cfg, n_frames: int, rate_hz: float) -> list:
     from loadcarriage_ros.core.pipeline import StreamingPipeline
     lf = U.looped(U.resample(frames, rate_hz), cfg, n_frames)
@@ -347,11 +402,15 @@ def main(argv=None) -> int:
         print(f"streaming: p50 {doc['streaming']['p50_us']:.0f} us, p99 "
               f"{doc['streaming']['p99_us']:.0f} us", flush=True)
         prof["streaming"] = streaming_profile(frames, cfg120, args.profile_frames, rate)
+        doc["streaming"]["stages"] = streaming_stages(frames, cfg120, args.profile_frames, rate)
+        st = doc["streaming"]["stages"]
+        print(f"  per stage (µs, median; total {st['total_us_p50']:.0f}): " + ", ".join(
+            f"{k} {v:.0f}" for k, v in st["stages_us_p50"].items()), flush=True)
     if "batch" in parts:
         doc["batch"] = batch_throughput(frames, cfg, args.batch_frames, args.batch_repeats)
         print(f"batch: zero-phase {doc['batch']['zero_phase_fps_median']:.0f} frames/s, fixed "
               f"lag {doc['batch']['fixed_lag_fps_median']:.0f} frames/s", flush=True)
-        if doc["batch"]["zero_phase_fps_median"] < 50_000 or \
+        if doc["batch"]["zero_phase_fps_median"] < 100_000 or \
                 doc["batch"]["fixed_lag_fps_median"] < 50_000:
             prof["batch"] = batch_profile(frames, cfg, args.profile_frames)
     doc["profile"] = prof
