@@ -379,3 +379,73 @@ def test_real_treadmill_events_against_force_plates():
             assert abs(e.t - tt) < 2 / 60.0
         hs = [e.t - tt for e, (tt, _, k) in zip(ev, truth) if k == "HS"]
         assert np.mean(hs) < 0          # heel strikes early, as Zeni's rule is known to be
+
+
+def _stepwise(t, heel, toe, refx, **kw):
+    """The streaming detector fed frame by frame (what the graph runs), with its stats."""
+    det = G.GaitDetector(K.estimate_rate(t), **kw)
+    ev = []
+    for k in range(len(t)):
+        ev.extend(det.update(t[k], heel[k], toe[k], refx[k]))
+    return ev, det.stats
+
+
+@pytest.mark.parametrize("case", ["clean", "noisy", "holes", "jitter_excursion", "offsets",
+                                  "quantised"])
+def test_batch_detector_equals_the_frame_by_frame_detector(case):
+    """detect_events (vectorised) = GaitDetector.update over the frames: same events, same
+    frames, times bit for bit, same counters; on clean, noisy (unfiltered jitter: same-kind
+    rejections) and holed data (alternation resets), a small excursion threshold and offsets."""
+    kw = {}
+    st = _states(rate=120.0 if case in ("noisy", "jitter_excursion", "quantised") else 60.0)
+    if case == "holes":
+        st.valid[200:203] = False
+        st.valid[233] = False
+        st.valid[1] = False
+    heel, toe, refx = G._foot_signals(st, "pelvis")
+    rng = np.random.default_rng(11)
+    if case in ("noisy", "jitter_excursion"):        # jitter on the filtered signals
+        heel = heel + 4e-3 * rng.standard_normal(heel.shape)
+        toe = toe + 4e-3 * rng.standard_normal(toe.shape)
+    if case == "jitter_excursion":
+        kw = {"min_excursion": 0.005, "confirm_frames": 1}
+    if case == "quantised":                          # 1 cm steps: equal neighbours (ties)
+        heel, toe = (np.round((a - refx[:, None]) / 1e-2) * 1e-2 for a in (heel, toe))
+        refx = np.zeros_like(refx)
+    if case == "offsets":
+        kw = {"hs_offset_s": 0.021, "to_offset_s": -0.003, "confirm_frames": 3,
+              "window_s": 0.4}
+    t = np.asarray(st.t, float)
+    ref, ref_stats = _stepwise(t, heel, toe, refx, **kw)
+    det = G.GaitDetector(K.estimate_rate(t), **kw)
+    got = G._detect_all(det, t, heel, toe, refx)
+    assert len(ref) > 4
+    assert [(e.foot, e.kind, e.frame, e.t) for e in got] == \
+        [(e.foot, e.kind, e.frame, e.t) for e in ref]
+    assert det.stats == ref_stats
+    if case in ("noisy", "jitter_excursion"):
+        assert ref_stats["rejected_same_kind"] > 0       # the alternation rule was exercised
+    if case == "holes":
+        assert ref_stats["nan_frames"] == 5
+    if case == "quantised":
+        r = heel - refx[:, None]
+        assert (np.diff(r, axis=0) == 0).sum() > 20      # ties were there to be judged
+    if case in ("clean", "holes", "offsets"):
+        assert G.detect_events(st, **kw) == got
+
+def test_batch_detector_equals_frame_by_frame_on_real_walking():
+    """Same on the two shared trials with plates (both rates' kinematics, fixed lag too)."""
+    from conftest import gait2354_frames
+    walk = DATA / "gait2354" / "subject01_walk1.trc"
+    if not walk.exists():
+        pytest.skip(f"../shared/data not found: {walk}")
+    from loadcarriage_ros.core.body import BodyModel
+    fr = gait2354_frames()
+    cf = BodyModel.default(72.6).com_fractions(fr.names)
+    for lag in (None, 6):
+        st = K.segment_states(fr, cf, lag=lag)
+        ref, _ = _stepwise(np.asarray(st.t, float), *G._foot_signals(st, "pelvis"))
+        got = G.detect_events(st)
+        assert len(ref) == 8
+        assert [(e.foot, e.kind, e.frame, e.t) for e in got] == \
+            [(e.foot, e.kind, e.frame, e.t) for e in ref]

@@ -24,8 +24,8 @@ is refined to sub-frame by the vertex of the parabola through frames ``i-1, i, i
 
 **Delay.** The rule is causal with a fixed delay: the event at frame ``i`` is known when frame
 ``i + w`` arrives (w = 2 frames by default: 33 ms at 60 Hz), on top of the kinematics lag. Batch
-(:func:`detect_events`) runs the very same detector over the frames, so batch and streaming events
-are identical. Predicted events (below) remove this delay from the contact state.
+(:func:`detect_events`) evaluates the very same tests for all frames at once (vectorised, then the
+alternation in order), so batch and streaming events are identical. Predicted events (below) remove this delay from the contact state.
 
 **Accuracy** measured on the gait2354 treadmill trial (60 Hz, segments from the io layer, 6 Hz
 zero-phase, vs force-plate events at 20 N): heel strikes 16.6-27.1 ms early (mean 22.5 ms),
@@ -393,9 +393,77 @@ def detect_events(states: SegmentStates, rate_hz: float | None = None, *,
         rate_hz = estimate_rate(states.t)
     heel, toe, refx = _foot_signals(states, reference)
     det = GaitDetector(rate_hz, confirm_frames, window_s, min_excursion, hs_offset_s, to_offset_s)
+    return _detect_all(det, np.asarray(states.t, float), heel, toe, refx)
+
+
+def _detect_all(det: GaitDetector, t: np.ndarray, heel: np.ndarray, toe: np.ndarray,
+                refx: np.ndarray) -> list[GaitEvent]:
+    """The events ``det.update`` gives frame by frame over a whole trial, vectorised.
+
+    The tests of :meth:`GaitDetector._candidate` that depend on the signal alone (an extremum of
+    frames ``i - w .. i + w``, the excursion over the past ``back`` frames) are evaluated for all
+    frames at once on the same float64 values; only the rest, the alternation of HS and TO per
+    foot (reset by an invalid frame) and the sub-frame vertex, runs in order over the few frames
+    that pass. Same events, times bit for bit, as the streaming detector (test_gait).
+    """
+    n = t.shape[0]
+    w, back = det.w, det.back
+    rel = {HS: heel - refx[:, None], TO: -(toe - refx[:, None])}    # sign applied: maxima
+    bad = ~(np.isfinite(heel).all(axis=1) & np.isfinite(toe).all(axis=1) & np.isfinite(refx))
+    passing: dict[tuple[int, int, str], bool] = {}
+    cand_frames: set[int] = set()
+    if n - w > 1:
+        c = np.arange(1, n - w)                       # a candidate needs frames c-1 and c+w
+        for kind in (HS, TO):
+            for f in range(2):
+                s = rel[kind][:, f]
+                fin = np.isfinite(s)
+                centre = s[c]
+                ok = fin[c] & fin[c - 1] & (centre > s[c - 1])
+                for d in range(2, w + 1):             # strictly above frames c-w .. c-2
+                    j = c - d
+                    jj = np.maximum(j, 0)
+                    ok &= (j < 0) | (fin[jj] & (centre > s[jj]))
+                for d in range(1, w + 1):             # not below the confirming frames
+                    ok &= fin[c + d] & (centre >= s[c + d])
+                idx = c[ok]
+                if idx.size:
+                    padded = np.concatenate([np.full(back, np.inf), np.where(fin, s, np.inf)])
+                    win = np.lib.stride_tricks.sliding_window_view(padded, back + 1)[idx]
+                    keep = ~(s[idx] - win.min(axis=1) < det.min_excursion)
+                    for i in idx[keep].tolist():
+                        passing[(i, f, kind)] = True
+                        cand_frames.add(i)
     events: list[GaitEvent] = []
-    for k in range(n):
-        events.extend(det.update(states.t[k], heel[k], toe[k], refx[k]))
+    last = [None, None]
+    resets = set(np.flatnonzero(bad).tolist())
+    # frame k: an invalid frame k resets the alternation before the candidate k - w is judged
+    for k in sorted(resets | {i + w for i in cand_frames}):
+        if k in resets:
+            last = [None, None]
+        i = k - w
+        if i not in cand_frames:
+            continue
+        now = []
+        for f in range(2):
+            for kind in (HS, TO):
+                if (i, f, kind) not in passing:
+                    continue
+                if last[f] == kind:
+                    det.stats["rejected_same_kind"] += 1
+                    continue
+                last[f] = kind
+                s = rel[kind][:, f]
+                a, b, cc = float(s[i - 1]), float(s[i]), float(s[i + 1])
+                den = a - 2 * b + cc
+                delta = 0.0 if den == 0 else min(max(0.5 * (a - cc) / den, -0.5), 0.5)
+                step = (float(t[i + 1]) - float(t[i])) if delta > 0 else \
+                    (float(t[i]) - float(t[i - 1]))
+                now.append(GaitEvent(t=float(t[i]) + delta * step + det.offsets[kind], frame=i,
+                                     foot=FEET[f], kind=kind))
+        now.sort(key=lambda e: e.t)
+        events.extend(now)
+    det.stats["nan_frames"] += len(resets)
     return events
 
 
