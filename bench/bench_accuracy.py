@@ -172,13 +172,13 @@ def biofeedback_looped(frames, cfg, rate: float, loop: int, skip_cycles: int, es
 def real_trial(estimators, rates) -> dict:
     """The recorded gait2354 trial (not looped): each estimator at 50/100/200 ms against the
     zero-phase result and against the force plates."""
-    from loadcarriage_ros.commands.validate import measured_plates
+    from loadcarriage_ros.io.plates import measured_plates
     from loadcarriage_ros.core.kinematics import segment_states
     from dataclasses import replace
     from loadcarriage_ros.core.gait import contact_state
     from loadcarriage_ros.core.pipeline import finish_batch, load_config, prepare_batch, run_batch
     from loadcarriage_ros.io.trial import load_trial
-    from loadcarriage_ros.validation import validate_trial
+    from loadcarriage_ros.studies.validation import validate_trial
     data = U.REPO.parent / "shared" / "data" / "gait2354"
     if not (data / "subject01_walk1.trc").is_file():
         return {"skipped": f"{data} not found"}

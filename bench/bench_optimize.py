@@ -35,10 +35,10 @@ SHARED = U.REPO.parent / "shared" / "data" / "gait2354"
 
 
 def bench_optimizer(workers_list=(1, 2), popsize=15, maxiter=60) -> dict:
-    from loadcarriage_ros import optimize as O
-    from loadcarriage_ros import study
-    frames, cfg, base, mass = study.load_inputs(U.BAG)
-    prep = study.prepare_trial(frames, cfg)
+    from loadcarriage_ros.studies import optimize as O
+    from loadcarriage_ros.studies import sweep
+    frames, cfg, base, mass = sweep.load_inputs(U.BAG)
+    prep = sweep.prepare_trial(frames, cfg)
     space = O.DesignSpace.parse("k=0.2:1,zeta=0.15:0.6")
     cons = O.Constraints(travel_max=0.040, no_tensile=True)
     out = {"objective": "knee_peak", "bounds": space.text(), "constraints": cons.text(),
@@ -87,9 +87,9 @@ def _manifest(tmp: Path, n: int) -> Path:
 
 
 def _warm():
-    import loadcarriage_ros.cohort  # noqa: F401
-    import loadcarriage_ros.optimize  # noqa: F401
-    import loadcarriage_ros.study  # noqa: F401
+    import loadcarriage_ros.studies.cohort  # noqa: F401
+    import loadcarriage_ros.studies.optimize  # noqa: F401
+    import loadcarriage_ros.studies.sweep  # noqa: F401
     import loadcarriage_ros.io.trial  # noqa: F401
     return True
 
@@ -97,7 +97,7 @@ def _warm():
 def bench_cohort(n_trials: int, workers: int = 2) -> dict:
     import logging
     from distributed import Client, LocalCluster
-    from loadcarriage_ros.cohort import load_manifest, run_study
+    from loadcarriage_ros.studies.cohort import load_manifest, run_study
     if not SHARED.is_dir():
         return {"skipped": f"{SHARED} not found"}
     tmp = Path(tempfile.mkdtemp(prefix="bench_cohort_"))

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Benchmark of the suspension sweep (loadcarriage_ros/study.py): the paper's grid on the
+"""Benchmark of the suspension sweep (loadcarriage_ros/studies/sweep/): the paper's grid on the
 bundled trial, serial vs parallel, measured side by side in one run.
 
     .venv/bin/python bench/bench_sweep.py [--repeats 5] [--out bench/results_sweep.json]
@@ -53,10 +53,10 @@ def _cpu() -> float:
 
 
 def bench_grid(name, frames, cfg, base, ks, zetas, repeats, cores) -> dict:
-    from loadcarriage_ros import study
+    from loadcarriage_ros.studies import sweep
     from loadcarriage_ros.core.pipeline import run_batch
 
-    sets = study.parameter_grid(ks, zetas, base=base)
+    sets = sweep.parameter_grid(ks, zetas, base=base)
     n = len(frames)
     times = {"naive": [], "serial": [], "parallel": [], "auto": [], "prepare": []}
     cpu = {"naive": [], "serial": [], "parallel": [], "auto": []}
@@ -70,21 +70,21 @@ def bench_grid(name, frames, cfg, base, ks, zetas, repeats, cores) -> dict:
         cpu["naive"].append(_cpu() - c0)
 
         c0, t0 = _cpu(), time.perf_counter()
-        prep = study.prepare_trial(frames, cfg)
+        prep = sweep.prepare_trial(frames, cfg)
         times["prepare"].append(time.perf_counter() - t0)
-        ser = study.run_sweep(prep, sets, base, workers=1)
+        ser = sweep.run_sweep(prep, sets, base, workers=1)
         times["serial"].append(time.perf_counter() - t0)
         cpu["serial"].append(_cpu() - c0)
 
         c0, t0 = _cpu(), time.perf_counter()
-        prep_p = study.prepare_trial(frames, cfg)
-        par = study.run_sweep(prep_p, sets, base, workers=cores)
+        prep_p = sweep.prepare_trial(frames, cfg)
+        par = sweep.run_sweep(prep_p, sets, base, workers=cores)
         times["parallel"].append(time.perf_counter() - t0)
         cpu["parallel"].append(_cpu() - c0)
 
         c0, t0 = _cpu(), time.perf_counter()
-        prep_a = study.prepare_trial(frames, cfg)
-        aut = study.run_sweep(prep_a, sets, base, workers=None)
+        prep_a = sweep.prepare_trial(frames, cfg)
+        aut = sweep.run_sweep(prep_a, sets, base, workers=None)
         times["auto"].append(time.perf_counter() - t0)
         cpu["auto"].append(_cpu() - c0)
         auto_workers = aut.workers
@@ -114,13 +114,13 @@ def main(argv=None) -> int:
         ap.error("--repeats must be >= 1")
 
     import numpy as np
-    from loadcarriage_ros import study
+    from loadcarriage_ros.studies import sweep
 
-    frames, cfg, base, mass = study.load_inputs(BAG)
-    cores = study.available_cores()
-    study.run_sweep(study.prepare_trial(frames, cfg), study.parameter_grid((1.0,), (0.3,)),
+    frames, cfg, base, mass = sweep.load_inputs(BAG)
+    cores = sweep.available_cores()
+    sweep.run_sweep(sweep.prepare_trial(frames, cfg), sweep.parameter_grid((1.0,), (0.3,)),
                     base, workers=1)                       # warm-up (imports, caches)
-    grids = [("paper", study.PAPER_K, study.PAPER_ZETA)]
+    grids = [("paper", sweep.PAPER_K, sweep.PAPER_ZETA)]
     if not args.no_large:
         grids.append(("large", tuple(np.round(np.linspace(0.1, 1.6, 16), 3)),
                       tuple(np.round(np.linspace(0.05, 0.75, 8), 3))))
@@ -131,7 +131,7 @@ def main(argv=None) -> int:
            "bag": str(BAG.relative_to(REPO)), "body_mass_kg": mass, "cores": cores,
            "cpu_count": os.cpu_count(), "python": platform.python_version(),
            "load_average_1min_at_end": os.getloadavg()[0],
-           "auto_serial_below_s": study.AUTO_SERIAL_BELOW_S, "grids": results}
+           "auto_serial_below_s": sweep.AUTO_SERIAL_BELOW_S, "grids": results}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(doc, indent=2) + "\n")
 

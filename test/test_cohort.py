@@ -81,7 +81,7 @@ def cluster():
 
 @pytest.fixture(scope="module")
 def serial(tmp_path_factory):
-    from loadcarriage_ros.cohort import load_manifest, run_study
+    from loadcarriage_ros.studies.cohort import load_manifest, run_study
     tmp = tmp_path_factory.mktemp("serial")
     man = load_manifest(_manifest(tmp))
     res = run_study(man, tmp / "out", workers=0)
@@ -168,7 +168,7 @@ def test_serial_study_rows_failures_and_provenance(serial):
 
 
 def test_dask_cluster_gives_the_serial_table(serial, cluster, tmp_path):
-    from loadcarriage_ros.cohort import run_study
+    from loadcarriage_ros.studies.cohort import run_study
     man, res, tmp = serial
     r2 = run_study(man, tmp_path / "dask", client=cluster)
     assert r2.mode.startswith("dask")
@@ -184,7 +184,7 @@ def test_dask_cluster_gives_the_serial_table(serial, cluster, tmp_path):
 
 
 def test_rerun_skips_unchanged_trials_and_recomputes_changed_ones(serial, tmp_path):
-    from loadcarriage_ros.cohort import load_manifest, run_study
+    from loadcarriage_ros.studies.cohort import load_manifest, run_study
     man, res, tmp = serial
     out = tmp_path / "rerun"
     shutil.copytree(tmp / "out", out)             # the serial run's output and cache
@@ -204,7 +204,7 @@ def test_rerun_skips_unchanged_trials_and_recomputes_changed_ones(serial, tmp_pa
 
 
 def test_killed_worker_has_its_task_retried(serial, cluster, tmp_path):
-    from loadcarriage_ros.cohort import run_study
+    from loadcarriage_ros.studies.cohort import run_study
     man, res, tmp = serial
     out = tmp_path / "killed"
     box = {}

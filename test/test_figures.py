@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from loadcarriage_ros import figures
+from loadcarriage_ros.studies.sweep import figures
 from loadcarriage_ros.cli import main
 
 REPO = Path(__file__).resolve().parents[1]
@@ -82,7 +82,7 @@ def test_report_one_command(tmp_path):
     for ref in set(__import__("re").findall(r"\]\((figures/[^)]+\.png)\)", text)):
         assert (tmp_path / ref).is_file(), ref
     assert (tmp_path / "report_data" / "paper" / "sweep.csv").is_file()
-    from loadcarriage_ros.study import read_csv
+    from loadcarriage_ros.io.tables import read_csv
     rows = read_csv(tmp_path / "report_data" / "paper" / "sweep.csv")
     assert len(rows) == 1 + 20 + 3      # unloaded, 5 x 4 grid, k 0.4, 0.7, 1.0 at zeta 5 %
     assert all(np.isfinite(r["mee_mean_J"]) for r in rows)

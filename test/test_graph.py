@@ -70,7 +70,7 @@ def graph_run(tmp_path_factory, ros):
     if not BAG.is_dir():
         pytest.fail(f"bundled bag missing: {BAG}")
     from loadcarriage_ros.ros.graph import GraphSpec, run_in_process
-    from loadcarriage_ros.summary import summarize
+    from loadcarriage_ros.ros.summary import summarize
     out = tmp_path_factory.mktemp("graph")
     spec = GraphSpec(output=str(out), bag=str(BAG), loop=4, pack_mass=10.0,
                      domain_id=_domain())

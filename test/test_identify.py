@@ -17,11 +17,11 @@ from loadcarriage_ros.cli import main
 from loadcarriage_ros.core.errors import DataError
 from loadcarriage_ros.core.pack import (G, PackModel, TrunkMotion, simulate_pack,
                                         static_equilibrium)
-from loadcarriage_ros.identify import (COND_MAX, FitRefused, NotSineTest, RigTest, analyse_test,
-                                       identify, parse_terms, predict_force, read_rig_csv,
-                                       read_rig_files)
-from loadcarriage_ros.rig_sim import (RigTestSpec, mannequin_motion, parse_noise, parse_sweep,
-                                      parse_tests, simulate_rig, write_rig_csv)
+from loadcarriage_ros.io.rig_csv import RigTest, read_rig_csv, read_rig_files, write_rig_csv
+from loadcarriage_ros.studies.identify import (COND_MAX, FitRefused, NotSineTest, analyse_test,
+                                               identify, parse_terms, predict_force)
+from loadcarriage_ros.studies.identify.rig_sim import (RigTestSpec, mannequin_motion, parse_noise,
+                                                       parse_sweep, parse_tests, simulate_rig)
 
 LINEAR = PackModel.default()                      # 10 kg, a1 = 1600 N/m, zeta = 0.3
 NONLINEAR = PackModel(mass=10.0, a1=1600.0, a3=1.5e6, b1=60.0, b2=150.0)   # hardening, quadratic damper
@@ -205,7 +205,7 @@ def test_refuses_ill_conditioned_design():
 
 def test_invalid_fitted_pack_is_refused_with_the_estimates():
     import dataclasses
-    from loadcarriage_ros.identify import build_pack
+    from loadcarriage_ros.studies.identify import build_pack
     recs = simulate_rig(LINEAR, parse_tests(LIN_DESIGN), seed=0)
     ident = identify(as_tests(recs), 10.0, "a1,b1,b3")
     assert abs(ident.coef["b3"]) < 3 * ident.sigma["b3"]         # truth 0

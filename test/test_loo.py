@@ -1,4 +1,4 @@
-"""Defaults chosen across trials (loadcarriage_ros.loo) and Winter's residual analysis."""
+"""Defaults chosen across trials (loadcarriage_ros.studies.validation.loo) and Winter's residual analysis."""
 
 from __future__ import annotations
 
@@ -45,7 +45,7 @@ def shared():
     if not (DATA / "gait2354" / "subject01_walk1.trc").exists() or \
             not (DATA / "c3d" / "walking5.c3d").exists():
         pytest.skip(f"../shared/data not found: {DATA}")
-    from loadcarriage_ros.loo import load
+    from loadcarriage_ros.studies.validation.loo import load
     return load(DATA)
 
 
@@ -53,7 +53,7 @@ def test_loo_never_uses_the_held_out_trial(shared):
     """The parameters of a fold do not move when the held-out trial's plates are falsified
     (doubled): they were chosen on the other trial only. Its own numbers do move."""
     from loadcarriage_ros.io.opensim import ForcePlateData
-    from loadcarriage_ros.loo import Loaded, leave_one_out
+    from loadcarriage_ros.studies.validation.loo import Loaded, leave_one_out
     res = leave_one_out(list(shared))
     g = next(t for t in shared if t.name == "gait2354")
     w = next(t for t in shared if t.name == "walking5")
@@ -76,7 +76,7 @@ def test_loo_never_uses_the_held_out_trial(shared):
 
 
 def test_loo_markdown_has_every_table(shared):
-    from loadcarriage_ros.loo import leave_one_out, markdown
+    from loadcarriage_ros.studies.validation.loo import leave_one_out, markdown
     md = markdown(leave_one_out(list(shared)))
     assert md.count("| gait2354") >= 3 and md.count("| walking5") >= 3
     assert "Winter cut-off Hz" in md and "Chosen on all trials together" in md
@@ -90,7 +90,7 @@ def test_double_supports_table_of_a_known_linear_transfer():
     total the 2008 rule as published gives the trailing share exp(-(2p)^3) itself, so both of its
     columns agree and are far from the data; Fx/Fy = 0.1 + 0.2 p at its first / last loaded sample."""
     from loadcarriage_ros.io.opensim import ForcePlateData
-    from loadcarriage_ros.loo import Loaded, double_supports
+    from loadcarriage_ros.studies.validation.loo import Loaded, double_supports
     ts = np.arange(0, 2400) / 1000.0
     p = np.clip((ts - 1.0) / 0.2, 0, 1)
     right = np.where(ts < 1.4, 700 * (1 - p), 0.0)

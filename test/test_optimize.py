@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from loadcarriage_ros import optimize as O
-from loadcarriage_ros import study
+from loadcarriage_ros.studies import optimize as O
+from loadcarriage_ros.studies import sweep
 from loadcarriage_ros.core.errors import ConfigError
 from loadcarriage_ros.core.pack import G, PackModel, TrunkMotion, simulate_pack
 
@@ -31,8 +31,8 @@ BAG = REPO / "bags" / "gait2354_walk1"
 
 @pytest.fixture(scope="module")
 def trial():
-    frames, cfg, base, mass = study.load_inputs(BAG)
-    prep = study.prepare_trial(frames, cfg)
+    frames, cfg, base, mass = sweep.load_inputs(BAG)
+    prep = sweep.prepare_trial(frames, cfg)
     return prep, base
 
 
@@ -47,7 +47,7 @@ def test_optimum_beats_the_paper_grid_and_meets_its_constraints(trial):
     best = res.result.best
     assert best is not None
     # the grid really is the paper's 20 points, and the travel limit excludes some of them
-    assert len(res.grid) == len(study.PAPER_K) * len(study.PAPER_ZETA)
+    assert len(res.grid) == len(sweep.PAPER_K) * len(sweep.PAPER_ZETA)
     assert 0 < sum(p.feasible for p in res.grid) < len(res.grid)
     gb = res.grid_best
     assert gb is not None and gb.feasible
@@ -66,8 +66,8 @@ def test_optimum_beats_the_paper_grid_and_meets_its_constraints(trial):
     assert pack.k == pytest.approx(params["k"], rel=1e-12)
     assert pack.zeta == pytest.approx(params["zeta"], rel=1e-12)
     row = res.rows["optimum"]
-    direct = study.summary_row(prep, study.evaluate(prep, pack),
-                               study.SuspensionSet(params["k"], params["zeta"], 10.0))
+    direct = sweep.summary_row(prep, sweep.evaluate(prep, pack),
+                               sweep.SuspensionSet(params["k"], params["zeta"], 10.0))
     for c in ("peak_knee_r_vertical_N", "peak_knee_l_vertical_N", "mee_mean_J", "peak_u_rel_m"):
         assert row[c] == pytest.approx(direct[c], rel=1e-12)
     assert max(row["peak_knee_r_vertical_N"], row["peak_knee_l_vertical_N"]) >= m["knee_peak"] - 1e-9
@@ -106,7 +106,7 @@ def test_pack_metrics_read_the_steady_cycle_frames(trial):
     differ = []
     for k, zeta in ((1.0, 0.3), (0.4, 0.15), (0.2, 0.6), (0.062, 0.27)):
         pack = ev.pack({"k": k, "zeta": zeta})
-        res = study.evaluate(prep, pack)
+        res = sweep.evaluate(prep, pack)
         m = O.trial_metrics(prep, res)
         pr = res.pack
         sel = (pr.t >= t0 - 1e-9) & (pr.t <= t1 + 1e-9)
@@ -117,7 +117,7 @@ def test_pack_metrics_read_the_steady_cycle_frames(trial):
         assert m["travel"] == pytest.approx(travel, rel=1e-12)
         assert m["tensile"] == pytest.approx(tensile, rel=1e-12, abs=1e-12)
         assert m["pack_fy_peak"] == pytest.approx(fy, rel=1e-12)
-        row = study.summary_row(prep, res, study.SuspensionSet(k, zeta, 10.0))
+        row = sweep.summary_row(prep, res, sweep.SuspensionSet(k, zeta, 10.0))
         assert m["travel"] == pytest.approx(row["peak_u_rel_m"], rel=1e-12)
         assert m["pack_fy_peak"] == pytest.approx(row["peak_pack_Fy_N"], rel=1e-12)
         assert (m["tensile"] > 0) == (row["frames_tensile"] > 0)

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from loadcarriage_ros.cli import main
-from loadcarriage_ros.study import read_csv
+from loadcarriage_ros.io.tables import read_csv
 
 REPO = Path(__file__).resolve().parents[1]
 BAG = REPO / "bags" / "gait2354_walk1"

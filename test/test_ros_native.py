@@ -315,7 +315,7 @@ def test_a_node_renamed_by_remap_keeps_the_graph_whole(tmp_path, ros):
     """``-r pack:__node:=backpack`` renames one node; the end-of-stream protocol speaks of roles,
     so the graph still finishes complete and the pack topics keep their names."""
     from loadcarriage_ros.ros.graph import GraphSpec, run_in_process
-    from loadcarriage_ros.summary import summarize
+    from loadcarriage_ros.ros.summary import summarize
     spec = GraphSpec(output=str(tmp_path), bag=str(BAG), rerun=False, tf=False,
                      ros_args=["-r", "pack:__node:=backpack"])
     res = run_in_process(spec, timeout=120)

@@ -1,8 +1,8 @@
-"""The suspension sweep (loadcarriage_ros/study.py, `loadcarriage sweep`) on the bundled trial.
+"""The suspension sweep (loadcarriage_ros/sweep.py, `loadcarriage sweep`) on the bundled trial.
 
 * every CSV row of a small grid equals a direct ``run_batch`` for the same parameters, with the
   pack built independently (``PackModel.linear``) and the columns recomputed here from the
-  TrialResult (so a wrong k/zeta mapping, window or peak definition in study.py fails);
+  TrialResult (so a wrong k/zeta mapping, window or peak definition in sweep.py fails);
 * the parallel map returns the serial numbers;
 * identities of the paper's method with the same kinematics loaded and unloaded: the mean
   vertical pack force is the pack weight, the total ground force grows by exactly the pack's
@@ -18,7 +18,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from loadcarriage_ros import study
+from loadcarriage_ros.io import tables
+from loadcarriage_ros.commands import sweep as sweep_args
+from loadcarriage_ros.core.errors import ConfigError
+from loadcarriage_ros.studies import sweep
 from loadcarriage_ros.cli import main
 from loadcarriage_ros.core.pack import G, PackModel
 from loadcarriage_ros.core.pipeline import run_batch
@@ -32,7 +35,7 @@ def trial():
     if not BAG.is_dir():
         pytest.skip(f"bundled bag not found: {BAG}")
     pytest.importorskip("rosbags")
-    frames, cfg, base, mass = study.load_inputs(BAG)
+    frames, cfg, base, mass = sweep.load_inputs(BAG)
     return frames, cfg, base, mass
 
 
@@ -99,7 +102,7 @@ def test_csv_rows_equal_direct_run_batch(trial, tmp_path):
                "--pack-mass", "12", "--history", "0.5:0.4,0.3:0.2", "--workers", "1",
                "--output", str(out)])
     assert rc == 0
-    rows = study.read_csv(out / "sweep.csv")
+    rows = tables.read_csv(out / "sweep.csv")
     # unloaded + 2 x 2 grid + one history set off the grid (0.5:0.4 is on it)
     assert [r["label"] for r in rows] == ["unloaded", "k0.5_z0.1", "k0.5_z0.4", "k1_z0.1",
                                          "k1_z0.4", "k0.3_z0.2"]
@@ -115,7 +118,7 @@ def test_csv_rows_equal_direct_run_batch(trial, tmp_path):
     # the histories: every frame of the trial, equal to the direct run's time series
     assert sorted(p.name for p in out.glob("history_*.csv")) == [
         "history_k0.3_z0.2.csv", "history_k0.5_z0.4.csv", "history_unloaded.csv"]
-    h = study.read_history(out / "history_k0.5_z0.4.csv")
+    h = tables.read_history(out / "history_k0.5_z0.4.csv")
     res = _direct(frames, cfg, base, 0.5, 0.4, 12.0)
     i0, i1 = res.pack.cycle
     assert len(h["t_s"]) == len(frames)
@@ -128,7 +131,7 @@ def test_csv_rows_equal_direct_run_batch(trial, tmp_path):
     np.testing.assert_allclose(h["u_rel_m"], res.pack.u_rel, rtol=1e-12)
     assert h["cycle_pct"][i0] == 0.0 and h["cycle_pct"][i1] == pytest.approx(100.0)
     assert h["in_cycle"].sum() == L + 1
-    hu = study.read_history(out / "history_unloaded.csv")
+    hu = tables.read_history(out / "history_unloaded.csv")
     assert np.isnan(hu["pack_Fy_N"]).all()
     np.testing.assert_allclose(hu["hip_r_vertical_N"],
                                res0.id.joint_force[:, res0.id.joint("hip_r"), 1], rtol=1e-12)
@@ -139,7 +142,7 @@ def test_nonlinear_row_equals_direct_run(trial, tmp_path):
     out = tmp_path / "nl"
     assert main(["sweep", "--bag", str(BAG), "--k", "0.8", "--zeta", "0.3", "--history", "none",
                  "--nonlinear", "a3=2e5,b2=40", "--output", str(out)]) == 0
-    rows = study.read_csv(out / "sweep.csv")
+    rows = tables.read_csv(out / "sweep.csv")
     assert rows[1]["nonlinear"] == "a3=200000;b2=40"
     res = _direct(frames, cfg, base, 0.8, 0.3, 10.0, a3=2e5, b2=40.0)
     _check_row(rows[1], res, res.pack.cycle, 10.0, 0.8, 0.3, base.K0)
@@ -150,10 +153,10 @@ def test_nonlinear_row_equals_direct_run(trial, tmp_path):
 
 def test_parallel_equals_serial(trial):
     frames, cfg, base, _ = trial
-    sets = study.parameter_grid((0.3, 0.9), (0.2, 0.5), base=base)
-    prep = study.prepare_trial(frames, cfg)
-    serial = study.run_sweep(prep, sets, base, history=["k0.3_z0.2"], workers=1)
-    par = study.run_sweep(prep, sets, base, history=["k0.3_z0.2"], workers=2)
+    sets = sweep.parameter_grid((0.3, 0.9), (0.2, 0.5), base=base)
+    prep = sweep.prepare_trial(frames, cfg)
+    serial = sweep.run_sweep(prep, sets, base, history=["k0.3_z0.2"], workers=1)
+    par = sweep.run_sweep(prep, sets, base, history=["k0.3_z0.2"], workers=2)
     assert par.workers == 2 and serial.workers == 1
     for a, b in zip(serial.rows, par.rows):
         assert a.keys() == b.keys()
@@ -169,12 +172,12 @@ def test_paper_identities_same_kinematics(trial):
     on the trunk at every frame, and the r + l hip/knee/ankle forces change by the same amount
     (whole-body balance, eq. 3a, with identical kinematics)."""
     frames, cfg, base, _ = trial
-    prep = study.prepare_trial(frames, cfg)
-    un = study.evaluate(prep, None)
+    prep = sweep.prepare_trial(frames, cfg)
+    un = sweep.evaluate(prep, None)
     for k, z, mp in ((0.2, 0.15, 10.0), (1.0, 0.05, 10.0), (0.6, 0.6, 20.0)):
-        spec = study.SuspensionSet(k, z, mp)
-        res = study.evaluate(prep, spec.pack_model(base))
-        row = study.summary_row(prep, res, spec)
+        spec = sweep.SuspensionSet(k, z, mp)
+        res = sweep.evaluate(prep, spec.pack_model(base))
+        row = sweep.summary_row(prep, res, spec)
         W = mp * G
         assert row["mean_pack_Fy_N"] == pytest.approx(-W, rel=5e-3)
         assert abs(row["mean_pack_Fx_N"]) < 0.02 * W
@@ -186,11 +189,11 @@ def test_paper_identities_same_kinematics(trial):
             d = (res.id.joint_force[:, js].sum(axis=1) - un.id.joint_force[:, js].sum(axis=1))
             np.testing.assert_allclose(d, F, atol=1e-9 * W)
             # so on average over the cycle the legs carry the pack weight more (compressive)
-            assert row[f"mean_joint_Fy_{jn}_N"] - study.summary_row(
-                prep, un, study.SuspensionSet(None, None, 0.0, (), "unloaded"))[
+            assert row[f"mean_joint_Fy_{jn}_N"] - sweep.summary_row(
+                prep, un, sweep.SuspensionSet(None, None, 0.0, (), "unloaded"))[
                 f"mean_joint_Fy_{jn}_N"] == pytest.approx(-W, rel=5e-3)
-        assert row["mean_ground_Fy_N"] - study.summary_row(
-            prep, un, study.SuspensionSet(None, None, 0.0, (), "unloaded"))[
+        assert row["mean_ground_Fy_N"] - sweep.summary_row(
+            prep, un, sweep.SuspensionSet(None, None, 0.0, (), "unloaded"))[
             "mean_ground_Fy_N"] == pytest.approx(W, rel=5e-3)
 
 
@@ -204,9 +207,9 @@ def test_evaluate_equals_run_batch_everything(trial, corrupt):
         dist = frames.distal.copy()
         dist[20, frames.index("forearm_r"), 0] += 0.4        # a 0.4 m jump of one endpoint
         frames = dataclasses.replace(frames, distal=dist)
-    prep = study.prepare_trial(frames, cfg)
-    pack = study.SuspensionSet(0.7, 0.05, 10.0).pack_model(base)
-    a = study.evaluate(prep, pack)
+    prep = sweep.prepare_trial(frames, cfg)
+    pack = sweep.SuspensionSet(0.7, 0.05, 10.0).pack_model(base)
+    a = sweep.evaluate(prep, pack)
     b = run_batch(frames, cfg.with_pack(pack), pack_cycle=True)
     np.testing.assert_array_equal(a.states.com_acc, b.states.com_acc)
     if corrupt:   # the jump was screened out (else the two could agree on garbage)
@@ -221,23 +224,23 @@ def test_evaluate_equals_run_batch_everything(trial, corrupt):
 
 
 def test_grid_sets_and_validation():
-    sets = study.parameter_grid((0.2, 0.4), (0.1,), history=((0.4, 0.1), (0.7, 0.05)))
+    sets = sweep.parameter_grid((0.2, 0.4), (0.1,), history=((0.4, 0.1), (0.7, 0.05)))
     assert [s.label for s in sets] == ["unloaded", "k0.2_z0.1", "k0.4_z0.1", "k0.7_z0.05"]
     assert [s.role for s in sets] == ["unloaded", "grid", "grid", "history"]
-    with pytest.raises(study.ConfigError, match="twice"):
-        study.parameter_grid((0.2, 0.2), (0.1,))
-    with pytest.raises(study.ConfigError, match="k = 0"):
-        study.parameter_grid((0.0,), (0.1,))
-    with pytest.raises(study.ConfigError, match="zeta = -0.1"):
-        study.parameter_grid((0.5,), (-0.1,))
-    with pytest.raises(study.ConfigError, match="'d1'"):
-        study.parse_nonlinear("d1=3")
-    with pytest.raises(study.ConfigError, match="not a number"):
-        study.parse_floats("0.2,x", "--k")
-    assert study.parse_pairs("0.4:0.05, 1:0.1", "--history") == [(0.4, 0.05), (1.0, 0.1)]
+    with pytest.raises(ConfigError, match="twice"):
+        sweep.parameter_grid((0.2, 0.2), (0.1,))
+    with pytest.raises(ConfigError, match="k = 0"):
+        sweep.parameter_grid((0.0,), (0.1,))
+    with pytest.raises(ConfigError, match="zeta = -0.1"):
+        sweep.parameter_grid((0.5,), (-0.1,))
+    with pytest.raises(ConfigError, match="'d1'"):
+        sweep_args.parse_nonlinear("d1=3")
+    with pytest.raises(ConfigError, match="not a number"):
+        sweep_args.parse_floats("0.2,x", "--k")
+    assert sweep_args.parse_pairs("0.4:0.05, 1:0.1", "--history") == [(0.4, 0.05), (1.0, 0.1)]
     # an impossible nonlinear spring (quadratic softening without a cubic) fails before any work
-    with pytest.raises(study.ConfigError, match="spring"):
-        study.parameter_grid((0.5,), (0.1,), nonlinear={"a2": -1e4}, base=PackModel.default())
+    with pytest.raises(ConfigError, match="spring"):
+        sweep.parameter_grid((0.5,), (0.1,), nonlinear={"a2": -1e4}, base=PackModel.default())
 
 
 @pytest.mark.parametrize("argv, needle", [
@@ -285,11 +288,11 @@ def test_rows_say_where_the_pack_sat(trial, position):
     from dataclasses import replace
     frames, cfg, base, _ = trial
     base = replace(base, position=position)
-    prep = study.prepare_trial(frames, cfg)
+    prep = sweep.prepare_trial(frames, cfg)
     for k in (0.2, 1.0):
-        spec = study.SuspensionSet(k, 0.3, 10.0)
-        res = study.evaluate(prep, spec.pack_model(base))
-        row = study.summary_row(prep, res, spec)
+        spec = sweep.SuspensionSet(k, 0.3, 10.0)
+        res = sweep.evaluate(prep, spec.pack_model(base))
+        row = sweep.summary_row(prep, res, spec)
         sag = 10.0 * G / (k * base.K0)
         assert row["sag_m"] == pytest.approx(sag, rel=1e-12)
         assert row["position_convention"] == position
@@ -312,8 +315,8 @@ def test_end_stop_options_reach_the_sets(trial, tmp_path):
     rc = main(["sweep", "--bag", str(BAG), "--k", "0.7", "--zeta", "0.05", "--history", "none",
                "--travel", "0.04", "--stop-stiffness", "2e7", "--output", str(tmp_path / "stop")])
     assert rc == 0
-    free = study.read_csv(tmp_path / "free" / "sweep.csv")[1]
-    stop = study.read_csv(tmp_path / "stop" / "sweep.csv")[1]
+    free = tables.read_csv(tmp_path / "free" / "sweep.csv")[1]
+    stop = tables.read_csv(tmp_path / "stop" / "sweep.csv")[1]
     assert free["travel_m"] == stop["travel_m"] == 0.04
     assert free["frames_out_of_travel"] > 0
     assert stop["peak_u_rel_m"] < free["peak_u_rel_m"]

@@ -24,7 +24,7 @@ P = "subject7"
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory, ros):
     from loadcarriage_ros.ros.graph import GraphSpec, run_in_process
-    from loadcarriage_ros.summary import summarize
+    from loadcarriage_ros.ros.summary import summarize
     out = tmp_path_factory.mktemp("tf")
     dom = random.Random(os.getpid() * 13 + time.time_ns()).randint(150, 199)
     spec = GraphSpec(output=str(out), bag=str(BAG), pack_mass=10.0, domain_id=dom,

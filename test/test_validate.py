@@ -1,4 +1,4 @@
-"""`loadcarriage validate` and loadcarriage_ros.validation against measured force plates.
+"""`loadcarriage validate` and loadcarriage_ros.studies.validation against measured force plates.
 
 Thresholds come from the targets of issue 4, not from this code's output:
 * gait2354 (optical markers, treadmill, both feet on plates): the independent quick check
@@ -127,11 +127,11 @@ def untuned(mass, **idp):
 def trials():
     if not (G2354 / "subject01_walk1.trc").exists() or not W5.exists():
         pytest.skip(f"../shared/data not found: {DATA}")
-    from loadcarriage_ros.commands.validate import measured_plates
+    from loadcarriage_ros.io.plates import measured_plates
     from loadcarriage_ros.core.pipeline import load_config
     from loadcarriage_ros.io.opensim import read_sto
     from loadcarriage_ros.io.trial import load_trial
-    from loadcarriage_ros.validation import validate_trial
+    from loadcarriage_ros.studies.validation import validate_trial
     g = load_trial(G2354 / "subject01_walk1.trc", REPO / "config" / "markers_gait2354.yaml",
                    static=G2354 / "subject01_static.trc", mass=72.6)
     w = load_trial(W5, REPO / "config" / "markers_walking5.yaml")
@@ -147,7 +147,7 @@ def test_fitted_on_walking5_judged_on_gait2354(trials):
     """Event offsets and r_to fitted on walking5 only, then used on gait2354: the per-foot
     vertical split beats the 4.3 % BW of the issue's independent check."""
     from loadcarriage_ros.core.pipeline import load_config
-    from loadcarriage_ros.validation import fit_transfer, validate_trial
+    from loadcarriage_ros.studies.validation import fit_transfer, validate_trial
     fit = fit_transfer(trials["w"][2])
     # the Zeni heel strike is early (data README: plate HS of walking5's right foot 2.374 s)
     assert 0.0 < fit["hs_offset_s"] < 0.05 and fit["n_hs"] >= 1
@@ -168,7 +168,7 @@ def test_fitted_on_walking5_judged_on_gait2354(trials):
 
 def test_fitted_on_gait2354_judged_on_walking5(trials):
     from loadcarriage_ros.core.pipeline import load_config
-    from loadcarriage_ros.validation import fit_transfer, validate_trial
+    from loadcarriage_ros.studies.validation import fit_transfer, validate_trial
     fit = fit_transfer(trials["g"][2])
     assert fit["n_hs"] >= 3 and 0.0 < fit["hs_offset_s"] < 0.05
     tr, plates, base = trials["w"]
@@ -186,7 +186,7 @@ def test_fitted_on_gait2354_judged_on_walking5(trials):
 def test_offsets_remove_the_event_bias(trials):
     """After shifting by the fitted offsets, the matched kinematic events of the same trial
     sit on the plate events on average (the fit does what it says)."""
-    from loadcarriage_ros.validation import event_errors, fit_transfer, plate_events, \
+    from loadcarriage_ros.studies.validation import event_errors, fit_transfer, plate_events, \
         shift_events
     tr, plates, v = trials["g"]
     fit = fit_transfer(v)
@@ -220,7 +220,7 @@ def test_walking5_left_contact_is_partial_in_the_data(trials):
     so the plate sees the left foot only from its forefoot on. With the rule switched off the
     old comparison comes back (left foot compared over that stance)."""
     from loadcarriage_ros.core.pipeline import load_config
-    from loadcarriage_ros.validation import validate_trial
+    from loadcarriage_ros.studies.validation import validate_trial
     tr, plates, v = trials["w"]
     fp = tr.plates
     k = fp.names.index("1")
@@ -242,7 +242,7 @@ def test_cop_leaving_the_foot_leaves_the_stance_out(trials):
     foot's comparison (and of the total), counted; the other foot is untouched."""
     from loadcarriage_ros.core.pipeline import load_config
     from loadcarriage_ros.io.opensim import ForcePlateData
-    from loadcarriage_ros.validation import validate_trial
+    from loadcarriage_ros.studies.validation import validate_trial
     tr, plates, v = trials["g"]
     assert v.summary["partial_contacts"]["count"] == 0
     cop = plates.cop.copy()
@@ -304,7 +304,7 @@ def test_frame_interval_means_are_exact_for_polynomials():
     """Box-car means over [t_k - dt/2, t_k + dt/2) of a linear force equal its value at t_k
     (10 plate samples per frame, symmetric); a quadratic's mean has the known + h^2/12 term;
     the CoP is the Fy-weighted mean."""
-    from loadcarriage_ros.validation import plates_to_frames
+    from loadcarriage_ros.studies.validation import plates_to_frames
     ts = np.arange(0, 1200) / 600.0 + 0.5 / 600.0      # samples at the centres of 1/600 bins
     tf = np.arange(2, 118) / 60.0
     fy = 500.0 + 300.0 * ts
@@ -326,7 +326,7 @@ def test_frame_interval_means_are_exact_for_polynomials():
 
 
 def test_lowpass_keeps_slow_and_removes_fast_force():
-    from loadcarriage_ros.validation import lowpass_plates
+    from loadcarriage_ros.studies.validation import lowpass_plates
     ts = np.arange(0, 6000) / 600.0
     slow = 300 * np.sin(2 * np.pi * 1.0 * ts)
     fast = 50 * np.sin(2 * np.pi * 40.0 * ts)
@@ -372,7 +372,7 @@ def test_plot_is_written(tmp_path, capsys):
 def test_measured_double_support_of_a_known_linear_transfer():
     """Right foot unloads and left foot loads linearly over 1.0-1.2 s (total 700 N): one episode,
     events at the 20 N crossings, trailing share = 1 - (t - 1.0) / 0.2 and Fx/Fy as built."""
-    from loadcarriage_ros.validation import measured_double_supports
+    from loadcarriage_ros.studies.validation import measured_double_supports
     ts = np.arange(0, 2400) / 1000.0
     p = np.clip((ts - 1.0) / 0.2, 0, 1)
     right = np.where(ts < 1.4, 700 * (1 - p), 0.0)
@@ -399,7 +399,7 @@ def test_plates_show_the_double_supports_of_the_data_readme():
     """gait2354: three double supports (left TO 0.787, right TO 1.408, left TO 2.017 after the
     right/left/right heel strikes 0.617, 1.245, 1.852 of ../shared/data/README.md)."""
     from loadcarriage_ros.io.opensim import read_grf_mot
-    from loadcarriage_ros.validation import measured_double_supports
+    from loadcarriage_ros.studies.validation import measured_double_supports
     if not (G2354 / "subject01_walk1_grf.mot").exists():
         pytest.skip(f"../shared/data not found: {G2354}")
     eps = measured_double_supports(read_grf_mot(G2354 / "subject01_walk1_grf.mot"))
@@ -411,7 +411,7 @@ def test_moments_driven_by_the_plates_agree_with_opensim(trials):
     """Our ID driven by the measured plates (what OpenSim's ID used) against OpenSim's moments:
     with the same forces two inverse dynamics must agree closely at the ankle and knee (the
     sign mapping +1 included); the kinematics-only moments are further off."""
-    from loadcarriage_ros.validation import compare_moments, measured_ground_id, validate_trial
+    from loadcarriage_ros.studies.validation import compare_moments, measured_ground_id, validate_trial
     tr, plates, _ = trials["g"]
     from loadcarriage_ros.core.pipeline import load_config
     v = validate_trial(tr.frames, load_config(body_mass=72.6, pack=None), plates,
@@ -431,7 +431,7 @@ def test_moments_driven_by_the_plates_agree_with_opensim(trials):
 
 def test_lowpass_refuses_plates_with_a_gap():
     from loadcarriage_ros.core.errors import DataError
-    from loadcarriage_ros.validation import lowpass_plates
+    from loadcarriage_ros.studies.validation import lowpass_plates
     ts = np.arange(0, 3000) / 600.0
     ts = np.delete(ts, np.arange(1000, 1010))            # 10 samples missing
     fp = _plates(ts, 0 * ts, 700 + 0 * ts, 0 * ts)

@@ -21,8 +21,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
     from ..core.errors import ConfigError, DataError
-    from ..figures import make_figures
-    from ..study import parse_pairs
+    from ..studies.sweep.figures import make_figures
+    from .sweep import parse_pairs
 
     if not Path(args.sweep).is_dir():
         raise DataError(f"{args.sweep}: no such sweep folder")

@@ -39,8 +39,9 @@ def run(args: argparse.Namespace) -> int:
 
     from ..core.errors import ConfigError, DataError
     from ..core.pack import PackModel
-    from ..identify import (NotSineTest, analyse_test, build_pack, identify, pack_yaml_text,
-                            parse_terms, read_rig_files, report_text, validate_on)
+    from ..io.rig_csv import read_rig_files
+    from ..studies.identify import (NotSineTest, analyse_test, build_pack, identified_pack_yaml,
+                                    identify, parse_terms, report_text, validate_on)
 
     terms = parse_terms(args.terms)
     if not (args.pack_mass is not None and math.isfinite(args.pack_mass) and args.pack_mass > 0):
@@ -86,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.output)
     if out.parent and not out.parent.exists():
         out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(pack_yaml_text(ident, model, args.rig))
+    out.write_text(identified_pack_yaml(ident, model, args.rig))
     PackModel.from_yaml(out)       # what run / sweep / the pack node will read
     print(f"identify: wrote {out} (mass {model.mass:g} kg; at u = 0: a1 = {model.a1:.5g} N/m, "
           f"zeta = {model.zeta:.4f}, f_n = {model.natural_frequency:.4f} Hz)")

@@ -42,7 +42,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def _band(text):
     from ..core.errors import ConfigError
-    from ..study import parse_floats
+    from .sweep import parse_floats
     parts = str(text).split(":")
     if len(parts) != 2:
         raise ConfigError(f"--fn-band {text!r}: expected LO:HI in Hz, e.g. 0.8:2.5")
@@ -57,10 +57,10 @@ def run(args: argparse.Namespace) -> int:
 
     import yaml
 
-    from .. import optimize as O
-    from .. import study
+    from ..studies import optimize as O
+    from ..studies import sweep
     from ..core.errors import ConfigError
-    from .sweep import workers_arg
+    from .sweep import parse_nonlinear, workers_arg
 
     for name in ("popsize", "maxiter"):
         if getattr(args, name) < 1:
@@ -83,19 +83,19 @@ def run(args: argparse.Namespace) -> int:
         pareto = (names[0], names[1])
     workers = workers_arg(args.workers)
     workers = 1 if workers is None else workers
-    nonlinear = study.parse_nonlinear(args.nonlinear)
+    nonlinear = parse_nonlinear(args.nonlinear)
     # pack options that `sweep` may share (position convention, travel, end-stop) reach the
-    # base pack the same way when this version of study.load_inputs has them
+    # base pack the same way when this version of sweep.load_inputs has them
     extra = {k: getattr(args, k) for k in ("position", "travel", "stop_stiffness")
              if getattr(args, k, None) is not None}
-    frames, cfg, base, mass = study.load_inputs(args.bag, body_mass=args.mass,
+    frames, cfg, base, mass = sweep.load_inputs(args.bag, body_mass=args.mass,
                                                 pipeline_config=args.config,
                                                 pack_config=args.pack_config, K0=args.K0,
                                                 **extra)
     if nonlinear:
         from dataclasses import replace
         base = replace(base, **nonlinear)
-    prep = study.prepare_trial(frames, cfg)
+    prep = sweep.prepare_trial(frames, cfg)
     ev = O.TrialEvaluator(prep, base, args.pack_mass)
     res = O.optimize_design(ev, space, objective, cons, popsize=args.popsize,
                             maxiter=args.maxiter, tol=args.tol, seed=args.seed, workers=workers,

@@ -7,8 +7,9 @@ unloaded-spring convention; ``scan`` = a stiffness scan across natural frequenci
 the grid for other reference stiffnesses, both conventions; ``plates`` = MEE per joint
 kinematics-only vs plate-driven and the transfer rules against the plates, when a trial with
 force plates is given). Every number in the report is read from those results, and every finding
-is computed by a tested function of loadcarriage_ros/study.py (spread, neighbour_pairs,
-joint_ranges, varying_joints, mee_vs_plates) or of loadcarriage_ros/validation.py.
+is computed by a tested function of loadcarriage_ros/studies/sweep/findings.py (spread,
+neighbour_pairs, joint_ranges, varying_joints, grid_summary, ...), studies/sweep/mee_plates.py or
+studies/validation/; ``render`` is a template over the data those return.
 """
 
 from __future__ import annotations
@@ -51,9 +52,9 @@ def _ns(args, **kw):
 def run(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
-    from .. import study
     from ..core.errors import ConfigError
-    from ..figures import make_figures
+    from ..studies import sweep
+    from ..studies.sweep.figures import make_figures, position_figure, scan_figure
     from .sweep import sweep_from_args
 
     out = Path(args.output)
@@ -63,25 +64,25 @@ def run(args: argparse.Namespace) -> int:
     if any(plate_args) and not all(plate_args):
         raise ConfigError("report: the plate comparison needs --plate-markers and --plate-map "
                           "(and --plate-grf unless the C3D holds the plates)")
-    paper, meta = sweep_from_args(args, list(study.PAPER_K), list(study.PAPER_ZETA),
-                                  list(study.PAPER_HISTORY), data / "paper")
+    paper, meta = sweep_from_args(args, list(sweep.PAPER_K), list(sweep.PAPER_ZETA),
+                                  list(sweep.PAPER_HISTORY), data / "paper")
     other = "unloaded" if meta["position_convention"] == "loaded" else "loaded"
-    paper_u, meta_u = sweep_from_args(_ns(args, position=other), list(study.PAPER_K),
-                                      list(study.PAPER_ZETA), list(study.PAPER_HISTORY),
+    paper_u, meta_u = sweep_from_args(_ns(args, position=other), list(sweep.PAPER_K),
+                                      list(sweep.PAPER_ZETA), list(sweep.PAPER_HISTORY),
                                       data / f"paper_{other}", unloaded_history=False)
     scan, _ = sweep_from_args(args, list(SCAN_K), list(SCAN_ZETA), [], data / "scan",
                               unloaded_history=False)
     alt = []
     for K0 in K0_ALT:
         for pos in (meta["position_convention"], other):
-            r, m = sweep_from_args(_ns(args, K0=K0, position=pos), list(study.PAPER_K),
-                                   list(study.PAPER_ZETA), [], data / f"K0_{K0:g}_{pos}",
+            r, m = sweep_from_args(_ns(args, K0=K0, position=pos), list(sweep.PAPER_K),
+                                   list(sweep.PAPER_ZETA), [], data / f"K0_{K0:g}_{pos}",
                                    unloaded_history=False)
             alt.append((K0, pos, r))
     figs = make_figures(data / "paper", out / "figures", reference=(1.0, 0.05),
-                        compare=study.PAPER_HISTORY)
-    figs.append(_scan_figure(scan.rows, paper.info, out / "figures" / "report_fn_scan.png"))
-    figs.append(_position_figure(paper.rows, paper_u.rows, meta, meta_u,
+                        compare=sweep.PAPER_HISTORY)
+    figs.append(scan_figure(scan.rows, paper.info, out / "figures" / "report_fn_scan.png"))
+    figs.append(position_figure(paper.rows, paper_u.rows, meta, meta_u,
                                  out / "figures" / "report_position.png"))
     plates = _plate_comparison(args, data / "plates", meta["body_mass_kg"]) \
         if args.plate_markers else None
@@ -96,15 +97,16 @@ def run(args: argparse.Namespace) -> int:
 
 def _plate_comparison(args, folder, body_mass):
     """MEE per joint kinematics-only vs plate-driven and the ground-reaction fit, for both
-    double-support rules, on the plate trial (study.mee_vs_plates, validation.validate_trial);
+    double-support rules, on the plate trial (sweep.mee_vs_plates, validation.validate_trial);
     writes ``mee.csv`` and ``validation.json`` into ``folder``."""
     import json
     from pathlib import Path
-    from .. import study
     from ..core.pipeline import load_config
+    from ..io.tables import write_rows_csv
     from ..io.trial import load_trial
-    from ..validation import validate_trial
-    from .validate import measured_plates
+    from ..io.plates import measured_plates
+    from ..studies.sweep import mee_vs_plates
+    from ..studies.validation import validate_trial
 
     trial = load_trial(args.plate_markers, args.plate_map, static=args.plate_static,
                        mass=args.mass if args.mass is not None else body_mass)
@@ -115,7 +117,7 @@ def _plate_comparison(args, folder, body_mass):
     rows = []
     for transfer in ("linear", "smooth"):
         val = validate_trial(trial.frames, cfg, plates, id_params={"transfer": transfer})
-        cmp = study.mee_vs_plates(trial.frames, cfg, None, validation=val, transfer=transfer)
+        cmp = mee_vs_plates(trial.frames, cfg, None, validation=val, transfer=transfer)
         out["rules"][transfer] = {"label": cmp.label, "validation": val.summary,
                                   "cycles": cmp.cycles,
                                   "mee_kinematics_J": cmp.total_kinematics.tolist(),
@@ -124,7 +126,7 @@ def _plate_comparison(args, folder, body_mass):
         for r in cmp.per_joint(0):
             rows.append(dict(rule=cmp.label, **r))
     Path(folder).mkdir(parents=True, exist_ok=True)
-    study.write_rows_csv(Path(folder) / "mee.csv", ["rule", "joint", "kinematics_J", "plates_J",
+    write_rows_csv(Path(folder) / "mee.csv", ["rule", "joint", "kinematics_J", "plates_J",
                                                     "difference_J", "difference_pct"], rows)
     js = {k: v for k, v in out.items() if k != "rules"}
     js["rules"] = {t: {k: v for k, v in d.items() if k != "comparison"}
@@ -133,55 +135,15 @@ def _plate_comparison(args, folder, body_mass):
     return out
 
 
-def _position_figure(rows, rows_u, meta, meta_u, path):
-    """MEE (a) and the loaded pack's mean position along the trunk (b) against k, per zeta,
-    with the loaded position held fixed (solid) and in the unloaded-spring convention (dashed)."""
-    from ..figures import DPI, FIGSIZE_WIDE, _plt
-    plt = _plt()
-    fig, ax = plt.subplots(2, 1, figsize=(FIGSIZE_WIDE[0], 6.0), sharex=True)
-    styles = {meta["position_convention"]: "-", meta_u["position_convention"]: "--"}
-    for rs_all, m in ((rows, meta), (rows_u, meta_u)):
-        grid = [r for r in rs_all if r["role"] == "grid"]
-        for i, z in enumerate(sorted({r["zeta"] for r in grid})):
-            rs = sorted((r for r in grid if r["zeta"] == z), key=lambda r: r["k"])
-            ks = [100 * r["k"] for r in rs]
-            lab = (f"zeta {100 * z:g} %, "
-                   f"{'position fixed' if m['position_convention'] == 'loaded' else 'unloaded spring'}")
-            c = f"C{i}"
-            ax[0].plot(ks, [r["mee_mean_J"] for r in rs], "o" + styles[m["position_convention"]],
-                       color=c, ms=3, label=lab)
-            ax[1].plot(ks, [1000 * r["pack_position_m"] for r in rs],
-                       "o" + styles[m["position_convention"]], color=c, ms=3)
-    ax[0].set_ylabel("MEE per cycle (J)")
-    ax[1].set_ylabel("loaded pack's mean position\nalong the trunk from its COM (mm)")
-    ax[1].set_xlabel("relative stiffness k = K/K0 (%)")
-    for a in ax:
-        a.grid(alpha=0.3)
-    ax[0].legend(fontsize=6, ncol=2)
-    fig.suptitle("Where the pack sits: loaded position held fixed (solid) vs the paper's "
-                 "unloaded-spring reading (dashed)", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
-
-
 # ----------------------------------------------------------------------------- helpers
 def _f(x, nd=1):
     return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{nd}f}"
 
 
-def _by(rows, k, z):
-    for r in rows:
-        if r["loaded"] and abs(r["k"] - k) < 1e-9 and abs(r["zeta"] - z) < 1e-9:
-            return r
-    raise KeyError((k, z))
-
-
 def _near_resonance(hist, f_peak, K0):
     """Sentences on which of the Figs 10-11 sets sit near the zeta = 5 % resonance."""
-    from .. import study
-    near = study.near_resonance(hist, f_peak, 0.15)
+    from ..studies.sweep.findings import near_resonance
+    near = near_resonance(hist, f_peak, 0.15)
     low = min(hist, key=lambda r: r["peak_pack_Fy_N"])
     out = []
     if near:
@@ -193,70 +155,22 @@ def _near_resonance(hist, f_peak, K0):
     return out
 
 
-def _pairs(grid, along, other, falling_when_lower, col="mee_mean_J"):
-    """Over neighbouring grid pairs in ``along`` (``other`` fixed): how many have ``col`` lower
-    at the lower ``along`` value (falling_when_lower) or at the higher one; (count, pairs)."""
-    n = fall = 0
-    for v in sorted({round(r[other], 9) for r in grid}):
-        rs = sorted((r for r in grid if abs(r[other] - v) < 1e-9), key=lambda r: r[along])
-        for a, b in zip(rs, rs[1:]):
-            n += 1
-            if falling_when_lower and a[col] < b[col]:
-                fall += 1
-            if not falling_when_lower and b[col] < a[col]:
-                fall += 1
-    return fall, n
-
-
 def _k0_conclusion(stats) -> str:
-    """Which K0 reproduces which of the paper's findings (from the sensitivity sweeps)."""
-    def names(pred):
-        ks = [f"{st['K0']:g}" for st in stats if pred(st)]
-        return ", ".join(ks) + " N/m" if ks else "none of them"
-    best = min(stats, key=lambda st: st["spread"])
+    """Which K0 reproduces which of the paper's findings (findings.k0_findings)."""
+    from ..studies.sweep.findings import k0_findings
+    f = k0_findings(stats)
+
+    def names(ks):
+        return ", ".join(f"{k:g}" for k in ks) + " N/m" if ks else "none of them"
+    best = f["smallest"]
     return ("Of these K0: the peak vertical pack force falls with lower stiffness in every pair "
-            f"at {names(lambda st: st['peak'][0] == st['peak'][1])}; the MEE spread is below 1 % "
-            f"at {names(lambda st: st['spread'] < 0.01)} (smallest {100 * best['spread']:.1f} % "
+            f"at {names(f['peak_every_pair'])}; the MEE spread is below 1 % "
+            f"at {names(f['spread_below_1pct'])} (smallest {100 * best['mee'][2]:.1f} % "
             f"at K0 = {best['K0']:g} N/m); the MEE falls with lower stiffness in most pairs at "
-            f"{names(lambda st: 2 * st['mee_k'][0] > st['mee_k'][1])} and with more damping in "
-            f"most pairs at {names(lambda st: 2 * st['mee_z'][0] > st['mee_z'][1])}. The side of "
+            f"{names(f['mee_k_most'])} and with more damping in "
+            f"most pairs at {names(f['mee_zeta_most'])}. The side of "
             "the step-frequency resonance the grid lies on decides the directions; the paper's "
             "text does not give its test pack's K0, so which side it was on cannot be checked.")
-
-
-def _step_frequency(info) -> float:
-    a, b = info["cycle_s"]
-    return 2.0 / (b - a)
-
-
-def _scan_figure(rows, info, path):
-    """Peak vertical pack force and MEE against the pack's natural frequency (scan sweep)."""
-    from ..figures import DPI, FIGSIZE_WIDE, _plt
-    plt = _plt()
-    fig, ax = plt.subplots(2, 1, figsize=(FIGSIZE_WIDE[0], 6.0), sharex=True)
-    for z in sorted({r["zeta"] for r in rows if r["loaded"]}):
-        rs = sorted((r for r in rows if r["loaded"] and r["zeta"] == z), key=lambda r: r["k"])
-        fn = [r["f_n_hz"] for r in rs]
-        ax[0].plot(fn, [r["peak_pack_Fy_N"] for r in rs], "o-", ms=3, label=f"zeta = {100 * z:g} %")
-        ax[1].plot(fn, [r["mee_mean_J"] for r in rs], "o-", ms=3, label=f"zeta = {100 * z:g} %")
-    fs = _step_frequency(info)
-    un = [r for r in rows if not r["loaded"]]
-    for a in ax:
-        for mult, ls in ((1, "--"), (2, ":")):
-            a.axvline(mult * fs, color="r", ls=ls, lw=0.8)
-        a.grid(alpha=0.3)
-    if un:
-        ax[1].axhline(un[0]["mee_mean_J"], color="0.5", lw=0.8, label="unloaded")
-    ax[0].set_ylabel("peak vertical pack force (N)")
-    ax[1].set_ylabel("MEE per cycle (J)")
-    ax[1].set_xlabel("pack natural frequency sqrt(K/m_p)/2pi (Hz); red: step frequency and 2x")
-    ax[0].legend(fontsize=8)
-    ax[1].legend(fontsize=8)
-    fig.suptitle("Stiffness scan: the pack's resonance with the step frequency", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
 
 
 def _conv(meta) -> str:
@@ -266,8 +180,8 @@ def _conv(meta) -> str:
 
 def _flag_text(rows, travel) -> str:
     """Which loaded sets leave their travel or turn tensile in the analysis window."""
-    from .. import study
-    fl = study.flagged_sets(rows)
+    from ..studies.sweep.findings import flagged_sets
+    fl = flagged_sets(rows)
     if not fl:
         return (f"No set leaves the +-{1000 * travel:.0f} mm travel or turns tensile in the "
                 "analysed cycle.")
@@ -281,26 +195,28 @@ def _flag_text(rows, travel) -> str:
 
 def render(paper, scan, meta, args, total_s, alt=(), paper_u=None, meta_u=None,
            plates=None) -> str:
-    """The Markdown text of the report (numbers only from the sweeps' rows and the plate
-    comparison; findings from study.spread / neighbour_pairs / joint_ranges / varying_joints)."""
-    import numpy as np
-    from .. import study
+    """The Markdown text of the report: a template over the sweeps' rows, the plate comparison
+    and the findings computed from them by studies/sweep/findings.py (tested functions that
+    return data; test/test_findings.py). No finding is computed here."""
     from ..core.pack import G
+    from ..studies.sweep import engine as E
+    from ..studies.sweep import findings as F
 
     rows = paper.rows
     un = next(r for r in rows if not r["loaded"])
-    grid = [r for r in rows if r["role"] == "grid"]
+    grid = F.grid_rows(rows)
     loaded = [r for r in rows if r["loaded"]]
     mp = float(meta["pack_mass_kg"])
     W = mp * G
     info = paper.info
     a, b = info["cycle_s"]
     T = b - a
-    fs = 2.0 / T
+    fs = F.step_frequency(info)
     K0 = meta["K0_N_per_m"]
     travel = float(meta["travel_m"])
     fn1 = math.sqrt(K0 / mp) / (2 * math.pi)
-    ref = _by(rows, 1.0, 0.05)
+    ref = F.loaded_row(rows, 1.0, 0.05)
+    gs = F.grid_summary(rows)
     L = []
     add = L.append
     add("# The paper's suspension study on the bundled trial\n")
@@ -311,8 +227,8 @@ def render(paper, scan, meta, args, total_s, alt=(), paper_u=None, meta_u=None,
         "    --plate-static ../shared/data/gait2354/subject01_static.trc \\\n"
         "    --plate-map config/markers_gait2354.yaml \\\n"
         "    --plate-grf ../shared/data/gait2354/subject01_walk1_grf.mot\n```\n")
-    add(f"It runs the paper's grid (k = K/K0 = {', '.join(f'{100 * k:g}' for k in study.PAPER_K)} % "
-        f"x zeta = {', '.join(f'{100 * z:g}' for z in study.PAPER_ZETA)} %, plus the Figs 10-11 sets "
+    add(f"It runs the paper's grid (k = K/K0 = {', '.join(f'{100 * k:g}' for k in E.PAPER_K)} % "
+        f"x zeta = {', '.join(f'{100 * z:g}' for z in E.PAPER_ZETA)} %, plus the Figs 10-11 sets "
         "k = 40, 70, 100 % at zeta = 5 % and the unloaded reference) with `loadcarriage sweep` "
         "twice, once with the loaded pack's position held fixed (the default) and once in the "
         "paper's unloaded-spring convention, a "
@@ -320,10 +236,10 @@ def render(paper, scan, meta, args, total_s, alt=(), paper_u=None, meta_u=None,
         f"other K0 ({', '.join(f'{k:g}' for k in K0_ALT)} N/m, both conventions), "
         "`loadcarriage figures`, and (with the `--plate-*` options) the kinematics-only against "
         "the plate-driven MEE. The data behind the numbers: `docs/report_data/paper/sweep.csv` "
-        "(one row per set; columns defined in `loadcarriage_ros/study.py`), the time histories "
+        "(one row per set; columns defined in `loadcarriage_ros/studies/sweep/engine.py`), the time histories "
         "`history_*.csv` beside it, `docs/report_data/paper_unloaded/`, `docs/report_data/scan/`, "
         "`docs/report_data/K0_*/` and `docs/report_data/plates/`. Every finding below is "
-        "computed by a tested function (`study.spread`, `neighbour_pairs`, `joint_ranges`, "
+        "computed by a tested function (`sweep.spread`, `neighbour_pairs`, `joint_ranges`, "
         "`varying_joints`, `mee_vs_plates`: `test/test_findings.py`, `test/test_mee_plates.py`).\n")
     add("## Method, and what is not the paper's\n")
     add(f"* Trial: `{meta['bag']}` (OpenSim gait2354 subject, {meta['body_mass_kg']:g} kg, "
@@ -351,9 +267,9 @@ def render(paper, scan, meta, args, total_s, alt=(), paper_u=None, meta_u=None,
         "above the trunk COM (`pack.position: loaded`, where a designer measures it), so the grid "
         "changes the suspension, not where the pack hangs. The paper measures the slide u from the "
         "unloaded spring; read that way (`--position unloaded`) the loaded pack settles the static "
-        f"sag m_p g / K below d_y, {1000 * W / (min(study.PAPER_K) * K0):.0f} mm at "
-        f"k = {100 * min(study.PAPER_K):g} % and {1000 * W / (max(study.PAPER_K) * K0):.0f} mm at "
-        f"k = {100 * max(study.PAPER_K):g} %, so softer springs also move the pack down the trunk; "
+        f"sag m_p g / K below d_y, {1000 * W / (min(E.PAPER_K) * K0):.0f} mm at "
+        f"k = {100 * min(E.PAPER_K):g} % and {1000 * W / (max(E.PAPER_K) * K0):.0f} mm at "
+        f"k = {100 * max(E.PAPER_K):g} %, so softer springs also move the pack down the trunk; "
         "section 3 puts both side by side.\n"
         f"* Pack: {mp:g} kg, I_p = {meta['pack_geometry']['inertia']:g} kg m^2 (assumed: the paper "
         f"gives none). K0 = {K0:g} N/m (the paper does not give its test pack's K0; this default "
@@ -377,7 +293,7 @@ def render(paper, scan, meta, args, total_s, alt=(), paper_u=None, meta_u=None,
     # ---------------------------------------------------------------- finding 1
     add("## 1. Pack motion and pack load over a cycle (paper Fig. 5)\n")
     add("![Fig. 5](figures/report_fig5_pack.png)\n")
-    dev = study.weight_deviation(loaded, W)
+    dev = F.weight_deviation(loaded, W)
     add("| quantity | paper (10 kg, 1.12 m/s) | here (k = 100 %, zeta = 5 %) |\n| --- | --- | --- |")
     add(f"| mean vertical pack force | compressive, = pack weight (98 N) | "
         f"{_f(ref['mean_pack_Fy_N'])} N (pack weight {W:.1f} N); over all {len(loaded)} loaded "
@@ -416,33 +332,22 @@ def render(paper, scan, meta, args, total_s, alt=(), paper_u=None, meta_u=None,
         "child, negative = compressive) and their increase with the pack:\n")
     add("| quantity | unloaded | loaded (k 100 %, zeta 5 %) | loaded - unloaded | / pack weight |\n"
         "| --- | --- | --- | --- | --- |")
-    d = ref["mean_ground_Fy_N"] - un["mean_ground_Fy_N"]
-    add(f"| total ground vertical force | {_f(un['mean_ground_Fy_N'])} | "
-        f"{_f(ref['mean_ground_Fy_N'])} | {_f(d)} | {_f(d / W, 3)} |")
-    for j in study.LEG_JOINTS:
-        c = f"mean_joint_Fy_{j}_N"
-        d = ref[c] - un[c]
-        add(f"| {j} vertical force (r + l) | {_f(un[c])} | {_f(ref[c])} | {_f(d)} | "
-            f"{_f(-d / W, 3)} |")
+    for j, x in F.mean_load_increase(ref, un, W).items():
+        name = "total ground vertical force" if j == "ground" else f"{j} vertical force (r + l)"
+        add(f"| {name} | {_f(x['unloaded'])} | {_f(x['loaded'])} | {_f(x['difference'])} | "
+            f"{_f(x['per_weight'], 3)} |")
     add("")
     add("Peaks over the cycle, right side (N):\n")
     add("| quantity | unloaded | loaded | change | change / pack weight |\n| --- | --- | --- | --- | --- |")
-    for col, name in (("peak_ground_Fy_r_N", "ground vertical"), ("peak_ground_Fx_r_N", "ground horizontal"),
-                      ("peak_hip_r_vertical_N", "hip vertical"), ("peak_knee_r_vertical_N", "knee vertical"),
-                      ("peak_ankle_r_vertical_N", "ankle vertical"), ("peak_hip_r_shear_N", "hip shear (X)"),
-                      ("peak_knee_r_shear_N", "knee shear (X)"), ("peak_ankle_r_shear_N", "ankle shear (X)")):
-        d = ref[col] - un[col]
-        add(f"| {name} | {_f(un[col])} | {_f(ref[col])} | {d:+.1f} | {_f(d / W, 2)} |")
+    peaks = F.peak_changes(ref, un, W)
+    for x in peaks:
+        add(f"| {x['name']} | {_f(x['unloaded'])} | {_f(x['loaded'])} | {x['change']:+.1f} | "
+            f"{_f(x['per_weight'], 2)} |")
     add("")
-    vr = [(ref[c] - un[c]) / W for c in ("peak_ground_Fy_r_N", "peak_hip_r_vertical_N",
-                                        "peak_knee_r_vertical_N", "peak_ankle_r_vertical_N")]
-    hr = [ref[c] - un[c] for c in ("peak_ground_Fx_r_N", "peak_hip_r_shear_N",
-                                   "peak_knee_r_shear_N", "peak_ankle_r_shear_N")]
+    vr = [x["per_weight"] for x in peaks if x["vertical"]]
+    hr = [x["change"] for x in peaks if not x["vertical"]]
     vmin, vmax, hmin, hmax = min(vr), max(vr), min(hr), max(hr)
-    h = paper.histories[ref["label"]]
-    m = h["in_cycle"] > 0.5
-    i = int(np.argmax(np.abs(h["ground_Fy_r_N"][m])))
-    pk_pct, pk_fy = float(h["cycle_pct"][m][i]), float(h["pack_Fy_N"][m][i])
+    pk_pct, pk_fy = F.pack_force_at_ground_peak(paper.histories[ref["label"]])
     add("Paper: horizontal and vertical ground reactions and lower-limb joint forces increase with "
         "the pack. Here the same, and by construction of the method: with identical kinematics "
         "the whole-body balance (eq. 3a) makes the total ground force grow by exactly the pack's "
@@ -458,26 +363,20 @@ def render(paper, scan, meta, args, total_s, alt=(), paper_u=None, meta_u=None,
     # ---------------------------------------------------------------- finding 3
     add("## 3. Mechanical energy expenditure vs suspension (paper Fig. 9)\n")
     add("![Fig. 9](figures/report_fig9_mee.png)\n")
-    lo, hi, spr = study.spread(grid)
-    nk_fall, nk = study.neighbour_pairs(grid, "k", "zeta", "mee_mean_J", True)
-    nz_fall, nz = study.neighbour_pairs(grid, "zeta", "k", "mee_mean_J", False)
+    lo, hi, spr = gs["mee"]
+    nk_fall, nk = gs["mee_k"]
+    nz_fall, nz = gs["mee_zeta"]
     add(f"With the {_conv(meta)} (the table's 'sag' is where the unloaded spring would sit above "
         "the rest position; the mean position is where the loaded pack actually was):\n")
     add("| | paper (75 kg, 1.12 m/s) | here |\n| --- | --- | --- |")
     add(f"| MEE per cycle over the grid | about 233-235 J | {lo:.1f}-{hi:.1f} J |")
     add(f"| spread (max - min) / min | < 1 % ('negligible') | {100 * spr:.1f} % |")
     add(f"| unloaded (same kinematics) | not given | {un['mee_mean_J']:.1f} J |")
-    dirs_k, dirs_z = [], []
-    for z in study.PAPER_ZETA:
-        rs = sorted((r for r in grid if abs(r["zeta"] - z) < 1e-9), key=lambda r: r["k"])
-        v = [r["mee_mean_J"] for r in rs]
-        inc = sum(1 for x, y in zip(v, v[1:]) if y > x)
-        dirs_k.append(f"zeta {100 * z:g} %: {v[0]:.1f} -> {v[-1]:.1f} J from k 20 to 100 % "
-                      f"({inc} of {len(v) - 1} steps up)")
-    for k in study.PAPER_K:
-        rs = sorted((r for r in grid if abs(r["k"] - k) < 1e-9), key=lambda r: r["zeta"])
-        v = [r["mee_mean_J"] for r in rs]
-        dirs_z.append(f"k {100 * k:g} %: {v[0]:.1f} -> {v[-1]:.1f} J")
+    dirs_k = [f"zeta {100 * x['other']:g} %: {x['first']:.1f} -> {x['last']:.1f} J from k 20 to "
+              f"100 % ({x['steps_up']} of {x['steps']} steps up)"
+              for x in F.trend_lines(grid, "k", "zeta")]
+    dirs_z = [f"k {100 * x['other']:g} %: {x['first']:.1f} -> {x['last']:.1f} J"
+              for x in F.trend_lines(grid, "zeta", "k")]
     add(f"| with stiffness | falls with lower stiffness | falls with lower k in {nk_fall} of {nk} "
         f"neighbouring pairs; {'; '.join(dirs_k)} |")
     add(f"| with damping (zeta 15 -> 60 %) | falls with more damping | falls with more damping in "
@@ -494,11 +393,11 @@ def render(paper, scan, meta, args, total_s, alt=(), paper_u=None, meta_u=None,
             f"{r['peak_shoulder_normal_N']:.1f} / {r['peak_shoulder_tangential_N']:.1f} | "
             f"{r['peak_hip_normal_N']:.1f} / {r['peak_hip_tangential_N']:.1f} |")
     add("")
-    fn_lo, fn_hi = fn1 * math.sqrt(min(study.PAPER_K)), fn1 * math.sqrt(max(study.PAPER_K))
+    fn_lo, fn_hi = fn1 * math.sqrt(min(E.PAPER_K)), fn1 * math.sqrt(max(E.PAPER_K))
     level = ("lower than" if hi < 233 else "higher than" if lo > 235 else "overlapping")
-    rng = study.joint_ranges(grid)
-    vary = study.varying_joints(grid, 0.1)
-    still = [j for j in study.JOINT_NAMES if j not in vary]
+    rng = F.joint_ranges(grid)
+    vary = F.varying_joints(grid, 0.1)
+    still = [j for j in E.JOINT_NAMES if j not in vary]
     why = (f"the grid's natural frequencies ({fn_lo:.2f}-{fn_hi:.2f} Hz) straddle the step "
            f"frequency ({fs:.2f} Hz), so the pack's dynamic load on the trunk, and with it the "
            "work at the leg joints, changes across the grid (section 4)"
@@ -520,7 +419,7 @@ def render(paper, scan, meta, args, total_s, alt=(), paper_u=None, meta_u=None,
     add("Which joints change: across the grid the MEE of "
         + ", ".join(f"{j} ({rng[j][0]:.1f}-{rng[j][1]:.1f} J, range {rng[j][2]:.1f} J)" for j in vary)
         + f" changes by more than 0.1 J; {', '.join(still)} change by at most "
-        f"{max(rng[j][2] for j in still):.2g} J (`study.varying_joints`). The neck, shoulder and "
+        f"{max(rng[j][2] for j in still):.2g} J (`sweep.varying_joints`). The neck, shoulder and "
         "elbow loads cannot depend on a pack on the trunk (their distal subtrees do not contain "
         "it), and with the shipped marker map the waist does not bend (the omphalion lies on the "
         f"hip-centre-to-C7 line), so its MEE is {rng['waist'][1]:.2g} J: the grid's MEE "
@@ -528,35 +427,32 @@ def render(paper, scan, meta, args, total_s, alt=(), paper_u=None, meta_u=None,
 
     # ---------------------------------------------------------------- position conventions
     if paper_u is not None:
-        grid_u = [r for r in paper_u.rows if r["role"] == "grid"]
-        lo_u, hi_u, spr_u = study.spread(grid_u)
-        nk_u, _ = study.neighbour_pairs(grid_u, "k", "zeta", "mee_mean_J", True)
-        nz_u, _ = study.neighbour_pairs(grid_u, "zeta", "k", "mee_mean_J", False)
-        pf_f, pn = study.neighbour_pairs(grid, "k", "zeta", "peak_pack_Fy_N", True)
-        pf_u, _ = study.neighbour_pairs(grid_u, "k", "zeta", "peak_pack_Fy_N", True)
-        pos_f = [r["pack_position_m"] for r in grid]
-        pos_u = [r["pack_position_m"] for r in grid_u]
+        grid_u = F.grid_rows(paper_u.rows)
+        gu = F.grid_summary(paper_u.rows)
+        lo_u, hi_u, spr_u = gu["mee"]
+        nk_u, nz_u = gu["mee_k"][0], gu["mee_zeta"][0]
+        (pf_f, pn), pf_u = gs["peak_k"], gu["peak_k"][0]
+        pos_f, pos_u = gs["position"], gu["position"]
         add(f"### 3b. The same grid in {_conv(meta_u)}\n")
         add("![position](figures/report_position.png)\n")
         add(f"| | {_conv(meta)} | {_conv(meta_u)} |\n| --- | --- | --- |")
         add(f"| loaded pack's mean position along the trunk over the grid | "
-            f"{1000 * min(pos_f):.0f}..{1000 * max(pos_f):.0f} mm | "
-            f"{1000 * min(pos_u):.0f}..{1000 * max(pos_u):.0f} mm |")
+            f"{1000 * pos_f[0]:.0f}..{1000 * pos_f[1]:.0f} mm | "
+            f"{1000 * pos_u[0]:.0f}..{1000 * pos_u[1]:.0f} mm |")
         add(f"| MEE over the grid | {lo:.1f}-{hi:.1f} J | {lo_u:.1f}-{hi_u:.1f} J |")
         add(f"| MEE spread | {100 * spr:.1f} % | {100 * spr_u:.1f} % |")
         add(f"| MEE falls with lower k | {nk_fall} of {nk} pairs | {nk_u} of {nk} pairs |")
         add(f"| MEE falls with more damping | {nz_fall} of {nz} pairs | {nz_u} of {nz} pairs |")
         add(f"| peak vertical pack force falls with lower k | {pf_f} of {pn} pairs | "
             f"{pf_u} of {pn} pairs |")
-        pk_f = [r["peak_pack_Fy_N"] for r in grid]
-        pk_u = [r["peak_pack_Fy_N"] for r in grid_u]
-        add(f"| peak vertical pack force over the grid | {min(pk_f):.1f}-{max(pk_f):.1f} N | "
-            f"{min(pk_u):.1f}-{max(pk_u):.1f} N |\n")
+        pk_f, pk_u = gs["peak"], gu["peak"]
+        add(f"| peak vertical pack force over the grid | {pk_f[0]:.1f}-{pk_f[1]:.1f} N | "
+            f"{pk_u[0]:.1f}-{pk_u[1]:.1f} N |\n")
         add("| k (%) | zeta (%) | MEE, position fixed (J) | MEE, unloaded-spring (J) | position, "
             "fixed (mm) | position, unloaded-spring (mm) |")
         add("| --- | --- | --- | --- | --- | --- |")
         for r in grid_sorted:
-            ru = _by(paper_u.rows, r["k"], r["zeta"])
+            ru = F.loaded_row(paper_u.rows, r["k"], r["zeta"])
             rf, rr = (r, ru) if meta["position_convention"] == "loaded" else (ru, r)
             add(f"| {100 * r['k']:g} | {100 * r['zeta']:g} | {rf['mee_mean_J']:.1f} | "
                 f"{rr['mee_mean_J']:.1f} | {1000 * rf['pack_position_m']:.0f} | "
@@ -565,11 +461,11 @@ def render(paper, scan, meta, args, total_s, alt=(), paper_u=None, meta_u=None,
         if meta["position_convention"] == "loaded":
             more = spr_u > spr and nk_u > nk_fall
             add(f"In the unloaded-spring reading the loaded pack sits from "
-                f"{1000 * min(pos_u):.0f} to {1000 * max(pos_u):.0f} mm from the trunk COM across "
-                f"the grid (k = {100 * min(study.PAPER_K):g} % puts it "
-                f"{1000 * (_mean_pos(grid_u, max(study.PAPER_K)) - _mean_pos(grid_u, min(study.PAPER_K))):.0f}"
-                f" mm lower than k = {100 * max(study.PAPER_K):g} %), against a fixed "
-                f"{1000 * np.mean(pos_f):.0f} mm here. "
+                f"{1000 * pos_u[0]:.0f} to {1000 * pos_u[1]:.0f} mm from the trunk COM across "
+                f"the grid (k = {100 * min(E.PAPER_K):g} % puts it "
+                f"{1000 * (F.mean_position(grid_u, max(E.PAPER_K)) - F.mean_position(grid_u, min(E.PAPER_K))):.0f}"
+                f" mm lower than k = {100 * max(E.PAPER_K):g} %), against a fixed "
+                f"{1000 * pos_f[2]:.0f} mm here. "
                 + (f"Its MEE spread ({100 * spr_u:.1f} % against {100 * spr:.1f} %) and its "
                    f"'MEE falls with lower k' count ({nk_u} against {nk_fall} of {nk}) are both "
                    "larger: that part of the stiffness trend in the unloaded-spring reading is "
@@ -588,7 +484,7 @@ def render(paper, scan, meta, args, total_s, alt=(), paper_u=None, meta_u=None,
         "peak horizontal (N) | peak moment (N m) | peak hip / knee / ankle vertical, right (N) | "
         "peak ground vertical, right (N) | u_rel range (mm) | frames beyond travel / tensile |")
     add("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
-    hist = [_by(rows, k, z) for k, z in study.PAPER_HISTORY]
+    hist = [F.loaded_row(rows, k, z) for k, z in E.PAPER_HISTORY]
     for r in hist:
         add(f"| {100 * r['k']:g} | {r['f_n_hz']:.2f} | {r['peak_pack_Fy_N']:.1f} | "
             f"{100 * (r['peak_pack_Fy_N'] / ref['peak_pack_Fy_N'] - 1):+.0f} % | "
@@ -598,32 +494,29 @@ def render(paper, scan, meta, args, total_s, alt=(), paper_u=None, meta_u=None,
             f"{1000 * r['range_u_rel_m']:.0f} | {int(r['frames_out_of_travel'])} / "
             f"{int(r['frames_tensile'])} |")
     add("")
-    pf, pn = study.neighbour_pairs(grid, "k", "zeta", "peak_pack_Fy_N", True)
+    pf, pn = gs["peak_k"]
     add("Peak vertical pack force (N) on the paper's grid; in brackets the change from the "
         f"next lower k. Lower stiffness gives a lower peak in {pf} of {pn} neighbouring pairs:\n")
-    add("| zeta (%) | " + " | ".join(f"k {100 * k:g} %" for k in study.PAPER_K) + " |")
-    add("| --- | " + " | ".join("---" for _ in study.PAPER_K) + " |")
-    for z in study.PAPER_ZETA:
-        v = [_by(rows, k, z)["peak_pack_Fy_N"] for k in study.PAPER_K]
+    add("| zeta (%) | " + " | ".join(f"k {100 * k:g} %" for k in E.PAPER_K) + " |")
+    add("| --- | " + " | ".join("---" for _ in E.PAPER_K) + " |")
+    for z, v in F.pack_peak_steps(rows, E.PAPER_K, E.PAPER_ZETA):
         cells = [f"{v[0]:.1f}"] + [f"{y:.1f} ({100 * (y / x - 1):+.0f} %)" for x, y in zip(v, v[1:])]
         add(f"| {100 * z:g} | " + " | ".join(cells) + " |")
     add("")
-    srows = [r for r in scan.rows if r["loaded"]]
     add("![stiffness scan](figures/report_fn_scan.png)\n")
     peak_at = {}
     for z in SCAN_ZETA:
-        rs = sorted((r for r in srows if abs(r["zeta"] - z) < 1e-9), key=lambda r: r["k"])
-        best = max(rs, key=lambda r: r["peak_pack_Fy_N"])
+        x = F.scan_extremes(scan.rows, z)
+        best, soft, stiff = x["resonance"], x["softest"], x["stiffest"]
         peak_at[z] = best
-        soft = rs[0]
         add(f"* zeta = {100 * z:g} %: the peak vertical pack force is largest, "
             f"{best['peak_pack_Fy_N']:.0f} N, at f_n = {best['f_n_hz']:.2f} Hz (k = "
             f"{100 * best['k']:.0f} %); the softest pack (f_n = {soft['f_n_hz']:.2f} Hz) gives "
-            f"{soft['peak_pack_Fy_N']:.0f} N, the stiffest (f_n = {rs[-1]['f_n_hz']:.2f} Hz) "
-            f"{rs[-1]['peak_pack_Fy_N']:.0f} N (pack weight {W:.0f} N); MEE "
-            f"{min(r['mee_mean_J'] for r in rs):.1f}-{max(r['mee_mean_J'] for r in rs):.1f} J.")
+            f"{soft['peak_pack_Fy_N']:.0f} N, the stiffest (f_n = {stiff['f_n_hz']:.2f} Hz) "
+            f"{stiff['peak_pack_Fy_N']:.0f} N (pack weight {W:.0f} N); MEE "
+            f"{x['mee'][0]:.1f}-{x['mee'][1]:.1f} J.")
     add("")
-    r40 = _by(rows, 0.4, 0.05)
+    r40 = F.loaded_row(rows, 0.4, 0.05)
 
     def d40(col, unit="N"):
         dv = r40[col] - ref[col]
@@ -663,18 +556,16 @@ def render(paper, scan, meta, args, total_s, alt=(), paper_u=None, meta_u=None,
     if paper_u is not None:
         runs.append((K0, meta_u["position_convention"], paper_u))
     for K0x, pos, res in sorted(runs, key=lambda x: (x[0], x[1] != meta["position_convention"])):
-        g = [r for r in res.rows if r["role"] == "grid"]
-        mlo, mhi, msp = study.spread(g)
-        fk, nk_ = study.neighbour_pairs(g, "k", "zeta", "mee_mean_J", True)
-        fz, nz_ = study.neighbour_pairs(g, "zeta", "k", "mee_mean_J", False)
-        pk_fall, pk_n = study.neighbour_pairs(g, "k", "zeta", "peak_pack_Fy_N", True)
-        fns = [r["f_n_hz"] for r in g]
-        stats.append(dict(K0=K0x, pos=pos, spread=msp, mee_k=(fk, nk_), mee_z=(fz, nz_),
-                          peak=(pk_fall, pk_n), fn=(min(fns), max(fns))))
+        st = dict(F.grid_summary(res.rows), K0=K0x, pos=pos)
+        stats.append(st)
+        g = F.grid_rows(res.rows)
+        (mlo, mhi, msp), (fk, nk_), (fz, nz_), (pk_fall, pk_n) = (st["mee"], st["mee_k"],
+                                                                   st["mee_zeta"], st["peak_k"])
         add(f"| {K0x:g} | {'fixed' if pos == 'loaded' else 'unloaded-spring'} | "
-            f"{min(fns):.2f}-{max(fns):.2f} | {mlo:.1f}-{mhi:.1f} | {100 * msp:.1f} % | "
+            f"{st['fn'][0]:.2f}-{st['fn'][1]:.2f} | {mlo:.1f}-{mhi:.1f} | {100 * msp:.1f} % | "
             f"{fk} of {nk_} pairs | {fz} of {nz_} pairs | "
-            f"{_by(g, 0.2, 0.3)['peak_pack_Fy_N']:.1f} -> {_by(g, 1.0, 0.3)['peak_pack_Fy_N']:.1f} | "
+            f"{F.loaded_row(g, 0.2, 0.3)['peak_pack_Fy_N']:.1f} -> "
+            f"{F.loaded_row(g, 1.0, 0.3)['peak_pack_Fy_N']:.1f} | "
             f"{pk_fall} of {pk_n} pairs |")
     add("")
     add(_k0_conclusion([st for st in stats if st["pos"] == "loaded"]))
@@ -722,49 +613,26 @@ def render(paper, scan, meta, args, total_s, alt=(), paper_u=None, meta_u=None,
     return "\n".join(L) + "\n"
 
 
-def _mean_pos(grid, k) -> float:
-    """Mean over the damping ratios of the loaded pack's mean position at stiffness k."""
-    v = [r["pack_position_m"] for r in grid if abs(r["k"] - k) < 1e-9]
-    return sum(v) / len(v)
-
-
 def _one_percent(stats, scan, fs: float) -> str:
-    """How far the paper's '< 1 % MEE differences' holds, from the K0 sweeps and the scan."""
-    from .. import study
-    below = [st for st in stats if st["spread"] < 0.01]
-    best = min(stats, key=lambda st: st["spread"])
+    """How far the paper's '< 1 % MEE differences' holds (findings.one_percent_holds)."""
+    from ..studies.sweep.findings import one_percent_holds
+    f = one_percent_holds(stats, scan.rows, SCAN_ZETA, fs)
+    best = f["smallest"]
     name = lambda st: f"K0 = {st['K0']:g} N/m ({'position fixed' if st['pos'] == 'loaded' else 'unloaded-spring'})"
     txt = ("**How far the paper's < 1 % holds.** The paper found the MEE over its grid 'about "
            "233-235 J', differences below 1 %. ")
-    if below:
-        txt += ("Here the grid's spread is below 1 % at " + ", ".join(name(st) for st in below)
+    if f["below"]:
+        txt += ("Here the grid's spread is below 1 % at " + ", ".join(name(st) for st in f["below"])
                 + "; ")
     else:
         txt += "Here the grid's spread is below 1 % at none of the K0 run; "
-    txt += (f"the smallest is {100 * best['spread']:.1f} % at {name(best)}. ")
-    windows = []
-    for z in SCAN_ZETA:
-        rs = sorted((r for r in scan.rows if r["loaded"] and abs(r["zeta"] - z) < 1e-9),
-                    key=lambda r: r["k"])
-        # a grid k = 20..100 % spans a factor 5 in K: the narrowest MEE spread of any window
-        # of consecutive scan points spanning a K ratio of 4 to 5 (the scan's step is 1.23x)
-        best_w = None
-        for i in range(len(rs)):
-            w = [r for r in rs if rs[i]["k"] <= r["k"] <= 5.0 * rs[i]["k"] + 1e-12]
-            if len(w) < 3 or w[-1]["k"] < 4.0 * rs[i]["k"]:
-                continue
-            lo_, hi_, sp_ = study.spread(w)
-            if best_w is None or sp_ < best_w[0]:
-                best_w = (sp_, w[0], w[-1])
-        if best_w is not None:
-            sp_, a_, b_ = best_w
-            windows.append((z, sp_, a_["f_n_hz"], b_["f_n_hz"]))
-            txt += (f"Along the stiffness scan at zeta = {100 * z:g} % (position fixed), the "
-                    f"narrowest MEE spread over a {b_['k'] / a_['k']:.1f}-fold range of stiffness "
-                    f"(the paper's grid spans 5-fold) is {100 * sp_:.1f} %, for f_n "
-                    f"{a_['f_n_hz']:.2f}-{b_['f_n_hz']:.2f} Hz. ")
-    ok = [w for w in windows if w[1] < 0.01]
-    across = [st for st in stats if st["fn"][0] < fs < st["fn"][1]]
+    txt += (f"the smallest is {100 * best['mee'][2]:.1f} % at {name(best)}. ")
+    for z, sp_, fa, fb, ratio in f["windows"]:
+        txt += (f"Along the stiffness scan at zeta = {100 * z:g} % (position fixed), the "
+                f"narrowest MEE spread over a {ratio:.1f}-fold range of stiffness "
+                f"(the paper's grid spans 5-fold) is {100 * sp_:.1f} %, for f_n "
+                f"{fa:.2f}-{fb:.2f} Hz. ")
+    ok, across = f["windows_below"], f["straddling"]
     if ok or across:
         txt += "So on this subject the paper's < 1 % holds "
         txt += (("for stiffness ranges whose natural frequencies stay "
@@ -774,7 +642,7 @@ def _one_percent(stats, scan, fs: float) -> str:
                 if ok else "for none of the scanned stiffness ranges")
         if across:
             txt += ("; it fails where the grid's natural frequencies straddle the step frequency ("
-                    + ", ".join(f"{name(st)}: {100 * st['spread']:.1f} %" for st in across) + ")")
+                    + ", ".join(f"{name(st)}: {100 * st['mee'][2]:.1f} %" for st in across) + ")")
         txt += (". The paper's claim is therefore a statement about where its (unknown) K0 put "
                 "the pack relative to the step frequency, and it is a kinematics-only MEE "
                 "(section 6).")
@@ -782,8 +650,9 @@ def _one_percent(stats, scan, fs: float) -> str:
 
 
 def _plates_text(plates) -> str:
-    """Section 6: MEE per joint, kinematics-only (both rules) vs plate-driven, and the fit."""
-    import numpy as np
+    """Section 6: MEE per joint, kinematics-only (both rules) vs plate-driven, and the fit
+    (findings.largest_differences, foot_fit, better_rule)."""
+    from ..studies.sweep import findings as F
     lin = plates["rules"]["linear"]
     smo = plates["rules"]["smooth"]
     cl, cs = lin["comparison"], smo["comparison"]
@@ -795,7 +664,7 @@ def _plates_text(plates) -> str:
              "kinematics-only (ground reactions predicted, eqs 3a/3b and a double-support rule; "
              "the paper's method and every MEE of sections 1-5) and plate-driven (the same "
              "recursion, eqs 1a/1b, driven by the measured per-foot force and centre of pressure; "
-             f"`study.mee_vs_plates`). MEE of the gait cycle {a:.3f}-{b:.3f} s (J):\n")
+             f"`sweep.mee_vs_plates`). MEE of the gait cycle {a:.3f}-{b:.3f} s (J):\n")
     L.append("| joint | plate-driven | kinematics-only, linear (2005) | difference | "
              "kinematics-only, smooth (2008) | difference |")
     L.append("| --- | --- | --- | --- | --- | --- |")
@@ -810,26 +679,19 @@ def _plates_text(plates) -> str:
     L.append(f"| **total** | **{tp:.1f}** | **{tl:.1f}** | **{tl - tp:+.1f} "
              f"({100 * (tl - tp) / tp:+.0f} %)** | **{ts:.1f}** | **{ts - tp:+.1f} "
              f"({100 * (ts - tp) / tp:+.0f} %)** |\n")
-    names = list(cl.joint_names)
     legs = [f"{j}_{s}" for j in ("hip", "knee", "ankle") for s in "rl"]
-    d = {n: cl.difference[0, names.index(n)] for n in legs}
-    big = sorted(legs, key=lambda n: -abs(d[n]))[:4]
+    big = F.largest_differences(cl, legs, 4)
     L.append(f"With the default linear rule the kinematics-only MEE is {100 * (tl - tp) / tp:+.0f} % "
              f"of the plate-driven one; the largest differences are at "
-             + ", ".join(f"{n} ({d[n]:+.1f} J)" for n in big)
+             + ", ".join(f"{n} ({d:+.1f} J)" for n, d in big)
              + ". The upper-body joints agree (their loads do not involve the ground). The MEE of "
              "sections 1-5 are therefore kinematics-only values: differences between suspensions "
              "are computed on the same predicted ground reactions, but their absolute level, and "
              "how the work divides between knees and ankles, is that of the double-support rule, "
              "not of the plates.\n")
 
-    def fit(v):
-        sm = v["validation"]
-        fy = [sm[s]["vertical"]["rmse_bw_pct"] for s in ("right", "left")]
-        fx = [sm[s]["ap"]["rmse_bw_pct"] for s in ("right", "left")]
-        cop = [sm[s].get("cop_rmse_mm", math.nan) for s in ("right", "left")]
-        return fy, fx, cop
-    fl, fs_ = fit(lin), fit(smo)
+    fits = {"linear": F.foot_fit(lin["validation"]), "smooth": F.foot_fit(smo["validation"])}
+    fl, fs_ = ((f["vertical"], f["ap"], f["cop"]) for f in (fits["linear"], fits["smooth"]))
     L.append("The two double-support rules against the same plates (`validation.validate_trial`, "
              "per foot, right / left; the totals are the same for both rules; the linear rule's "
              "r_to and the gait-event offsets both rules use were chosen on trials that include "
@@ -842,9 +704,7 @@ def _plates_text(plates) -> str:
         L.append(f"| {name} | {f[0][0]:.1f} / {f[0][1]:.1f} | {f[1][0]:.1f} / {f[1][1]:.1f} | "
                  f"{f[2][0]:.0f} / {f[2][1]:.0f} | {100 * (tot - tp) / tp:+.0f} % |")
     L.append("")
-    better = "linear" if (np.mean(fl[0]) < np.mean(fs_[0]) and np.mean(fl[2]) < np.mean(fs_[2])) \
-        else "smooth" if (np.mean(fs_[0]) < np.mean(fl[0]) and np.mean(fs_[2]) < np.mean(fl[2])) \
-        else None
+    better = F.better_rule(fits)
     if better == "linear":
         L.append("On this trial the 2005 linear rule fits the plates better than the 2008 smooth "
                  "transition as published, in the per-foot vertical force and in the centre of "

@@ -32,8 +32,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..core.errors import ConfigError
     from ..core.pack import PackModel
-    from ..rig_sim import (RigTestSpec, parse_noise, parse_sweep, parse_tests, simulate_rig,
-                           write_rig_csv)
+    from ..io.rig_csv import write_rig_csv
+    from ..studies.identify.rig_sim import (RigTestSpec, parse_noise, parse_sweep, parse_tests,
+                                            simulate_rig)
 
     model = PackModel.from_yaml(args.pack) if args.pack else PackModel.default()
     tests = parse_tests(args.tests) if args.tests.strip() else []

@@ -123,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
     import json
     from ..core.errors import ConfigError, DataError
     from ..ros.graph import GraphSpec, run_in_process, run_processes
-    from ..summary import summarize
+    from ..ros.summary import summarize
 
     if args.loop < 1:
         raise ConfigError(f"--loop {args.loop}: expected an integer >= 1")

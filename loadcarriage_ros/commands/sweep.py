@@ -1,4 +1,7 @@
-"""`loadcarriage sweep`: the paper's suspension study on one trial (loadcarriage_ros/study.py)."""
+"""`loadcarriage sweep`: the paper's suspension study on one trial (loadcarriage_ros/studies/sweep/).
+
+Also the option parsing the sweep-like commands share (report, figures, optimize): the options of
+:func:`add_common`, ``--workers`` and the text forms of lists, K:ZETA pairs and nonlinear terms."""
 
 from __future__ import annotations
 
@@ -62,25 +65,78 @@ def workers_arg(text: str):
     return n
 
 
+def parse_floats(text: str, name: str) -> list[float]:
+    """``"0.2,0.4"`` -> [0.2, 0.4]; ConfigError naming the option on anything else."""
+    import math
+
+    from ..core.errors import ConfigError
+    items = [x.strip() for x in str(text).split(",")]
+    if not items or any(x == "" for x in items):
+        raise ConfigError(f"{name} {text!r}: expected comma-separated numbers, e.g. 0.2,0.4")
+    out = []
+    for x in items:
+        try:
+            v = float(x)
+        except ValueError:
+            raise ConfigError(f"{name} {text!r}: {x!r} is not a number") from None
+        if not math.isfinite(v):
+            raise ConfigError(f"{name} {text!r}: {x!r} is not a finite number")
+        out.append(v)
+    return out
+
+
+def parse_pairs(text: str, name: str) -> list[tuple[float, float]]:
+    """``"0.4:0.05,1:0.05"`` -> [(0.4, 0.05), (1.0, 0.05)] (k:zeta pairs); "" or "none" -> []."""
+    from ..core.errors import ConfigError
+    if str(text).strip().lower() in ("", "none"):
+        return []
+    out = []
+    for item in str(text).split(","):
+        parts = item.strip().split(":")
+        if len(parts) != 2:
+            raise ConfigError(f"{name} {text!r}: {item.strip()!r} is not K:ZETA (e.g. 0.4:0.05)")
+        k, z = (parse_floats(p, name)[0] for p in parts)
+        out.append((k, z))
+    return out
+
+
+def parse_nonlinear(text: str | None) -> dict[str, float]:
+    """``"a2=100,a3=5e3"`` -> {"a2": 100.0, "a3": 5000.0}; unknown keys -> ConfigError
+    (studies.sweep.engine.check_nonlinear)."""
+    from ..core.errors import ConfigError
+    from ..studies.sweep.engine import NONLINEAR_KEYS, check_nonlinear
+    if text is None or str(text).strip() == "":
+        return {}
+    out: dict[str, float] = {}
+    for item in str(text).split(","):
+        if "=" not in item:
+            raise ConfigError(f"--nonlinear {text!r}: {item.strip()!r} is not KEY=VALUE "
+                              f"(keys {', '.join(NONLINEAR_KEYS)})")
+        key, val = (x.strip() for x in item.split("=", 1))
+        out[key] = parse_floats(val, f"--nonlinear {key}")[0]
+    check_nonlinear(out)
+    return out
+
+
 def sweep_from_args(args, k_values, zeta_values, history, output, unloaded_history=True):
     """Load the inputs, run the sweep, write it (histories of ``history`` and, if
     ``unloaded_history``, of the unloaded set); returns (SweepResult, meta)."""
     from pathlib import Path
-    from .. import study
+    from ..studies import sweep
 
     workers = workers_arg(args.workers)
-    nonlinear = study.parse_nonlinear(args.nonlinear)
-    frames, cfg, base, mass = study.load_inputs(args.bag, body_mass=args.mass,
+    nonlinear = parse_nonlinear(args.nonlinear)
+    frames, cfg, base, mass = sweep.load_inputs(args.bag, body_mass=args.mass,
                                                 pipeline_config=args.config,
                                                 pack_config=args.pack_config, K0=args.K0,
                                                 position=getattr(args, "position", None),
                                                 travel=getattr(args, "travel", None),
                                                 stop_stiffness=getattr(args, "stop_stiffness", None))
-    sets = study.parameter_grid(k_values, zeta_values, mass=args.pack_mass, nonlinear=nonlinear,
+    sets = sweep.parameter_grid(k_values, zeta_values, mass=args.pack_mass, nonlinear=nonlinear,
                                 history=history, base=base)
-    labels = (["unloaded"] if unloaded_history else []) + [study.SuspensionSet(k, z).label
+    labels = (["unloaded"] if unloaded_history else []) + [sweep.SuspensionSet(k, z).label
                                                             for k, z in history]
-    res = study.sweep_trial(frames, cfg, sets, base, history=labels, workers=workers)
+    res = sweep.sweep_trial(frames, cfg, sets, base, history=labels, workers=workers)
     meta = {"bag": str(Path(args.bag)), "body_mass_kg": mass, "pack_mass_kg": args.pack_mass,
             "K0_N_per_m": base.K0, "k": list(k_values), "zeta": list(zeta_values),
             "position_convention": base.position,
@@ -95,16 +151,14 @@ def sweep_from_args(args, k_values, zeta_values, history, output, unloaded_histo
                               "hip_tangential_share": base.straps.hip_tangential_share},
             "substeps": cfg.substeps, "cutoff_hz": cfg.cutoff_hz, "transfer": cfg.transfer,
             "r_to": cfg.r_to, "cop_rule": cfg.cop_rule}
-    study.write_sweep(res, output, meta)
+    sweep.write_sweep(res, output, meta)
     return res, meta
 
 
 def run(args: argparse.Namespace) -> int:
-    from .. import study
-
-    k_values = study.parse_floats(args.k, "--k")
-    zeta_values = study.parse_floats(args.zeta, "--zeta")
-    history = study.parse_pairs(args.history, "--history")
+    k_values = parse_floats(args.k, "--k")
+    zeta_values = parse_floats(args.zeta, "--zeta")
+    history = parse_pairs(args.history, "--history")
     res, meta = sweep_from_args(args, k_values, zeta_values, history, args.output)
     n = len(res.sets)
     print(f"sweep: {n} sets ({len(k_values)} k x {len(zeta_values)} zeta + unloaded"

@@ -18,22 +18,20 @@ static equilibrium (the pack at rest on the mannequin at rest).  Mannequin motio
 displacement, velocity, acceleration): a sine with a raised-cosine fade-in, a linear sine sweep
 with fade-in/out, and a smoothed (quintic, continuous acceleration) step up and back down.
 Gaussian white noise is added to every recorded channel; the clean signals are kept for tests.
-The CSV written is the documented rig format (``identify.py``, docs/identify.md).
+The records are written in the documented rig format by ``io.rig_csv.write_rig_csv``
+(docs/identify.md).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from .core.errors import ConfigError
-from .core.pack import G, PackModel, TrunkMotion, simulate_pack, static_equilibrium
+from ...core.errors import ConfigError
+from ...core.pack import G, PackModel, TrunkMotion, simulate_pack, static_equilibrium
 
-#: CSV columns written (and read by ``identify.read_rig_csv``), in this order.
-COLUMNS = ("time", "test", "acc_mannequin", "acc_pack", "force_load_cell", "disp_rel")
 
 DEFAULT_NOISE = {"acc": 0.05, "force": 2.0, "disp": 0.0005}   #: std devs: m/s^2, N, m
 DEFAULT_RATE = 200.0               #: Hz
@@ -261,26 +259,5 @@ def simulate_rig(model: PackModel, tests: list[RigTestSpec], *, rate: float = DE
     return out
 
 
-def write_rig_csv(path: str | Path, records: list[RigTestRecord], header: str = "") -> Path:
-    """Write records in the documented rig CSV format (``COLUMNS``; comment lines start with #)."""
-    path = Path(path)
-    disp = all(r.disp_rel is not None for r in records)
-    cols = [c for c in COLUMNS if disp or c != "disp_rel"]
-    lines = [f"# {ln}" for ln in header.splitlines() if ln.strip()]
-    lines.append("# units: time s, acc m/s^2 (gravity removed, up +), force N, disp m (pack - "
-                 "mannequin, up +)")
-    lines.append(",".join(cols))
-    for r in records:
-        chans = [r.acc_mannequin, r.acc_pack, r.force_load_cell] + ([r.disp_rel] if disp else [])
-        for k in range(len(r.t)):
-            vals = [f"{r.t[k]:.6f}", r.name] + [f"{c[k]:.7g}" for c in chans]
-            lines.append(",".join(vals))
-    if path.parent and not path.parent.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("\n".join(lines) + "\n")
-    return path
-
-
-__all__ = ["COLUMNS", "DEFAULT_NOISE", "RigTestSpec", "RigTestRecord", "parse_tests",
-           "parse_sweep", "parse_noise", "mannequin_motion", "simulate_rig", "write_rig_csv",
-           "default_duration"]
+__all__ = ["DEFAULT_NOISE", "RigTestSpec", "RigTestRecord", "parse_tests", "parse_sweep",
+           "parse_noise", "mannequin_motion", "simulate_rig", "default_duration"]

@@ -48,24 +48,23 @@ What is compared (docs/validation.md explains the choices and gives the numbers)
 * **Fitted parameters** (:func:`fit_transfer`): the constant heel-strike / toe-off time offsets
   of the kinematic events (force-plate event minus kinematic event) and ``r_to`` (minimising the
   per-foot fore-aft RMSE) of one trial; they are reported on the *other* trial
-  (docs/validation.md, loadcarriage_ros/loo.py: leave-one-trial-out), never on the one fitted.
+  (docs/validation.md, loadcarriage_ros/studies/validation/loo.py: leave-one-trial-out), never on the one fitted.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .core.constants import G
-from .core.errors import DataError
-from .core.gait import GaitEvent, contact_state
-from .core.inverse_dynamics import IDResult, inverse_dynamics
-from .core.pipeline import PipelineConfig, TrialResult, run_batch
-from .io.opensim import ForcePlateData
+from ...core.constants import G
+from ...core.errors import DataError
+from ...core.gait import GaitEvent, contact_state
+from ...core.inverse_dynamics import IDResult, inverse_dynamics
+from ...core.pipeline import PipelineConfig, TrialResult, run_batch
+from ...io.opensim import ForcePlateData
 
 
 #: ours = sign * OpenSim's generalized force (see module docstring).
@@ -323,7 +322,7 @@ def moment_mapping(model=None) -> dict[str, tuple[str, float, str]]:
     ranges and joint axes decide each sign (:func:`io.osim_model.moment_sign`: gait2354/2392
     knee flexion negative -> +1, Rajagopal knee flexion positive -> -1); None assumes the
     gait2354/2392 convention (:data:`MOMENT_SIGNS`, +1 for all) and says so."""
-    from .io.osim_model import OsimModel, moment_sign, read_osim
+    from ...io.osim_model import OsimModel, moment_sign, read_osim
 
     m = None if model is None else (model if isinstance(model, OsimModel) else read_osim(model))
     out = {}
@@ -589,74 +588,8 @@ def measured_double_supports(plates_foot: ForcePlateData, *, threshold: float = 
     return out
 
 
-def plot_double_supports(episodes: dict[str, list[dict]], path) -> Path:
-    """PNG: measured trailing-foot share of the vertical force and its Fx/Fy against the
-    double-support progress, with the linear (2005) and smooth (2008) rules."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
-    for name, eps in episodes.items():
-        for e in eps:
-            lab = f"{name}: {e['leading']} HS {e['t_hs']:.2f} s, T_ds {e['t_to'] - e['t_hs']:.3f} s"
-            ax[0].plot(e["p"], e["share"], lw=1.2, label=lab)
-            ax[1].plot(e["p"], e["ratio"], lw=1.2)
-    pp = np.linspace(0, 1, 101)
-    ax[0].plot(pp, 1 - pp, "k--", lw=2, label="linear rule (2005): 1 - p")
-    ax[0].plot(pp, np.exp(-(2 * pp) ** 3), "k:", lw=2, label="smooth rule (2008): exp(-(2p)^3)")
-    ax[0].set_xlabel("double-support progress p (force-plate events)")
-    ax[0].set_ylabel("trailing foot's share of the vertical force")
-    ax[0].legend(fontsize=7)
-    ax[1].set_xlabel("double-support progress p")
-    ax[1].set_ylabel("trailing foot's Fx/Fy (where Fy > 50 N)")
-    for a in ax:
-        a.grid(alpha=0.3)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
-
-
-def plot_validation(val: Validation, path, title: str = "") -> Path:
-    """PNG of predicted vs measured vertical and fore-aft force per foot and in total
-    (matplotlib, Agg), in % body weight; frames outside each panel's mask are shaded grey."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    t = val.result.states.t
-    bw = val.body_mass * G
-    fig, axs = plt.subplots(2, 3, figsize=(14, 6.5), sharex=True)
-    cols = (("right", val.measured.force[:, 0], val.idr.ground_force[:, 0], val.masks.foot[:, 0]),
-            ("left", val.measured.force[:, 1], val.idr.ground_force[:, 1], val.masks.foot[:, 1]),
-            ("total", val.measured.force.sum(axis=1), val.idr.total_ground_force,
-             val.masks.total))
-    for j, (side, meas, pred, mask) in enumerate(cols):
-        for i, (comp, lab, key) in enumerate(((1, "vertical", "vertical"),
-                                              (0, "fore-aft", "ap"))):
-            ax = axs[i, j]
-            for a, b in _runs(~mask):
-                ax.axvspan(t[a], t[b - 1], color="0.88", lw=0)
-            ax.plot(t, 100 * meas[:, comp] / bw, "k-", lw=1.4, label="measured (plates)")
-            ax.plot(t, 100 * pred[:, comp] / bw, "C3--", lw=1.4,
-                    label="predicted (kinematics only)")
-            st = val.summary[side][key]
-            name = f"{side} foot" if side != "total" else "total"
-            ax.set_title(f"{name}, {lab}: r {st['r']:.3f}, RMSE {st['rmse_bw_pct']:.1f} % BW",
-                         fontsize=9)
-            if j == 0:
-                ax.set_ylabel("% body weight")
-            ax.grid(alpha=0.3)
-            if i == 1:
-                ax.set_xlabel("time (s)")
-    axs[0, 0].legend(fontsize=8, loc="upper right")
-    fig.suptitle(title + "  (grey: frames not compared)", fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+__all__ = ["MOMENT_SIGNS", "MeasuredGRF", "plates_to_frames", "lowpass_plates", "Masks",
+           "cop_off_foot_stances", "comparison_masks", "compare_grf", "moment_mapping",
+           "compare_moments", "Validation", "zero_phase_no_pack", "validate_trial",
+           "measured_ground_id", "shift_events", "plate_events", "event_errors", "fit_transfer",
+           "measured_double_supports"]

@@ -52,21 +52,17 @@ zero coming out negative) is refused with the estimates and the PackModel's reas
 
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
-from .core.constants import damping_ratio
-from .core.errors import ConfigError, DataError
-from .core.pack import G, PackModel, TrunkMotion, simulate_pack, static_slide
+from ...core.constants import damping_ratio
+from ...core.errors import ConfigError, DataError
+from ...io.rig_csv import RigTest
+from ...core.pack import G, PackModel, TrunkMotion, simulate_pack, static_slide
 
-REQUIRED = ("time", "acc_mannequin", "acc_pack", "force_load_cell")
-OPTIONAL = ("test", "disp_rel")
-CHANNELS = ("acc_mannequin", "acc_pack", "force_load_cell", "disp_rel")
 
 TERMS = ("a1", "a2", "a3", "b1", "b2", "b3", "c1", "c2", "c3")
 TERM_SETS = {"linear": ("a1", "b1", "c1"), "cubic": TERMS,
@@ -78,7 +74,6 @@ MIN_PERIODS = 3           #: a test's analysed window must hold at least this ma
 FREQ_TOL = 0.02           #: tests within 2 % in frequency count as one frequency
 AMP_TOL = 0.10            #: amplitude levels closer than 10 % count as one level
 SINE_FRACTION = 0.95      #: harmonics of f must hold >= 95 % of the mannequin acceleration power
-SAT_MIN_SAMPLES = 5       #: a rail value held by >= 5 samples (and >= 0.5 % of a test) = saturation
 ACC_MEAN_MAX = 0.5        #: m/s^2: larger mean acceleration over whole periods = gravity/offset
 GRID = 256                #: points per period for evaluating the nonlinear terms
 
@@ -89,132 +84,6 @@ class FitRefused(DataError):
 
 class NotSineTest(DataError):
     """A test is not a steady single-frequency sine (a sweep, a step): no harmonic analysis."""
-
-
-# --------------------------------------------------------------------------- reading
-@dataclass
-class RigTest:
-    """One rig test: times (s, strictly increasing) and channels (``CHANNELS``; disp_rel may be
-    None), ``source`` = file, ``name`` = test id (prefixed by the file stem when several files)."""
-
-    name: str
-    source: str
-    t: np.ndarray
-    acc_mannequin: np.ndarray
-    acc_pack: np.ndarray
-    force_load_cell: np.ndarray
-    disp_rel: np.ndarray | None = None
-
-    def channels(self) -> dict[str, np.ndarray]:
-        out = {c: getattr(self, c) for c in CHANNELS}
-        return {k: v for k, v in out.items() if v is not None}
-
-
-def read_rig_csv(path: str | Path) -> list[RigTest]:
-    """Read and validate a rig CSV (docs/identify.md): header with ``REQUIRED`` columns (any
-    order; ``test`` and ``disp_rel`` optional, other columns ignored), '#' comment lines, one row
-    per sample, rows of a test in time order.  Raises DataError naming the file, test, line and
-    problem for: missing columns, non-numbers/NaN, non-monotonic time, saturated channels."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as e:
-        raise DataError(f"{path}: cannot read rig file: {e}") from None
-    lines = [(i + 1, ln) for i, ln in enumerate(text.splitlines())
-             if ln.strip() and not ln.lstrip().startswith("#")]
-    if not lines:
-        raise DataError(f"{path}: empty rig file (no header line)")
-    hline, header = lines[0]
-    cols = [c.strip() for c in next(csv.reader([header]))]
-    missing = [c for c in REQUIRED if c not in cols]
-    if missing:
-        raise DataError(f"{path}: line {hline}: missing column(s) {missing}; found {cols} "
-                        f"(required {list(REQUIRED)}, optional {list(OPTIONAL)})")
-    dup = sorted({c for c in cols if cols.count(c) > 1})
-    if dup:
-        raise DataError(f"{path}: line {hline}: duplicated column(s) {dup}")
-    idx = {c: cols.index(c) for c in REQUIRED + OPTIONAL if c in cols}
-    numeric = [c for c in ("time",) + CHANNELS if c in idx]
-    rows: dict[str, dict[str, list]] = {}
-    for lineno, ln in lines[1:]:
-        rec = next(csv.reader([ln]))
-        if len(rec) < len(cols):
-            raise DataError(f"{path}: line {lineno}: {len(rec)} fields, expected {len(cols)}")
-        tid = rec[idx["test"]].strip() if "test" in idx else "1"
-        if not tid:
-            raise DataError(f"{path}: line {lineno}: empty test id")
-        d = rows.setdefault(tid, {c: [] for c in numeric} | {"_line": []})
-        for c in numeric:
-            s = rec[idx[c]].strip()
-            try:
-                v = float(s)
-            except ValueError:
-                raise DataError(f"{path}: line {lineno}: column {c}: {s!r} is not a number") from None
-            if not math.isfinite(v):
-                raise DataError(f"{path}: line {lineno}: column {c}: non-finite value {s!r} "
-                                "(gaps must be cut out of the test, not left as NaN)")
-            d[c].append(v)
-        d["_line"].append(lineno)
-    if not rows:
-        raise DataError(f"{path}: no data rows after the header")
-    tests = []
-    for tid, d in rows.items():
-        t = np.array(d["time"])
-        if t.size < 16:
-            raise DataError(f"{path}: test {tid}: only {t.size} samples; too short to analyse")
-        dt = np.diff(t)
-        if not np.all(dt > 0):
-            k = int(np.flatnonzero(~(dt > 0))[0]) + 1
-            raise DataError(f"{path}: test {tid}: time is not strictly increasing at line "
-                            f"{d['_line'][k]} ({t[k - 1]} -> {t[k]} s)")
-        ch = {c: np.array(d[c]) for c in CHANNELS if c in d}
-        tests.append(RigTest(name=tid, source=str(path), t=t, disp_rel=ch.get("disp_rel"),
-                             **{c: ch[c] for c in CHANNELS[:3]}))
-    _check_saturation(path, tests)
-    return tests
-
-
-def _check_saturation(path: Path, tests: list[RigTest]) -> None:
-    """A channel of a test is saturated when its extreme value in that test (a rail) is held by
-    >= SAT_MIN_SAMPLES samples and >= 0.5 % of the test's samples (noisy, unclipped data never
-    repeats its extreme exactly); a channel constant over the file is a dead sensor."""
-    for c in CHANNELS:
-        vals = [getattr(t, c) for t in tests if getattr(t, c) is not None]
-        if not vals:
-            continue
-        allv = np.concatenate(vals)
-        if float(np.ptp(allv)) == 0.0:
-            raise DataError(f"{path}: channel {c} is constant ({allv[0]}): sensor dead or "
-                            "disconnected")
-        for tst in tests:
-            x = getattr(tst, c)
-            if x is None:
-                continue
-            span = float(np.ptp(x))
-            for rail, side in ((x.max(), "upper"), (x.min(), "lower")):
-                n = int(np.count_nonzero(np.abs(x - rail) <= 1e-9 * span))
-                if span > 0 and n >= SAT_MIN_SAMPLES and n >= 0.005 * x.size:
-                    raise DataError(
-                        f"{path}: test {tst.name}: channel {c} saturated: {n} samples sit at the "
-                        f"{side} rail {rail:g} (flat-topped signal); the test cannot be used")
-
-
-def read_rig_files(paths: Sequence[str | Path]) -> list[RigTest]:
-    """Read several rig files; test names get the file stem as prefix when there are several."""
-    if not paths:
-        raise DataError("no rig file given")
-    out = []
-    for p in paths:
-        ts = read_rig_csv(p)
-        if len(paths) > 1:
-            for t in ts:
-                t.name = f"{Path(p).stem}:{t.name}"
-        out.extend(ts)
-    names = [t.name for t in out]
-    dup = sorted({n for n in names if names.count(n) > 1})
-    if dup:
-        raise DataError(f"rig files {list(map(str, paths))}: duplicated test ids {dup}")
-    return out
 
 
 def parse_terms(spec: str | Sequence[str]) -> tuple[str, ...]:
@@ -849,62 +718,6 @@ def build_pack(ident: "Identification", base: PackModel | None = None,
                          f"{hint}") from None
 
 
-def pack_yaml_text(ident: Identification, model: PackModel, sources: Sequence[str]) -> str:
-    """A pack YAML (schema of config/pack.yaml, read by PackModel.from_yaml) with the identified
-    suspension and a comment block summarising the identification."""
-    import yaml
-    lines = ["# Pack identified by `loadcarriage identify` from " + ", ".join(map(str, sources)),
-             f"# terms {', '.join(ident.terms)}; {len(ident.tests)} tests, {ident.harmonics} "
-             f"harmonics, chi^2/dof {ident.chi2:.3g}, dof {ident.dof}, condition number "
-             f"{ident.cond:.3g}"]
-    for tm in ident.terms:
-        lines.append(f"#   {tm} = {ident.coef[tm]:.6g} +- {ident.sigma[tm]:.2g}")
-    L = ident.linear
-    lines.append(f"# equivalent linear at static equilibrium: K = {L['K']:.4g} +- {L['K_sigma']:.2g} "
-                 f"N/m, zeta = {L['zeta']:.3f} +- {L['zeta_sigma']:.2g}, f_n = {L['f_n']:.3f} +- "
-                 f"{L['f_n_sigma']:.2g} Hz")
-    doc = {"pack": {"mass": model.mass, "inertia": model.inertia, "d_x": model.d_x,
-                    "d_y": model.d_y, "position": model.position},
-           "suspension": {"K0": model.K0, **{tm: float(getattr(model, tm)) for tm in TERMS},
-                          "travel": model.travel, "stop_stiffness": model.stop_stiffness},
-           "straps": {"shoulder_y": model.straps.shoulder_y, "hip_y": model.straps.hip_y,
-                      "hip_tangential_share": model.straps.hip_tangential_share}}
-    return "\n".join(lines) + "\n" + yaml.safe_dump(doc, sort_keys=False)
-
-
-def report_text(ident: Identification) -> str:
-    """Human-readable report: coefficients +- sigma, per-test quality, equivalents, notes."""
-    out = [f"suspension fit: terms {', '.join(ident.terms)}; {len(ident.tests)} tests, "
-           f"{ident.harmonics} harmonics; harmonic residual RMS {ident.s:.3g} N, chi^2/dof "
-           f"{ident.chi2:.3g}, dof {ident.dof}, "
-           f"condition number {ident.cond:.3g} (limit {COND_MAX:.0e})"]
-    units = {"a1": "N/m", "a2": "N/m^2", "a3": "N/m^3", "b1": "N s/m", "b2": "N s^2/m^2",
-             "b3": "N s^3/m^3", "c1": "kg", "c2": "kg s^2/m", "c3": "kg s^4/m^2"}
-    for tm in ident.terms:
-        v, s = ident.coef[tm], ident.sigma[tm]
-        out.append(f"  {tm} = {v:12.6g} +- {s:.3g} {units[tm]}  ({100 * s / abs(v) if v else math.inf:.2g} %)")
-    L = ident.linear
-    out.append(f"equivalent linear (static equilibrium u_s = {1e3 * L['u_static']:.2f} mm): "
-               f"K = {L['K']:.5g} +- {L['K_sigma']:.3g} N/m, zeta = {L['zeta']:.4f} +- "
-               f"{L['zeta_sigma']:.2g}, f_n = {L['f_n']:.4f} +- {L['f_n_sigma']:.2g} Hz")
-    out.append("per test:  id  f[Hz]  periods  A_man[mm]  |u|[mm]  R2  RMS[N]  RMS[% dyn]  "
-               "R2_harm  K_dyn[N/m]  C_eq[Ns/m]  K_eq[N/m]")
-    for q in ident.tests:
-        out.append(f"  {q.name:>6} {q.f:6.3f} {q.periods:5d} {1e3 * q.amp_mannequin:9.3f} "
-                   f"{1e3 * q.amp_u:8.3f} {q.r2:7.4f} {q.rms:7.3f} {q.rms_pct:7.2f} "
-                   f"{q.r2_harmonic:9.6f} {q.k_dynamic:10.1f} {q.c_equivalent:9.2f} {q.k_equivalent:10.1f}")
-    lc = ident.load_cell
-    if lc:
-        out.append(f"load cell check: mannequin mass {lc['mannequin_mass']:.3f} +- "
-                   f"{lc['mannequin_mass_sigma']:.2g} kg, pack mass {lc['pack_mass']:.3f} +- "
-                   f"{lc['pack_mass_sigma']:.2g} kg (given {ident.pack_mass:g} kg)")
-    for n in ident.notes:
-        out.append(f"note: {n}")
-    return "\n".join(out)
-
-
-__all__ = ["REQUIRED", "OPTIONAL", "TERMS", "COND_MAX", "FitRefused", "NotSineTest", "RigTest", "read_rig_csv",
-           "read_rig_files", "parse_terms", "HarmonicTest", "analyse_test", "check_design",
-           "identify", "Identification", "TestQuality", "predict_force", "pack_yaml_text",
-           "RigValidation", "validate_on", "build_pack",
-           "report_text"]
+__all__ = ["TERMS", "TERM_SETS", "COND_MAX", "FitRefused", "NotSineTest", "parse_terms",
+           "HarmonicTest", "analyse_test", "check_design", "identify", "Identification",
+           "TestQuality", "predict_force", "RigValidation", "validate_on", "build_pack"]

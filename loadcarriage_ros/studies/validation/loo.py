@@ -1,7 +1,7 @@
 """Defaults chosen across trials: leave-one-trial-out over every shared trial with force plates.
 
-``python -m loadcarriage_ros.loo [--data ../shared/data] [--json out.json] [--plot-double-supports
-PNG]`` prints the tables of docs/validation.md ("Defaults chosen by leave-one-trial-out",
+``python -m loadcarriage_ros.studies.validation.loo [--data ../shared/data] [--json out.json]
+[--plot-double-supports PNG]`` prints the tables of docs/validation.md ("Defaults chosen by leave-one-trial-out",
 "Double-support transfer, measured") and optionally draws its double-support figure.
 
 Every parameter of the kinematics-only prediction that is chosen or fitted on data is chosen on
@@ -45,7 +45,7 @@ CUTOFFS = (4.0, 5.0, 6.0, 7.0, 8.0, 10.0)
 RULES = ("linear/cop", "linear/moment", "smooth/cop")
 #: the fixed low-pass of the plates for every setting (Hz).
 PLATE_CUTOFF_HZ = 6.0
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[3]
 
 
 def shared_trials(data: Path) -> dict[str, dict]:
@@ -69,8 +69,8 @@ class Loaded:
 
 
 def load(data: Path) -> list[Loaded]:
-    from .commands.validate import measured_plates
-    from .io.trial import load_trial
+    from ...io.plates import measured_plates
+    from ...io.trial import load_trial
 
     out = []
     for name, spec in shared_trials(data).items():
@@ -91,8 +91,8 @@ DEFAULTS = {"cutoff_hz": 6.0, "transfer": "linear", "cop_rule": "cop", "r_to": 0
 
 def evaluate(t: Loaded, params: dict, *, keep=False):
     """validate_trial of one trial with ``params`` (None = the config's value); plates fixed."""
-    from .core.pipeline import load_config
-    from .validation import validate_trial
+    from ...core.pipeline import load_config
+    from .analysis import validate_trial
 
     kin = {} if params.get("cutoff_hz") is None else {"cutoff_hz": float(params["cutoff_hz"])}
     idp = {k: params[k] for k in ("transfer", "cop_rule", "r_to") if params.get(k) is not None}
@@ -111,8 +111,8 @@ def evaluate(t: Loaded, params: dict, *, keep=False):
 def common_frames(trials: list[Loaded], lowest_hz: float) -> None:
     """Set each trial's ``exclude`` to the filter-edge band of the lowest cut-off compared (the
     widest band), so that every setting is judged on the same frames."""
-    from .core.pipeline import load_config, run_batch
-    from .validation import zero_phase_no_pack
+    from ...core.pipeline import load_config, run_batch
+    from .analysis import zero_phase_no_pack
 
     for t in trials:
         cfg = load_config(body_mass=t.trial.body_mass, pack=None,
@@ -138,7 +138,7 @@ def score(s: dict) -> float:
 
 def choose(train: list[Loaded]) -> tuple[dict, dict]:
     """The parameters chosen on ``train`` (steps 1-3 of the module docstring) and the log."""
-    from .validation import fit_transfer
+    from .analysis import fit_transfer
 
     log: dict = {}
     cut = {c: float(np.mean([score(evaluate(t, dict(DEFAULTS, cutoff_hz=c))) for t in train]))
@@ -185,8 +185,8 @@ def _row(s: dict) -> dict:
 def leave_one_out(trials: list[Loaded]) -> dict:
     """Every fold (held-out trial, parameters chosen on the others, its numbers with them and
     with the config defaults) and the residual-analysis comparison per trial."""
-    from .core.pipeline import load_config
-    from .core.residual import residual_cutoff
+    from ...core.pipeline import load_config
+    from ...core.residual import residual_cutoff
 
     resid_fc = {}
     for t in trials:
@@ -224,8 +224,8 @@ def double_supports(trials: list[Loaded]) -> list[dict]:
     Ren et al. (2008)'s rule as published applied to the measured totals (trailing force
     Fy(HS) f(p), so its share is Fy(HS) f(p) / Fy(p): :func:`core.inverse_dynamics.sta_component`),
     and the trailing foot's Fx/Fy at the first and last sample where it carries > 50 N."""
-    from .core.inverse_dynamics import sta_component
-    from .validation import measured_double_supports
+    from ...core.inverse_dynamics import sta_component
+    from .analysis import measured_double_supports
 
     out = []
     for t in trials:
@@ -251,7 +251,7 @@ def double_supports(trials: list[Loaded]) -> list[dict]:
 
 def config_params() -> dict:
     """The committed config/pipeline.yaml's values of the parameters this protocol chooses."""
-    from .core.pipeline import load_config
+    from ...core.pipeline import load_config
 
     cfg = load_config(body_mass=70.0, pack=None)
     return {"cutoff_hz": cfg.cutoff_hz, "transfer": cfg.transfer, "cop_rule": cfg.cop_rule,
@@ -345,8 +345,8 @@ def markdown(res: dict) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m loadcarriage_ros.loo", description=__doc__.split(
-        "\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m loadcarriage_ros.studies.validation.loo",
+                                 description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", default=str(REPO.parent / "shared" / "data"))
     ap.add_argument("--json", help="also write the whole result as JSON here")
     ap.add_argument("--plot-double-supports", metavar="PNG",
@@ -358,7 +358,8 @@ def main(argv=None) -> int:
         raise SystemExit(f"{a.data}: leave-one-trial-out needs at least 2 trials with plates, "
                          f"found {len(trials)}")
     if a.plot_double_supports:
-        from .validation import measured_double_supports, plot_double_supports
+        from .analysis import measured_double_supports
+        from .plots import plot_double_supports
         plot_double_supports({t.name: measured_double_supports(t.plates) for t in trials},
                              a.plot_double_supports)
     res = leave_one_out(trials)

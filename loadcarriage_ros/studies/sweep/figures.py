@@ -1,7 +1,7 @@
 """Figures of the suspension study in the paper's form (Ren, Jones & Howard 2005, Figs 5-11).
 
 Inputs: a sweep folder written by ``loadcarriage sweep`` (``sweep.csv``, ``history_<label>.csv``;
-loadcarriage_ros/study.py documents every column and sign). Time axes are 0-100 % of the gait
+studies/sweep/engine.py documents every column and sign). Time axes are 0-100 % of the gait
 cycle = frames i0..i1 of the steady pack cycle (right heel strike to right heel strike); legs
 and ground are the right side (the cycle foot). Forces as the sweep defines them: the pack's
 wrench on the trunk (eq. 9; vertical negative = pressing down), joint forces of the parent on
@@ -17,8 +17,10 @@ from typing import Sequence
 
 import numpy as np
 
-from .core.errors import DataError
-from .study import SuspensionSet, history_filename, read_csv, read_history
+from ...core.errors import DataError
+from ...io.tables import read_csv, read_history
+from .engine import SuspensionSet
+from .files import history_filename
 
 DPI = 100
 FIGSIZE = (7.0, 8.0)          #: inches: every figure is 700 x 800 px
@@ -125,6 +127,68 @@ def fig9_mee(rows: list[dict], path: Path) -> Path:
     return _save(fig, path)
 
 
+def scan_figure(rows, info, path):
+    """Peak vertical pack force and MEE against the pack's natural frequency (scan sweep)."""
+    plt = _plt()
+    fig, ax = plt.subplots(2, 1, figsize=(FIGSIZE_WIDE[0], 6.0), sharex=True)
+    for z in sorted({r["zeta"] for r in rows if r["loaded"]}):
+        rs = sorted((r for r in rows if r["loaded"] and r["zeta"] == z), key=lambda r: r["k"])
+        fn = [r["f_n_hz"] for r in rs]
+        ax[0].plot(fn, [r["peak_pack_Fy_N"] for r in rs], "o-", ms=3, label=f"zeta = {100 * z:g} %")
+        ax[1].plot(fn, [r["mee_mean_J"] for r in rs], "o-", ms=3, label=f"zeta = {100 * z:g} %")
+    from .findings import step_frequency
+    fs = step_frequency(info)
+    un = [r for r in rows if not r["loaded"]]
+    for a in ax:
+        for mult, ls in ((1, "--"), (2, ":")):
+            a.axvline(mult * fs, color="r", ls=ls, lw=0.8)
+        a.grid(alpha=0.3)
+    if un:
+        ax[1].axhline(un[0]["mee_mean_J"], color="0.5", lw=0.8, label="unloaded")
+    ax[0].set_ylabel("peak vertical pack force (N)")
+    ax[1].set_ylabel("MEE per cycle (J)")
+    ax[1].set_xlabel("pack natural frequency sqrt(K/m_p)/2pi (Hz); red: step frequency and 2x")
+    ax[0].legend(fontsize=8)
+    ax[1].legend(fontsize=8)
+    fig.suptitle("Stiffness scan: the pack's resonance with the step frequency", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return path
+
+
+def position_figure(rows, rows_u, meta, meta_u, path):
+    """MEE (a) and the loaded pack's mean position along the trunk (b) against k, per zeta,
+    with the loaded position held fixed (solid) and in the unloaded-spring convention (dashed)."""
+    plt = _plt()
+    fig, ax = plt.subplots(2, 1, figsize=(FIGSIZE_WIDE[0], 6.0), sharex=True)
+    styles = {meta["position_convention"]: "-", meta_u["position_convention"]: "--"}
+    for rs_all, m in ((rows, meta), (rows_u, meta_u)):
+        grid = [r for r in rs_all if r["role"] == "grid"]
+        for i, z in enumerate(sorted({r["zeta"] for r in grid})):
+            rs = sorted((r for r in grid if r["zeta"] == z), key=lambda r: r["k"])
+            ks = [100 * r["k"] for r in rs]
+            lab = (f"zeta {100 * z:g} %, "
+                   f"{'position fixed' if m['position_convention'] == 'loaded' else 'unloaded spring'}")
+            c = f"C{i}"
+            ax[0].plot(ks, [r["mee_mean_J"] for r in rs], "o" + styles[m["position_convention"]],
+                       color=c, ms=3, label=lab)
+            ax[1].plot(ks, [1000 * r["pack_position_m"] for r in rs],
+                       "o" + styles[m["position_convention"]], color=c, ms=3)
+    ax[0].set_ylabel("MEE per cycle (J)")
+    ax[1].set_ylabel("loaded pack's mean position\nalong the trunk from its COM (mm)")
+    ax[1].set_xlabel("relative stiffness k = K/K0 (%)")
+    for a in ax:
+        a.grid(alpha=0.3)
+    ax[0].legend(fontsize=6, ncol=2)
+    fig.suptitle("Where the pack sits: loaded position held fixed (solid) vs the paper's "
+                 "unloaded-spring reading (dashed)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return path
+
+
 def make_figures(sweep_dir, out_dir, *, reference: tuple[float, float] = (1.0, 0.05),
                  compare: Sequence[tuple[float, float]] = ((0.4, 0.05), (0.7, 0.05), (1.0, 0.05)),
                  prefix: str = "report_") -> list[Path]:
@@ -178,4 +242,5 @@ def make_figures(sweep_dir, out_dir, *, reference: tuple[float, float] = (1.0, 0
     return paths
 
 
-__all__ = ["make_figures", "FIGURES", "DPI", "FIGSIZE", "FIGSIZE_WIDE", "fig5_pack", "fig9_mee"]
+__all__ = ["make_figures", "scan_figure", "position_figure", "FIGURES", "DPI", "FIGSIZE",
+           "FIGSIZE_WIDE", "fig5_pack", "fig9_mee"]

@@ -37,7 +37,7 @@ reuses them, as ``sweep`` does):
 * ``validate``: the kinematics-only ground reactions against the trial's force plates
   (validation.validate_trial; a trial without plates gets a ``skipped`` row saying so);
 * ``sweep``: one row per pack mass x suspension (and the unloaded reference): the sweep's tidy
-  row (study.summary_row) plus the optimiser's metrics (optimize.trial_metrics);
+  row (sweep.summary_row) plus the optimiser's metrics (optimize.trial_metrics);
 * ``optimize``: one row per pack mass: the optimum (optimize.optimize_design) and the best
   paper-grid point under the same objective and constraints.
 
@@ -76,7 +76,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .core.errors import ConfigError, DataError
+from ..core.errors import ConfigError, DataError
 
 log = logging.getLogger("loadcarriage.study")
 
@@ -88,7 +88,7 @@ BASE_COLUMNS: tuple[str, ...] = (
     "label", "k", "zeta", "body_mass_kg", "rate_hz", "frames", "sources", "params",
     "input_hash", "code_version", "git_commit")
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 # ----------------------------------------------------------------------------- the manifest
@@ -309,7 +309,7 @@ def file_sha256(path) -> str:
 
 def code_version() -> tuple[str, str]:
     """(package version [+ dirty marker], git commit or '') of the running code."""
-    from . import __version__
+    from .. import __version__
     commit, dirty = "", ""
     try:
         commit = subprocess.run(["git", "-C", str(REPO), "rev-parse", "HEAD"], capture_output=True,
@@ -361,7 +361,7 @@ def resample_frames(frames, rate_hz: float):
     spline per coordinate (scipy CubicSpline, not-a-knot). A trial with unseen endpoints (NaN)
     is refused: the spline would invent the gaps."""
     from scipy.interpolate import CubicSpline
-    from .core.types import SegmentFrames
+    from ..core.types import SegmentFrames
     t = frames.t
     if not (np.all(np.isfinite(frames.proximal)) and np.all(np.isfinite(frames.distal))):
         raise DataError(f"resample_hz {rate_hz:g}: the trial has unseen endpoints (gaps); "
@@ -435,10 +435,10 @@ def _run_trial(job: TrialJob, rows: list) -> list[dict[str, Any]]:
     """The tasks of one trial, appending their rows to ``rows`` as they finish (so a later
     task's failure keeps the earlier rows)."""
     from dataclasses import replace
-    from . import study
-    from .core.pack import PackModel
-    from .core.pipeline import load_config
-    from .core.kinematics import estimate_rate
+    from . import sweep
+    from ..core.pack import PackModel
+    from ..core.pipeline import load_config
+    from ..core.kinematics import estimate_rate
 
     s, man = job.spec, job.manifest
 
@@ -446,10 +446,10 @@ def _run_trial(job: TrialJob, rows: list) -> list[dict[str, Any]]:
     def load():
         trial = None
         if s.bag:
-            frames, _, _, mass = study.load_inputs(s.bag, body_mass=s.mass)
+            frames, _, _, mass = sweep.load_inputs(s.bag, body_mass=s.mass)
             src = "bag" if s.mass is None else "given"
         else:
-            from .io.trial import load_trial
+            from ..io.trial import load_trial
             trial = load_trial(s.markers, s.marker_map, static=s.static, mass=s.mass)
             frames, mass, src = trial.frames, trial.body_mass, trial.mass_source
         if s.scale_mass is not None:
@@ -479,7 +479,7 @@ def _run_trial(job: TrialJob, rows: list) -> list[dict[str, Any]]:
     def prepare():
         cfg = load_config(man.pipeline_config, body_mass=mass, pack=None).with_lag(None)
         base = PackModel.from_yaml(man.pack_config) if man.pack_config else PackModel.default()
-        return study.prepare_trial(frames, cfg), base
+        return sweep.prepare_trial(frames, cfg), base
 
     prep, base = prepare()
     common["cycle_start_s"] = float(prep.states.t[prep.cycle[0]])
@@ -495,9 +495,9 @@ def _run_trial(job: TrialJob, rows: list) -> list[dict[str, Any]]:
 def _write_bag(job, trial, frames, mass, msrc) -> str:
     """The trial's segments (variant applied) as a rosbag2 bag ``bags/<id>`` (io/bag.py), with
     the provenance a converted bag carries (io/trial BAG_KEYS): usable by ``run --bag``."""
-    from .io.bag import write_segment_bag
-    from .io.trial import bag_custom_data, trial_custom_data
-    from .core.kinematics import estimate_rate
+    from ..io.bag import write_segment_bag
+    from ..io.trial import bag_custom_data, trial_custom_data
+    from ..core.kinematics import estimate_rate
     s = job.spec
     cmd = f"loadcarriage study {Path(job.manifest.path).name} (trial {s.id})"
     custom = (trial_custom_data(trial, cmd) if trial is not None
@@ -515,8 +515,8 @@ def _write_bag(job, trial, frames, mass, msrc) -> str:
 
 @_staged("validate")
 def _validate(job, trial, frames, mass, common):
-    from .commands.validate import measured_plates
-    from .core.pipeline import load_config
+    from ..io.plates import measured_plates
+    from ..core.pipeline import load_config
     from .validation import validate_trial
     s = job.spec
     if trial is None or (s.grf is None and trial.plates is None):
@@ -541,19 +541,19 @@ def _validate(job, trial, frames, mass, common):
 @_staged("sweep")
 def _sweep(job, prep, base, common):
     import warnings
-    from . import study
+    from . import sweep
     from .optimize import trial_metrics
     rows = []
-    sets = [study.SuspensionSet(None, None, 0.0, (), "unloaded")]
+    sets = [sweep.SuspensionSet(None, None, 0.0, (), "unloaded")]
     for m in job.manifest.pack_masses:
         for k, z in job.manifest.suspensions:
-            study.check_set_values(k, z, m)
-            sets.append(study.SuspensionSet(k, z, m, (), "condition"))
+            sweep.check_set_values(k, z, m)
+            sets.append(sweep.SuspensionSet(k, z, m, (), "condition"))
     for spec in sets:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            res = study.evaluate(prep, spec.pack_model(base))
-        r = study.summary_row(prep, res, spec)
+            res = sweep.evaluate(prep, spec.pack_model(base))
+        r = sweep.summary_row(prep, res, spec)
         if spec.loaded:
             r.update(trial_metrics(prep, res))
         r.pop("role", None)
@@ -801,7 +801,7 @@ def to_arrow(rows, columns):
 def write_table(rows, columns, out: Path) -> list:
     """``study.parquet`` and ``study.csv`` (same rows and columns; CSV floats at full precision)."""
     import pyarrow.parquet as pq
-    from .study import write_rows_csv
+    from ..io.tables import write_rows_csv
     table = to_arrow(rows, columns)
     pq.write_table(table, out / "study.parquet")
     kinds = _column_kinds(rows, columns)

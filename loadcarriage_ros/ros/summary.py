@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .io.recording import read_recording
-from .io.timebase import core_time
+from ..io.recording import read_recording
+from ..io.timebase import core_time
 
 T = "/loadcarriage"
 

@@ -1,16 +1,16 @@
 """Suspension design: the pack parameters that minimise a load or energy objective (no rclpy).
 
 The paper (Ren, Jones & Howard 2005) asks which stiffness and damping lower the loads of carrying
-a pack; it answers with a 20-point grid (k = 20..100 % x zeta = 15..60 %, study.PAPER_K /
+a pack; it answers with a 20-point grid (k = 20..100 % x zeta = 15..60 %, sweep.PAPER_K /
 PAPER_ZETA). This module searches the bounded parameter box instead.
 
 **Design variables** (:data:`PARAMETERS`): the linear stiffness as ``k`` (= K / K0) or ``K``
 (N/m), the linear damping as ``zeta`` (= b1 / (2 sqrt(K m_p))) or ``b1`` (N s/m), the nonlinear
 eq. (7) terms ``a2, a3, b2, b3`` and the strap geometry's ``hip_share`` (hip belt's share of the
 along-trunk load, which changes the strap forces, not the pack's motion). Every candidate is built
-by the sweep's own constructor, :meth:`study.SuspensionSet.pack_model` on the base pack
+by the sweep's own constructor, :meth:`sweep.SuspensionSet.pack_model` on the base pack
 (geometry, K0, straps, pack-position convention), and evaluated by the sweep's batch kernel
-:func:`study.evaluate` on the trial prepared once by :func:`study.prepare_trial`: the steady pack
+:func:`sweep.evaluate` on the trial prepared once by :func:`sweep.prepare_trial`: the steady pack
 cycle (eq. 8 repeated over the first complete gait cycle), strap split, inverse dynamics (eqs 1, 3)
 and MEE (Aleshinsky) -- exactly a ``sweep`` row for that pack.
 
@@ -52,9 +52,9 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from .core.constants import damping_from_ratio, damping_ratio
-from .core.errors import ConfigError, LoadCarriageError
-from .core.pack import PackModel
+from ..core.constants import damping_from_ratio, damping_ratio
+from ..core.errors import ConfigError, LoadCarriageError
+from ..core.pack import PackModel
 
 #: Design variables: name -> (meaning, unit).
 PARAMETERS: dict[str, tuple[str, str]] = {
@@ -160,11 +160,11 @@ class DesignSpace:
 def design_pack(base: PackModel, params: Mapping[str, float], mass: float | None = None) -> PackModel:
     """The PackModel of a design point: the base pack with the given parameters (others kept).
 
-    Built with :meth:`study.SuspensionSet.pack_model` (the sweep's constructor, so the pack
+    Built with :meth:`sweep.SuspensionSet.pack_model` (the sweep's constructor, so the pack
     position convention is the sweep's): k from ``k`` or ``K`` / K0, zeta from ``zeta`` or ``b1``
     (b1 / (2 sqrt(K m_p))), the base's nonlinear terms unless overridden; ``hip_share`` sets the
     strap geometry. Raises ConfigError for parameters the pack model refuses."""
-    from .study import NONLINEAR_KEYS, SuspensionSet
+    from .sweep import NONLINEAR_KEYS, SuspensionSet
 
     m = float(base.mass if mass is None else mass)
     p = dict(params)
@@ -210,13 +210,13 @@ def pack_metrics(pack_result, rows: np.ndarray, model: PackModel) -> dict[str, f
 
 
 def trial_metrics(prep, result) -> dict[str, float]:
-    """Every :data:`METRICS` entry of one evaluated pack on a prepared trial (study.evaluate)."""
+    """Every :data:`METRICS` entry of one evaluated pack on a prepared trial (sweep.evaluate)."""
     w = prep.window
     t = result.t[w]
     pk = result.config.pack
     # pack rows of the window frames: since the pack is integrated through every frame
     # (core.pipeline.finish_batch, simulate_pack(through=True)) its rows are the trial's
-    # rows; map by the pack result's own first frame, as study.summary_row does
+    # rows; map by the pack result's own first frame, as sweep.summary_row does
     rows = result.pack_rows[w] - int(result.pack.frame[0])
     out = pack_metrics(result.pack, rows, pk)
     st = result.straps
@@ -233,8 +233,8 @@ def trial_metrics(prep, result) -> dict[str, float]:
 
 
 class TrialEvaluator:
-    """params -> metrics on one prepared trial (``study.prepare_trial``), through
-    :func:`design_pack` and :func:`study.evaluate`. Picklable (holds the prepared trial)."""
+    """params -> metrics on one prepared trial (``sweep.prepare_trial``), through
+    :func:`design_pack` and :func:`sweep.evaluate`. Picklable (holds the prepared trial)."""
 
     def __init__(self, prep, base: PackModel, mass: float | None = None) -> None:
         self.prep = prep
@@ -245,7 +245,7 @@ class TrialEvaluator:
         return design_pack(self.base, params, self.mass)
 
     def __call__(self, params: Mapping[str, float]) -> dict[str, float]:
-        from .study import evaluate
+        from .sweep import evaluate
         pack = self.pack(params)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)   # non-steady cycle: flagged below
@@ -253,8 +253,8 @@ class TrialEvaluator:
         return trial_metrics(self.prep, res)
 
     def row(self, params: Mapping[str, float], role: str = "optimum") -> dict[str, Any]:
-        """The sweep's tidy row (study.summary_row) of a design point."""
-        from .study import SuspensionSet, evaluate, summary_row
+        """The sweep's tidy row (sweep.summary_row) of a design point."""
+        from .sweep import SuspensionSet, evaluate, summary_row
         pack = self.pack(params)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
@@ -716,7 +716,7 @@ def optimize_design(evaluator: TrialEvaluator, space: DesignSpace, objective: Ob
     the best feasible point of the paper's grid under the same objective and constraints, and
     (with ``pareto``) the two-objective front. The reference design (normalisation, penalty) is
     the base pack's own parameters, clipped to the box."""
-    from .study import PAPER_K, PAPER_ZETA
+    from .sweep import PAPER_K, PAPER_ZETA
     base, mass = evaluator.base, evaluator.mass
     cur = {"k": base.k, "K": base.K, "zeta": base.zeta, "b1": base.b1,
            "hip_share": base.straps.hip_tangential_share}
@@ -818,7 +818,7 @@ def write_design(res: DesignResult, out_dir, meta: Mapping[str, Any], *,
     Pareto front, ``pareto.csv`` and ``pareto.png``. Returns the paths written."""
     import json
     from pathlib import Path
-    from .study import write_rows_csv
+    from ..io.tables import write_rows_csv
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     pb, r, sp = res.problem, res.result, res.problem.space
