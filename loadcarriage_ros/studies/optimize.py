@@ -976,9 +976,8 @@ def report_markdown(res: DesignResult, meta: Mapping[str, Any]) -> str:
 
 
 def _figures(res: DesignResult, out, grid_map) -> list:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plotting import pyplot
+    plt = pyplot()
     pb, r, sp = res.problem, res.result, res.problem.space
     obj = pb.objective
     paths = []

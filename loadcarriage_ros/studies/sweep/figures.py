@@ -19,6 +19,7 @@ import numpy as np
 
 from ...core.errors import DataError
 from ...io.tables import read_csv, read_history
+from ..plotting import pyplot, save
 from .engine import SuspensionSet
 from .files import history_filename
 
@@ -31,12 +32,6 @@ FIGURES: tuple[str, ...] = (
     "fig5_pack", "fig6_ground", "fig7_joint_vertical", "fig8_joint_shear", "fig9_mee",
     "fig10_pack_stiffness", "fig11_vertical_stiffness")
 
-
-def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
 
 
 def _cycle(h: dict[str, np.ndarray]):
@@ -54,16 +49,10 @@ def _load(sweep_dir: Path, label: str) -> dict[str, np.ndarray]:
     return read_history(p)
 
 
-def _save(fig, path: Path) -> Path:
-    fig.savefig(path, dpi=DPI)
-    _plt().close(fig)
-    return path
-
-
 def fig5_pack(h: dict, title: str, path: Path) -> Path:
     """Fig. 5: relative pack displacement u_rel (mm), vertical and horizontal pack force and
     the pack moment on the trunk over one gait cycle."""
-    plt = _plt()
+    plt = pyplot()
     m = _cycle(h)
     x = h["cycle_pct"][m]
     fig, ax = plt.subplots(4, 1, figsize=FIGSIZE, sharex=True)
@@ -79,12 +68,12 @@ def fig5_pack(h: dict, title: str, path: Path) -> Path:
     ax[-1].set_xlim(0, 100)
     fig.suptitle(f"Pack motion and load on the trunk, {title}", fontsize=10)
     fig.tight_layout()
-    return _save(fig, path)
+    return save(fig, path, DPI)
 
 
 def _compare(hs: Sequence[tuple[str, dict, dict]], panels, title: str, path: Path) -> Path:
     """Panels (column, label) over the cycle for several histories (name, table, style)."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(len(panels), 1, figsize=FIGSIZE, sharex=True)
     for a, (col, lab) in zip(np.atleast_1d(ax), panels):
         for name, h, style in hs:
@@ -98,13 +87,13 @@ def _compare(hs: Sequence[tuple[str, dict, dict]], panels, title: str, path: Pat
     np.atleast_1d(ax)[-1].set_xlim(0, 100)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    return _save(fig, path)
+    return save(fig, path, DPI)
 
 
 def fig9_mee(rows: list[dict], path: Path) -> Path:
     """Fig. 9: MEE per gait cycle vs relative stiffness k (%) for each damping ratio (grid rows),
     with the unloaded value as a line when present."""
-    plt = _plt()
+    plt = pyplot()
     grid = [r for r in rows if r.get("role") == "grid"]
     if not grid:
         raise DataError("sweep.csv has no grid rows for Fig. 9")
@@ -124,12 +113,12 @@ def fig9_mee(rows: list[dict], path: Path) -> Path:
     a.grid(alpha=0.3)
     a.legend(fontsize=8)
     fig.tight_layout()
-    return _save(fig, path)
+    return save(fig, path, DPI)
 
 
 def scan_figure(rows, info, path):
     """Peak vertical pack force and MEE against the pack's natural frequency (scan sweep)."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(2, 1, figsize=(FIGSIZE_WIDE[0], 6.0), sharex=True)
     for z in sorted({r["zeta"] for r in rows if r["loaded"]}):
         rs = sorted((r for r in rows if r["loaded"] and r["zeta"] == z), key=lambda r: r["k"])
@@ -152,15 +141,13 @@ def scan_figure(rows, info, path):
     ax[1].legend(fontsize=8)
     fig.suptitle("Stiffness scan: the pack's resonance with the step frequency", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+    return save(fig, path, DPI)
 
 
 def position_figure(rows, rows_u, meta, meta_u, path):
     """MEE (a) and the loaded pack's mean position along the trunk (b) against k, per zeta,
     with the loaded position held fixed (solid) and in the unloaded-spring convention (dashed)."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(2, 1, figsize=(FIGSIZE_WIDE[0], 6.0), sharex=True)
     styles = {meta["position_convention"]: "-", meta_u["position_convention"]: "--"}
     for rs_all, m in ((rows, meta), (rows_u, meta_u)):
@@ -184,9 +171,7 @@ def position_figure(rows, rows_u, meta, meta_u, path):
     fig.suptitle("Where the pack sits: loaded position held fixed (solid) vs the paper's "
                  "unloaded-spring reading (dashed)", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+    return save(fig, path, DPI)
 
 
 def make_figures(sweep_dir, out_dir, *, reference: tuple[float, float] = (1.0, 0.05),

@@ -7,15 +7,14 @@ from pathlib import Path
 import numpy as np
 
 from ...core.constants import G
+from ..plotting import pyplot, save
 from .analysis import Validation, _runs
 
 
 def plot_double_supports(episodes: dict[str, list[dict]], path) -> Path:
     """PNG: measured trailing-foot share of the vertical force and its Fx/Fy against the
     double-support progress, with the linear (2005) and smooth (2008) rules."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     for name, eps in episodes.items():
@@ -34,19 +33,13 @@ def plot_double_supports(episodes: dict[str, list[dict]], path) -> Path:
     for a in ax:
         a.grid(alpha=0.3)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return save(fig, path, 100, mkdir=True)
 
 
 def plot_validation(val: Validation, path, title: str = "") -> Path:
     """PNG of predicted vs measured vertical and fore-aft force per foot and in total
     (matplotlib, Agg), in % body weight; frames outside each panel's mask are shaded grey."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     t = val.result.states.t
     bw = val.body_mass * G
@@ -76,11 +69,7 @@ def plot_validation(val: Validation, path, title: str = "") -> Path:
     axs[0, 0].legend(fontsize=8, loc="upper right")
     fig.suptitle(title + "  (grey: frames not compared)", fontsize=10)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return save(fig, path, 100, mkdir=True)
 
 
 __all__ = ["plot_validation", "plot_double_supports"]
