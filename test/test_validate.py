@@ -411,14 +411,15 @@ def test_moments_driven_by_the_plates_agree_with_opensim(trials):
     """Our ID driven by the measured plates (what OpenSim's ID used) against OpenSim's moments:
     with the same forces two inverse dynamics must agree closely at the ankle and knee (the
     sign mapping +1 included); the kinematics-only moments are further off."""
-    from loadcarriage_ros.studies.validation import compare_moments, measured_ground_id, validate_trial
+    from loadcarriage_ros.studies.validation import (measured_ground_id, plate_driven_moments,
+                                                     validate_trial)
     tr, plates, _ = trials["g"]
     from loadcarriage_ros.core.pipeline import load_config
     v = validate_trial(tr.frames, load_config(body_mass=72.6, pack=None), plates,
                        reference=trials["ref"])
     idm = measured_ground_id(v)
     assert idm.rejected.sum() <= 2          # only frames whose plate interval is incomplete
-    mm = compare_moments(idm, v.result.states.t, trials["ref"], v.masks.base & ~idm.rejected)
+    mm = plate_driven_moments(v, trials["ref"])
     for j in ("ankle_r", "ankle_l"):
         assert mm[j]["r"] > 0.98 and mm[j]["rmse_nm"] < 10.0, (j, mm[j])
     for j in ("knee_r", "knee_l"):

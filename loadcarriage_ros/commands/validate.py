@@ -225,10 +225,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"  {side} vertical: {_fmt(s[side]['vertical'])}; fore-aft: "
               f"{_fmt(s[side]['ap'])}; CoP RMSE {s[side]['cop_rmse_mm']:.0f} mm")
     if ref is not None:
-        from ..studies.validation import compare_moments, measured_ground_id
-        idm = measured_ground_id(val)
-        mm = compare_moments(idm, val.result.states.t, ref, val.masks.base & ~idm.rejected,
-                             mmap_)
+        from ..studies.validation import plate_driven_moments
+        mm = plate_driven_moments(val, ref, mmap_)
         for j, d in s["moments"].items():
             m = mm.get(j, {"r": float("nan"), "rmse_nm": float("nan")})
             print(f"  moment {j} vs OpenSim: r {d['r']:.3f}, RMSE {d['rmse_nm']:.1f} N*m "

@@ -1,4 +1,5 @@
-"""Identify a backpack's suspension (a1..a3, b1..b3, c1..c3 of eq. 7) from load-carriage rig tests.
+"""Identify a backpack's suspension (a1..a3, b1..b3, c1..c3 of eq. 7) from load-carriage rig tests
+(read by io/rig_csv.py).
 
 Rig model (docs/identify.md; Ren, Jones & Howard 2005 Fig. 4): a ram drives a mannequin wearing
 the pack vertically; the mannequin stays upright (trunk angle 90 deg, no rotation), so eq. (8) of
@@ -60,8 +61,8 @@ import numpy as np
 
 from ...core.constants import damping_ratio
 from ...core.errors import ConfigError, DataError
-from ...io.rig_csv import RigTest
 from ...core.pack import G, PackModel, TrunkMotion, simulate_pack, static_slide
+from ...io.rig_csv import RigTest
 
 
 TERMS = ("a1", "a2", "a3", "b1", "b2", "b3", "c1", "c2", "c3")

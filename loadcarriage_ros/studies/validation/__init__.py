@@ -13,6 +13,6 @@ The plates themselves are read in io/ (io/plates.py: one entry point over the pl
 from .analysis import (MOMENT_SIGNS, Masks, MeasuredGRF, Validation, compare_grf,
                        compare_moments, comparison_masks, cop_off_foot_stances, event_errors,
                        fit_transfer, lowpass_plates, measured_double_supports, measured_ground_id,
-                       moment_mapping, plate_events, plates_to_frames, shift_events,
-                       validate_trial, zero_phase_no_pack)
+                       moment_mapping, plate_driven_moments, plate_events, plates_to_frames,
+                       shift_events, validate_trial, zero_phase_no_pack)
 from .plots import plot_double_supports, plot_validation

@@ -457,6 +457,18 @@ def measured_ground_id(val: Validation, *, threshold: float = 20.0) -> IDResult:
 
 # ------------------------------------------------------------------------------------------
 # gait events: kinematic vs force plate, and the fitted transfer parameters
+
+def plate_driven_moments(val: Validation, reference, moment_map=None, *,
+                         threshold: float = 20.0) -> dict[str, dict[str, float]]:
+    """Joint moments of our inverse dynamics driven by the measured plates
+    (:func:`measured_ground_id`, eqs 1a/1b) against OpenSim's (``reference``), over the frames
+    ``val`` compares that the plate-driven recursion solved: {joint: {r, rmse_nm, ...}} as
+    :func:`compare_moments`. Separates the kinematics-and-segment-model part of the moment
+    error from the predicted ground reactions' part (``val.summary["moments"]``)."""
+    idm = measured_ground_id(val, threshold=threshold)
+    return compare_moments(idm, val.result.states.t, reference, val.masks.base & ~idm.rejected,
+                           moment_map)
+
 # ------------------------------------------------------------------------------------------
 def shift_events(events: list[GaitEvent], hs_offset_s: float = 0.0,
                  to_offset_s: float = 0.0) -> list[GaitEvent]:
@@ -591,5 +603,6 @@ def measured_double_supports(plates_foot: ForcePlateData, *, threshold: float = 
 __all__ = ["MOMENT_SIGNS", "MeasuredGRF", "plates_to_frames", "lowpass_plates", "Masks",
            "cop_off_foot_stances", "comparison_masks", "compare_grf", "moment_mapping",
            "compare_moments", "Validation", "zero_phase_no_pack", "validate_trial",
-           "measured_ground_id", "shift_events", "plate_events", "event_errors", "fit_transfer",
+           "measured_ground_id", "plate_driven_moments", "shift_events", "plate_events",
+           "event_errors", "fit_transfer",
            "measured_double_supports"]
