@@ -6,7 +6,7 @@ apart from its file I/O, plots and report text.
                  and the leave-one-trial-out choice of the defaults (loadcarriage validate)
 ``identify/``    suspension identification from rig tests, and the rig simulator
                  (loadcarriage identify / rig-sim)
-``optimize``     a suspension design searched under constraints (loadcarriage optimize)
+``optimize/``    a suspension design searched under constraints (loadcarriage optimize)
 ``cohort``       every study over many trials and conditions, on Dask (loadcarriage study)
 
 Studies import ``core`` and ``io`` (file formats and table readers), never ``ros`` or

@@ -52,9 +52,9 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from ..core.constants import damping_from_ratio, damping_ratio
-from ..core.errors import ConfigError, LoadCarriageError
-from ..core.pack import PackModel
+from ...core.constants import damping_from_ratio, damping_ratio
+from ...core.errors import ConfigError, LoadCarriageError
+from ...core.pack import PackModel
 
 #: Design variables: name -> (meaning, unit).
 PARAMETERS: dict[str, tuple[str, str]] = {
@@ -164,7 +164,7 @@ def design_pack(base: PackModel, params: Mapping[str, float], mass: float | None
     position convention is the sweep's): k from ``k`` or ``K`` / K0, zeta from ``zeta`` or ``b1``
     (b1 / (2 sqrt(K m_p))), the base's nonlinear terms unless overridden; ``hip_share`` sets the
     strap geometry. Raises ConfigError for parameters the pack model refuses."""
-    from .sweep import NONLINEAR_KEYS, SuspensionSet
+    from ..sweep import NONLINEAR_KEYS, SuspensionSet
 
     m = float(base.mass if mass is None else mass)
     p = dict(params)
@@ -245,7 +245,7 @@ class TrialEvaluator:
         return design_pack(self.base, params, self.mass)
 
     def __call__(self, params: Mapping[str, float]) -> dict[str, float]:
-        from .sweep import evaluate
+        from ..sweep import evaluate
         pack = self.pack(params)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)   # non-steady cycle: flagged below
@@ -254,7 +254,7 @@ class TrialEvaluator:
 
     def row(self, params: Mapping[str, float], role: str = "optimum") -> dict[str, Any]:
         """The sweep's tidy row (sweep.summary_row) of a design point."""
-        from .sweep import SuspensionSet, evaluate, summary_row
+        from ..sweep import SuspensionSet, evaluate, summary_row
         pack = self.pack(params)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
@@ -716,7 +716,7 @@ def optimize_design(evaluator: TrialEvaluator, space: DesignSpace, objective: Ob
     the best feasible point of the paper's grid under the same objective and constraints, and
     (with ``pareto``) the two-objective front. The reference design (normalisation, penalty) is
     the base pack's own parameters, clipped to the box."""
-    from .sweep import PAPER_K, PAPER_ZETA
+    from ..sweep import PAPER_K, PAPER_ZETA
     base, mass = evaluator.base, evaluator.mass
     cur = {"k": base.k, "K": base.K, "zeta": base.zeta, "b1": base.b1,
            "hip_share": base.straps.hip_tangential_share}
@@ -750,39 +750,6 @@ def optimize_design(evaluator: TrialEvaluator, space: DesignSpace, objective: Ob
     return DesignResult(problem, res, pack, grid, grid_best, sens, par, rows, info)
 
 
-def pack_yaml_text(pack: PackModel, base_doc: Mapping[str, Any] | None, header: str) -> str:
-    """A pack YAML (config/pack.yaml schema) of ``pack``: the base file's sections as the user
-    wrote them (geometry, K0, position convention), with the suspension's stiffness, damping and
-    nonlinear terms and the strap share replaced by the design's (K and b1 in SI units)."""
-    import yaml
-    doc = {k: dict(v or {}) for k, v in (base_doc or {}).items()}
-    for sec in ("pack", "suspension", "straps"):
-        doc.setdefault(sec, {})
-    doc["pack"]["mass"] = pack.mass
-    susp = doc["suspension"]
-    for key in ("a1", "K", "k", "b1", "zeta"):
-        susp.pop(key, None)
-    susp["K0"] = pack.K0
-    susp["K"] = pack.a1
-    susp["b1"] = pack.b1
-    for key in ("a2", "a3", "b2", "b3", "c1", "c2", "c3"):
-        susp[key] = getattr(pack, key)
-    doc["straps"]["hip_tangential_share"] = pack.straps.hip_tangential_share
-    body = yaml.safe_dump({"pack": doc["pack"], "suspension": susp, "straps": doc["straps"],
-                           **{k: v for k, v in doc.items() if k not in ("pack", "suspension", "straps")}},
-                          sort_keys=False)
-    return "".join(f"# {line}\n" for line in header.splitlines()) + body
-
-
-def pack_yaml_mismatch(path, pack: PackModel) -> list[str]:
-    """The PackModel fields in which the pack file at ``path`` (read back by PackModel.from_yaml,
-    as ``run --pack-config`` reads it) differs from ``pack``; [] = it is the optimum's pack."""
-    from dataclasses import fields
-    back = PackModel.from_yaml(path)
-    return [f.name for f in fields(PackModel) if f.compare
-            and getattr(back, f.name) != getattr(pack, f.name)]
-
-
 def objective_map(problem: Problem, x_best, n: int = 21):
     """The penalised objective and feasibility on an n x n grid of the first two variables
     (the others at ``x_best``): (axis0, axis1, value (n, n), feasible (n, n))."""
@@ -807,238 +774,7 @@ def objective_map(problem: Problem, x_best, n: int = 21):
     return a, b, val, ok
 
 
-def _fmt_params(space: DesignSpace, x) -> str:
-    return ", ".join(f"{n} = {v:.4g}" for n, v in zip(space.names, x))
-
-
-def write_design(res: DesignResult, out_dir, meta: Mapping[str, Any], *,
-                 base_doc: Mapping[str, Any] | None = None, map_points: int = 21) -> list:
-    """``pack.yaml`` (the optimum, for ``run --pack-config``), ``optimize.json`` (everything),
-    ``optimize.md`` (the report), ``optimize.png`` (objective map + convergence) and, with a
-    Pareto front, ``pareto.csv`` and ``pareto.png``. Returns the paths written."""
-    import json
-    from pathlib import Path
-    from ..io.tables import write_rows_csv
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    pb, r, sp = res.problem, res.result, res.problem.space
-    obj = pb.objective
-    paths = []
-    best = r.best
-    doc: dict[str, Any] = {"inputs": dict(meta), "objective": obj.name, "objective_unit": obj.unit,
-                           "objective_terms": [list(t) for t in obj.terms],
-                           "objective_reference": dict(obj.ref),
-                           "constraints": pb.constraints.as_dict(), "bounds": sp.text(),
-                           "search": {"evaluations": r.n_eval, "generations": r.generations,
-                                      "wall_s": r.wall_s, "message": r.message,
-                                      "evaluations_to_best": r.evals_to_best,
-                                      "de_best": r.de_best.value, "polished": r.polished.value,
-                                      "history": r.history, "workers": pb.workers},
-                           **res.info}
-    if best is not None:
-        doc["optimum"] = {"params": sp.params(best.x), "objective": obj(best.metrics),
-                          "metrics": best.metrics,
-                          "pack": {"K_N_per_m": res.pack.a1, "k": res.pack.k,
-                                   "b1_N_s_per_m": res.pack.b1, "zeta": res.pack.zeta,
-                                   "f_n_hz": res.pack.natural_frequency}}
-        text = pack_yaml_text(res.pack, base_doc, (
-            f"Pack of the optimum found by `loadcarriage optimize` ({meta.get('command', '')}).\n"
-            f"Objective {obj.name} = {obj(best.metrics):.6g} {obj.unit}; constraints: "
-            f"{pb.constraints.text()}; bounds {sp.text()}.\n"
-            f"Use it with: loadcarriage run --bag BAG --pack-config pack.yaml"))
-        (out / "pack.yaml").write_text(text)
-        paths.append(out / "pack.yaml")
-    if res.grid_best is not None:
-        gb = res.grid_best
-        doc["grid_best"] = {"params": sp.params(gb.x), "objective": obj(gb.metrics),
-                            "metrics": gb.metrics}
-        if best is not None:
-            doc["improvement_vs_grid"] = (obj(gb.metrics) - obj(best.metrics)) / obj(gb.metrics)
-    doc["grid"] = [{"params": sp.params(p.x), "objective": obj(p.metrics) if p.metrics else None,
-                    "feasible": p.feasible, "error": p.error} for p in res.grid]
-    doc["sensitivity"] = res.sensitivity
-    doc["rows"] = res.rows
-    if res.pareto is not None:
-        pr = res.pareto
-        n1, n2 = pr.objectives
-        doc["pareto"] = {"objectives": list(pr.objectives), "points": len(pr.front),
-                         "feasible_evaluated": pr.n_feasible, "evaluations": pr.n_eval,
-                         "wall_s": pr.wall_s,
-                         "front": [{**sp.params(p.x), n1: p.metrics[n1], n2: p.metrics[n2]}
-                                   for p in pr.front]}
-        cols = list(sp.names) + [n1, n2] + [m for m in METRICS if m not in (n1, n2)]
-        write_rows_csv(out / "pareto.csv", cols,
-                       [{**sp.params(p.x), **p.metrics} for p in pr.front])
-        paths.append(out / "pareto.csv")
-    grid_map = None
-    if best is not None and len(sp.names) >= 2 and map_points >= 3:
-        grid_map = objective_map(pb, best.x, map_points)
-    paths += _figures(res, out, grid_map)
-    (out / "optimize.json").write_text(json.dumps(doc, indent=1, default=_json_default) + "\n")
-    paths.append(out / "optimize.json")
-    (out / "optimize.md").write_text(report_markdown(res, meta))
-    paths.append(out / "optimize.md")
-    return paths
-
-
-def _json_default(v):
-    if isinstance(v, (np.floating, np.integer)):
-        return v.item()
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    return str(v)
-
-
-def report_markdown(res: DesignResult, meta: Mapping[str, Any]) -> str:
-    """The human report of a design study (written as optimize.md)."""
-    pb, r, sp = res.problem, res.result, res.problem.space
-    obj = pb.objective
-    L = [f"# Suspension optimum: {obj.name}", ""]
-    if meta.get("command"):
-        L += ["```", str(meta["command"]), "```", ""]
-    L += [f"* trial: {meta.get('bag', '?')} (body mass {meta.get('body_mass_kg', float('nan')):g} kg), "
-          f"pack {res.problem.evaluate.mass:g} kg, K0 = {res.problem.evaluate.base.K0:g} N/m",
-          f"* objective: {obj.name} ({obj.unit}) over the steady gait cycle",
-          f"* constraints: {pb.constraints.text()}; the pack cycle must reach its steady state",
-          f"* bounds: {sp.text()}",
-          f"* search: differential evolution, {r.generations} generations, then Nelder-Mead: "
-          f"{r.n_eval} model evaluations in {r.wall_s:.1f} s ({pb.workers} process"
-          f"{'es' if pb.workers > 1 else ''}); best found after {r.evals_to_best} "
-          f"evaluations; DE best {r.de_best.value:.5g}, after the polish {r.polished.value:.5g}", ""]
-    if r.best is None:
-        L += ["**No feasible design was found** in the box under these constraints.", ""]
-        return "\n".join(L) + "\n"
-    b = r.best
-    pk = res.pack
-    L += ["## Optimum", "",
-          f"{_fmt_params(sp, b.x)}: objective **{obj(b.metrics):.4g} {obj.unit}**; "
-          f"K = {pk.a1:.1f} N/m (k = {pk.k:.3f}), b1 = {pk.b1:.1f} N s/m (zeta = {pk.zeta:.3f}), "
-          f"f_n = {pk.natural_frequency:.2f} Hz. Pack file: `pack.yaml` "
-          "(`loadcarriage run --bag BAG --pack-config pack.yaml`).", ""]
-    cols = [("strap_peak", "N", 1), ("strap_rms", "N", 1), ("pack_fy_peak", "N", 1),
-            ("hip_peak", "N", 0), ("knee_peak", "N", 0), ("mee", "J", 1), ("travel", "mm", 1),
-            ("tensile", "N", 1), ("f_n", "Hz", 2)]
-    L += ["| design | " + " | ".join(f"{c} ({u})" for c, u, _ in cols) + " | objective |",
-          "| --- |" + " --- |" * (len(cols) + 1)]
-
-    def line(name, p):
-        vals = []
-        for c, u, d in cols:
-            v = p.metrics[c] * (1000 if u == "mm" else 1)
-            vals.append(f"{v:.{d}f}")
-        return f"| {name} | " + " | ".join(vals) + f" | {obj(p.metrics):.4g} |"
-    L.append(line("optimum", b))
-    if res.grid_best is not None:
-        L.append(line(f"best paper-grid point ({_fmt_params(sp, res.grid_best.x)})",
-                      res.grid_best))
-    ref = pb.point(tuple(res.info["reference_params"][n] for n in sp.names))
-    L.append(line(f"reference ({_fmt_params(sp, ref.x)})", ref))
-    L.append("")
-    nf = sum(p.feasible for p in res.grid)
-    if res.grid:
-        if res.grid_best is not None:
-            g = obj(res.grid_best.metrics)
-            outside = sum(any(not (lo <= v <= hi) for v, lo, hi in zip(p.x, sp.lo, sp.hi))
-                          for p in res.grid)
-            L += [f"Paper grid ({len(res.grid)} points, {nf} feasible"
-                  + (f", {outside} outside the box" if outside else "")
-                  + f"): best {g:.4g} {obj.unit}; "
-                  f"the optimum is {100 * (g - obj(b.metrics)) / g:.2f} % lower.", ""]
-        else:
-            L += [f"Paper grid: none of its {len(res.grid)} points satisfies the constraints.", ""]
-    L += ["## Sensitivity around the optimum", "",
-          "Objective at the optimum with one parameter moved by 2 % of its range (clipped to the "
-          "box); elasticity = d ln f / d ln p (central difference).", "",
-          "| parameter | at optimum | - step | f(- step) change | + step | f(+ step) change | elasticity |",
-          "| --- | --- | --- | --- | --- | --- | --- |"]
-    for s in res.sensitivity:
-        def side(k):
-            ch = f"{100 * s[k + '_rel']:+.2f} %"
-            return f"{s[k + '_x']:.4g} | {ch}{'' if s[k + '_feasible'] else ' (infeasible)'}"
-        L.append(f"| {s['parameter']} | {s['value']:.4g} | {side('minus')} | {side('plus')} | "
-                 f"{s['elasticity']:.3g} |")
-    L.append("")
-    if res.pareto is not None:
-        pr = res.pareto
-        n1, n2 = pr.objectives
-        L += [f"## Pareto front: {n1} vs {n2}", "",
-              f"{len(pr.front)} non-dominated designs of {pr.n_feasible} feasible evaluated "
-              f"({pr.n_eval} new evaluations, {pr.wall_s:.1f} s): `pareto.csv`, `pareto.png`.", "",
-              "| " + " | ".join(sp.names) + f" | {n1} | {n2} |",
-              "|" + " --- |" * (len(sp.names) + 2)]
-        step = max(1, len(pr.front) // 12)
-        for p in pr.front[::step]:
-            L.append("| " + " | ".join(f"{v:.4g}" for v in p.x) +
-                     f" | {p.metrics[n1]:.2f} | {p.metrics[n2]:.2f} |")
-        L.append("")
-    L += ["![optimum](optimize.png)", ""]
-    return "\n".join(L) + "\n"
-
-
-def _figures(res: DesignResult, out, grid_map) -> list:
-    from .plotting import pyplot
-    plt = pyplot()
-    pb, r, sp = res.problem, res.result, res.problem.space
-    obj = pb.objective
-    paths = []
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), dpi=100)
-    ax = axes[0]
-    if grid_map is not None and r.best is not None:
-        a, b, val, ok = grid_map
-        cs = ax.contourf(b, a, val, levels=20, cmap="viridis")
-        fig.colorbar(cs, ax=ax, label=f"{obj.name} ({obj.unit})")
-        if not ok.all():
-            ax.contourf(b, a, (~ok).astype(float), levels=[0.5, 1.5], colors="none",
-                        hatches=["//"])
-            ax.contour(b, a, ok.astype(float), levels=[0.5], colors="w", linewidths=1)
-        gx = [p.x for p in res.grid]
-        if gx:
-            ax.plot([x[1] for x in gx], [x[0] for x in gx], "o", mfc="none", mec="w",
-                    label="paper grid")
-        if res.grid_best is not None:
-            ax.plot(res.grid_best.x[1], res.grid_best.x[0], "s", mfc="none", mec="r", ms=10,
-                    label="best grid point")
-        ax.plot(r.best.x[1], r.best.x[0], "*", color="r", ms=14, label="optimum")
-        ax.set_xlabel(sp.names[1])
-        ax.set_ylabel(sp.names[0])
-        ax.set_title("objective (hatched: infeasible)")
-        ax.legend(loc="best", fontsize=8)
-    else:
-        ax.axis("off")
-    ax = axes[1]
-    if r.history:
-        ax.plot(np.arange(1, len(r.history) + 1), r.history, "-o", ms=3)
-        ax.set_xlabel("generation")
-        ax.set_ylabel(f"best penalised {obj.name}")
-        ax.set_title(f"convergence ({r.n_eval} evaluations)")
-        ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out / "optimize.png")
-    plt.close(fig)
-    paths.append(out / "optimize.png")
-    if res.pareto is not None and res.pareto.front:
-        pr = res.pareto
-        n1, n2 = pr.objectives
-        fig, ax = plt.subplots(figsize=(6, 4.5), dpi=100)
-        feas = [p for p in pb.points() if p.feasible]
-        ax.plot([p.metrics[n1] for p in feas], [p.metrics[n2] for p in feas], ".", color="0.75",
-                ms=3, label="feasible evaluations")
-        ax.plot([p.metrics[n1] for p in pr.front], [p.metrics[n2] for p in pr.front], "o-",
-                color="C3", ms=4, label="non-dominated")
-        ax.set_xlabel(f"{n1} ({METRICS[n1][1]})")
-        ax.set_ylabel(f"{n2} ({METRICS[n2][1]})")
-        ax.legend()
-        ax.grid(alpha=0.3)
-        fig.tight_layout()
-        fig.savefig(out / "pareto.png")
-        plt.close(fig)
-        paths.append(out / "pareto.png")
-    return paths
-
-
 __all__ = ["PARAMETERS", "METRICS", "OBJECTIVES", "DesignSpace", "design_pack", "pack_metrics",
            "trial_metrics", "TrialEvaluator", "Objective", "Constraints", "Point", "Problem",
            "SearchResult", "search", "sensitivity", "non_dominated", "ParetoResult",
-           "pareto_front", "grid_points", "DesignResult", "optimize_design",
-           "pack_yaml_text", "pack_yaml_mismatch", "write_design",
-           "report_markdown", "objective_map"]
+           "pareto_front", "grid_points", "DesignResult", "optimize_design", "objective_map"]
