@@ -197,7 +197,8 @@ def render(paper, scan, meta, args, total_s, alt=(), paper_u=None, meta_u=None,
            plates=None) -> str:
     """The Markdown text of the report: a template over the sweeps' rows, the plate comparison
     and the findings computed from them by studies/sweep/findings.py (tested functions that
-    return data; test/test_findings.py). No finding is computed here."""
+    return data; test/test_findings.py). No finding is computed here: the common quantities
+    below, then one section function per heading, each taking what it states."""
     from ..core.pack import G
     from ..studies.sweep import engine as E
     from ..studies.sweep import findings as F
@@ -217,6 +218,20 @@ def render(paper, scan, meta, args, total_s, alt=(), paper_u=None, meta_u=None,
     fn1 = math.sqrt(K0 / mp) / (2 * math.pi)
     ref = F.loaded_row(rows, 1.0, 0.05)
     gs = F.grid_summary(rows)
+    ctx = dict(paper=paper, scan=scan, meta=meta, args=args, total_s=total_s, alt=alt,
+               paper_u=paper_u, meta_u=meta_u, plates=plates, rows=rows, un=un, grid=grid,
+               loaded=loaded, mp=mp, W=W, info=info, a=a, b=b, T=T, fs=fs, K0=K0, travel=travel,
+               fn1=fn1, ref=ref, gs=gs, E=E, F=F)
+    L = []
+    for section in (_method, _pack_load, _legs, _mee, _positions, _stiffness, _k0, _plates,
+                    _differences):
+        L += section(**ctx)
+    return "\n".join(L) + "\n"
+
+
+def _method(*, paper, scan, meta, total_s, mp, W, info, a, b, T, fs, K0, travel, fn1, E,
+            **_) -> list[str]:
+    """Title, the command, the method and the run time."""
     L = []
     add = L.append
     add("# The paper's suspension study on the bundled trial\n")
@@ -289,8 +304,13 @@ def render(paper, scan, meta, args, total_s, alt=(), paper_u=None, meta_u=None,
         f"{paper.wall_s:.2f} s on {paper.workers} process(es) after {paper.prepare_s * 1000:.0f} ms "
         f"of kinematics; the scan ({len(scan.sets)} sets) {scan.wall_s:.2f} s; the whole report "
         f"{total_s:.1f} s (`bench/bench_sweep.py` measures serial vs parallel).\n")
+    return L
 
-    # ---------------------------------------------------------------- finding 1
+
+def _pack_load(*, loaded, W, ref, F, **_) -> list[str]:
+    """Section 1: pack motion and pack load over a cycle (paper Fig. 5)."""
+    L = []
+    add = L.append
     add("## 1. Pack motion and pack load over a cycle (paper Fig. 5)\n")
     add("![Fig. 5](figures/report_fig5_pack.png)\n")
     dev = F.weight_deviation(loaded, W)
@@ -322,8 +342,13 @@ def render(paper, scan, meta, args, total_s, alt=(), paper_u=None, meta_u=None,
            "(section 4).\n" if ref["range_u_rel_m"] > 0.040 else
            f"The displacement range ({1000 * ref['range_u_rel_m']:.0f} mm) fits the paper's "
            "0-40 mm scale.\n"))
+    return L
 
-    # ---------------------------------------------------------------- finding 2
+
+def _legs(*, paper, un, W, ref, F, **_) -> list[str]:
+    """Section 2: ground reactions and leg joint forces, loaded vs unloaded (Figs 6-8)."""
+    L = []
+    add = L.append
     add("## 2. Ground reactions and lower-limb joint forces, loaded vs unloaded (paper Figs 6-8)\n")
     add("![Fig. 6](figures/report_fig6_ground.png)\n")
     add("![Fig. 7](figures/report_fig7_joint_vertical.png)\n")
@@ -359,8 +384,13 @@ def render(paper, scan, meta, args, total_s, alt=(), paper_u=None, meta_u=None,
         f"shear peaks grow by {_span(hmin, hmax, 0)} N. The paper's "
         "loaded and unloaded trials differ also in gait (speed 1.12 vs 1.17 m/s), so its "
         "differences are not pure pack load.\n")
+    return L
 
-    # ---------------------------------------------------------------- finding 3
+
+def _mee(*, meta, un, grid, fs, K0, fn1, gs, E, F, **_) -> list[str]:
+    """Section 3: MEE against the suspension (paper Fig. 9)."""
+    L = []
+    add = L.append
     add("## 3. Mechanical energy expenditure vs suspension (paper Fig. 9)\n")
     add("![Fig. 9](figures/report_fig9_mee.png)\n")
     lo, hi, spr = gs["mee"]
@@ -424,8 +454,17 @@ def render(paper, scan, meta, args, total_s, alt=(), paper_u=None, meta_u=None,
         "it), and with the shipped marker map the waist does not bend (the omphalion lies on the "
         f"hip-centre-to-C7 line), so its MEE is {rng['waist'][1]:.2g} J: the grid's MEE "
         "differences are work at the hips, knees and ankles.\n")
+    return L
 
-    # ---------------------------------------------------------------- position conventions
+
+def _positions(*, meta, paper_u, meta_u, grid, gs, E, F, **_) -> list[str]:
+    """Section 3b: the same grid in the other position convention (if run)."""
+    L = []
+    add = L.append
+    lo, hi, spr = gs["mee"]
+    nk_fall, nk = gs["mee_k"]
+    nz_fall, nz = gs["mee_zeta"]
+    grid_sorted = sorted(grid, key=lambda r: (r["zeta"], r["k"]))
     if paper_u is not None:
         grid_u = F.grid_rows(paper_u.rows)
         gu = F.grid_summary(paper_u.rows)
@@ -475,8 +514,13 @@ def render(paper, scan, meta, args, total_s, alt=(), paper_u=None, meta_u=None,
                    f"falls with lower k in {nk_u} of {nk} pairs (against {nk_fall}): the numbers "
                    "do not show a placement effect larger than the dynamics.")
                 + "\n")
+    return L
 
-    # ---------------------------------------------------------------- finding 4
+
+def _stiffness(*, scan, rows, W, fs, K0, travel, ref, gs, E, F, **_) -> list[str]:
+    """Section 4: the Figs 10-11 sets and the stiffness scan."""
+    L = []
+    add = L.append
     add("## 4. Pack load and joint forces for k = 40, 70, 100 % at zeta = 5 % (paper Figs 10-11)\n")
     add("![Fig. 10](figures/report_fig10_pack_stiffness.png)\n")
     add("![Fig. 11](figures/report_fig11_vertical_stiffness.png)\n")
@@ -541,8 +585,13 @@ def render(paper, scan, meta, args, total_s, alt=(), paper_u=None, meta_u=None,
         f"{d40('peak_knee_r_vertical_N')}, ankle {d40('peak_ankle_r_vertical_N')}, ground "
         f"{d40('peak_ground_Fy_r_N')}.\n")
     add(_flag_text(rows, travel) + "\n")
+    return L
 
-    # ---------------------------------------------------------------- K0
+
+def _k0(*, paper, scan, meta, alt, paper_u, meta_u, fs, K0, F, **_) -> list[str]:
+    """Section 5: sensitivity to the unknown K0."""
+    L = []
+    add = L.append
     add("## 5. Sensitivity to the unknown K0\n")
     add("The paper's grid run again with other reference stiffnesses "
         "(`loadcarriage sweep --K0 ... [--position unloaded]`; data in `docs/report_data/K0_*`), "
@@ -572,16 +621,26 @@ def render(paper, scan, meta, args, total_s, alt=(), paper_u=None, meta_u=None,
     add("")
     add(_one_percent(stats, scan, fs))
     add("")
+    return L
 
-    # ---------------------------------------------------------------- plates
+
+def _plates(*, plates, **_) -> list[str]:
+    """Section 6: kinematics-only against plate-driven MEE (if run)."""
+    L = []
+    add = L.append
     add("## 6. Kinematics-only against plate-driven MEE, and the double-support rules\n")
     if plates is None:
         add("Not run: give the same subject's marker trial with force plates (`--plate-markers`, "
             "`--plate-static`, `--plate-map`, `--plate-grf`, as in the command at the top).\n")
     else:
         add(_plates_text(plates))
+    return L
 
-    # ---------------------------------------------------------------- differences
+
+def _differences(*, meta, info, K0, **_) -> list[str]:
+    """Why the numbers differ from the paper."""
+    L = []
+    add = L.append
     add("## Why the numbers differ from the paper\n")
     add(f"* **Subject and gait**: OpenSim's gait2354 subject ({meta['body_mass_kg']:g} kg, "
         "1.80 m) walking on a treadmill at about 1.1 m/s, vs the paper's 75 kg man walking "
@@ -610,7 +669,7 @@ def render(paper, scan, meta, args, total_s, alt=(), paper_u=None, meta_u=None,
         "the shared trials with force plates, this subject's included: docs/validation.md; the "
         "paper fitted its horizontal ratio to Winter's data). "
         "Section 6 compares it and the 2008 smooth transition with the plates.\n")
-    return "\n".join(L) + "\n"
+    return L
 
 
 def _one_percent(stats, scan, fs: float) -> str:

@@ -179,7 +179,7 @@ def lowpass_plates(fp: ForcePlateData, cutoff_hz: float | None, order: int = 4) 
                           source=fp.source, meta=dict(fp.meta, lowpass_hz=cutoff_hz))
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """Maximal runs [a, b) of True."""
     m = np.concatenate([[False], np.asarray(mask, bool), [False]])
     d = np.diff(m.astype(int))
@@ -225,7 +225,7 @@ def cop_off_foot_stances(res: TrialResult, meas: MeasuredGRF, *, margin_m: float
         lo, hi = np.minimum(hx, tx) - margin_m, np.maximum(hx, tx) + margin_m
         c = meas.cop_x[:, j]
         load = (np.nan_to_num(meas.force[:, j, 1]) > min_bw * bw) & np.isfinite(c)
-        for a, b in _runs(stance[:, j]):
+        for a, b in true_runs(stance[:, j]):
             L = load[a:b]
             if L.sum() < 3:
                 continue
@@ -256,7 +256,7 @@ def comparison_masks(res: TrialResult, meas: MeasuredGRF, *, margin_s: float = 0
     part = []
     for j, nm in enumerate(("r", "l")):
         keep = base.copy()
-        for a, b in _runs(stance[:, j]):
+        for a, b in true_runs(stance[:, j]):
             near = (t >= t[a] - margin_s) & (t <= t[b - 1] + margin_s)
             if meas.loaded[a:b, j].mean() < on_fraction:
                 keep &= ~near
@@ -600,9 +600,8 @@ def measured_double_supports(plates_foot: ForcePlateData, *, threshold: float = 
     return out
 
 
-__all__ = ["MOMENT_SIGNS", "MeasuredGRF", "plates_to_frames", "lowpass_plates", "Masks",
-           "cop_off_foot_stances", "comparison_masks", "compare_grf", "moment_mapping",
+__all__ = ["MOMENT_SIGNS", "MeasuredGRF", "plates_to_frames", "lowpass_plates", "true_runs",
+           "Masks", "cop_off_foot_stances", "comparison_masks", "compare_grf", "moment_mapping",
            "compare_moments", "Validation", "zero_phase_no_pack", "validate_trial",
            "measured_ground_id", "plate_driven_moments", "shift_events", "plate_events",
-           "event_errors", "fit_transfer",
-           "measured_double_supports"]
+           "event_errors", "fit_transfer", "measured_double_supports"]

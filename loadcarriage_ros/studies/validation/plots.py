@@ -8,7 +8,7 @@ import numpy as np
 
 from ...core.constants import G
 from ..plotting import pyplot, save
-from .analysis import Validation, _runs
+from .analysis import Validation, true_runs
 
 
 def plot_double_supports(episodes: dict[str, list[dict]], path) -> Path:
@@ -52,7 +52,7 @@ def plot_validation(val: Validation, path, title: str = "") -> Path:
         for i, (comp, lab, key) in enumerate(((1, "vertical", "vertical"),
                                               (0, "fore-aft", "ap"))):
             ax = axs[i, j]
-            for a, b in _runs(~mask):
+            for a, b in true_runs(~mask):
                 ax.axvspan(t[a], t[b - 1], color="0.88", lw=0)
             ax.plot(t, 100 * meas[:, comp] / bw, "k-", lw=1.4, label="measured (plates)")
             ax.plot(t, 100 * pred[:, comp] / bw, "C3--", lw=1.4,
