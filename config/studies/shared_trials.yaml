@@ -1,6 +1,6 @@
 # Cohort study over the shared trials (../shared/data beside the repo) and synthetic variants:
 #   loadcarriage study config/studies/shared_trials.yaml --output out/study
-# Paths are relative to this file. Schema: loadcarriage_ros/studies/cohort.py, docs/optimize.md.
+# Paths are relative to this file. Schema: loadcarriage_ros/studies/cohort/, docs/optimize.md.
 study: shared-trials
 tasks: [convert, validate, sweep, optimize]
 conditions:

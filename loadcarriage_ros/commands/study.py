@@ -1,5 +1,5 @@
 """`loadcarriage study MANIFEST.yaml`: convert / validate / sweep / optimize over many trials and
-conditions, on Dask, into one tidy table with provenance (loadcarriage_ros/studies/cohort.py)."""
+conditions, on Dask, into one tidy table with provenance (loadcarriage_ros/studies/cohort/)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ HELP = ("run a cohort study (trials x loads x suspensions; convert, validate, sw
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("manifest", metavar="MANIFEST.yaml", help="the study's manifest (trials, "
-                   "conditions, tasks; schema in loadcarriage_ros/studies/cohort.py and docs/optimize.md)")
+                   "conditions, tasks; schema in loadcarriage_ros/studies/cohort/ and docs/optimize.md)")
     p.add_argument("--output", "-o", required=True, help="output folder (study.parquet, "
                    "study.csv, study.json, study.log, cache/)")
     p.add_argument("--workers", type=int, default=2,

@@ -1,4 +1,5 @@
-"""Tidy tables as CSV: the sweep's rows and time histories, the study tables (no rclpy).
+"""Tidy tables: the sweep's rows and time histories as CSV, a cohort study's table as Parquet + CSV
+(no rclpy).
 
 Written with a header, floats at full precision (``repr``) and NaN as an empty cell, so that
 :func:`read_csv` gives back the numbers written, bit for bit; text cells stay text.
@@ -66,4 +67,45 @@ def read_history(path) -> dict[str, np.ndarray]:
     return {k: np.array([r[k] for r in rows], float) for k in rows[0]}
 
 
-__all__ = ["write_rows_csv", "write_history_csv", "read_csv", "read_history"]
+def _column_kinds(rows, columns) -> dict[str, str]:
+    kinds = {}
+    for c in columns:
+        kinds[c] = "str" if any(isinstance(r.get(c), str) for r in rows) else "float"
+    return kinds
+
+
+def to_arrow(rows, columns):
+    """The rows as a pyarrow Table: text columns as strings ('' when absent), the rest float64
+    (NaN when absent)."""
+    import pyarrow as pa
+    kinds = _column_kinds(rows, columns)
+    arrays = {}
+    for c in columns:
+        if kinds[c] == "str":
+            arrays[c] = pa.array([("" if r.get(c) is None else str(r.get(c))) for r in rows],
+                                 pa.string())
+        else:
+            vals = []
+            for r in rows:
+                v = r.get(c)
+                vals.append(math.nan if v is None else float(v))
+            arrays[c] = pa.array(vals, pa.float64())
+    return pa.table(arrays)
+
+
+def write_study_table(rows, columns, out) -> list:
+    """``study.parquet`` and ``study.csv`` (same rows and columns; CSV floats at full precision)."""
+    import pyarrow.parquet as pq
+    from pathlib import Path
+    out = Path(out)
+    table = to_arrow(rows, columns)
+    pq.write_table(table, out / "study.parquet")
+    kinds = _column_kinds(rows, columns)
+    norm = [{c: (r.get(c) if r.get(c) is not None else ("" if kinds[c] == "str" else math.nan))
+             for c in columns} for r in rows]
+    write_rows_csv(out / "study.csv", columns, norm)
+    return [out / "study.parquet", out / "study.csv"]
+
+
+__all__ = ["write_rows_csv", "write_history_csv", "read_csv", "read_history", "to_arrow",
+           "write_study_table"]

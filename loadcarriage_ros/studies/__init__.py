@@ -7,7 +7,7 @@ apart from its file I/O, plots and report text.
 ``identify/``    suspension identification from rig tests, and the rig simulator
                  (loadcarriage identify / rig-sim)
 ``optimize/``    a suspension design searched under constraints (loadcarriage optimize)
-``cohort``       every study over many trials and conditions, on Dask (loadcarriage study)
+``cohort/``      every study over many trials and conditions, on Dask (loadcarriage study)
 
 Studies import ``core`` and ``io`` (file formats and table readers), never ``ros`` or
 ``commands``; a command in ``commands/`` parses options and calls one study.

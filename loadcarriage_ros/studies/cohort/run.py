@@ -1,72 +1,12 @@
-"""Cohort studies: convert / validate / sweep / optimize over many trials and conditions, on Dask.
-
-A **manifest** (YAML, paths relative to the manifest's folder) lists the trials and the
-conditions::
-
-    study: pack-cohort                 # name, written in every row
-    tasks: [convert, validate, sweep, optimize]
-    write_bags: true                   # convert also writes OUTPUT/bags/<id> (for `run --bag`)
-    pipeline_config: ../config/pipeline.yaml       # optional (default config/pipeline.yaml)
-    pack_config: ../config/pack.yaml               # optional base pack (geometry, K0, straps)
-    conditions:
-      pack_mass: [10, 20]                          # kg, the loads
-      suspensions: [{k: 0.4, zeta: 0.3}, {k: 1.0, zeta: 0.3}]   # or grid: {k: [...], zeta: [...]}
-    optimize: {objective: strap_peak, bounds: "k=0.2:1,zeta=0.15:0.6", max_travel: 0.05,
-               no_tensile: true, fn_band: [0.5, 2.5], popsize: 8, maxiter: 20, seed: 0}
-    trials:
-      - id: gait2354                               # markers + marker map (+ static, grf, mass)
-        markers: ../../shared/data/gait2354/subject01_walk1.trc
-        static: ../../shared/data/gait2354/subject01_static.trc
-        marker_map: ../config/markers_gait2354.yaml
-        grf: ../../shared/data/gait2354/subject01_walk1_grf.mot
-      - id: bundled                                # or a converted bag
-        bag: ../bags/gait2354_walk1
-      - id: gait2354_heavy                         # a synthetic variant of another trial
-        variant_of: gait2354
-        scale_mass: 1.25                           # body mass x 1.25
-      - id: gait2354_120hz
-        variant_of: gait2354
-        resample_hz: 120                           # frames resampled (cubic spline) to 120 Hz
-
-Tasks per trial (one Dask task per trial: the kinematics are prepared once and every condition
-reuses them, as ``sweep`` does):
-
-* ``convert``: markers -> sagittal segments (io/trial.load_trial), one row: frames, rate, body
-  mass and where it came from; with ``write_bags`` also the segment bag ``OUTPUT/bags/<id>``
-  (variant applied, provenance in its metadata: the ``bag`` column);
-* ``validate``: the kinematics-only ground reactions against the trial's force plates
-  (validation.validate_trial; a trial without plates gets a ``skipped`` row saying so);
-* ``sweep``: one row per pack mass x suspension (and the unloaded reference): the sweep's tidy
-  row (sweep.summary_row) plus the optimiser's metrics (optimize.trial_metrics);
-* ``optimize``: one row per pack mass: the optimum (optimize.optimize_design) and the best
-  paper-grid point under the same objective and constraints.
-
-**The table** (``study.parquet`` and ``study.csv``): one row per (trial, task, condition), rows in
-manifest order, every row with its provenance: ``sources`` (each source file's name and
-sha256), ``params`` (the row's parameters as JSON), ``input_hash`` (the trial task's content
-hash), ``code_version`` and ``git_commit``. A failing trial is a row with ``status = failed``
-and the ``error`` (also in ``study.log``), never the end of the study.
-
-**Re-runs**: the content hash covers the sources' bytes, the trial's spec, the conditions, the
-tasks and their parameters, the config files' bytes and the code version; a trial whose hash has
-a cached result under ``OUTPUT/cache/`` is not recomputed. Failed trials are not cached.
-
-**Dask** (distributed): a local cluster by default (``workers`` processes, one thread each,
-started and closed by the study), or an existing scheduler (``scheduler="tcp://HOST:8786"``;
-its workers must import this package and see the manifest's files at the same paths). A task
-whose worker dies is rescheduled by the scheduler (``distributed.scheduler.allowed-failures``);
-one that kills workers too often comes back as a failed row. ``workers=0`` runs serially in this
-process without Dask: same rows, same numbers.
-"""
+"""Running a cohort study: one job per trial (convert, validate, sweep, optimize), cached by
+input hash, serial or on Dask, into one tidy table (io/tables.write_study_table)."""
 
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
 import math
 import os
-import subprocess
 import time
 import traceback
 import uuid
@@ -76,11 +16,12 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ..core.errors import ConfigError, DataError
+from ...core.errors import ConfigError, DataError
+from ...io.tables import write_study_table
+from .manifest import Manifest, TrialSpec, _optimize_setup
+from .provenance import _sources, code_version, input_hash
 
 log = logging.getLogger("loadcarriage.study")
-
-TASKS: tuple[str, ...] = ("convert", "validate", "sweep", "optimize")
 
 #: Columns every row has, first, in this order (the rest follow sorted by task).
 BASE_COLUMNS: tuple[str, ...] = (
@@ -88,271 +29,6 @@ BASE_COLUMNS: tuple[str, ...] = (
     "label", "k", "zeta", "body_mass_kg", "rate_hz", "frames", "sources", "params",
     "input_hash", "code_version", "git_commit")
 
-REPO = Path(__file__).resolve().parents[2]
-
-
-# ----------------------------------------------------------------------------- the manifest
-@dataclass(frozen=True)
-class TrialSpec:
-    """One trial of a manifest, with its files resolved (absolute paths) and its variant."""
-
-    id: str
-    markers: str | None = None
-    static: str | None = None
-    marker_map: str | None = None
-    grf: str | None = None
-    bag: str | None = None
-    mass: float | None = None
-    variant_of: str | None = None
-    scale_mass: float | None = None
-    resample_hz: float | None = None
-
-    @property
-    def files(self) -> dict[str, str]:
-        return {r: p for r, p in (("markers", self.markers), ("static", self.static),
-                                  ("marker_map", self.marker_map), ("grf", self.grf))
-                if p is not None}
-
-    @property
-    def variant(self) -> str:
-        parts = []
-        if self.scale_mass is not None:
-            parts.append(f"mass x{self.scale_mass:g}")
-        if self.resample_hz is not None:
-            parts.append(f"resampled {self.resample_hz:g} Hz")
-        return ", ".join(parts)
-
-
-@dataclass(frozen=True)
-class Manifest:
-    """A parsed, validated manifest (module docstring)."""
-
-    path: str
-    study: str
-    tasks: tuple[str, ...]
-    trials: tuple[TrialSpec, ...]
-    pack_masses: tuple[float, ...]
-    suspensions: tuple[tuple[float, float], ...]
-    optimize: dict = field(default_factory=dict)
-    pipeline_config: str | None = None
-    pack_config: str | None = None
-    write_bags: bool = False
-
-
-_TRIAL_KEYS = {"id", "markers", "static", "marker_map", "grf", "bag", "mass", "variant_of",
-               "scale_mass", "resample_hz"}
-_TOP_KEYS = {"study", "tasks", "trials", "conditions", "optimize", "pipeline_config",
-             "pack_config", "write_bags"}
-_OPT_KEYS = {"objective", "bounds", "max_travel", "no_tensile", "fn_band", "popsize", "maxiter",
-             "seed", "tol"}
-
-
-def _num(v, where: str, *, positive: bool = True) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ConfigError(f"{where}: expected a finite number, got {v!r}")
-    if positive and not v > 0:
-        raise ConfigError(f"{where}: expected > 0, got {v!r}")
-    return float(v)
-
-
-def load_manifest(path) -> Manifest:
-    """Read and check a manifest; every refusal names the file and the key."""
-    import yaml
-    path = Path(path)
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read the manifest: {exc}") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
-    if not isinstance(doc, Mapping):
-        raise ConfigError(f"{path}: expected a mapping with 'trials' (and study, tasks, "
-                          "conditions, optimize)")
-    bad = sorted(set(doc) - _TOP_KEYS)
-    if bad:
-        raise ConfigError(f"{path}: unknown key(s) {bad}; expected some of {sorted(_TOP_KEYS)}")
-    here = path.resolve().parent
-
-    def rel(v, where):
-        if not isinstance(v, str) or not v:
-            raise ConfigError(f"{path}: {where}: expected a path, got {v!r}")
-        p = Path(v)
-        return str(p if p.is_absolute() else (here / p).resolve())
-
-    tasks = doc.get("tasks", ["convert", "sweep"])
-    if not isinstance(tasks, list) or not tasks or any(t not in TASKS for t in tasks):
-        raise ConfigError(f"{path}: tasks: expected a list of {', '.join(TASKS)}, got {tasks!r}")
-    cond = doc.get("conditions") or {}
-    if not isinstance(cond, Mapping):
-        raise ConfigError(f"{path}: conditions: expected a mapping")
-    badc = sorted(set(cond) - {"pack_mass", "suspensions", "grid"})
-    if badc:
-        raise ConfigError(f"{path}: conditions: unknown key(s) {badc}; expected pack_mass, "
-                          "suspensions, grid")
-    masses = cond.get("pack_mass", [10.0])
-    masses = masses if isinstance(masses, list) else [masses]
-    masses = tuple(_num(m, f"{path}: conditions.pack_mass") for m in masses)
-    sus: list[tuple[float, float]] = []
-    for i, s in enumerate(cond.get("suspensions") or []):
-        if not isinstance(s, Mapping) or set(s) != {"k", "zeta"}:
-            raise ConfigError(f"{path}: conditions.suspensions[{i}]: expected {{k: .., zeta: ..}}, "
-                              f"got {s!r}")
-        sus.append((_num(s["k"], f"{path}: conditions.suspensions[{i}].k"),
-                    _num(s["zeta"], f"{path}: conditions.suspensions[{i}].zeta", positive=False)))
-    grid = cond.get("grid")
-    if grid is not None:
-        if not isinstance(grid, Mapping) or set(grid) != {"k", "zeta"}:
-            raise ConfigError(f"{path}: conditions.grid: expected {{k: [..], zeta: [..]}}")
-        for k in grid["k"]:
-            for z in grid["zeta"]:
-                sus.append((_num(k, f"{path}: conditions.grid.k"),
-                            _num(z, f"{path}: conditions.grid.zeta", positive=False)))
-    if "sweep" in tasks and not sus:
-        raise ConfigError(f"{path}: the sweep task needs conditions.suspensions or conditions.grid")
-    opt = dict(doc.get("optimize") or {})
-    bado = sorted(set(opt) - _OPT_KEYS)
-    if bado:
-        raise ConfigError(f"{path}: optimize: unknown key(s) {bado}; expected some of "
-                          f"{sorted(_OPT_KEYS)}")
-    if "optimize" in tasks:
-        _optimize_setup(opt, f"{path}: optimize")        # validated before any work
-    raw = doc.get("trials")
-    if not isinstance(raw, list) or not raw:
-        raise ConfigError(f"{path}: trials: expected a non-empty list")
-    specs: dict[str, dict] = {}
-    order = []
-    for i, t in enumerate(raw):
-        where = f"{path}: trials[{i}]"
-        if not isinstance(t, Mapping):
-            raise ConfigError(f"{where}: expected a mapping")
-        badt = sorted(set(t) - _TRIAL_KEYS)
-        if badt:
-            raise ConfigError(f"{where}: unknown key(s) {badt}; expected some of "
-                              f"{sorted(_TRIAL_KEYS)}")
-        tid = t.get("id")
-        if not isinstance(tid, str) or not tid:
-            raise ConfigError(f"{where}: id: expected a name")
-        if tid in specs:
-            raise ConfigError(f"{where}: id {tid!r} appears twice")
-        d: dict[str, Any] = {"id": tid}
-        if "variant_of" in t:
-            src = t["variant_of"]
-            if src not in specs or specs[src].get("variant_of"):
-                raise ConfigError(f"{where}: variant_of {src!r}: expected the id of an earlier "
-                                  "trial that is not itself a variant")
-            d.update({k: v for k, v in specs[src].items() if k != "id"})
-            d["variant_of"] = src
-            if any(k in t for k in ("markers", "static", "marker_map", "grf", "bag")):
-                raise ConfigError(f"{where}: a variant takes its files from {src!r}")
-        for k in ("markers", "static", "marker_map", "grf", "bag"):
-            if k in t:
-                d[k] = rel(t[k], f"trials[{i}].{k}")
-        if "mass" in t:
-            d["mass"] = _num(t["mass"], f"{where}.mass")
-        if "scale_mass" in t:
-            d["scale_mass"] = _num(t["scale_mass"], f"{where}.scale_mass")
-        if "resample_hz" in t:
-            d["resample_hz"] = _num(t["resample_hz"], f"{where}.resample_hz")
-        if not d.get("bag") and not (d.get("markers") and d.get("marker_map")):
-            raise ConfigError(f"{where}: give a bag, or markers and marker_map")
-        if d.get("bag") and d.get("markers"):
-            raise ConfigError(f"{where}: give a bag or markers, not both")
-        specs[tid] = d
-        order.append(tid)
-    wb = doc.get("write_bags", False)
-    if not isinstance(wb, bool):
-        raise ConfigError(f"{path}: write_bags: expected true or false, got {wb!r}")
-    return Manifest(path=str(path), study=str(doc.get("study", path.stem)), tasks=tuple(tasks),
-                    write_bags=wb,
-                    trials=tuple(TrialSpec(**specs[i]) for i in order), pack_masses=masses,
-                    suspensions=tuple(sus), optimize=opt,
-                    pipeline_config=rel(doc["pipeline_config"], "pipeline_config")
-                    if doc.get("pipeline_config") else None,
-                    pack_config=rel(doc["pack_config"], "pack_config")
-                    if doc.get("pack_config") else None)
-
-
-def _optimize_setup(opt: Mapping[str, Any], where: str):
-    from . import optimize as O
-    try:
-        space = O.DesignSpace.parse(opt.get("bounds", "k=0.2:1,zeta=0.15:0.6"))
-        objective = O.Objective.parse(opt.get("objective", "strap_peak"))
-        band = opt.get("fn_band")
-        cons = O.Constraints(travel_max=opt.get("max_travel"), no_tensile=bool(opt.get("no_tensile")),
-                             fn_band=tuple(band) if band is not None else None)
-    except ConfigError as exc:
-        raise ConfigError(f"{where}: {exc}") from None
-    kw = {}
-    for key, default in (("popsize", 8), ("maxiter", 30), ("seed", 0)):
-        v = opt.get(key, default)
-        if isinstance(v, bool) or not isinstance(v, int) or v < (0 if key == "seed" else 1):
-            raise ConfigError(f"{where}.{key}: expected an integer, got {v!r}")
-        kw[key] = v
-    kw["tol"] = _num(opt.get("tol", 1e-3), f"{where}.tol")
-    return space, objective, cons, kw
-
-
-# ----------------------------------------------------------------------------- provenance
-def file_sha256(path) -> str:
-    h = hashlib.sha256()
-    p = Path(path)
-    if p.is_dir():                      # a bag folder: its files, in name order
-        for f in sorted(x for x in p.rglob("*") if x.is_file()):
-            h.update(f.relative_to(p).as_posix().encode())
-            h.update(file_sha256(f).encode())
-        return h.hexdigest()
-    with open(p, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
-def code_version() -> tuple[str, str]:
-    """(package version [+ dirty marker], git commit or '') of the running code."""
-    from .. import __version__
-    commit, dirty = "", ""
-    try:
-        commit = subprocess.run(["git", "-C", str(REPO), "rev-parse", "HEAD"], capture_output=True,
-                                text=True, timeout=10).stdout.strip()
-        if commit:
-            st = subprocess.run(["git", "-C", str(REPO), "status", "--porcelain", "--",
-                                 "loadcarriage_ros", "config"], capture_output=True, text=True,
-                                timeout=10).stdout
-            if st.strip():
-                diff = subprocess.run(["git", "-C", str(REPO), "diff", "HEAD", "--",
-                                       "loadcarriage_ros", "config"], capture_output=True,
-                                      timeout=10).stdout
-                dirty = "+dirty." + hashlib.sha256(diff + st.encode()).hexdigest()[:10]
-    except (OSError, subprocess.SubprocessError):
-        pass
-    return __version__ + dirty, commit
-
-
-def _sources(spec: TrialSpec) -> dict[str, dict[str, str]]:
-    out = {}
-    files = dict(spec.files)
-    if spec.bag:
-        files["bag"] = spec.bag
-    for role, p in sorted(files.items()):
-        if not Path(p).exists():
-            raise DataError(f"{p}: {role} file not found")
-        out[role] = {"file": Path(p).name, "sha256": file_sha256(p)}
-    return out
-
-
-def input_hash(spec: TrialSpec, man: Manifest, sources: Mapping, code: tuple[str, str]) -> str:
-    """Content hash of one trial task: sources' bytes, the trial spec without its paths, the
-    conditions, tasks and their parameters, the config files' bytes and the code version."""
-    cfgs = {k: file_sha256(p) for k, p in (("pipeline", man.pipeline_config),
-                                           ("pack", man.pack_config)) if p}
-    doc = {"sources": sources, "id": spec.id, "mass": spec.mass, "variant_of": spec.variant_of,
-           "scale_mass": spec.scale_mass, "resample_hz": spec.resample_hz, "study": man.study,
-           "tasks": list(man.tasks), "pack_masses": list(man.pack_masses),
-           "suspensions": [list(s) for s in man.suspensions],
-           "optimize": man.optimize if "optimize" in man.tasks else None,
-           "configs": cfgs, "code": list(code),
-           "write_bags": man.write_bags and "convert" in man.tasks}
-    return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()
 
 
 # ----------------------------------------------------------------------------- one trial
@@ -361,7 +37,7 @@ def resample_frames(frames, rate_hz: float):
     spline per coordinate (scipy CubicSpline, not-a-knot). A trial with unseen endpoints (NaN)
     is refused: the spline would invent the gaps."""
     from scipy.interpolate import CubicSpline
-    from ..core.types import SegmentFrames
+    from ...core.types import SegmentFrames
     t = frames.t
     if not (np.all(np.isfinite(frames.proximal)) and np.all(np.isfinite(frames.distal))):
         raise DataError(f"resample_hz {rate_hz:g}: the trial has unseen endpoints (gaps); "
@@ -435,10 +111,10 @@ def _run_trial(job: TrialJob, rows: list) -> list[dict[str, Any]]:
     """The tasks of one trial, appending their rows to ``rows`` as they finish (so a later
     task's failure keeps the earlier rows)."""
     from dataclasses import replace
-    from . import sweep
-    from ..core.pack import PackModel
-    from ..core.pipeline import load_config
-    from ..core.kinematics import estimate_rate
+    from .. import sweep
+    from ...core.pack import PackModel
+    from ...core.pipeline import load_config
+    from ...core.kinematics import estimate_rate
 
     s, man = job.spec, job.manifest
 
@@ -449,7 +125,7 @@ def _run_trial(job: TrialJob, rows: list) -> list[dict[str, Any]]:
             frames, _, _, mass = sweep.load_inputs(s.bag, body_mass=s.mass)
             src = "bag" if s.mass is None else "given"
         else:
-            from ..io.trial import load_trial
+            from ...io.trial import load_trial
             trial = load_trial(s.markers, s.marker_map, static=s.static, mass=s.mass)
             frames, mass, src = trial.frames, trial.body_mass, trial.mass_source
         if s.scale_mass is not None:
@@ -495,9 +171,9 @@ def _run_trial(job: TrialJob, rows: list) -> list[dict[str, Any]]:
 def _write_bag(job, trial, frames, mass, msrc) -> str:
     """The trial's segments (variant applied) as a rosbag2 bag ``bags/<id>`` (io/bag.py), with
     the provenance a converted bag carries (io/trial BAG_KEYS): usable by ``run --bag``."""
-    from ..io.bag import write_segment_bag
-    from ..io.trial import bag_custom_data, trial_custom_data
-    from ..core.kinematics import estimate_rate
+    from ...io.bag import write_segment_bag
+    from ...io.trial import bag_custom_data, trial_custom_data
+    from ...core.kinematics import estimate_rate
     s = job.spec
     cmd = f"loadcarriage study {Path(job.manifest.path).name} (trial {s.id})"
     custom = (trial_custom_data(trial, cmd) if trial is not None
@@ -515,9 +191,9 @@ def _write_bag(job, trial, frames, mass, msrc) -> str:
 
 @_staged("validate")
 def _validate(job, trial, frames, mass, common):
-    from ..io.plates import measured_plates
-    from ..core.pipeline import load_config
-    from .validation import validate_trial
+    from ...io.plates import measured_plates
+    from ...core.pipeline import load_config
+    from ..validation import validate_trial
     s = job.spec
     if trial is None or (s.grf is None and trial.plates is None):
         return _row(job, "validate", status="skipped", **common,
@@ -541,8 +217,8 @@ def _validate(job, trial, frames, mass, common):
 @_staged("sweep")
 def _sweep(job, prep, base, common):
     import warnings
-    from . import sweep
-    from .optimize import trial_metrics
+    from .. import sweep
+    from ..optimize import trial_metrics
     rows = []
     sets = [sweep.SuspensionSet(None, None, 0.0, (), "unloaded")]
     for m in job.manifest.pack_masses:
@@ -565,7 +241,7 @@ def _sweep(job, prep, base, common):
 
 @_staged("optimize")
 def _optimize(job, prep, base, common):
-    from . import optimize as O
+    from .. import optimize as O
     space, objective, cons, kw = _optimize_setup(job.manifest.optimize, "optimize")
     rows = []
     for m in job.manifest.pack_masses:
@@ -682,7 +358,7 @@ def run_study(man: Manifest, output, *, workers: int = 2, scheduler: str | None 
         res = StudyResult(rows=rows, columns=columns, computed=[j.spec.id for j in jobs],
                           cached=cached, failed=sorted(set(failed)),
                           wall_s=time.perf_counter() - t0, mode=mode)
-        res.paths = write_table(rows, columns, out)
+        res.paths = write_study_table(rows, columns, out)
         summary = {"study": man.study, "manifest": man.path, "trials": total,
                    "computed": res.computed, "unchanged": cached, "failed": res.failed,
                    "rows": len(rows), "wall_s": res.wall_s, "mode": mode,
@@ -772,45 +448,5 @@ def table_columns(rows: Sequence[Mapping[str, Any]]) -> list[str]:
     return cols
 
 
-def _column_kinds(rows, columns) -> dict[str, str]:
-    kinds = {}
-    for c in columns:
-        kinds[c] = "str" if any(isinstance(r.get(c), str) for r in rows) else "float"
-    return kinds
-
-
-def to_arrow(rows, columns):
-    """The rows as a pyarrow Table: text columns as strings ('' when absent), the rest float64
-    (NaN when absent)."""
-    import pyarrow as pa
-    kinds = _column_kinds(rows, columns)
-    arrays = {}
-    for c in columns:
-        if kinds[c] == "str":
-            arrays[c] = pa.array([("" if r.get(c) is None else str(r.get(c))) for r in rows],
-                                 pa.string())
-        else:
-            vals = []
-            for r in rows:
-                v = r.get(c)
-                vals.append(math.nan if v is None else float(v))
-            arrays[c] = pa.array(vals, pa.float64())
-    return pa.table(arrays)
-
-
-def write_table(rows, columns, out: Path) -> list:
-    """``study.parquet`` and ``study.csv`` (same rows and columns; CSV floats at full precision)."""
-    import pyarrow.parquet as pq
-    from ..io.tables import write_rows_csv
-    table = to_arrow(rows, columns)
-    pq.write_table(table, out / "study.parquet")
-    kinds = _column_kinds(rows, columns)
-    norm = [{c: (r.get(c) if r.get(c) is not None else ("" if kinds[c] == "str" else math.nan))
-             for c in columns} for r in rows]
-    write_rows_csv(out / "study.csv", columns, norm)
-    return [out / "study.parquet", out / "study.csv"]
-
-
-__all__ = ["TASKS", "BASE_COLUMNS", "TrialSpec", "Manifest", "load_manifest", "TrialJob",
-           "run_trial", "run_study", "StudyResult", "resample_frames", "input_hash",
-           "code_version", "file_sha256", "table_columns", "to_arrow", "write_table"]
+__all__ = ["BASE_COLUMNS", "TrialJob", "run_trial", "run_study", "StudyResult", "resample_frames",
+           "table_columns"]
