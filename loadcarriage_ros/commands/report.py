@@ -96,42 +96,21 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _plate_comparison(args, folder, body_mass):
-    """MEE per joint kinematics-only vs plate-driven and the ground-reaction fit, for both
-    double-support rules, on the plate trial (sweep.mee_vs_plates, validation.validate_trial);
-    writes ``mee.csv`` and ``validation.json`` into ``folder``."""
-    import json
-    from pathlib import Path
+    """The plate trial of ``--plate-*`` read and compared (sweep.plate_comparison), written
+    into ``folder`` (sweep.write_plate_comparison: mee.csv, validation.json)."""
     from ..core.pipeline import load_config
-    from ..io.tables import write_rows_csv
-    from ..io.trial import load_trial
     from ..io.plates import measured_plates
-    from ..studies.sweep import mee_vs_plates
-    from ..studies.validation import validate_trial
+    from ..io.trial import load_trial
+    from ..studies.sweep import plate_comparison, write_plate_comparison
 
     trial = load_trial(args.plate_markers, args.plate_map, static=args.plate_static,
                        mass=args.mass if args.mass is not None else body_mass)
     plates = measured_plates(trial, args.plate_grf)
     cfg = load_config(args.config, body_mass=trial.body_mass, pack=None)
+    out = plate_comparison(trial.frames, cfg, plates)
     out = {"trial": str(args.plate_markers), "grf": str(args.plate_grf),
-           "body_mass_kg": trial.body_mass, "rules": {}}
-    rows = []
-    for transfer in ("linear", "smooth"):
-        val = validate_trial(trial.frames, cfg, plates, id_params={"transfer": transfer})
-        cmp = mee_vs_plates(trial.frames, cfg, None, validation=val, transfer=transfer)
-        out["rules"][transfer] = {"label": cmp.label, "validation": val.summary,
-                                  "cycles": cmp.cycles,
-                                  "mee_kinematics_J": cmp.total_kinematics.tolist(),
-                                  "mee_plates_J": cmp.total_plates.tolist(),
-                                  "per_joint": cmp.per_joint(0), "comparison": cmp}
-        for r in cmp.per_joint(0):
-            rows.append(dict(rule=cmp.label, **r))
-    Path(folder).mkdir(parents=True, exist_ok=True)
-    write_rows_csv(Path(folder) / "mee.csv", ["rule", "joint", "kinematics_J", "plates_J",
-                                                    "difference_J", "difference_pct"], rows)
-    js = {k: v for k, v in out.items() if k != "rules"}
-    js["rules"] = {t: {k: v for k, v in d.items() if k != "comparison"}
-                   for t, d in out["rules"].items()}
-    (Path(folder) / "validation.json").write_text(json.dumps(js, indent=2, default=float) + "\n")
+           "body_mass_kg": trial.body_mass, **out}
+    write_plate_comparison(out, folder)
     return out
 
 

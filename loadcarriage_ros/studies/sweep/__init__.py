@@ -17,7 +17,7 @@ from .engine import (AUTO_SERIAL_BELOW_S, JOINT_NAMES, LEG_JOINTS, NONLINEAR_KEY
                      available_cores, check_nonlinear, check_set_values, evaluate, history_columns,
                      history_table, parameter_grid, prepare_trial, run_sweep, summary_row,
                      sweep_trial)
-from .files import history_filename, write_sweep
+from .files import PLATE_MEE_COLUMNS, history_filename, write_plate_comparison, write_sweep
 from .findings import (PEAK_COLUMNS, better_rule, flagged_sets, foot_fit, grid_rows,
                        grid_summary, joint_ranges, k0_findings, largest_differences, loaded_row,
                        mean_load_increase, mean_position, narrowest_window, near_resonance,
@@ -25,4 +25,4 @@ from .findings import (PEAK_COLUMNS, better_rule, flagged_sets, foot_fit, grid_r
                        pack_peak_steps, peak_changes, scan_extremes, spread, step_frequency,
                        trend_lines, varying_joints, weight_deviation)
 from .inputs import load_inputs
-from .mee_plates import MeeComparison, compare_mee, mee_vs_plates
+from .mee_plates import MeeComparison, compare_mee, mee_vs_plates, plate_comparison

@@ -39,4 +39,27 @@ def write_sweep(result: SweepResult, out_dir, meta: Mapping[str, Any] | None = N
     return paths
 
 
-__all__ = ["history_filename", "write_sweep"]
+
+#: Columns of ``mee.csv`` (one row per rule and joint, first gait cycle).
+PLATE_MEE_COLUMNS = ("rule", "joint", "kinematics_J", "plates_J", "difference_J", "difference_pct")
+
+
+def write_plate_comparison(comparison: Mapping[str, Any], out_dir) -> list:
+    """``mee.csv`` (:data:`PLATE_MEE_COLUMNS`) and ``validation.json`` (everything but the
+    MeeComparison objects) of a ``mee_plates.plate_comparison`` result (with the trial's
+    ``trial``, ``grf``, ``body_mass_kg``). Returns the paths written."""
+    import json
+    from pathlib import Path
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = [dict(rule=d["comparison"].label, **r)
+            for d in comparison["rules"].values() for r in d["comparison"].per_joint(0)]
+    write_rows_csv(out / "mee.csv", list(PLATE_MEE_COLUMNS), rows)
+    js = {k: v for k, v in comparison.items() if k != "rules"}
+    js["rules"] = {t: {k: v for k, v in d.items() if k != "comparison"}
+                   for t, d in comparison["rules"].items()}
+    (out / "validation.json").write_text(json.dumps(js, indent=2, default=float) + "\n")
+    return [out / "mee.csv", out / "validation.json"]
+
+
+__all__ = ["history_filename", "write_sweep", "PLATE_MEE_COLUMNS", "write_plate_comparison"]

@@ -93,4 +93,25 @@ def mee_vs_plates(frames: SegmentFrames, cfg: PipelineConfig, plates, *,
 
 
 
-__all__ = ["MeeComparison", "compare_mee", "mee_vs_plates"]
+
+def plate_comparison(frames: SegmentFrames, cfg: PipelineConfig, plates,
+                     rules: tuple[str, ...] = ("linear", "smooth")) -> dict:
+    """Per double-support rule (``transfer``): the ground-reaction fit against the plates
+    (``validation.validate_trial``) and the MEE kinematics-only against plate-driven
+    (:func:`mee_vs_plates`) on the same kinematics: {"rules": {rule: {label, validation
+    (summary), cycles, mee_kinematics_J, mee_plates_J (per cycle), per_joint (first cycle),
+    comparison (the MeeComparison)}}}."""
+    from ..validation.analysis import validate_trial
+    out: dict = {"rules": {}}
+    for transfer in rules:
+        val = validate_trial(frames, cfg, plates, id_params={"transfer": transfer})
+        cmp = mee_vs_plates(frames, cfg, None, validation=val, transfer=transfer)
+        out["rules"][transfer] = {"label": cmp.label, "validation": val.summary,
+                                  "cycles": cmp.cycles,
+                                  "mee_kinematics_J": cmp.total_kinematics.tolist(),
+                                  "mee_plates_J": cmp.total_plates.tolist(),
+                                  "per_joint": cmp.per_joint(0), "comparison": cmp}
+    return out
+
+
+__all__ = ["MeeComparison", "compare_mee", "mee_vs_plates", "plate_comparison"]
