@@ -90,7 +90,7 @@ def test_double_supports_table_of_a_known_linear_transfer():
     total the 2008 rule as published gives the trailing share exp(-(2p)^3) itself, so both of its
     columns agree and are far from the data; Fx/Fy = 0.1 + 0.2 p at its first / last loaded sample."""
     from loadcarriage_ros.io.opensim import ForcePlateData
-    from loadcarriage_ros.studies.validation.loo import Loaded, double_supports
+    from loadcarriage_ros.studies.validation.loo import Loaded, double_support_rules
     ts = np.arange(0, 2400) / 1000.0
     p = np.clip((ts - 1.0) / 0.2, 0, 1)
     right = np.where(ts < 1.4, 700 * (1 - p), 0.0)
@@ -100,7 +100,7 @@ def test_double_supports_table_of_a_known_linear_transfer():
     force[:, 0, 0] = 0.1 * right + 0.2 * right * p
     fp = ForcePlateData(t=ts, names=("r", "l"), force=force, cop=np.full((n, 2, 3), np.nan),
                         moment=np.zeros((n, 2, 3)), up="+Y", rate=1000.0)
-    (d,) = double_supports([Loaded("synthetic", None, fp)])
+    (d,) = double_support_rules([Loaded("synthetic", None, fp)])
     assert d["leading"] == "l" and abs(d["t_ds"] - 0.2 * 660 / 700) <= 2e-3
     assert abs(d["rms_linear"] - (20 / 700) / np.sqrt(3)) < 1e-3
     assert d["rms_exp"] > 0.1 and abs(d["rms_published"] - d["rms_exp"]) < 1e-3

@@ -60,6 +60,6 @@ process without Dask: same rows, same numbers.
 """
 
 from .manifest import TASKS, Manifest, TrialSpec, load_manifest
-from .provenance import code_version, file_sha256, input_hash
+from .provenance import code_version, input_hash, path_sha256
 from .run import (BASE_COLUMNS, StudyResult, TrialJob, resample_frames, run_study, run_trial,
                   table_columns)

@@ -10,22 +10,22 @@ from pathlib import Path
 from typing import Mapping
 
 from ...core.errors import DataError
+from ...io.trial import file_sha256
 from .manifest import Manifest, TrialSpec
 
 REPO = Path(__file__).resolve().parents[3]
 
 
-def file_sha256(path) -> str:
-    h = hashlib.sha256()
+def path_sha256(path) -> str:
+    """Hex sha256 of a file's bytes (io.trial.file_sha256) or of a bag folder: its files'
+    relative names and hashes, in name order."""
     p = Path(path)
-    if p.is_dir():                      # a bag folder: its files, in name order
-        for f in sorted(x for x in p.rglob("*") if x.is_file()):
-            h.update(f.relative_to(p).as_posix().encode())
-            h.update(file_sha256(f).encode())
-        return h.hexdigest()
-    with open(p, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
+    if not p.is_dir():
+        return file_sha256(p)
+    h = hashlib.sha256()
+    for f in sorted(x for x in p.rglob("*") if x.is_file()):
+        h.update(f.relative_to(p).as_posix().encode())
+        h.update(file_sha256(f).encode())
     return h.hexdigest()
 
 
@@ -58,14 +58,14 @@ def _sources(spec: TrialSpec) -> dict[str, dict[str, str]]:
     for role, p in sorted(files.items()):
         if not Path(p).exists():
             raise DataError(f"{p}: {role} file not found")
-        out[role] = {"file": Path(p).name, "sha256": file_sha256(p)}
+        out[role] = {"file": Path(p).name, "sha256": path_sha256(p)}
     return out
 
 
 def input_hash(spec: TrialSpec, man: Manifest, sources: Mapping, code: tuple[str, str]) -> str:
     """Content hash of one trial task: sources' bytes, the trial spec without its paths, the
     conditions, tasks and their parameters, the config files' bytes and the code version."""
-    cfgs = {k: file_sha256(p) for k, p in (("pipeline", man.pipeline_config),
+    cfgs = {k: path_sha256(p) for k, p in (("pipeline", man.pipeline_config),
                                            ("pack", man.pack_config)) if p}
     doc = {"sources": sources, "id": spec.id, "mass": spec.mass, "variant_of": spec.variant_of,
            "scale_mass": spec.scale_mass, "resample_hz": spec.resample_hz, "study": man.study,
@@ -77,4 +77,4 @@ def input_hash(spec: TrialSpec, man: Manifest, sources: Mapping, code: tuple[str
     return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()
 
 
-__all__ = ["file_sha256", "code_version", "input_hash"]
+__all__ = ["path_sha256", "code_version", "input_hash"]

@@ -89,7 +89,7 @@ DEFAULTS = {"cutoff_hz": 6.0, "transfer": "linear", "cop_rule": "cop", "r_to": 0
             "hs_offset_s": 0.0, "to_offset_s": 0.0}
 
 
-def evaluate(t: Loaded, params: dict, *, keep=False):
+def validate_with(t: Loaded, params: dict, *, keep=False):
     """validate_trial of one trial with ``params`` (None = the config's value); plates fixed."""
     from ...core.pipeline import load_config
     from .analysis import validate_trial
@@ -141,7 +141,8 @@ def choose(train: list[Loaded]) -> tuple[dict, dict]:
     from .analysis import fit_transfer
 
     log: dict = {}
-    cut = {c: float(np.mean([score(evaluate(t, dict(DEFAULTS, cutoff_hz=c))) for t in train]))
+    cut = {c: float(np.mean([score(validate_with(t, dict(DEFAULTS, cutoff_hz=c)))
+                             for t in train]))
            for c in CUTOFFS}
     best_c = min(cut, key=cut.get)
     log["cutoff_scores"] = cut
@@ -149,7 +150,7 @@ def choose(train: list[Loaded]) -> tuple[dict, dict]:
     for key in RULES:
         tr_, cr = key.split("/")
         p = dict(DEFAULTS, cutoff_hz=best_c, transfer=tr_, cop_rule=cr)
-        ss = [evaluate(t, p) for t in train]
+        ss = [validate_with(t, p) for t in train]
         rules[key] = float(np.mean([score(x) for x in ss]))
         cops[key] = float(np.mean([cop_mean(x) for x in ss]))
     # the force score first; the CoP RMSE breaks ties (cop_rule does not change the forces)
@@ -158,7 +159,7 @@ def choose(train: list[Loaded]) -> tuple[dict, dict]:
     log["rule_scores"] = rules
     transfer, cop_rule = best_r.split("/")
     base = dict(DEFAULTS, cutoff_hz=best_c, transfer=transfer, cop_rule=cop_rule)
-    fits = [fit_transfer(evaluate(t, base, keep=True)) for t in train]
+    fits = [fit_transfer(validate_with(t, base, keep=True)) for t in train]
     w_hs = [f["n_hs"] for f in fits]
     w_to = [f["n_to"] for f in fits]
     params = dict(base,
@@ -199,25 +200,25 @@ def leave_one_out(trials: list[Loaded]) -> dict:
         params, log = choose(train)
         folds.append({"held_out": held.name, "chosen_on": [t.name for t in train],
                       "params": params, "log": log,
-                      "held_out_chosen": _row(evaluate(held, params)),
-                      "held_out_defaults": _row(evaluate(held, DEFAULTS))})
+                      "held_out_chosen": _row(validate_with(held, params)),
+                      "held_out_defaults": _row(validate_with(held, DEFAULTS))})
     resid = []
     for t in trials:
         fc, info = resid_fc[t.name]
         resid.append({"trial": t.name, "residual_cutoff_hz": fc, "signals": info["n"],
-                      "fixed_6hz": _row(evaluate(t, dict(DEFAULTS, cutoff_hz=6.0))),
-                      "residual": _row(evaluate(t, dict(DEFAULTS, cutoff_hz=fc)))})
+                      "fixed_6hz": _row(validate_with(t, dict(DEFAULTS, cutoff_hz=6.0))),
+                      "residual": _row(validate_with(t, dict(DEFAULTS, cutoff_hz=fc)))})
     final, flog = choose(trials)
     return {"plate_cutoff_hz": PLATE_CUTOFF_HZ, "cutoffs": list(CUTOFFS), "folds": folds,
             "residual": resid, "pooled": {"params": final, "log": flog,
-                                          "rows": {t.name: _row(evaluate(t, final))
+                                          "rows": {t.name: _row(validate_with(t, final))
                                                    for t in trials}},
-            "double_supports": double_supports(trials),
+            "double_supports": double_support_rules(trials),
             "config": {"params": config_params(),
-                       "rows": {t.name: _row(evaluate(t, config_params())) for t in trials}}}
+                       "rows": {t.name: _row(validate_with(t, config_params())) for t in trials}}}
 
 
-def double_supports(trials: list[Loaded]) -> list[dict]:
+def double_support_rules(trials: list[Loaded]) -> list[dict]:
     """The double supports the plates alone show (:func:`validation.measured_double_supports`,
     force-plate events), per episode: the RMS difference of the trailing foot's measured share of
     the vertical force from the linear rule's 1 - p (Ren et al. 2005), from exp(-(2p)^3) and from
