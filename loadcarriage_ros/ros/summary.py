@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .io.recording import read_recording
-from .io.timebase import core_time
-from .io.topics import NS
+from ..io.recording import read_recording
+from ..io.timebase import core_time
+from ..io.topics import NS
 
 T = NS
 
