@@ -12,7 +12,7 @@ from setuptools import find_packages, setup
 
 HERE = Path(__file__).resolve().parent
 PACKAGE = "loadcarriage_ros"
-#: the graph's node roles (loadcarriage_ros.ros.graph.NODE_NAMES; test_package_meta checks)
+#: the graph's node roles (loadcarriage_ros.io.topics.ROLES = ros.graph.NODE_NAMES; test_package_meta checks)
 NODE_ROLES = ("source", "kinematics", "pack", "inverse_dynamics", "energetics", "viz",
               "recorder", "rerun")
 

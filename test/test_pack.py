@@ -513,3 +513,37 @@ def test_outputs_satisfy_eq8_and_static_root(kw):
     assert np.ptp(a) > 1.0                                        # a real dynamic test
     u0 = brentq(lambda s: P(s, m.a1, m.a2, m.a3) + m.mass * G, -2.0, 0.0, xtol=1e-15)
     assert static_equilibrium(m) == pytest.approx(u0, rel=1e-12)
+
+
+def test_swap_model_continues_as_a_fresh_stage_from_the_state():
+    """PackIntegrator.swap_model (the pack node's run-time change) = continuing from the stage's
+    state with the new model's params (PackIntegrator.from_state), and differs from keeping A."""
+    from loadcarriage_ros.core.pack import PackIntegrator, PackModel, PackParams
+    a = PackModel.from_k_zeta(0.1, 0.3, 10.0)
+    b = a.with_mass(14.0)
+    t = np.arange(300) / 120.0
+    ay = 2.0 * np.sin(2 * np.pi * 0.9 * t) + 0.6 * np.sin(2 * np.pi * 1.8 * t + 0.4)
+    ax = 0.8 * np.cos(2 * np.pi * 0.9 * t)
+    th = np.pi / 2 + 0.05 * np.sin(2 * np.pi * 0.9 * t)
+    om = np.gradient(th, t)
+    al = np.gradient(om, t)
+
+    def run(swap):
+        it = PackIntegrator(a)
+        out = []
+        for i in range(len(t)):
+            if i == 150:
+                if swap == "method":
+                    it.swap_model(b)
+                elif swap == "state":
+                    it = PackIntegrator.from_state(PackParams(b, it.substeps, it.start), it.state)
+            out.append(it.step(t[i], ax[i], ay[i], th[i], om[i], al[i]).u)
+        return np.array(out), it
+    u_m, it_m = run("method")
+    u_s, _ = run("state")
+    u_a, _ = run(None)
+    assert np.array_equal(u_m, u_s)
+    assert it_m.params.model == b
+    assert np.max(np.abs(u_m[160:] - u_a[160:])) > 1e-4
+    with pytest.raises(ConfigError, match="PackModel"):
+        it_m.swap_model("heavy")

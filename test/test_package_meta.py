@@ -179,11 +179,12 @@ def test_message_build_dependencies_declared():
 
 
 def _node_names() -> tuple[str, ...]:
-    tree = ast.parse((REPO / "loadcarriage_ros" / "ros" / "graph.py").read_text())
-    for node in tree.body:
-        if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", "") == "NODE_NAMES":
-            return tuple(ast.literal_eval(node.value))
-    raise AssertionError("graph.py: no NODE_NAMES")
+    """The graph's node roles, from the node table (io/topics.py, rclpy-free) that graph.py's
+    NODE_NAMES is."""
+    from loadcarriage_ros.io.topics import ROLES
+    text = (REPO / "loadcarriage_ros" / "ros" / "graph.py").read_text(encoding="utf-8")
+    assert "NODE_NAMES = topics.ROLES" in text
+    return tuple(ROLES)
 
 
 def test_one_executable_per_node_in_setup_py_cmake_and_node_main():

@@ -288,9 +288,10 @@ def test_pack_parameter_changed_mid_run_through_the_parameter_service(tmp_path, 
     u = []
     for msg in kin:
         if msg.frame == k:
-            from loadcarriage_ros.core.pack import _make_acc, static_equilibrium
-            integ.model, integ._acc = model_b, _make_acc(model_b)
-            integ.u_static = static_equilibrium(model_b)
+            # offline: continue from the state with model B (the stage protocol's from_state)
+            from loadcarriage_ros.core.pack import PackParams
+            integ = PackIntegrator.from_state(
+                PackParams(model_b, cfg.substeps, cfg.pack_start), integ.state)
         st = convert.states_from_msg(msg)
         i = list(msg.names).index("trunk")
         s = integ.step(float(st.t[0]), *st.com_acc[0, i], float(st.angle[0, i]),

@@ -2,7 +2,7 @@
 relation of the pack suspension, and the frame status codes.
 
 Every module that needs g, b1 = 2 zeta sqrt(K m), or a frame flag takes it from here, so a
-change (another g, another flag bit) is made once.  The status codes are ``IntFlag``/``IntEnum``
+change (another g, another flag bit) is made once.  The status codes are ``IntFlag``
 members: they compare equal to the bare integers the ROS messages carry
 (``PackState.travel_flags``) and the arrays hold (``IDResult.flags``), so code written against
 the integers keeps working.
@@ -11,7 +11,7 @@ the integers keeps working.
 from __future__ import annotations
 
 import math
-from enum import IntEnum, IntFlag
+from enum import IntFlag
 
 #: Gravitational acceleration of the model (MODEL.md: g = 9.81 m/s^2), m/s^2.
 G: float = 9.81
@@ -51,15 +51,4 @@ class PackFlag(IntFlag):
     TENSILE = 2         #: F_yp < 0: the suspension would have to pull the pack down
 
 
-class CoordStatus(IntEnum):
-    """Status of one endpoint coordinate in the fixed-lag kinematics' frame buffer
-    (core/kinematics.py)."""
-
-    MEASURED = 0
-    FILLED = 1
-    BAD = 2
-    PENDING = 3
-
-
-__all__ = ["G", "damping_from_ratio", "damping_ratio", "IDFlag", "ID_REJECT_MASK", "PackFlag",
-           "CoordStatus"]
+__all__ = ["G", "damping_from_ratio", "damping_ratio", "IDFlag", "ID_REJECT_MASK", "PackFlag"]

@@ -1043,6 +1043,17 @@ class PackIntegrator:
         self.out_of_travel = 0      # frames with |u_rel| > travel (FLAG_OUT_OF_TRAVEL)
         self.tensile = 0            # frames with F_yp < 0 (FLAG_TENSILE)
 
+    def swap_model(self, model: PackModel) -> None:
+        """Continue with another suspension from the next frame (a run-time parameter change):
+        the state (u, u') and the trunk-motion history carry over, the params, the eq. 8
+        right-hand side and the static equilibrium are the new model's."""
+        if not isinstance(model, PackModel):
+            raise ConfigError(f"PackIntegrator.swap_model: expected a PackModel, got {model!r}")
+        self.params = PackParams(model, self.substeps, self.start)
+        self.model = model
+        self._acc = _make_acc(model)
+        self.u_static = static_equilibrium(model)
+
     def set_state(self, u: float, ud: float) -> None:
         """Replace the current (u, u') after at least one frame (e.g. with the steady cycle's
         state at that frame); the next step integrates from it.  The trunk-motion history is

@@ -107,15 +107,12 @@ class PackNode(GraphNode):
     def apply_runtime_parameters(self, changes: dict) -> dict:
         """Build the changed model (refused by a ConfigError) and swap it into the integrator
         between two frames; the state (u, u') and the trunk-motion history carry over."""
-        from ..core.pack import _make_acc, static_equilibrium
         values = dict(self._values, **{k: float(v) for k, v in changes.items()})
         model = pack_model_from_values(values, f"node {self.get_fully_qualified_name()}: "
                                                "parameter change")
         self._values = values
         self.model = model
-        self.integrator.model = model
-        self.integrator._acc = _make_acc(model)
-        self.integrator.u_static = static_equilibrium(model)
+        self.integrator.swap_model(model)
         return {"from_frame": self._last_frame_in + 1,
                 "k": round(model.k, 6), "zeta": round(model.zeta, 6)}
 
