@@ -105,11 +105,48 @@ def errors(ref: dict, got: dict, rows) -> dict:
     return out
 
 
-def curve(frames, cfg, rate: float, loop: int, skip_cycles: int, estimator: str) -> dict:
+def seamless_cycle(src, i0: int, i1: int):
+    """``src`` with its cycle i0..i1 made to close on itself, and the join mismatch it had.
+
+    ``loop_frames`` repeats frames i0..i1-1 shifted by the mean forward progression, so every
+    endpoint coordinate jumps at each join by its own stride-to-stride mismatch
+    ``x[i1] - x[i0] - dx`` (gait2354 at 120 Hz: 13.6 mm RMS, 66 mm at worst, against a typical
+    frame-to-frame step of 4.6 mm). Such a step every 1.1 s is not walking: its high-frequency
+    content favours whichever estimator rings least after a step, not the one that follows gait.
+    The mismatch is removed by a linear ramp over the cycle (frame i0 + m gets ``-m/N`` of it),
+    so the loop is continuous in position (its velocity still changes at the join by the ramp's
+    slope, mismatch / period, ~1 cm/s)."""
+    from loadcarriage_ros.core.types import SegmentFrames
+    s = src.proximal.shape[1]
+    both = np.concatenate([src.proximal, src.distal], axis=1)
+    jump = both[i1] - both[i0]
+    jump[:, 0] -= np.nanmean(jump[:, 0])
+    ramp = (np.arange(i1 - i0 + 1) / (i1 - i0))[:, None, None] * jump[None]
+    prox, dist = src.proximal.copy(), src.distal.copy()
+    prox[i0:i1 + 1] -= ramp[:, :s]
+    dist[i0:i1 + 1] -= ramp[:, s:]
+    steps = np.diff(both[i0:i1], axis=0)
+    info = {"join_mismatch_rms_m": float(np.sqrt(np.nanmean(jump ** 2))),
+            "join_mismatch_max_m": float(np.nanmax(np.abs(jump))),
+            "frame_step_rms_m": float(np.sqrt(np.nanmean(steps ** 2)))}
+    return SegmentFrames(t=src.t, names=src.names, proximal=prox, distal=dist,
+                         floor_y=src.floor_y), info
+
+
+def looped_cycle(frames, cfg, rate: float, loop: int, seamless: bool = True):
+    """The bag's first gait cycle at ``rate``, looped (seamless unless told otherwise)."""
     from loadcarriage_ros.core.pipeline import loop_frames
     src = frames if abs(frames.rate - rate) < 1e-6 * rate else U.resample(frames, rate)
     i0, i1 = U.cycle_rows(src, cfg)
-    lf = loop_frames(src, i0, i1, loop)
+    info = None
+    if seamless:
+        src, info = seamless_cycle(src, i0, i1)
+    return loop_frames(src, i0, i1, loop), i0, i1, info
+
+
+def curve(frames, cfg, rate: float, loop: int, skip_cycles: int, estimator: str,
+          seamless: bool = True) -> dict:
+    lf, i0, i1, info = looped_cycle(frames, cfg, rate, loop, seamless)
     b, ref = batch_signals(lf, cfg)
     cfg = with_estimator(cfg, estimator)
     period = i1 - i0
@@ -131,7 +168,8 @@ def curve(frames, cfg, rate: float, loop: int, skip_cycles: int, estimator: str)
                for g in ref):
             rec = p
             break
-    return {"estimator": estimator, "rate_hz": rate, "frames": len(lf), "compared_rows": [int(a), int(z)],
+    return {"estimator": estimator, "rate_hz": rate, "frames": len(lf), "seamless": seamless,
+            "join": info, "compared_rows": [int(a), int(z)],
             "points": points, "reference_lag_ms": refp["lag_ms"],
             "recommended": None if rec is None else
             {"lag_frames": rec["lag_frames"], "lag_ms": rec["lag_ms"]},
@@ -151,10 +189,7 @@ def with_gait(cfg, **gait):
 def biofeedback_looped(frames, cfg, rate: float, loop: int, skip_cycles: int, estimators):
     """Each estimator at 50 ms with predicted gait events (gait.predict_frames = 1: no
     confirmation delay, so 50 ms is the whole algorithmic lag of the joint loads), looped cycle."""
-    from loadcarriage_ros.core.pipeline import loop_frames
-    src = frames if abs(frames.rate - rate) < 1e-6 * rate else U.resample(frames, rate)
-    i0, i1 = U.cycle_rows(src, cfg)
-    lf = loop_frames(src, i0, i1, loop)
+    lf, i0, i1, _ = looped_cycle(frames, cfg, rate, loop)
     b, ref = batch_signals(lf, cfg)
     period = i1 - i0
     rows = np.arange(skip_cycles * period, len(lf) - period)
@@ -169,101 +204,125 @@ def biofeedback_looped(frames, cfg, rate: float, loop: int, skip_cycles: int, es
     return out
 
 
-def real_trial(estimators, rates) -> dict:
-    """The recorded gait2354 trial (not looped): each estimator at 50/100/200 ms against the
-    zero-phase result and against the force plates."""
+def shared_trials():
+    """The shared recorded trials with force plates (/work/shared/data README): name -> (trial,
+    plates, native rate); a trial whose files are absent is left out."""
     from loadcarriage_ros.commands.validate import measured_plates
-    from loadcarriage_ros.core.kinematics import segment_states
-    from dataclasses import replace
-    from loadcarriage_ros.core.gait import contact_state
-    from loadcarriage_ros.core.pipeline import finish_batch, load_config, prepare_batch, run_batch
     from loadcarriage_ros.io.trial import load_trial
-    from loadcarriage_ros.validation import validate_trial
-    data = U.REPO.parent / "shared" / "data" / "gait2354"
-    if not (data / "subject01_walk1.trc").is_file():
-        return {"skipped": f"{data} not found"}
-    trial = load_trial(data / "subject01_walk1.trc", U.REPO / "config" / "markers_gait2354.yaml",
-                       static=data / "subject01_static.trc")
-    plates = measured_plates(trial, data / "subject01_walk1_grf.mot")
-    base = load_config(body_mass=trial.body_mass)
-    out = {"trial": str(data / "subject01_walk1.trc"), "rates": []}
-    for rate in rates:
-        fr = trial.frames if abs(rate - 60.0) < 1e-6 else U.resample(trial.frames, rate)
-        # reference: zero-phase kinematics with the streaming contact rule (double supports
-        # predicted from earlier ones), so that the difference is the estimator's alone (with
-        # hindsight double supports the 2.5 s trial's first steps differ by ~7 % whatever the
-        # estimator: the first-steps prediction, not the kinematics)
-        zcfg = base.with_lag(None)
-        inp = prepare_batch(fr, zcfg)
-        inp = replace(inp, predict=True, contact=contact_state(inp.events, inp.states.t,
-                                                               predict=True,
-                                                               **zcfg.contact_params))
-        zp = finish_batch(inp, zcfg, pack_cycle=False)
-        t = zp.t - zp.t[0]
-        rows = np.flatnonzero((t >= 0.5) & (t <= t[-1] - 0.3))
-        # rows where the predictive estimator has its whole stride range of history
-        pp = with_estimator(base, "predictive").estimator_params
-        hist = pp["predict_max_stride_s"] + pp["predict_match_s"]
-        rows2 = np.flatnonzero((t >= hist) & (t <= t[-1] - 0.3))
-        ref = signals_of(zp)
-        # marker noise: raw endpoints about their zero-phase result
-        raw = np.concatenate([fr.proximal.reshape(len(fr), -1), fr.distal.reshape(len(fr), -1)],
-                             axis=1)
-        st = segment_states(fr, base.body.com_fractions(fr.names), rate_hz=rate)
-        filt = np.concatenate([st.proximal.reshape(len(fr), -1),
-                               st.distal.reshape(len(fr), -1)], axis=1)
-        noise = float(np.sqrt(np.nanmean((raw - filt) ** 2)))
-        val0 = validate_trial(fr, base, plates).summary
-        entry = {"rate_hz": rate, "frames": len(fr), "compared_rows": [int(rows[0]),
-                                                                       int(rows[-1])],
-                 "second_stride_rows": [int(rows2[0]), int(rows2[-1])],
-                 "marker_residual_rms_m": noise, "zero_phase_vs_plates": plates_summary(val0),
-                 "points": []}
-        for est in estimators:
-            cfg = with_estimator(base, est)
-            for ms in REAL_LAGS_MS:
-                lag = int(round(ms * rate / 1000.0))
-                res = run_batch(fr, cfg.with_lag(lag), pack_cycle=False)
-                e = errors(ref, signals_of(res), rows)
-                e2 = errors(ref, signals_of(res), rows2)
-                nopack = run_batch(fr, cfg.with_lag(lag).with_pack(None), pack_cycle=False)
-                val = validate_trial(fr, base, plates, result=nopack).summary
-                entry["points"].append({"estimator": est, "lag_frames": lag,
-                                        "lag_ms": lag * 1000.0 / rate, "errors": e,
-                                        "errors_second_stride": e2,
-                                        "vs_plates": plates_summary(val)})
-            # the biofeedback configuration: 50 ms with predicted gait events
-            lag = int(round(BIOFEEDBACK_MS * rate / 1000.0))
-            pc = with_gait(cfg, predict_frames=1).with_lag(lag)
-            res = run_batch(fr, pc, pack_cycle=False)
-            nopack = run_batch(fr, pc.with_pack(None), pack_cycle=False)
-            val = validate_trial(fr, base, plates, result=nopack).summary
-            entry["biofeedback"] = entry.get("biofeedback", []) + [{
-                "estimator": est, "lag_frames": lag, "lag_ms": lag * 1000.0 / rate,
-                "predict_frames": 1, "errors": errors(ref, signals_of(res), rows),
-                "errors_second_stride": errors(ref, signals_of(res), rows2),
-                "vs_plates": plates_summary(val), "gait_stats": res.report.stats.get("gait")}]
-        out["rates"].append(entry)
-    out["walking5_marker_residual_rms_m"] = walking5_residual()
+    data = U.REPO.parent / "shared" / "data"
+    out = {}
+    g = data / "gait2354"
+    if (g / "subject01_walk1.trc").is_file():
+        tr = load_trial(g / "subject01_walk1.trc", U.REPO / "config" / "markers_gait2354.yaml",
+                        static=g / "subject01_static.trc")
+        out["gait2354"] = (tr, measured_plates(tr, g / "subject01_walk1_grf.mot"))
+    w = data / "c3d" / "walking5.c3d"
+    if w.is_file():
+        tr = load_trial(w, U.REPO / "config" / "markers_walking5.yaml")
+        out["walking5"] = (tr, measured_plates(tr))     # the C3D's own plates
     return out
 
 
-def walking5_residual():
-    """RMS residual of walking5.c3d's raw endpoints about their 6 Hz zero-phase result (250 Hz)
-    or None when the file is absent: the second trial the Kalman noise default is set from."""
-    from loadcarriage_ros.core.kinematics import segment_states
+def trial_rates(native: float, rates) -> list:
+    """The rates a recorded trial is run at: each of ``rates`` not above its native rate
+    (resampled by bench/_util.resample), plus the native rate itself."""
+    out = [r for r in rates if r <= native * (1 + 1e-6)]
+    if not any(abs(r - native) < 1e-6 * native for r in out):
+        out.append(native)
+    return sorted(out)
+
+
+def real_trial(estimators, rates) -> dict:
+    """Every shared recorded trial with plates (not looped; gait2354 treadmill at 60 Hz and
+    resampled to 120 Hz, walking5 overground at 250 Hz and resampled to 120 and 60 Hz): each
+    estimator at 50/100/200 ms against the zero-phase result and against the force plates."""
     from loadcarriage_ros.core.pipeline import load_config
-    from loadcarriage_ros.io.trial import load_trial
-    path = U.REPO.parent / "shared" / "data" / "c3d" / "walking5.c3d"
-    if not path.is_file():
-        return None
-    tr = load_trial(path, U.REPO / "config" / "markers_walking5.yaml")
-    fr = tr.frames
-    cfg = load_config(body_mass=tr.body_mass)
-    st = segment_states(fr, cfg.body.com_fractions(fr.names), rate_hz=fr.rate)
-    raw = np.concatenate([fr.proximal.reshape(len(fr), -1), fr.distal.reshape(len(fr), -1)], 1)
-    fil = np.concatenate([st.proximal.reshape(len(fr), -1), st.distal.reshape(len(fr), -1)], 1)
-    return float(np.sqrt(np.nanmean((raw - fil) ** 2)))
+    trials = shared_trials()
+    if not trials:
+        return {"skipped": "no shared trial found under ../shared/data"}
+    out = {"trials": {}}
+    for name, (trial, plates) in trials.items():
+        base = load_config(body_mass=trial.body_mass)
+        entries = []
+        for rate in trial_rates(float(trial.frames.rate), rates):
+            fr = (trial.frames if abs(rate - trial.frames.rate) < 1e-6 * rate
+                  else U.resample(trial.frames, rate))
+            entries.append(real_entry(fr, rate, base, plates, estimators))
+        out["trials"][name] = {"native_rate_hz": float(trial.frames.rate),
+                               "duration_s": float(trial.frames.t[-1] - trial.frames.t[0]),
+                               "rates": entries}
+    # the pre-issue-18 key (gait2354 only), kept for readers of older results
+    if "gait2354" in out["trials"]:
+        out["rates"] = out["trials"]["gait2354"]["rates"]
+    return out
+
+
+def real_entry(fr, rate, base, plates, estimators) -> dict:
+    """One recorded trial at one rate: every estimator at REAL_LAGS_MS and the biofeedback
+    configuration, against the zero-phase result (same streaming contact rule) and the plates."""
+    from dataclasses import replace
+    from loadcarriage_ros.core.gait import contact_state
+    from loadcarriage_ros.core.kinematics import segment_states
+    from loadcarriage_ros.core.pipeline import finish_batch, prepare_batch, run_batch
+    from loadcarriage_ros.validation import validate_trial
+    # reference: zero-phase kinematics with the streaming contact rule (double supports
+    # predicted from earlier ones), so that the difference is the estimator's alone (with
+    # hindsight double supports the 2.5 s trial's first steps differ by ~7 % whatever the
+    # estimator: the first-steps prediction, not the kinematics)
+    zcfg = base.with_lag(None)
+    inp = prepare_batch(fr, zcfg)
+    inp = replace(inp, predict=True, contact=contact_state(inp.events, inp.states.t,
+                                                           predict=True,
+                                                           **zcfg.contact_params))
+    zp = finish_batch(inp, zcfg, pack_cycle=False)
+    t = zp.t - zp.t[0]
+    rows = np.flatnonzero((t >= 0.5) & (t <= t[-1] - 0.3))
+    # rows where the predictive estimator has its whole stride range of history (none in a
+    # trial shorter than that range plus 0.3 s)
+    pp = with_estimator(base, "predictive").estimator_params
+    hist = pp["predict_max_stride_s"] + pp["predict_match_s"]
+    rows2 = np.flatnonzero((t >= hist) & (t <= t[-1] - 0.3))
+    ref = signals_of(zp)
+    # marker noise: raw endpoints about their zero-phase result
+    raw = np.concatenate([fr.proximal.reshape(len(fr), -1), fr.distal.reshape(len(fr), -1)],
+                         axis=1)
+    st = segment_states(fr, base.body.com_fractions(fr.names), rate_hz=rate)
+    filt = np.concatenate([st.proximal.reshape(len(fr), -1),
+                           st.distal.reshape(len(fr), -1)], axis=1)
+    noise = float(np.sqrt(np.nanmean((raw - filt) ** 2)))
+    val0 = validate_trial(fr, base, plates).summary
+
+    def both(res):
+        sig = signals_of(res)
+        return errors(ref, sig, rows), (errors(ref, sig, rows2) if rows2.size else None)
+
+    entry = {"rate_hz": rate, "frames": len(fr), "compared_rows": [int(rows[0]), int(rows[-1])],
+             "second_stride_rows": [int(rows2[0]), int(rows2[-1])] if rows2.size else None,
+             "marker_residual_rms_m": noise, "zero_phase_vs_plates": plates_summary(val0),
+             "points": [], "biofeedback": []}
+    for est in estimators:
+        cfg = with_estimator(base, est)
+        for ms in REAL_LAGS_MS:
+            lag = int(round(ms * rate / 1000.0))
+            e, e2 = both(run_batch(fr, cfg.with_lag(lag), pack_cycle=False))
+            nopack = run_batch(fr, cfg.with_lag(lag).with_pack(None), pack_cycle=False)
+            val = validate_trial(fr, base, plates, result=nopack).summary
+            entry["points"].append({"estimator": est, "lag_frames": lag,
+                                    "lag_ms": lag * 1000.0 / rate, "errors": e,
+                                    "errors_second_stride": e2,
+                                    "vs_plates": plates_summary(val)})
+        # the biofeedback configuration: 50 ms with predicted gait events
+        lag = int(round(BIOFEEDBACK_MS * rate / 1000.0))
+        pc = with_gait(cfg, predict_frames=1).with_lag(lag)
+        res = run_batch(fr, pc, pack_cycle=False)
+        e, e2 = both(res)
+        nopack = run_batch(fr, pc.with_pack(None), pack_cycle=False)
+        val = validate_trial(fr, base, plates, result=nopack).summary
+        entry["biofeedback"].append({
+            "estimator": est, "lag_frames": lag, "lag_ms": lag * 1000.0 / rate,
+            "predict_frames": 1, "errors": e, "errors_second_stride": e2,
+            "vs_plates": plates_summary(val), "gait_stats": res.report.stats.get("gait")})
+    return entry
 
 
 def signals_of(res) -> dict:
@@ -309,6 +368,22 @@ def per_frame_cost(frames, cfg, estimators, rate: float = 120.0, lag_ms: float =
             "ratio_to_butterworth": {e: (v / base if base else None) for e, v in med.items()}}
 
 
+def print_real(name: str, r: dict) -> None:
+    def fmt(e):
+        return "-" if e is None else " / ".join(f"{e[g]['mean_pct']:.2f}" for g in e)
+    print(f"recorded {name} {r['rate_hz']:.0f} Hz: marker residual "
+          f"{1000 * r['marker_residual_rms_m']:.2f} mm; zero-phase vs plates total vertical "
+          f"{r['zero_phase_vs_plates']['total_vertical_bw_pct']:.2f}% BW", flush=True)
+    for p in r["points"] + [dict(b, estimator=b["estimator"] + " +events")
+                            for b in r["biofeedback"]]:
+        v = p["vs_plates"]
+        print(f"  {p['estimator']:18s} lag {p['lag_ms']:6.1f} ms: vs zero-phase ground / moments"
+              f" / pack {fmt(p['errors'])} (second stride {fmt(p['errors_second_stride'])}); vs "
+              f"plates total vertical {v['total_vertical_bw_pct']:.2f}% BW, foot vertical "
+              f"{v['foot_vertical_bw_pct']:.2f}% BW, foot AP {v['foot_ap_bw_pct']:.2f}% BW",
+              flush=True)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=str(U.REPO / "bench" / "_parts" / "accuracy.json"))
@@ -319,6 +394,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-real", action="store_true", help="skip the recorded-trial part")
     ap.add_argument("--no-curves", action="store_true", help="only the recorded-trial part")
     ap.add_argument("--no-cost", action="store_true", help="skip the per-frame cost part")
+    ap.add_argument("--spliced", action="store_true",
+                    help="also the curves on the loop as spliced (join mismatch kept)")
     ap.add_argument("--set", type=section_key_value, action="append", default=[], metavar="SECTION.KEY=VALUE",
                     help="pipeline override, e.g. kinematics.kalman_order=3")
     args = ap.parse_args(argv)
@@ -339,7 +416,20 @@ def main(argv=None) -> int:
                 print(f"{est:11s} {rate:5.0f} Hz lag {p['lag_ms']:6.1f} ms: ground "
                       f"{e['ground']['mean_pct']:.2f}%  moments {e['moments']['mean_pct']:.2f}%"
                       f"  pack {e['pack']['mean_pct']:.2f}%", flush=True)
-            print(f"{est}: recommended at {rate:.0f} Hz: {c['recommended']}", flush=True)
+            print(f"{est}: recommended at {rate:.0f} Hz: {c['recommended']}; loop join "
+                  f"mismatch removed: {c['join']}", flush=True)
+    if args.spliced and not args.no_curves:
+        doc["curves_spliced"] = []
+        for est in estimators:
+            c = curve(frames, cfg, 120.0, args.loop, args.skip_cycles, est, seamless=False)
+            doc["curves_spliced"].append(c)
+            for p in c["points"]:
+                if p["lag_ms"] in (50.0, 100.0, 200.0):
+                    e = p["errors"]
+                    print(f"spliced loop {est:11s} 120 Hz lag {p['lag_ms']:6.1f} ms: ground "
+                          f"{e['ground']['mean_pct']:.2f}%  moments "
+                          f"{e['moments']['mean_pct']:.2f}%  pack {e['pack']['mean_pct']:.2f}%",
+                          flush=True)
     if not args.no_curves:
         doc["biofeedback_looped"] = []
         for rate in rates:
@@ -358,30 +448,9 @@ def main(argv=None) -> int:
                           for e, v in doc["cost"]["us_per_frame"].items()), flush=True)
     if not args.no_real:
         doc["real"] = real_trial(estimators, rates)
-        w5 = doc["real"].get("walking5_marker_residual_rms_m")
-        if w5 is not None:
-            print(f"walking5.c3d (250 Hz): marker residual {1000 * w5:.2f} mm", flush=True)
-        for r in doc["real"].get("rates", []):
-            print(f"recorded trial {r['rate_hz']:.0f} Hz: marker residual "
-                  f"{1000 * r['marker_residual_rms_m']:.2f} mm; zero-phase vs plates "
-                  f"{r['zero_phase_vs_plates']}", flush=True)
-            for p in r["points"]:
-                e, e2, v = p["errors"], p["errors_second_stride"], p["vs_plates"]
-                print(f"  {p['estimator']:11s} lag {p['lag_ms']:6.1f} ms: vs zero-phase ground "
-                      f"{e['ground']['mean_pct']:.2f}% moments {e['moments']['mean_pct']:.2f}% "
-                      f"pack {e['pack']['mean_pct']:.2f}% (second stride "
-                      f"{e2['ground']['mean_pct']:.2f} / {e2['moments']['mean_pct']:.2f} / "
-                      f"{e2['pack']['mean_pct']:.2f}); vs plates total vertical "
-                      f"{v['total_vertical_bw_pct']:.2f}% BW, foot vertical "
-                      f"{v['foot_vertical_bw_pct']:.2f}% BW, foot AP {v['foot_ap_bw_pct']:.2f}% BW",
-                      flush=True)
-            for p in r.get("biofeedback", []):
-                e, e2, v = p["errors"], p["errors_second_stride"], p["vs_plates"]
-                print(f"  biofeedback {p['estimator']:11s} {p['lag_ms']:.1f} ms + predicted "
-                      f"events: " + " / ".join(f"{e[g]['mean_pct']:.2f}" for g in e)
-                      + " (second stride " + " / ".join(f"{e2[g]['mean_pct']:.2f}" for g in e2)
-                      + f"); vs plates total vertical {v['total_vertical_bw_pct']:.2f}% BW; "
-                      f"gait {p['gait_stats']}", flush=True)
+        for name, tr in doc["real"].get("trials", {}).items():
+            for r in tr["rates"]:
+                print_real(name, r)
     doc["elapsed_s"] = time.monotonic() - t0
     U.write_json(args.out, doc)
     print(f"wrote {args.out}")

@@ -8,7 +8,8 @@ Reads the output of bench_accuracy.py (nothing is recomputed): per group (ground
 joint moments, pack force) the mean RMS error against the zero-phase result, % of range, against
 the algorithmic lag in ms; solid lines 120 Hz, dashed 60 Hz; the issue-18 targets at 50 ms
 (ground 1.2 %, moments 4.3 %, pack 2.4 %) as crosses. Top: the looped cycle (every lag);
-bottom: the recorded trial's second stride (50, 100, 200 ms), where strides differ.
+bottom: every shared recorded trial at 120 Hz (50, 100, 200 ms; rows 0.5 s .. end - 0.3 s),
+where strides differ.
 """
 
 from __future__ import annotations
@@ -32,7 +33,10 @@ def main(argv=None) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     doc = json.loads(Path(args.json).read_text())
-    real = doc.get("real", {}).get("rates", [])
+    trials = doc.get("real", {}).get("trials") or {}
+    # recorded trials at 120 Hz (native or resampled): one line style per trial
+    real = [(name, r) for name, tr in trials.items() for r in tr["rates"]
+            if abs(r["rate_hz"] - 120.0) < 1e-6]
     nrow = 2 if real else 1
     fig, axs = plt.subplots(nrow, 3, figsize=(13, 4.2 * nrow), sharex=True, squeeze=False)
     axes = axs[0]
@@ -50,28 +54,28 @@ def main(argv=None) -> int:
         ax.set_title(TITLES[g])
         ax.set_xlabel("algorithmic lag (ms)")
         ax.grid(True, which="both", alpha=0.3)
-    axes[0].set_ylabel("looped cycle (exactly periodic):\nRMS error vs zero-phase (% of range)")
+    axes[0].set_ylabel("looped cycle (seamless, periodic):\nRMS error vs zero-phase (% of range)")
     axes[2].legend(fontsize=8)
     if real:
         for ax, g in zip(axs[1], ("ground", "moments", "pack")):
-            for r in real:
+            for i, (name, r) in enumerate(real):
                 for est in COLORS:
                     pts = [p for p in r["points"] if p["estimator"] == est]
                     if not pts:
                         continue
-                    style = "-" if r["rate_hz"] > 100 else "--"
+                    style = ("-", ":", "-.")[i % 3]
                     ax.plot([p["lag_ms"] for p in pts],
-                            [p["errors_second_stride"][g]["mean_pct"] for p in pts], style,
-                            color=COLORS[est], marker="o" if style == "-" else None,
-                            label=f"{est} {r['rate_hz']:.0f} Hz")
+                            [p["errors"][g]["mean_pct"] for p in pts], style,
+                            color=COLORS[est], marker="o", label=f"{est}, {name}")
             ax.plot([50], [TARGETS_50MS[g]], "kx", ms=10, mew=2)
             ax.axvline(75, color="0.7", lw=0.8)
             ax.set_yscale("log")
             ax.set_xlabel("algorithmic lag (ms)")
             ax.grid(True, which="both", alpha=0.3)
-        axs[1][0].set_ylabel("recorded trial, second stride:\nRMS error vs zero-phase (% of range)")
+        axs[1][0].set_ylabel("recorded trials at 120 Hz:\nRMS error vs zero-phase (% of range)")
         axs[1][2].legend(fontsize=8)
-    fig.suptitle("Streaming vs offline, gait2354 (bench/bench_accuracy.py); grey line: 75 ms")
+    fig.suptitle("Streaming vs offline zero-phase (bench/bench_accuracy.py): top gait2354 cycle "
+                 "looped, bottom the recorded trials; grey line: 75 ms")
     fig.tight_layout()
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -38,7 +38,7 @@ PARTS = {
 QUICK = {
     "core": ["--batch-frames", "5000", "--id-frames", "1500", "--stream-frames", "1500",
              "--repeats", "3", "--profile-frames", "800"],
-    "accuracy": ["--loop", "6"],
+    "accuracy": ["--loop", "6", "--spliced"],
     "graph": ["--loop", "4", "--repeats", "1", "--profile-loop", "2"],
     "latency": ["--cycles", "3", "--repeats", "1"],
     "optimize": ["--trials", "4", "--popsize", "8", "--maxiter", "20"],
@@ -247,31 +247,31 @@ def table(doc: dict) -> str:
                        + ("none in range" if r is None else
                           f"{r['lag_frames']} frames = {r['lag_ms']:.1f} ms"))
     real = acc.get("real", {})
-    if real.get("rates"):
+    trials = real.get("trials") or ({"gait2354": {"rates": real["rates"]}} if real.get("rates")
+                                    else {})
+    for name, tr in trials.items():
         out.append("")
-        out.append("Recorded gait2354 trial (2.5 s, not looped): RMS error vs its zero-phase "
+        dur = f"{tr['duration_s']:.1f} s, " if "duration_s" in tr else ""
+        out.append(f"Recorded {name} trial ({dur}not looped): RMS error vs its zero-phase "
                    "kinematics with the same streaming contact rule, % of range, ground / "
-                   "moments / pack (rows 0.5 s .. end - 0.3 s; in brackets the second stride, "
-                   "where the predictive estimator has a stride of history), and total vertical "
-                   "ground force vs the force plates, RMSE % body weight")
+                   "moments / pack (rows 0.5 s .. end - 0.3 s; then the rows after the "
+                   "predictive estimator has its whole stride range of history, - when the trial "
+                   "is too short), and total vertical ground force vs the force plates, RMSE % "
+                   "body weight")
         out.append("")
-        out.append("| rate | estimator | lag (ms) | vs zero-phase | second stride | vs plates |")
+        out.append("| rate | estimator | lag (ms) | vs zero-phase | with stride history | "
+                   "vs plates |")
         out.append("| --- | --- | --- | --- | --- | --- |")
-        for r in real["rates"]:
+
+        def cells(e):
+            return "-" if e is None else " / ".join(f"{e[g]['mean_pct']:.2f}" for g in e)
+        for r in tr["rates"]:
             zpv = r["zero_phase_vs_plates"]["total_vertical_bw_pct"]
             out.append(f"| {r['rate_hz']:.0f} Hz | zero-phase | - | - | - | {zpv:.2f} |")
-            for p in r["points"]:
-                e, e2 = p["errors"], p["errors_second_stride"]
+            for p in r["points"] + [dict(q, estimator=q["estimator"] + " + predicted events")
+                                    for q in r.get("biofeedback", [])]:
                 out.append(f"| {r['rate_hz']:.0f} Hz | {p['estimator']} | {p['lag_ms']:.0f} | "
-                           + " / ".join(f"{e[g]['mean_pct']:.2f}" for g in e) + " | "
-                           + " / ".join(f"{e2[g]['mean_pct']:.2f}" for g in e2) + " | "
-                           f"{p['vs_plates']['total_vertical_bw_pct']:.2f} |")
-            for p in r.get("biofeedback", []):
-                e, e2 = p["errors"], p["errors_second_stride"]
-                out.append(f"| {r['rate_hz']:.0f} Hz | {p['estimator']} + predicted events | "
-                           f"{p['lag_ms']:.0f} | "
-                           + " / ".join(f"{e[g]['mean_pct']:.2f}" for g in e) + " | "
-                           + " / ".join(f"{e2[g]['mean_pct']:.2f}" for g in e2) + " | "
+                           f"{cells(p['errors'])} | {cells(p['errors_second_stride'])} | "
                            f"{p['vs_plates']['total_vertical_bw_pct']:.2f} |")
     if acc.get("biofeedback_looped"):
         out.append("")
