@@ -53,15 +53,24 @@ REF_MS = 300.0
 TOL_PP = 1.0
 
 
-def batch_signals(lf, cfg):
-    from loadcarriage_ros.core.pipeline import run_batch
-    b = run_batch(lf, cfg.with_lag(None))
-    # the pack's row of every trial frame: pack.frame holds the trial frames its rows cover
-    # (since issue 16 every frame, the steady cycle only initialising it; before, the cycle's)
-    pf = b.pack.wrench.force[b.pack_rows - int(b.pack.frame[0])]
-    gf = b.id.ground_force
-    return b, {"ground": np.concatenate([gf[:, 0, :], gf[:, 1, :]], axis=1),
-               "moments": b.id.joint_moment, "pack": pf}
+def zero_phase_reference(fr, cfg):
+    """The offline result every estimator is judged against: zero-phase (filtfilt) kinematics
+    with the *streaming* contact rule (double supports predicted from earlier ones, as the
+    streaming pipeline does) and the pack started from rest, so that the difference is the
+    kinematics estimator's alone. (With hindsight double supports the difference at a long lag
+    is the first-steps / double-support prediction, the same for every estimator: on the looped
+    cycle at 120 Hz 1.1 % of the ground reactions' range at 300 ms, concentrated in the double
+    supports.) Returns (batch result, signals)."""
+    from dataclasses import replace
+    from loadcarriage_ros.core.gait import contact_state
+    from loadcarriage_ros.core.pipeline import finish_batch, prepare_batch
+    zcfg = cfg.with_lag(None)
+    inp = prepare_batch(fr, zcfg)
+    inp = replace(inp, predict=True, contact=contact_state(inp.events, inp.states.t,
+                                                           predict=True,
+                                                           **zcfg.contact_params))
+    zp = finish_batch(inp, zcfg, pack_cycle=False)
+    return zp, signals_of(zp)
 
 
 def with_estimator(cfg, estimator):
@@ -147,7 +156,7 @@ def looped_cycle(frames, cfg, rate: float, loop: int, seamless: bool = True):
 def curve(frames, cfg, rate: float, loop: int, skip_cycles: int, estimator: str,
           seamless: bool = True) -> dict:
     lf, i0, i1, info = looped_cycle(frames, cfg, rate, loop, seamless)
-    b, ref = batch_signals(lf, cfg)
+    b, ref = zero_phase_reference(lf, cfg)
     cfg = with_estimator(cfg, estimator)
     period = i1 - i0
     a, z = skip_cycles * period, len(lf) - period
@@ -190,7 +199,7 @@ def biofeedback_looped(frames, cfg, rate: float, loop: int, skip_cycles: int, es
     """Each estimator at 50 ms with predicted gait events (gait.predict_frames = 1: no
     confirmation delay, so 50 ms is the whole algorithmic lag of the joint loads), looped cycle."""
     lf, i0, i1, _ = looped_cycle(frames, cfg, rate, loop)
-    b, ref = batch_signals(lf, cfg)
+    b, ref = zero_phase_reference(lf, cfg)
     period = i1 - i0
     rows = np.arange(skip_cycles * period, len(lf) - period)
     lag = int(round(BIOFEEDBACK_MS * rate / 1000.0))
@@ -260,21 +269,10 @@ def real_trial(estimators, rates) -> dict:
 def real_entry(fr, rate, base, plates, estimators) -> dict:
     """One recorded trial at one rate: every estimator at REAL_LAGS_MS and the biofeedback
     configuration, against the zero-phase result (same streaming contact rule) and the plates."""
-    from dataclasses import replace
-    from loadcarriage_ros.core.gait import contact_state
     from loadcarriage_ros.core.kinematics import segment_states
-    from loadcarriage_ros.core.pipeline import finish_batch, prepare_batch, run_batch
+    from loadcarriage_ros.core.pipeline import run_batch
     from loadcarriage_ros.validation import validate_trial
-    # reference: zero-phase kinematics with the streaming contact rule (double supports
-    # predicted from earlier ones), so that the difference is the estimator's alone (with
-    # hindsight double supports the 2.5 s trial's first steps differ by ~7 % whatever the
-    # estimator: the first-steps prediction, not the kinematics)
-    zcfg = base.with_lag(None)
-    inp = prepare_batch(fr, zcfg)
-    inp = replace(inp, predict=True, contact=contact_state(inp.events, inp.states.t,
-                                                           predict=True,
-                                                           **zcfg.contact_params))
-    zp = finish_batch(inp, zcfg, pack_cycle=False)
+    zp, ref = zero_phase_reference(fr, base)
     t = zp.t - zp.t[0]
     rows = np.flatnonzero((t >= 0.5) & (t <= t[-1] - 0.3))
     # rows where the predictive estimator has its whole stride range of history (none in a
@@ -282,7 +280,6 @@ def real_entry(fr, rate, base, plates, estimators) -> dict:
     pp = with_estimator(base, "predictive").estimator_params
     hist = pp["predict_max_stride_s"] + pp["predict_match_s"]
     rows2 = np.flatnonzero((t >= hist) & (t <= t[-1] - 0.3))
-    ref = signals_of(zp)
     # marker noise: raw endpoints about their zero-phase result
     raw = np.concatenate([fr.proximal.reshape(len(fr), -1), fr.distal.reshape(len(fr), -1)],
                          axis=1)
@@ -323,6 +320,144 @@ def real_entry(fr, rate, base, plates, estimators) -> dict:
             "predict_frames": 1, "errors": e, "errors_second_stride": e2,
             "vs_plates": plates_summary(val), "gait_stats": res.report.stats.get("gait")})
     return entry
+
+
+LIMIT_LAGS_MS = (50.0, 100.0, 200.0)
+FIR_TAPS = 48
+
+
+def _pct(est, ref) -> float:
+    """RMS error as % of the reference's range, mean over columns (2-D arrays)."""
+    return float(np.mean(100.0 * np.sqrt(np.mean((est - ref) ** 2, axis=0)) / np.ptp(ref, axis=0)))
+
+
+def kernel_tails(rate: float, cutoff_hz: float = 6.0, order: int = 4) -> dict:
+    """How far the zero-phase filter reaches into the future: the impulse response h of the
+    4th-order Butterworth run forward and backward (|H|^2, 8th-power), and its acceleration
+    kernel (h through the 5-point second-difference stencil of kinematics._derive); for each lag
+    the fraction of sum |h| lying beyond +lag (the samples a causal estimator at that lag has not
+    seen and must predict), and the same for the acceleration kernel."""
+    from loadcarriage_ros.core import kinematics as K
+    b, a = K.butter_coefficients(rate, cutoff_hz, order)
+    n = int(4 * rate) | 1
+    imp = np.zeros((n, 1))
+    imp[n // 2] = 1.0
+    h = K.zero_phase_filter(imp, b, a, K.edge_frames(rate, cutoff_hz, order))[:, 0]
+    acc = np.zeros_like(h)
+    acc[2:-2] = sum(c * h[k:n - 4 + k] for k, c in enumerate(K._D2))
+    m = np.arange(n) - n // 2
+    out = {"rate_hz": rate, "edge_frames": K.edge_frames(rate, cutoff_hz, order), "lags": []}
+    for ms in LIMIT_LAGS_MS:
+        L = int(round(ms * rate / 1000.0))
+        out["lags"].append({"lag_ms": ms, "lag_frames": L,
+                            "position_beyond_pct": float(100 * np.abs(h[m > L]).sum()
+                                                         / np.abs(h).sum()),
+                            "acceleration_beyond_pct": float(100 * np.abs(acc[m > L]).sum()
+                                                             / np.abs(acc).sum())})
+    return out
+
+
+def lag_limits(estimators, rate: float = 120.0) -> dict:
+    """Why a short lag costs what it costs (docs/benchmarks.md), on every shared recorded trial
+    at ``rate`` (segment kinematics, the input of the inverse dynamics; rows 0.5 s .. end - 0.3 s):
+
+    * ``acc_change_pct``: RMS of a(t + lag) - a(t) - lag * a'(t) of the zero-phase segment COM
+      accelerations (% of range): how much gait's accelerations change over the horizon beyond
+      a linear extrapolation of their exact current value and slope.
+    * ``estimators``: each estimator's COM-acceleration and whole-body COM-acceleration error
+      (mass-weighted over the tracked segments: what the ground reactions see) vs zero-phase,
+      and its two parts: the estimator run on the zero-phase result itself (``smooth``: the
+      lag's share, the smooth walking it cannot yet see) and on the residual the zero-phase
+      filter removes (``residual``: marker noise and motion above the cut-off). For a linear
+      estimator (all but ``predictive``) the error is exactly the sum of the two.
+    * ``best_fir``: the best linear fixed-lag filter of that lag, FIR_TAPS taps shared by all
+      coordinates, fit by least squares to this very trial's zero-phase result (in-sample: an
+      optimistic floor for any linear estimator), and the same filter fit to the *other* trial
+      (out-of-sample: what such a fit is worth on new walking).
+    """
+    from loadcarriage_ros.core.kinematics import segment_states
+    from loadcarriage_ros.core.pipeline import load_config
+    from loadcarriage_ros.core.types import SegmentFrames
+    trials = shared_trials()
+    prep = {}
+    for name, (tr, _) in trials.items():
+        fr = U.resample(tr.frames, rate)
+        cfg = load_config(body_mass=tr.body_mass)
+        cf = cfg.body.com_fractions(fr.names)
+        mass = np.array([cfg.body.mass(s) for s in fr.names])
+        t = fr.t - fr.t[0]
+        rows = np.flatnonzero((t >= 0.5) & (t <= t[-1] - 0.3))
+        ref = segment_states(fr, cf, rate_hz=rate)
+        raw = np.concatenate([fr.proximal.reshape(len(fr), -1), fr.distal.reshape(len(fr), -1)],
+                             axis=1)
+        fil = np.concatenate([ref.proximal.reshape(len(fr), -1),
+                              ref.distal.reshape(len(fr), -1)], axis=1)
+        noise = float(np.sqrt(np.mean((raw - fil) ** 2)))
+        prep[name] = (fr, cf, mass, rows, ref, noise)
+    wb = lambda acc, mass: np.einsum("nsk,s->nk", acc, mass) / mass.sum()  # noqa: E731
+    out = {"rate_hz": rate, "fir_taps": FIR_TAPS, "kernel": kernel_tails(rate), "trials": {}}
+    fits = {}
+    for name, (fr, cf, mass, rows, ref, noise) in prep.items():
+        n = len(fr)
+        a_ref = ref.com_acc.reshape(n, -1)
+        jerk = np.gradient(a_ref, 1.0 / rate, axis=0)
+        entry = {"marker_residual_rms_m": noise, "lags": []}
+        # the two inputs the error splits into (exactly, for a linear estimator): the smooth part
+        # (the zero-phase result itself) and the residual the zero-phase filter removes (marker
+        # noise and motion above the cut-off), each run through the estimator
+        parts = {}
+        for part, (pp, dd) in {"smooth": (ref.proximal, ref.distal),
+                               "residual": (fr.proximal - ref.proximal + fr.proximal[:1],
+                                            fr.distal - ref.distal + fr.distal[:1])}.items():
+            f = SegmentFrames(t=fr.t, names=fr.names, proximal=pp, distal=dd, floor_y=fr.floor_y)
+            parts[part] = (f, segment_states(f, cf, rate_hz=rate))
+        for ms in LIMIT_LAGS_MS:
+            L = int(round(ms * rate / 1000.0))
+            r = rows[rows + L < n]
+            change = a_ref[r + L] - a_ref[r] - (L / rate) * jerk[r]
+            row = {"lag_ms": ms, "lag_frames": L,
+                   "acc_change_pct": float(np.mean(100 * np.sqrt(np.mean(change ** 2, axis=0))
+                                                   / np.ptp(a_ref[rows], axis=0))),
+                   "estimators": {}}
+            for est in estimators:
+                st = segment_states(fr, cf, rate_hz=rate, lag=L, estimator=est)
+                body_ref = wb(ref.com_acc, mass)[rows]
+                e = {"com_acc_pct": _pct(st.com_acc.reshape(n, -1)[rows], a_ref[rows]),
+                     "body_acc_pct": _pct(wb(st.com_acc, mass)[rows], body_ref)}
+                for part, (f, zp) in parts.items():
+                    sp = segment_states(f, cf, rate_hz=rate, lag=L, estimator=est)
+                    d = sp.com_acc - zp.com_acc
+                    e[f"com_acc_{part}_pct"] = _pct(d.reshape(n, -1)[rows] + a_ref[rows],
+                                                    a_ref[rows])
+                    e[f"body_acc_{part}_pct"] = _pct(wb(d, mass)[rows] + body_ref, body_ref)
+                row["estimators"][est] = e
+            # best FIR: COM coordinates from their last FIR_TAPS raw samples
+            x = (fr.proximal + cf[None, :, None] * (fr.distal - fr.proximal)).reshape(n, -1)
+            r = rows[(rows - FIR_TAPS + 1 + L >= 0) & (rows + L < n)]
+            X = np.stack([x[r + L - i] for i in range(FIR_TAPS)], axis=-1)     # (R, C, taps)
+            fits[(name, L)] = (X, a_ref[r])
+            w, *_ = np.linalg.lstsq(X.reshape(-1, FIR_TAPS), a_ref[r].reshape(-1), rcond=None)
+            row["best_fir_in_sample_com_acc_pct"] = _pct((X.reshape(-1, FIR_TAPS) @ w).reshape(
+                a_ref[r].shape), a_ref[r])
+            row["_w"] = w
+            entry["lags"].append(row)
+        out["trials"][name] = entry
+    # out-of-sample: each trial's filter applied to the other trial
+    names = list(out["trials"])
+    for name in names:
+        for row in out["trials"][name]["lags"]:
+            others = [o for o in names if o != name]
+            if others:
+                w = next(q["_w"] for q in out["trials"][others[0]]["lags"]
+                         if q["lag_frames"] == row["lag_frames"])
+                X, y = fits[(name, row["lag_frames"])]
+                row["best_fir_other_trial_com_acc_pct"] = _pct(
+                    (X.reshape(-1, FIR_TAPS) @ w).reshape(y.shape), y)
+                row["best_fir_other_trial"] = others[0]
+    for name in names:
+        for row in out["trials"][name]["lags"]:
+            row.pop("_w")
+    return out
 
 
 def signals_of(res) -> dict:
@@ -368,6 +503,24 @@ def per_frame_cost(frames, cfg, estimators, rate: float = 120.0, lag_ms: float =
             "ratio_to_butterworth": {e: (v / base if base else None) for e, v in med.items()}}
 
 
+def print_limits(d: dict) -> None:
+    for k in d["kernel"]["lags"]:
+        print(f"zero-phase kernel beyond +{k['lag_ms']:.0f} ms: {k['position_beyond_pct']:.1f} % "
+              f"of |h| (position), {k['acceleration_beyond_pct']:.1f} % (acceleration)", flush=True)
+    for name, tr in d["trials"].items():
+        for r in tr["lags"]:
+            print(f"{name} {d['rate_hz']:.0f} Hz lag {r['lag_ms']:.0f} ms: acceleration change "
+                  f"beyond linear extrapolation {r['acc_change_pct']:.1f} %; best FIR in-sample "
+                  f"{r['best_fir_in_sample_com_acc_pct']:.2f} %, fit to "
+                  f"{r.get('best_fir_other_trial')} {r.get('best_fir_other_trial_com_acc_pct', 0):.2f} %"
+                  , flush=True)
+            for e, v in r["estimators"].items():
+                print(f"   {e:11s} COM acc {v['com_acc_pct']:.2f} % (smooth part "
+                      f"{v['com_acc_smooth_pct']:.2f}, residual part {v['com_acc_residual_pct']:.2f});"
+                      f" body COM acc {v['body_acc_pct']:.2f} % ({v['body_acc_smooth_pct']:.2f}, "
+                      f"{v['body_acc_residual_pct']:.2f})", flush=True)
+
+
 def print_real(name: str, r: dict) -> None:
     def fmt(e):
         return "-" if e is None else " / ".join(f"{e[g]['mean_pct']:.2f}" for g in e)
@@ -394,6 +547,7 @@ def main(argv=None) -> int:
     ap.add_argument("--no-real", action="store_true", help="skip the recorded-trial part")
     ap.add_argument("--no-curves", action="store_true", help="only the recorded-trial part")
     ap.add_argument("--no-cost", action="store_true", help="skip the per-frame cost part")
+    ap.add_argument("--no-limits", action="store_true", help="skip the lag-limits part")
     ap.add_argument("--spliced", action="store_true",
                     help="also the curves on the loop as spliced (join mismatch kept)")
     ap.add_argument("--set", type=section_key_value, action="append", default=[], metavar="SECTION.KEY=VALUE",
@@ -451,6 +605,9 @@ def main(argv=None) -> int:
         for name, tr in doc["real"].get("trials", {}).items():
             for r in tr["rates"]:
                 print_real(name, r)
+    if not args.no_limits:
+        doc["limits"] = lag_limits(estimators)
+        print_limits(doc["limits"])
     doc["elapsed_s"] = time.monotonic() - t0
     U.write_json(args.out, doc)
     print(f"wrote {args.out}")

@@ -222,7 +222,7 @@ def table(doc: dict) -> str:
         out.append("")
         out.append("Accuracy against lag: RMS error of streaming vs zero-phase batch, % of each "
                    "signal's range (mean over channels: ground Fx/Fy of both feet, 12 joint "
-                   "moments, pack Fx/Fy)")
+                   "moments, pack Fx/Fy)" + _join_note(acc["curves"][0]))
         out.append("")
         hdr = "| lag (ms) |" + "".join(f" {c.get('estimator', 'butterworth')} {c['rate_hz']:.0f}"
                                        f" Hz: lag frames / ground / moments / pack |"
@@ -273,6 +273,35 @@ def table(doc: dict) -> str:
                 out.append(f"| {r['rate_hz']:.0f} Hz | {p['estimator']} | {p['lag_ms']:.0f} | "
                            f"{cells(p['errors'])} | {cells(p['errors_second_stride'])} | "
                            f"{p['vs_plates']['total_vertical_bw_pct']:.2f} |")
+    lim = acc.get("limits")
+    if lim:
+        out.append("")
+        out.append(f"Why the short lags cost what they cost ({lim['rate_hz']:.0f} Hz, segment COM "
+                   "accelerations, the inverse dynamics' input, RMS error vs zero-phase, % of "
+                   "range; bench_accuracy.lag_limits): the zero-phase kernel's share beyond the "
+                   "lag, the change of gait's accelerations over the lag beyond a linear "
+                   "extrapolation, each estimator's error split into the part from the smooth "
+                   "walking (lag) and from the residual the filter removes (noise, > cut-off), "
+                   f"and the best {lim['fir_taps']}-tap linear filter fit to the trial itself "
+                   "(in-sample floor) and to the other trial")
+        out.append("")
+        kern = {k["lag_ms"]: k for k in lim["kernel"]["lags"]}
+        out.append("| trial | lag (ms) | kernel beyond lag: position / acceleration | acc. change "
+                   "| " + " | ".join(f"{e}: total (smooth, residual)" for e in
+                                     next(iter(lim["trials"].values()))["lags"][0]["estimators"])
+                   + " | best FIR in-sample / other trial |")
+        ne = len(next(iter(lim["trials"].values()))["lags"][0]["estimators"])
+        out.append("| --- | --- | --- | --- |" + " --- |" * ne + " --- |")
+        for name, tr in lim["trials"].items():
+            for r in tr["lags"]:
+                k = kern[r["lag_ms"]]
+                cells = [f"{v['com_acc_pct']:.2f} ({v['com_acc_smooth_pct']:.2f}, "
+                         f"{v['com_acc_residual_pct']:.2f})" for v in r["estimators"].values()]
+                other = r.get("best_fir_other_trial_com_acc_pct")
+                out.append(f"| {name} | {r['lag_ms']:.0f} | {k['position_beyond_pct']:.1f} / "
+                           f"{k['acceleration_beyond_pct']:.1f} % | {r['acc_change_pct']:.1f} | "
+                           + " | ".join(cells) + f" | {r['best_fir_in_sample_com_acc_pct']:.2f} / "
+                           + ("-" if other is None else f"{other:.2f}") + " |")
     if acc.get("biofeedback_looped"):
         out.append("")
         out.append("Biofeedback configuration on the looped cycle (50 ms lag and predicted gait "
@@ -283,6 +312,19 @@ def table(doc: dict) -> str:
             e = p["errors"]
             out.append(f"* {p['estimator']} {p['rate_hz']:.0f} Hz, {p['lag_frames']} frames: "
                        + " / ".join(f"{e[g]['mean_pct']:.2f}" for g in e))
+    spl = acc.get("curves_spliced")
+    if spl:
+        out.append("")
+        j = spl[0].get("join") or {}
+        out.append("Looped cycle as spliced by loop_frames (join steps kept), 120 Hz, ground / "
+                   "moments / pack at 50 / 100 / 200 ms (the curves above remove the join "
+                   "mismatch)")
+        out.append("")
+        for c in spl:
+            pts = {round(p["lag_ms"]): p["errors"] for p in c["points"]}
+            out.append(f"* {c['estimator']}: " + "; ".join(
+                f"{ms} ms " + " / ".join(f"{pts[ms][g]['mean_pct']:.2f}" for g in pts[ms])
+                for ms in (50, 100, 200) if ms in pts))
     cost = acc.get("cost")
     if cost:
         out.append("")
@@ -291,6 +333,17 @@ def table(doc: dict) -> str:
                    + ", ".join(f"{e} {v:.0f} µs ({cost['ratio_to_butterworth'][e]:.2f}x)"
                                for e, v in cost["us_per_frame"].items()))
     return "\n".join(out) + "\n"
+
+
+def _join_note(curve: dict) -> str:
+    j = curve.get("join")
+    if not j:
+        return ""
+    return (f"; the bag's first gait cycle looped, its join mismatch ({1000 * j['join_mismatch_rms_m']:.1f}"
+            f" mm RMS, {1000 * j['join_mismatch_max_m']:.0f} mm at worst, against a "
+            f"{1000 * j['frame_step_rms_m']:.1f} mm RMS frame-to-frame step at 120 Hz) removed by a "
+            "linear ramp (bench_accuracy.seamless_cycle); reference: zero-phase with the "
+            "streaming contact rule")
 
 
 def main(argv=None) -> int:
