@@ -54,6 +54,37 @@ def _gait_like(n=1200, rate=RATE, noise=0.0, seed=0, stride=STRIDE):
     return fr, (pos, vel, acc)
 
 
+def _varying_positions(t):
+    """Endpoint coordinates (len(t), 12) of a gait-like motion whose strides all differ: the
+    harmonics of HARM on a phase whose stride time drifts 1.0 .. 1.2 s (period 7 s) and with
+    amplitudes modulated by +-15 % (period 3.3 s), so no stride repeats the one before."""
+    w0, beta, big = 2 * np.pi / STRIDE, 0.6, 2 * np.pi / 7.0
+    phase = w0 * t + beta * np.sin(big * t)
+    amp = 1.0 + 0.15 * np.sin(2 * np.pi * t / 3.3)
+    base = np.array([0.0, 1.0, 0.1, 0.5, 0.1, 0.05, 0.0, 1.5, 0.1, 0.08, 0.3, 0.05])
+    pos = np.repeat(base[None, :], len(t), axis=0)
+    for j in range(12):
+        scale = 0.3 + 0.7 * ((j * 7) % 5) / 4.0
+        for k, a, ph in HARM:
+            pos[:, j] += scale * a * amp * np.sin(k * phase + ph + 0.7 * j)
+    return pos
+
+
+def _varying_gait(n=1500, rate=RATE, noise=0.001, seed=0):
+    """(frames, (pos, vel, acc)) of :func:`_varying_positions`; the derivatives by central
+    differences of the analytic function with h = 1e-4 s (truncation ~1e-8 of the values)."""
+    t = np.arange(n) / rate
+    h = 1e-4
+    pos = _varying_positions(t)
+    p1, m1 = _varying_positions(t + h), _varying_positions(t - h)
+    vel = (p1 - m1) / (2 * h)
+    acc = (p1 - 2 * pos + m1) / h ** 2
+    meas = pos + noise * np.random.default_rng(seed).standard_normal(pos.shape)
+    fr = SegmentFrames(t=t, names=NAMES, proximal=meas[:, :6].reshape(n, 3, 2),
+                       distal=meas[:, 6:].reshape(n, 3, 2))
+    return fr, (pos, vel, acc)
+
+
 def _stream_raw(fr, lag, estimator, **params):
     """The filter stage's endpoint position/velocity/acceleration at lag L (streaming order)."""
     kin = K.FixedLagKinematics(CF, fr.rate, lag_frames=lag, names=NAMES, estimator=estimator,
@@ -157,6 +188,7 @@ def test_kalman_reproduces_a_cubic_exactly_at_any_lag():
 #: stated bounds (core/estimators.py docstring): RMS error against the TRUE motion,
 #: % of range, gait-like motion at 120 Hz with 1 mm marker noise, after the first 2 s
 BOUNDS = {  # estimator, lag -> (position, velocity, acceleration); measured x ~1.5
+    ("butterworth", 6): (0.45, 2.6, 5.0),
     ("butterworth", 24): (0.25, 0.8, 2.3),
     ("kalman", 6): (0.3, 1.3, 4.5),
     ("kalman", 24): (0.25, 0.8, 2.2),
@@ -184,6 +216,98 @@ def test_estimators_meet_their_error_bound_on_gait_like_motion(estimator, lag):
     print(f"{estimator} lag {lag}: position {e_p:.3f} %, velocity {e_v:.3f} %, "
           f"acceleration {e_a:.3f} % of range")
     assert e_p < bp and e_v < bv and e_a < ba, (e_p, e_v, e_a)
+
+
+#: the same on the varying motion (_varying_gait: no stride repeats; 1 mm noise; after 2.5 s);
+#: measured x ~1.4
+VARYING_BOUNDS = {
+    ("butterworth", 6): (0.4, 2.0, 3.7),
+    ("butterworth", 24): (0.2, 0.6, 1.6),
+    ("kalman", 6): (0.25, 1.0, 3.3),
+    ("kalman", 24): (0.2, 0.6, 1.5),
+    ("predictive", 6): (0.3, 1.3, 3.7),
+    ("predictive", 24): (0.2, 0.6, 1.5),
+}
+
+
+def _errors_vs_truth(fr, truth, estimator, lag, start_s):
+    pos, vel, acc = truth
+    out, _ = _stream_raw(fr, lag, estimator)
+    st = K._concat([o for o in out if o is not None], fr)
+    n = len(fr)
+    rows = slice(int(start_s * RATE), n - lag - 5)
+    got_p = np.concatenate([st.proximal.reshape(n, -1), st.distal.reshape(n, -1)], axis=1)
+    f = CF[None, :, None]
+    cv = vel[:, :6].reshape(n, 3, 2) * (1 - f) + vel[:, 6:].reshape(n, 3, 2) * f
+    ca = acc[:, :6].reshape(n, 3, 2) * (1 - f) + acc[:, 6:].reshape(n, 3, 2) * f
+    return (_rel_rms(got_p, pos, rows), _rel_rms(st.com_vel.reshape(n, -1), cv.reshape(n, -1), rows),
+            _rel_rms(st.com_acc.reshape(n, -1), ca.reshape(n, -1), rows))
+
+
+@pytest.mark.parametrize("estimator,lag", sorted(VARYING_BOUNDS))
+def test_estimators_meet_their_error_bound_on_varying_gait(estimator, lag):
+    """Sines at gait frequencies whose stride time and amplitude drift, plus 1 mm marker noise:
+    the stated bound against the true positions, COM velocities and accelerations."""
+    fr, truth = _varying_gait()
+    e = _errors_vs_truth(fr, truth, estimator, lag, 2.5)
+    print(f"{estimator} lag {lag} varying: " + " / ".join(f"{x:.3f}" for x in e) + " %")
+    assert all(x < b for x, b in zip(e, VARYING_BOUNDS[(estimator, lag)])), e
+
+
+#: uniform motion (0.9 m/s forward, -0.2 m/s down): max |error| of COM position (m), velocity
+#: (m/s), acceleration (m/s^2) at lags 0, 6, 24 after 2 s. The Kalman's type-4 loop is exact to
+#: rounding; the Butterworth's backward pass starts from the steady state of a *constant* at the
+#: end of the pad (P = edge_frames samples, 1 % decay), which a ramp is not, so its short-lag
+#: error is that residual transient (measured 0.17 mm, 8 mm/s, 0.16 m/s^2 at worst); the stride
+#: match falls back to it or continues the line.
+UNIFORM_BOUNDS = {"butterworth": (3e-4, 0.012, 0.25), "kalman": (1e-9, 1e-9, 1e-9),
+                  "predictive": (3e-4, 0.012, 0.25)}
+
+
+@pytest.mark.parametrize("estimator", sorted(UNIFORM_BOUNDS))
+def test_estimators_on_a_uniform_motion_at_every_lag(estimator):
+    """Constant velocity in every coordinate (a polynomial of degree 1): positions, velocities
+    and the zero accelerations within UNIFORM_BOUNDS at lags 0, 6 and 24; pure translation, so
+    the angular acceleration is zero to rounding for all."""
+    n = 480
+    t = np.arange(n) / RATE
+    v = np.array([0.9, -0.2])
+    prox = np.zeros((n, 3, 2)) + np.array([0.0, 1.0]) + t[:, None, None] * v
+    dist = prox + np.array([[0.1, -0.4], [0.05, -0.45], [0.2, -0.05]])
+    fr = SegmentFrames(t=t, names=NAMES, proximal=prox, distal=dist)
+    com = prox + CF[None, :, None] * (dist - prox)
+    bp, bv, ba = UNIFORM_BOUNDS[estimator]
+    for lag in (0, 6, 24):
+        st = K.segment_states(fr, CF, lag=lag, rate_hz=RATE, estimator=estimator)
+        rows = slice(240, n - lag)
+        assert np.max(np.abs(st.com[rows] - com[rows])) < bp, lag
+        assert np.max(np.abs(st.com_vel[rows] - v)) < bv, lag
+        assert np.max(np.abs(st.com_acc[rows])) < ba, lag
+        assert np.max(np.abs(st.alpha[rows])) < 1e-8, lag
+
+
+def test_no_estimator_worse_than_the_butterworth_at_200ms_on_recorded_walking():
+    """The issue-18 rule on the recorded gait2354 trial (60 Hz, lag 12 = 200 ms): every
+    estimator's COM and angular accelerations (the inverse dynamics' inputs) are at least as
+    close to the zero-phase result as the Butterworth's (rows 0.5 s .. end - 0.3 s)."""
+    from conftest import gait2354_frames
+    from loadcarriage_ros.core.body import BodyModel
+    fr = gait2354_frames()
+    cf = BodyModel.default(72.6).com_fractions(fr.names)
+    zp = K.segment_states(fr, cf)
+    t = fr.t - fr.t[0]
+    rows = np.flatnonzero((t >= 0.5) & (t <= t[-1] - 0.3))
+    n = len(fr)
+
+    def err(est):
+        st = K.segment_states(fr, cf, lag=12, estimator=est)
+        return (_rel_rms(st.com_acc.reshape(n, -1), zp.com_acc.reshape(n, -1), rows),
+                _rel_rms(st.alpha, zp.alpha, rows))
+    bw = err("butterworth")
+    for est in ("kalman", "predictive"):
+        e = err(est)
+        print(est, e, "butterworth", bw)
+        assert e[0] <= bw[0] and e[1] <= bw[1], (est, e, bw)
 
 
 # ------------------------------------------------------------------ predictive
