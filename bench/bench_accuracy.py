@@ -233,9 +233,9 @@ def shared_trials():
 
 
 def trial_rates(native: float, rates) -> list:
-    """The rates a recorded trial is run at: each of ``rates`` not above its native rate
-    (resampled by bench/_util.resample), plus the native rate itself."""
-    out = [r for r in rates if r <= native * (1 + 1e-6)]
+    """The rates a recorded trial is run at: each of ``rates`` (the trial resampled by
+    bench/_util.resample, up or down) and its native rate."""
+    out = list(rates)
     if not any(abs(r - native) < 1e-6 * native for r in out):
         out.append(native)
     return sorted(out)

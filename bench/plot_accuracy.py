@@ -63,10 +63,15 @@ def main(argv=None) -> int:
                     pts = [p for p in r["points"] if p["estimator"] == est]
                     if not pts:
                         continue
-                    style = ("-", ":", "-.")[i % 3]
+                    style = ("-", "--", "-.")[i % 3]
+                    # the Butterworth wide and pale underneath: on a trial shorter than a
+                    # stride range the predictive estimator falls back to it exactly
+                    wide = est == "butterworth"
                     ax.plot([p["lag_ms"] for p in pts],
                             [p["errors"][g]["mean_pct"] for p in pts], style,
-                            color=COLORS[est], marker="o", label=f"{est}, {name}")
+                            color=COLORS[est], marker="o", lw=4 if wide else 1.5,
+                            alpha=0.45 if wide else 1.0, ms=9 if wide else 5,
+                            label=f"{est}, {name}")
             ax.plot([50], [TARGETS_50MS[g]], "kx", ms=10, mew=2)
             ax.axvline(75, color="0.7", lw=0.8)
             ax.set_yscale("log")
