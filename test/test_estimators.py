@@ -160,6 +160,30 @@ def test_kalman_noise_rule_puts_half_power_at_the_cutoff():
     assert m.smoother_gain(m.q_rule, 6.0, np.array([[1.0, 0, 0, 0]])) > 0.51
 
 
+def test_kalman_state_derivatives_equal_the_stencil_of_its_smoothed_positions():
+    """The Kalman's accelerations come from its smoothed state, the zero-phase reference's from
+    the 5-point stencil of filtered positions (kinematics._derive); the two differ by < 1e-3 %
+    of range (measured 1e-4 % at lags 6 and 24): the fixed-lag smoothed trajectory is
+    self-consistent, so the way of differentiating is not what separates the Kalman from the
+    Butterworth at a lag (issue-18 diagnosis)."""
+    fr, _ = _varying_gait(n=700)
+    x = np.concatenate([fr.proximal.reshape(len(fr), -1), fr.distal.reshape(len(fr), -1)], 1)
+    model = E.kalman_model(RATE, 6.0, 4, 0.0015)
+    for lag in (6, 24):
+        run = E.KalmanRun(0, model, 200)
+        a_state, a_stencil = [], []
+        for k in range(len(x)):
+            run.append(x[k])
+            j = k - lag
+            if j >= 300:
+                p, _, a = run.derivatives(j - 2, j + 2)
+                a_state.append(a[2])
+                a_stencil.append(sum(c * p[i] for i, c in enumerate(K._D2)) * RATE ** 2)
+        a_state, a_stencil = np.array(a_state), np.array(a_stencil)
+        diff = np.sqrt(np.mean((a_state - a_stencil) ** 2, axis=0)) / np.ptp(a_state, axis=0)
+        assert np.max(100 * diff) < 1e-3, (lag, np.max(100 * diff))
+
+
 def test_kalman_reproduces_a_cubic_exactly_at_any_lag():
     """A constant-jerk model has zero steady-state error on cubics (positions, velocities and
     accelerations), even at lag 0; the start transient decays within the first second."""

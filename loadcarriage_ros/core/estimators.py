@@ -64,20 +64,36 @@ newest frame. Three estimators, selected by ``kinematics.estimator`` (config/pip
     ``butterworth`` on the first stride of a stream or at a change of pace.
 
 **Stated error bounds** (test/test_estimators.py; RMS error against the *true* motion, % of
-its range, for a gait-like periodic motion, 1.1 s stride, harmonics 1-5, 1 mm marker noise,
-120 Hz): position / COM velocity / COM acceleration
+its range, 1 mm marker noise, 120 Hz): position / COM velocity / COM acceleration, for a
+gait-like periodic motion (1.1 s stride, harmonics 1-5; ``BOUNDS``) and for the same harmonics on
+a stride time drifting 1.0-1.2 s with +-15 % amplitude modulation, so that no stride repeats
+(``VARYING_BOUNDS``)
 
-=============  ==================  ==================
-estimator      lag 6 (50 ms)       lag 24 (200 ms)
-=============  ==================  ==================
-butterworth    --                  0.25 / 0.8 / 2.3
-kalman         0.3 / 1.3 / 4.5     0.25 / 0.8 / 2.2
-predictive     0.25 / 1.1 / 3.6    0.25 / 0.8 / 2.0
-=============  ==================  ==================
+=============  ==================  ==================  ==================  ==================
+estimator      periodic, lag 6     periodic, lag 24    varying, lag 6      varying, lag 24
+=============  ==================  ==================  ==================  ==================
+butterworth    0.45 / 2.6 / 5.0    0.25 / 0.8 / 2.3    0.4 / 2.0 / 3.7     0.2 / 0.6 / 1.6
+kalman         0.3 / 1.3 / 4.5     0.25 / 0.8 / 2.2    0.25 / 1.0 / 3.3    0.2 / 0.6 / 1.5
+predictive     0.25 / 1.1 / 3.6    0.25 / 0.8 / 2.0    0.3 / 1.3 / 3.7     0.2 / 0.6 / 1.5
+=============  ==================  ==================  ==================  ==================
 
+On uniform motion (``UNIFORM_BOUNDS``) the Kalman is exact to rounding at every lag; the
+Butterworth (and the predictive fallback) keeps the residual of its backward pass's start from
+a constant's steady state at the pad's end (0.17 mm, 8 mm/s, 0.16 m/s^2 at worst at lag 6).
 The Kalman (order 4) also tracks any cubic exactly (zero steady-state error of a type-4 loop) at
 every lag, which the odd reflection cannot; the predictive one equals the whole-trial zero-phase
 Butterworth on exactly periodic motion at any lag once it has a stride of history.
+
+**Against the zero-phase result at 200 ms** (bench/bench_accuracy.py) every estimator is at least
+as close as the Butterworth on both recorded trials (and on the bench's looped cycle once its
+join is made seamless). The Kalman's state derivatives are not the cause of any difference
+from the reference: they equal the reference's 5-point stencil applied to the Kalman's own
+smoothed positions to 1e-4 % of range (test). What differs is the treatment of the unseen
+future: the RTS smoother's fixed-lag estimate converges in the lag faster than the odd
+reflection on the smooth motion, but lets through more of the residual above the cut-off
+(noise, fast transients: bench ``limits``, 0.25 against 0.10 % of the COM accelerations' range
+at 200 ms on gait2354), which is why on a synthetic motion with 1 mm noise on short segments
+its angular acceleration at lag 24 can be slightly worse than the Butterworth's.
 
 Each estimator is causal with the declared algorithmic lag ``lag_frames`` (frame j is emitted when
 frame j + L arrives). ``segment_states(..., lag=L, estimator=...)`` runs the very same classes, so
