@@ -92,8 +92,8 @@ smoothed positions to 1e-4 % of range (test). What differs is the treatment of t
 future: the RTS smoother's fixed-lag estimate converges in the lag faster than the odd
 reflection on the smooth motion, but lets through more of the residual above the cut-off
 (noise, fast transients: bench ``limits``, 0.25 against 0.10 % of the COM accelerations' range
-at 200 ms on gait2354), which is why on a synthetic motion with 1 mm noise on short segments
-its angular acceleration at lag 24 can be slightly worse than the Butterworth's.
+at 200 ms on gait2354, where the Butterworth's smooth-motion part is the larger one, 0.69
+against the Kalman's 0.31 %).
 
 Each estimator is causal with the declared algorithmic lag ``lag_frames`` (frame j is emitted when
 frame j + L arrives). ``segment_states(..., lag=L, estimator=...)`` runs the very same classes, so
