@@ -28,7 +28,7 @@ import _util as U  # noqa: E402
 
 PARTS = {
     "core": ["bench_core.py"],
-    "accuracy": ["bench_accuracy.py"],
+    "accuracy": ["bench_accuracy.py", "--spliced"],
     "graph": ["bench_graph.py"],
     "latency": ["bench_latency.py"],
     "sweep": None,                    # bench_sweep.py (another engineer's) when present
@@ -38,7 +38,7 @@ PARTS = {
 QUICK = {
     "core": ["--batch-frames", "5000", "--id-frames", "1500", "--stream-frames", "1500",
              "--repeats", "3", "--profile-frames", "800"],
-    "accuracy": ["--loop", "6", "--spliced"],
+    "accuracy": ["--loop", "6"],
     "graph": ["--loop", "4", "--repeats", "1", "--profile-loop", "2"],
     "latency": ["--cycles", "3", "--repeats", "1"],
     "optimize": ["--trials", "4", "--popsize", "8", "--maxiter", "20"],
