@@ -548,8 +548,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-curves", action="store_true", help="only the recorded-trial part")
     ap.add_argument("--no-cost", action="store_true", help="skip the per-frame cost part")
     ap.add_argument("--no-limits", action="store_true", help="skip the lag-limits part")
-    ap.add_argument("--spliced", action="store_true",
-                    help="also the curves on the loop as spliced (join mismatch kept)")
+    ap.add_argument("--no-spliced", action="store_true",
+                    help="skip the curves on the loop as spliced (join mismatch kept)")
     ap.add_argument("--set", type=section_key_value, action="append", default=[], metavar="SECTION.KEY=VALUE",
                     help="pipeline override, e.g. kinematics.kalman_order=3")
     args = ap.parse_args(argv)
@@ -572,7 +572,7 @@ def main(argv=None) -> int:
                       f"  pack {e['pack']['mean_pct']:.2f}%", flush=True)
             print(f"{est}: recommended at {rate:.0f} Hz: {c['recommended']}; loop join "
                   f"mismatch removed: {c['join']}", flush=True)
-    if args.spliced and not args.no_curves:
+    if not (args.no_spliced or args.no_curves):
         doc["curves_spliced"] = []
         for est in estimators:
             c = curve(frames, cfg, 120.0, args.loop, args.skip_cycles, est, seamless=False)

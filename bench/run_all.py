@@ -28,7 +28,7 @@ import _util as U  # noqa: E402
 
 PARTS = {
     "core": ["bench_core.py"],
-    "accuracy": ["bench_accuracy.py", "--spliced"],
+    "accuracy": ["bench_accuracy.py"],
     "graph": ["bench_graph.py"],
     "latency": ["bench_latency.py"],
     "sweep": None,                    # bench_sweep.py (another engineer's) when present
