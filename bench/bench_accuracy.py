@@ -1,39 +1,44 @@
 #!/usr/bin/env python3
-"""Accuracy against lag: the streaming pipeline at fixed lags 0-150 ms against the zero-phase
-batch result on the same frames, for every streaming estimator (kinematics.estimator).
+"""Accuracy against lag: the streaming pipeline at fixed lags 0-300 ms against the offline
+zero-phase result on the same frames, for every streaming estimator (kinematics.estimator), on
+the looped cycle and on every shared recorded trial with force plates.
 
     .venv/bin/python bench/bench_accuracy.py [--out bench/_parts/accuracy.json] [--loop 10]
         [--estimators butterworth,kalman,predictive] [--rates 60,120] [--no-real] [--no-curves]
-        [--set SECTION.KEY=VALUE ...]
+        [--no-cost] [--no-limits] [--no-spliced] [--set SECTION.KEY=VALUE ...]
 
-Every estimator is run over the same curve (``curves``: one per estimator and rate). The looped
-cycle is exactly periodic, which flatters the ``predictive`` estimator (its extension is then
-the true future); so ``real`` repeats the comparison on the trial as recorded (gait2354, 2.5 s,
-not looped, 60 Hz and resampled to 120 Hz): against its zero-phase kinematics with the same
-(streaming) contact rule (rows from 0.5 s to 0.3 s before the end, and separately the rows after
-the first ``predict_max_stride_s + predict_match_s``, where the predictive estimator has a whole
-stride of history). ``cost`` times the kinematics stage per frame of each estimator side by side
-(ratios to the Butterworth; absolute times move with the machine's load). and against the force plates (vertical and fore-aft ground force, RMSE in
-% body weight, pack off, validation.validate_trial masks), at 50, 100 and 200 ms. The
-``biofeedback`` entries repeat 50 ms with predicted gait events (``gait.predict_frames: 1``),
-which removes the 2 confirmation frames from the joint loads' latency. It also prints
-the RMS residual of the raw endpoint coordinates about their zero-phase result (the marker noise
-``kinematics.kalman_noise_m`` is set from).
+Reference (``zero_phase_reference``): the zero-phase (filtfilt) pipeline with the streaming
+contact rule (double supports predicted from earlier ones) and the pack started from rest, so
+that the difference is the kinematics estimator's alone. Errors: RMS of the difference as % of
+the reference signal's range (max - min), per channel (ground Fx, Fy of each foot; 12 joint
+moments; pack Fx, Fy on the trunk); a group's figure is the mean over its channels (the worst
+channel is kept too).
 
-For each rate (the bag's 60 Hz and the bag resampled to 120 Hz) and each lag L (frames; 0 to
-150 ms in steps of one 60 Hz frame, plus a 300 ms reference point), ``StreamingPipeline`` with
-``lag_frames = L`` runs over the first gait cycle looped ``--loop`` times, and its ground
-reactions (Fx, Fy of each foot), joint moments (12 joints) and pack force (Fx, Fy on the trunk)
-are compared with ``run_batch`` zero-phase (filtfilt, hindsight double support, steady-state
-pack) on the same frames: RMS of the difference as % of the batch signal's range (max - min),
-per channel; a group's figure is the mean over its channels (the worst channel is kept too).
-The first ``--skip-cycles`` gait cycles (the streaming pack starts from rest, the batch pack is
-in its steady state) and the last cycle are not compared.
+``curves``: for each estimator, rate (the bag's 60 Hz and resampled to 120 Hz) and lag (0 to
+250 ms, plus 300 ms), ``StreamingPipeline`` over the bag's first gait cycle looped ``--loop``
+times, made seamless (``seamless_cycle``: the splice's join steps removed); the first
+``--skip-cycles`` cycles and the last are not compared. The loop is exactly periodic, which makes
+the ``predictive`` estimator's extension the true future (error ~0: meaningless there).
+``curves_spliced``: the same at 120 Hz on the loop as ``loop_frames`` splices it, for comparison.
+Recommended lag per curve: the smallest lag whose error in every group is within 1 percentage
+point of that group's error at 300 ms.
 
-Default lag recommended from the curve: the smallest lag whose error in every group is within
-1 percentage point of that group's error at the 300 ms reference (what remains at a long lag is
-not lag: predicted vs hindsight double support and the pack's start). Lags past 150 ms (up to
-250 ms) are measured too, since the curve is still falling at 150 ms.
+``real``: every shared recorded trial with plates (``shared_trials``: gait2354, treadmill,
+60 Hz; walking5.c3d, overground, 250 Hz), not looped, at each of ``--rates`` (resampled by
+_util.resample) and its native rate, each estimator at 50, 100 and 200 ms (``run_batch`` with
+the lag = the streaming classes fed frame by frame): against the zero-phase reference (rows
+0.5 s .. end - 0.3 s, and the rows after ``predict_max_stride_s + predict_match_s``, where the
+predictive estimator has a whole stride of history, when the trial is that long) and against
+the force plates (vertical and fore-aft ground force, RMSE in % body weight, pack off,
+validation.validate_trial masks). ``biofeedback`` entries repeat 50 ms with predicted gait
+events (``gait.predict_frames: 1``: no confirmation delay). Each trial's RMS residual of the raw
+endpoints about their zero-phase result is the marker noise ``kinematics.kalman_noise_m`` is set
+from.
+
+``limits`` (``lag_limits``): why a short lag costs what it costs (kernel beyond the lag,
+acceleration change over the lag, each estimator's error split into a smooth-motion and a
+residual part, the best in-sample linear filter). ``cost``: the kinematics stage per frame of
+each estimator side by side (ratios to the Butterworth; absolute times move with the load).
 """
 
 from __future__ import annotations
