@@ -209,52 +209,29 @@ def test_kalman_reproduces_a_cubic_exactly_at_any_lag():
     assert np.max(np.abs(bw.com_acc[240:n - 3, 1, 0] - ddp(t[240:n - 3]))) > 0.05
 
 
-#: stated bounds (core/estimators.py docstring): RMS error against the TRUE motion,
-#: % of range, gait-like motion at 120 Hz with 1 mm marker noise, after the first 2 s
-BOUNDS = {  # estimator, lag -> (position, velocity, acceleration); measured x ~1.5
-    ("butterworth", 6): (0.45, 2.6, 5.0),
-    ("butterworth", 24): (0.25, 0.8, 2.3),
-    ("kalman", 6): (0.3, 1.3, 4.5),
-    ("kalman", 24): (0.25, 0.8, 2.2),
-    ("predictive", 6): (0.25, 1.1, 3.6),
-    ("predictive", 24): (0.25, 0.8, 2.0),
-}
-
-
-@pytest.mark.parametrize("estimator,lag", sorted(BOUNDS))
-def test_estimators_meet_their_error_bound_on_gait_like_motion(estimator, lag):
-    fr, (pos, vel, acc) = _gait_like(noise=0.001)
-    out, kin = _stream_raw(fr, lag, estimator)
-    st = K._concat([o for o in out if o is not None], fr)
-    n = len(fr)
-    rows = slice(int(2 * RATE), n - lag - 5)
-    got_p = np.concatenate([st.proximal.reshape(n, -1), st.distal.reshape(n, -1)], axis=1)
-    e_p = _rel_rms(got_p, pos, rows)
-    # velocities/accelerations of the COMs (linear in the endpoints: the same truth applies)
-    f = CF[None, :, None]
-    true_cv = (vel[:, :6].reshape(n, 3, 2) * (1 - f) + vel[:, 6:].reshape(n, 3, 2) * f)
-    true_ca = (acc[:, :6].reshape(n, 3, 2) * (1 - f) + acc[:, 6:].reshape(n, 3, 2) * f)
-    e_v = _rel_rms(st.com_vel.reshape(n, -1), true_cv.reshape(n, -1), rows)
-    e_a = _rel_rms(st.com_acc.reshape(n, -1), true_ca.reshape(n, -1), rows)
-    bp, bv, ba = BOUNDS[(estimator, lag)]
-    print(f"{estimator} lag {lag}: position {e_p:.3f} %, velocity {e_v:.3f} %, "
-          f"acceleration {e_a:.3f} % of range")
-    assert e_p < bp and e_v < bv and e_a < ba, (e_p, e_v, e_a)
-
-
-#: the same on the varying motion (_varying_gait: no stride repeats; 1 mm noise; after 2.5 s);
-#: measured x ~1.4
-VARYING_BOUNDS = {
-    ("butterworth", 6): (0.4, 2.0, 3.7),
-    ("butterworth", 24): (0.2, 0.6, 1.6),
-    ("kalman", 6): (0.25, 1.0, 3.3),
-    ("kalman", 24): (0.2, 0.6, 1.5),
-    ("predictive", 6): (0.3, 1.3, 3.7),
-    ("predictive", 24): (0.2, 0.6, 1.5),
+#: stated bounds (core/estimators.py docstring): RMS error against the TRUE motion, % of range,
+#: 120 Hz, 1 mm marker noise; (motion, estimator, lag) -> (position, COM velocity, COM
+#: acceleration). "periodic": _gait_like after the first 2 s, measured x ~1.5; "varying":
+#: _varying_gait (no stride repeats) after 2.5 s, measured x ~1.4
+BOUNDS = {
+    ("periodic", "butterworth", 6): (0.45, 2.6, 5.0),
+    ("periodic", "butterworth", 24): (0.25, 0.8, 2.3),
+    ("periodic", "kalman", 6): (0.3, 1.3, 4.5),
+    ("periodic", "kalman", 24): (0.25, 0.8, 2.2),
+    ("periodic", "predictive", 6): (0.25, 1.1, 3.6),
+    ("periodic", "predictive", 24): (0.25, 0.8, 2.0),
+    ("varying", "butterworth", 6): (0.4, 2.0, 3.7),
+    ("varying", "butterworth", 24): (0.2, 0.6, 1.6),
+    ("varying", "kalman", 6): (0.25, 1.0, 3.3),
+    ("varying", "kalman", 24): (0.2, 0.6, 1.5),
+    ("varying", "predictive", 6): (0.3, 1.3, 3.7),
+    ("varying", "predictive", 24): (0.2, 0.6, 1.5),
 }
 
 
 def _errors_vs_truth(fr, truth, estimator, lag, start_s):
+    """RMS errors (% of range) of the streamed endpoint positions and of the COM velocities and
+    accelerations (linear in the endpoints: the same truth applies) against the truth."""
     pos, vel, acc = truth
     out, _ = _stream_raw(fr, lag, estimator)
     st = K._concat([o for o in out if o is not None], fr)
@@ -268,14 +245,20 @@ def _errors_vs_truth(fr, truth, estimator, lag, start_s):
             _rel_rms(st.com_acc.reshape(n, -1), ca.reshape(n, -1), rows))
 
 
-@pytest.mark.parametrize("estimator,lag", sorted(VARYING_BOUNDS))
-def test_estimators_meet_their_error_bound_on_varying_gait(estimator, lag):
-    """Sines at gait frequencies whose stride time and amplitude drift, plus 1 mm marker noise:
-    the stated bound against the true positions, COM velocities and accelerations."""
-    fr, truth = _varying_gait()
-    e = _errors_vs_truth(fr, truth, estimator, lag, 2.5)
-    print(f"{estimator} lag {lag} varying: " + " / ".join(f"{x:.3f}" for x in e) + " %")
-    assert all(x < b for x, b in zip(e, VARYING_BOUNDS[(estimator, lag)])), e
+@pytest.mark.parametrize("motion,estimator,lag", sorted(BOUNDS))
+def test_estimators_meet_their_error_bound(motion, estimator, lag):
+    """Sines at gait frequencies plus 1 mm marker noise, periodic or with drifting stride time
+    and amplitude: the stated bound against the true positions, COM velocities and
+    accelerations."""
+    if motion == "periodic":
+        fr, truth = _gait_like(noise=0.001)
+        e = _errors_vs_truth(fr, truth, estimator, lag, 2.0)
+    else:
+        fr, truth = _varying_gait()
+        e = _errors_vs_truth(fr, truth, estimator, lag, 2.5)
+    print(f"{estimator} lag {lag} {motion}: position / velocity / acceleration "
+          + " / ".join(f"{x:.3f}" for x in e) + " % of range")
+    assert all(x < b for x, b in zip(e, BOUNDS[(motion, estimator, lag)])), e
 
 
 #: uniform motion (0.9 m/s forward, -0.2 m/s down): max |error| of COM position (m), velocity
