@@ -517,11 +517,12 @@ def print_limits(d: dict) -> None:
             print(f"{name} {d['rate_hz']:.0f} Hz lag {r['lag_ms']:.0f} ms: acceleration change "
                   f"beyond linear extrapolation {r['acc_change_pct']:.1f} %; best FIR in-sample "
                   f"{r['best_fir_in_sample_com_acc_pct']:.2f} %, fit to "
-                  f"{r.get('best_fir_other_trial')} {r.get('best_fir_other_trial_com_acc_pct', 0):.2f} %"
-                  , flush=True)
+                  f"{r.get('best_fir_other_trial')} "
+                  f"{r.get('best_fir_other_trial_com_acc_pct', 0):.2f} %", flush=True)
             for e, v in r["estimators"].items():
                 print(f"   {e:11s} COM acc {v['com_acc_pct']:.2f} % (smooth part "
-                      f"{v['com_acc_smooth_pct']:.2f}, residual part {v['com_acc_residual_pct']:.2f});"
+                      f"{v['com_acc_smooth_pct']:.2f}, residual part "
+                      f"{v['com_acc_residual_pct']:.2f});"
                       f" body COM acc {v['body_acc_pct']:.2f} % ({v['body_acc_smooth_pct']:.2f}, "
                       f"{v['body_acc_residual_pct']:.2f})", flush=True)
 

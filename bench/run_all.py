@@ -339,11 +339,11 @@ def _join_note(curve: dict) -> str:
     j = curve.get("join")
     if not j:
         return ""
-    return (f"; the bag's first gait cycle looped, its join mismatch ({1000 * j['join_mismatch_rms_m']:.1f}"
-            f" mm RMS, {1000 * j['join_mismatch_max_m']:.0f} mm at worst, against a "
-            f"{1000 * j['frame_step_rms_m']:.1f} mm RMS frame-to-frame step at {curve['rate_hz']:.0f} Hz) "
-            "removed by a "
-            "linear ramp (bench_accuracy.seamless_cycle); reference: zero-phase with the "
+    return (f"; the bag's first gait cycle looped, its join mismatch "
+            f"({1000 * j['join_mismatch_rms_m']:.1f} mm RMS, "
+            f"{1000 * j['join_mismatch_max_m']:.0f} mm at worst, against a "
+            f"{1000 * j['frame_step_rms_m']:.1f} mm RMS frame-to-frame step at "
+            f"{curve['rate_hz']:.0f} Hz) removed by a linear ramp (bench_accuracy.seamless_cycle); reference: zero-phase with the "
             "streaming contact rule")
 
 

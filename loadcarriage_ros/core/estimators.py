@@ -65,9 +65,9 @@ newest frame. Three estimators, selected by ``kinematics.estimator`` (config/pip
 
 **Stated error bounds** (test/test_estimators.py; RMS error against the *true* motion, % of
 its range, 1 mm marker noise, 120 Hz): position / COM velocity / COM acceleration, for a
-gait-like periodic motion (1.1 s stride, harmonics 1-5; ``BOUNDS`` "periodic") and for the same harmonics on
-a stride time drifting 1.0-1.2 s with +-15 % amplitude modulation, so that no stride repeats
-(``BOUNDS`` "varying")
+gait-like periodic motion (1.1 s stride, harmonics 1-5; ``BOUNDS`` "periodic") and for the
+same harmonics on a stride time drifting 1.0-1.2 s with +-15 % amplitude modulation, so that
+no stride repeats (``BOUNDS`` "varying")
 
 =============  ==================  ==================  ==================  ==================
 estimator      periodic, lag 6     periodic, lag 24    varying, lag 6      varying, lag 24
