@@ -4,7 +4,8 @@ zero-phase result on the same frames, for every streaming estimator (kinematics.
 the looped cycle and on every shared recorded trial with force plates.
 
     .venv/bin/python bench/bench_accuracy.py [--out bench/_parts/accuracy.json] [--loop 10]
-        [--estimators butterworth,kalman,predictive] [--rates 60,120] [--no-real] [--no-curves]
+        [--estimators butterworth,butterworth:end_pad_factor=2,kalman,predictive] [--rates 60,120]
+        [--no-real] [--no-curves]
         [--no-cost] [--no-limits] [--no-spliced] [--set SECTION.KEY=VALUE ...]
 
 Reference (``zero_phase_reference``): the zero-phase (filtfilt) pipeline with the streaming
@@ -78,10 +79,24 @@ def zero_phase_reference(fr, cfg):
     return zp, signals_of(zp)
 
 
+def estimator_spec(spec: str):
+    """(name, params) of an estimator spec: a name (core/estimators.py) or a variant
+    ``name:key=value[:key=value]`` (e.g. ``butterworth:end_pad_factor=2``)."""
+    name, *items = spec.split(":")
+    params = {}
+    for item in items:
+        key, _, value = item.partition("=")
+        params[key.strip()] = float(value) if "." in value else int(value)
+    return name, params
+
+
 def with_estimator(cfg, estimator):
+    """``cfg`` with the estimator ``estimator`` (a spec: :func:`estimator_spec`), which labels it
+    in the output."""
     from dataclasses import replace
     from loadcarriage_ros.core.estimators import check_estimator
-    name, params = check_estimator(estimator, cfg.estimator_params)
+    name, extra = estimator_spec(estimator)
+    name, params = check_estimator(name, {**cfg.estimator_params, **extra})
     return replace(cfg, estimator=name, estimator_params=params)
 
 
@@ -425,12 +440,15 @@ def lag_limits(estimators, rate: float = 120.0) -> dict:
                                                    / np.ptp(a_ref[rows], axis=0))),
                    "estimators": {}}
             for est in estimators:
-                st = segment_states(fr, cf, rate_hz=rate, lag=L, estimator=est)
+                name, extra = estimator_spec(est)
+                st = segment_states(fr, cf, rate_hz=rate, lag=L, estimator=name,
+                                    estimator_params=extra)
                 body_ref = wb(ref.com_acc, mass)[rows]
                 e = {"com_acc_pct": _pct(st.com_acc.reshape(n, -1)[rows], a_ref[rows]),
                      "body_acc_pct": _pct(wb(st.com_acc, mass)[rows], body_ref)}
                 for part, (f, zp) in parts.items():
-                    sp = segment_states(f, cf, rate_hz=rate, lag=L, estimator=est)
+                    sp = segment_states(f, cf, rate_hz=rate, lag=L, estimator=name,
+                                        estimator_params=extra)
                     d = sp.com_acc - zp.com_acc
                     e[f"com_acc_{part}_pct"] = _pct(d.reshape(n, -1)[rows] + a_ref[rows],
                                                     a_ref[rows])
@@ -549,7 +567,8 @@ def main(argv=None) -> int:
     ap.add_argument("--loop", type=int, default=10)
     ap.add_argument("--skip-cycles", type=int, default=3)
     ap.add_argument("--rates", default="60,120")
-    ap.add_argument("--estimators", default="butterworth,kalman,predictive")
+    ap.add_argument("--estimators",
+                    default="butterworth,butterworth:end_pad_factor=2,kalman,predictive")
     ap.add_argument("--no-real", action="store_true", help="skip the recorded-trial part")
     ap.add_argument("--no-curves", action="store_true", help="only the recorded-trial part")
     ap.add_argument("--no-cost", action="store_true", help="skip the per-frame cost part")

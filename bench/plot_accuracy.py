@@ -21,7 +21,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 TARGETS_50MS = {"ground": 1.2, "moments": 4.3, "pack": 2.4}
 TITLES = {"ground": "ground reactions", "moments": "joint moments", "pack": "pack force"}
-COLORS = {"butterworth": "tab:blue", "kalman": "tab:orange", "predictive": "tab:green"}
+COLORS = {"butterworth": "tab:blue", "butterworth:end_pad_factor=2": "tab:purple",
+          "kalman": "tab:orange", "predictive": "tab:green"}
 
 
 def main(argv=None) -> int:

@@ -16,6 +16,8 @@ kinematics:
   predict_min_stride_s: 0.8  # predictive: stride-time range searched for the match, s
   predict_max_stride_s: 1.6
   predict_max_rms_m: 0.02  # predictive: worse matches fall back to the odd reflection, m RMS
+  end_pad_factor: 1        # butterworth, predictive: odd-reflection end pad = this x edge_frames;
+                           #   2: backward transient 1e-4 (better at short lags; README lag)
 gait:
   confirm_frames: 2        # frames after an extremum before a gait event is confirmed
   window_s: 1.0            # look-back window for the excursion test, s

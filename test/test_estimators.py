@@ -98,6 +98,12 @@ def _stream_raw(fr, lag, estimator, **params):
     return out, kin
 
 
+def _spec(spec):
+    """(estimator, params) of ``name`` or ``name:key=value`` (as bench_accuracy's specs)."""
+    name, *items = spec.split(":")
+    return name, {k: int(v) for k, v in (i.split("=") for i in items)}
+
+
 def _rel_rms(est, true, rows):
     """RMS error over rows as % of the true signal's range, mean over coordinates."""
     e = np.sqrt(np.mean((est[rows] - true[rows]) ** 2, axis=0))
@@ -116,6 +122,9 @@ def test_estimator_names_and_parameters_are_checked():
                                          "predict_max_stride_s": 0.9})
     with pytest.raises(ConfigError, match="unknown estimator parameter"):
         E.check_estimator("kalman", {"kalman_gain": 1.0})
+    with pytest.raises(ConfigError, match="end_pad_factor = 0"):
+        E.check_estimator("butterworth", {"end_pad_factor": 0})
+    assert E.check_estimator("kalman", {"end_pad_factor": 2})[1] == E.ESTIMATOR_DEFAULTS["kalman"]
     with pytest.raises(ConfigError, match="estimator"):
         K.FixedLagKinematics(CF, RATE, names=NAMES, estimator="spline")
 
@@ -268,7 +277,10 @@ def test_estimators_meet_their_error_bound(motion, estimator, lag):
 #: error is that residual transient (measured 0.17 mm, 8 mm/s, 0.16 m/s^2 at worst); the stride
 #: match falls back to it or continues the line.
 UNIFORM_BOUNDS = {"butterworth": (3e-4, 0.012, 0.25), "kalman": (1e-9, 1e-9, 1e-9),
-                  "predictive": (3e-4, 0.012, 0.25)}
+                  "predictive": (3e-4, 0.012, 0.25),
+                  # twice the pad: the transient has decayed to 1e-4 (measured 2e-6 m,
+                  # 4e-5 m/s, 3e-3 m/s^2)
+                  "butterworth:end_pad_factor=2": (1e-5, 2e-4, 6e-3)}
 
 
 @pytest.mark.parametrize("estimator", sorted(UNIFORM_BOUNDS))
@@ -284,8 +296,10 @@ def test_estimators_on_a_uniform_motion_at_every_lag(estimator):
     fr = SegmentFrames(t=t, names=NAMES, proximal=prox, distal=dist)
     com = prox + CF[None, :, None] * (dist - prox)
     bp, bv, ba = UNIFORM_BOUNDS[estimator]
+    name, params = _spec(estimator)
     for lag in (0, 6, 24):
-        st = K.segment_states(fr, CF, lag=lag, rate_hz=RATE, estimator=estimator)
+        st = K.segment_states(fr, CF, lag=lag, rate_hz=RATE, estimator=name,
+                              estimator_params=params)
         rows = slice(240, n - lag)
         assert np.max(np.abs(st.com[rows] - com[rows])) < bp, lag
         assert np.max(np.abs(st.com_vel[rows] - v)) < bv, lag
@@ -315,6 +329,33 @@ def test_no_estimator_worse_than_the_butterworth_at_200ms_on_recorded_walking():
         e = err(est)
         print(est, e, "butterworth", bw)
         assert e[0] <= bw[0] and e[1] <= bw[1], (est, e, bw)
+
+
+def test_long_end_pad_is_the_zero_phase_of_the_data_so_far_with_a_longer_pad():
+    """``end_pad_factor = F``: frame j emitted at lag L is the forward-backward Butterworth of
+    frames 0..j+L extended by odd reflection, P samples before the first and F * P after the
+    newest (P = edge_frames), both passes started from the steady state of their first
+    sample (kinematics.zero_phase_filter with a longer end pad), then the 5-point derivatives."""
+    from scipy.signal import lfilter, lfilter_zi
+    fr, _ = _gait_like(n=400, noise=0.001)
+    b, a = K.butter_coefficients(RATE, 6.0, 4)
+    p = K.edge_frames(RATE)
+    zi = lfilter_zi(b, a)
+    x = np.concatenate([fr.proximal.reshape(len(fr), -1), fr.distal.reshape(len(fr), -1)], 1)
+    for lag, factor in ((6, 2), (12, 3)):
+        st = K.segment_states(fr, CF, lag=lag, rate_hz=RATE,
+                              estimator_params={"end_pad_factor": factor})
+        for j in (150, 260, 330):
+            xs = x[:j + lag + 1]
+            q = min(factor * p, len(xs) - 1)
+            ext = np.concatenate([K._odd_pad_start(xs, p), xs, K._odd_pad_end(xs, q)], axis=0)
+            y, _ = lfilter(b, a, ext, axis=0, zi=zi[:, None] * ext[0])
+            y, _ = lfilter(b, a, y[::-1], axis=0, zi=zi[:, None] * y[-1])
+            y = y[::-1][p:p + len(xs)]
+            ref = K._derive(y[j - 2:j + 3], CF, 1.0 / RATE)
+            np.testing.assert_allclose(st.com[j], ref[2][0], atol=1e-9)
+            np.testing.assert_allclose(st.com_acc[j], ref[4][0], atol=1e-7)
+            np.testing.assert_allclose(st.alpha[j], ref[7][0], atol=1e-7)
 
 
 # ------------------------------------------------------------------ predictive
@@ -352,7 +393,8 @@ def test_predictive_falls_back_without_a_matching_stride():
 
 
 # ------------------------------------------------------------------ batch == streaming
-@pytest.mark.parametrize("estimator", ["kalman", "predictive"])
+@pytest.mark.parametrize("estimator", ["kalman", "predictive", "butterworth:end_pad_factor=2",
+                                       "predictive:end_pad_factor=2"])
 def test_batch_lag_mode_is_the_streaming_code_with_gaps(estimator):
     """segment_states(lag=L) equals FixedLagKinematics fed frame by frame (to 1e-9), with short
     (filled) and long (run-breaking) gaps and a dropped frame."""
@@ -362,10 +404,11 @@ def test_batch_lag_mode_is_the_streaming_code_with_gaps(estimator):
     dist[300:330, 2] = np.nan            # too long: breaks the run
     keep = np.r_[0:450, 451:700]          # a dropped frame
     gf = SegmentFrames(t=fr.t[keep], names=NAMES, proximal=prox[keep], distal=dist[keep])
+    estimator, params = _spec(estimator)
     for lag in (0, 6, 20):
         batch, rep = K.segment_states(gf, CF, lag=lag, rate_hz=RATE, estimator=estimator,
-                                      return_report=True)
-        out, kin = _stream_raw(gf, lag, estimator)
+                                      return_report=True, estimator_params=params)
+        out, kin = _stream_raw(gf, lag, estimator, **params)
         st = K._concat([o for o in out if o is not None], gf)
         for key in ("proximal", "com", "com_vel", "com_acc", "angle", "omega", "alpha"):
             a, b = getattr(st, key), getattr(batch, key)

@@ -11,6 +11,17 @@ newest frame. Three estimators, selected by ``kinematics.estimator`` (config/pip
     paper's offline filter; at a short lag the odd reflection (a point-symmetric continuation of
     the last samples) stands in for the unknown future.
 
+    ``end_pad_factor`` (default 1: the emitted state is then exactly the zero-phase Butterworth of
+    the data so far, P = edge_frames samples of odd reflection at each end): the end pad is
+    ``end_pad_factor * P`` samples instead (:func:`make_long_pad_run`). The backward pass starts
+    at the pad's end from the steady state of a *constant*; a moving segment is not one, and
+    after P samples 1 % of that start transient is still there, which at a short lag is a
+    visible error in the accelerations (0.16 m/s^2 on uniform motion at lag 6, 120 Hz); after
+    2P samples it is 1e-4 (the same reason the predictive extension is 2P long). The
+    infinite-lag limit is unchanged. With 2, on the recorded trials at 50 ms and 120 Hz the
+    joint moments' error falls from 4.42 to 3.96 % (gait2354) and from 5.91 to 4.18 %
+    (walking5) of range (bench/bench_accuracy.py, ``butterworth:end_pad_factor=2``).
+
 ``kalman``: fixed-lag Kalman/RTS smoother (:class:`KalmanModel`, :class:`KalmanRun`)
     Per coordinate, a chain of ``n = kalman_order`` integrators driven by white noise
     (n = 3: constant acceleration, white jerk; n = 4, the default: constant jerk, white snap) and
@@ -112,19 +123,19 @@ from scipy.linalg import expm, solve_discrete_are
 from .errors import ConfigError
 
 __all__ = ["ESTIMATORS", "ESTIMATOR_DEFAULTS", "KalmanModel", "KalmanRun", "kalman_model",
-           "make_predictive_run", "check_estimator"]
+           "make_long_pad_run", "make_predictive_run", "check_estimator"]
 
 ESTIMATORS = ("butterworth", "kalman", "predictive")
 
 #: Parameters of each estimator and their defaults (config/pipeline.yaml, section kinematics).
 ESTIMATOR_DEFAULTS: dict[str, dict[str, Any]] = {
-    "butterworth": {},
+    "butterworth": {"end_pad_factor": 1},
     "kalman": {"kalman_order": 4, "kalman_noise_m": 0.0015},
     "predictive": {"predict_match_s": 0.25, "predict_min_stride_s": 0.8,
-                   "predict_max_stride_s": 1.6, "predict_max_rms_m": 0.02},
+                   "predict_max_stride_s": 1.6, "predict_max_rms_m": 0.02, "end_pad_factor": 1},
 }
 
-ALL_KEYS = tuple(k for d in ESTIMATOR_DEFAULTS.values() for k in d)
+ALL_KEYS = tuple(dict.fromkeys(k for d in ESTIMATOR_DEFAULTS.values() for k in d))
 
 
 def check_estimator(name: str, params: Mapping[str, Any] | None, where: str = "kinematics"):
@@ -152,6 +163,8 @@ def check_estimator(name: str, params: Mapping[str, Any] | None, where: str = "k
             raise ConfigError(f"{where}.{key} = {v!r}, expected {kind} in {lo:g}..{hi:g}")
         out[key] = int(v) if integer else float(v)
 
+    if "end_pad_factor" in out:
+        num("end_pad_factor", 1, 4, integer=True)
     if name == "kalman":
         num("kalman_order", 3, 5, integer=True)
         num("kalman_noise_m", 1e-5, 0.05)
@@ -327,6 +340,33 @@ class KalmanRun:
         return out[:, 0], out[:, 1], out[:, 2]
 
 
+# ----------------------------------------------------------------------------- long end pad
+def long_odd_pad(run, p: int, factor: int) -> np.ndarray:
+    """``factor * p`` samples of odd reflection past the newest (fewer while the run is shorter:
+    at most ``len(run.x) - 1``, and never fewer than the base class's ``p``)."""
+    from .kinematics import _odd_pad_end
+    q = max(p, min(factor * p, len(run.x) - 1))
+    return _odd_pad_end(np.asarray(run.x[-(q + 1):], float), q)
+
+
+@functools.lru_cache(maxsize=None)
+def make_long_pad_run(base_cls):
+    """The Butterworth run class ``base_cls`` (kinematics._Run) with an odd-reflection end pad of
+    ``end_pad_factor`` x P samples (module docstring, ``end_pad_factor``)."""
+
+    class LongPadRun(base_cls):
+        """``kinematics._Run`` whose end pad is ``factor`` times the Butterworth pad."""
+
+        def __init__(self, start, b, a, padlen, keep, factor):
+            self.factor = int(factor)
+            super().__init__(start, b, a, padlen, max(keep, self.factor * padlen + 2))
+
+        def end_pad(self, p: int) -> np.ndarray:
+            return long_odd_pad(self, p, self.factor)
+
+    return LongPadRun
+
+
 # ----------------------------------------------------------------------------- predictive
 @functools.lru_cache(maxsize=None)
 def make_predictive_run(base_cls):
@@ -346,7 +386,14 @@ def make_predictive_run(base_cls):
             self.tmax = max(int(round(params["predict_max_stride_s"] * rate_hz)), self.tmin + 1)
             self.stats = stats
             self.max_ms = float(params["predict_max_rms_m"]) ** 2
-            super().__init__(start, b, a, padlen, max(keep, self.tmax + self.match + 2))
+            self.factor = int(params.get("end_pad_factor", 1))
+            super().__init__(start, b, a, padlen, max(keep, self.tmax + self.match + 2,
+                                                      self.factor * padlen + 2))
+
+        def fallback_pad(self, p: int) -> np.ndarray:
+            """The odd reflection (``end_pad_factor`` x P samples) used without a match."""
+            self.stats["predict_fallback"] += 1
+            return long_odd_pad(self, p, self.factor) if self.factor > 1 else super().end_pad(p)
 
         def end_pad(self, p: int) -> np.ndarray:
             """The samples after the newest: 2P of the stride-matched continuation, or P of odd
@@ -359,8 +406,7 @@ def make_predictive_run(base_cls):
             c_lo = k - self.tmax
             c_hi = k - self.tmin
             if c_lo < w - 1:                  # less than the whole stride range in history
-                self.stats["predict_fallback"] += 1
-                return super().end_pad(p)
+                return self.fallback_pad(p)
             arr = np.asarray(xa[c_lo - w + 1:], float)          # frames c_lo-w+1 .. k
             recent = arr[-w:] - arr[-1]
             ncand = c_hi - c_lo + 1
@@ -372,8 +418,7 @@ def make_predictive_run(base_cls):
             cost = np.einsum("ncw,ncw->n", dev, dev)
             best = int(np.argmin(cost))
             if cost[best] > self.max_ms * w * arr.shape[1]:
-                self.stats["predict_fallback"] += 1   # no stride like the recent one
-                return super().end_pad(p)
+                return self.fallback_pad(p)           # no stride like the recent one
             p = self.pred_len
             c = c_lo + best
             # continuation of the matched stride, joined to the newest sample: the offset makes

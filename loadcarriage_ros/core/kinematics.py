@@ -528,6 +528,10 @@ class FixedLagKinematics:
             cls = E.make_predictive_run(_Run)
             return lambda j: cls(j, self.b, self.a, self.padlen, self._keep, self.rate_hz,
                                  self.estimator_params, self.stats)
+        if self.estimator_params.get("end_pad_factor", 1) > 1:
+            cls = E.make_long_pad_run(_Run)
+            return lambda j: cls(j, self.b, self.a, self.padlen, self._keep,
+                                 self.estimator_params["end_pad_factor"])
         return lambda j: _Run(j, self.b, self.a, self.padlen, self._keep)
 
     # -- public -------------------------------------------------------------------------------
