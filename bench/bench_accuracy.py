@@ -440,14 +440,14 @@ def lag_limits(estimators, rate: float = 120.0) -> dict:
                                                    / np.ptp(a_ref[rows], axis=0))),
                    "estimators": {}}
             for est in estimators:
-                name, extra = estimator_spec(est)
-                st = segment_states(fr, cf, rate_hz=rate, lag=L, estimator=name,
+                est_name, extra = estimator_spec(est)
+                st = segment_states(fr, cf, rate_hz=rate, lag=L, estimator=est_name,
                                     estimator_params=extra)
                 body_ref = wb(ref.com_acc, mass)[rows]
                 e = {"com_acc_pct": _pct(st.com_acc.reshape(n, -1)[rows], a_ref[rows]),
                      "body_acc_pct": _pct(wb(st.com_acc, mass)[rows], body_ref)}
                 for part, (f, zp) in parts.items():
-                    sp = segment_states(f, cf, rate_hz=rate, lag=L, estimator=name,
+                    sp = segment_states(f, cf, rate_hz=rate, lag=L, estimator=est_name,
                                         estimator_params=extra)
                     d = sp.com_acc - zp.com_acc
                     e[f"com_acc_{part}_pct"] = _pct(d.reshape(n, -1)[rows] + a_ref[rows],
