@@ -235,6 +235,12 @@ BOUNDS = {
     ("varying", "kalman", 24): (0.2, 0.6, 1.5),
     ("varying", "predictive", 6): (0.3, 1.3, 3.7),
     ("varying", "predictive", 24): (0.2, 0.6, 1.5),
+    # the Butterworth with a twice longer end pad (measured 0.30 / 1.80 / 3.46, 0.15 / 0.49 /
+    # 1.51, 0.26 / 1.41 / 2.57, 0.14 / 0.39 / 1.11): the Butterworth's bounds hold
+    ("periodic", "butterworth:end_pad_factor=2", 6): (0.45, 2.6, 5.0),
+    ("periodic", "butterworth:end_pad_factor=2", 24): (0.25, 0.8, 2.3),
+    ("varying", "butterworth:end_pad_factor=2", 6): (0.4, 2.0, 3.7),
+    ("varying", "butterworth:end_pad_factor=2", 24): (0.2, 0.6, 1.6),
 }
 
 
@@ -242,7 +248,8 @@ def _errors_vs_truth(fr, truth, estimator, lag, start_s):
     """RMS errors (% of range) of the streamed endpoint positions and of the COM velocities and
     accelerations (linear in the endpoints: the same truth applies) against the truth."""
     pos, vel, acc = truth
-    out, _ = _stream_raw(fr, lag, estimator)
+    name, params = _spec(estimator)
+    out, _ = _stream_raw(fr, lag, name, **params)
     st = K._concat([o for o in out if o is not None], fr)
     n = len(fr)
     rows = slice(int(start_s * RATE), n - lag - 5)
@@ -320,12 +327,13 @@ def test_no_estimator_worse_than_the_butterworth_at_200ms_on_recorded_walking():
     rows = np.flatnonzero((t >= 0.5) & (t <= t[-1] - 0.3))
     n = len(fr)
 
-    def err(est):
-        st = K.segment_states(fr, cf, lag=12, estimator=est)
+    def err(spec):
+        est, params = _spec(spec)
+        st = K.segment_states(fr, cf, lag=12, estimator=est, estimator_params=params)
         return (_rel_rms(st.com_acc.reshape(n, -1), zp.com_acc.reshape(n, -1), rows),
                 _rel_rms(st.alpha, zp.alpha, rows))
     bw = err("butterworth")
-    for est in ("kalman", "predictive"):
+    for est in ("kalman", "predictive", "butterworth:end_pad_factor=2"):
         e = err(est)
         print(est, e, "butterworth", bw)
         assert e[0] <= bw[0] and e[1] <= bw[1], (est, e, bw)

@@ -84,13 +84,15 @@ no stride repeats (``BOUNDS`` "varying")
 estimator      periodic, lag 6     periodic, lag 24    varying, lag 6      varying, lag 24
 =============  ==================  ==================  ==================  ==================
 butterworth    0.45 / 2.6 / 5.0    0.25 / 0.8 / 2.3    0.4 / 2.0 / 3.7     0.2 / 0.6 / 1.6
+(pad x 2)      0.45 / 2.6 / 5.0    0.25 / 0.8 / 2.3    0.4 / 2.0 / 3.7     0.2 / 0.6 / 1.6
 kalman         0.3 / 1.3 / 4.5     0.25 / 0.8 / 2.2    0.25 / 1.0 / 3.3    0.2 / 0.6 / 1.5
 predictive     0.25 / 1.1 / 3.6    0.25 / 0.8 / 2.0    0.3 / 1.3 / 3.7     0.2 / 0.6 / 1.5
 =============  ==================  ==================  ==================  ==================
 
 On uniform motion (``UNIFORM_BOUNDS``) the Kalman is exact to rounding at every lag; the
 Butterworth (and the predictive fallback) keeps the residual of its backward pass's start from
-a constant's steady state at the pad's end (0.17 mm, 8 mm/s, 0.16 m/s^2 at worst at lag 6).
+a constant's steady state at the pad's end (0.17 mm, 8 mm/s, 0.16 m/s^2 at worst at lag 6),
+200 times less with ``end_pad_factor: 2`` (2e-6 m, 4e-5 m/s, 3e-3 m/s^2).
 The Kalman (order 4) also tracks any cubic exactly (zero steady-state error of a type-4 loop) at
 every lag, which the odd reflection cannot; the predictive one equals the whole-trial zero-phase
 Butterworth on exactly periodic motion at any lag once it has a stride of history.
