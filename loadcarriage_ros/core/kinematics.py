@@ -50,8 +50,22 @@ whole-trial result is the end effect of the truncation, which decays like the fi
 response as L grows (see test_kinematics for measured values). Frames whose gap is still open when
 they fall due (possible only when ``L <= max_gap``) are emitted ``valid=False`` and counted
 (``stats['late']``); the filter still uses them once the gap is filled. ``segment_states(...,
-lag=L)`` runs this very class over a trial (and flushes the last L frames at the end of the data
-with the complete-run result), so it equals streaming to the last bit.
+lag=L)`` equals this very class fed frame by frame (the last L frames from its flush, the
+complete-run result) to the last bit.
+
+**The fixed-lag emission as a linear map** (:class:`LagMap`). All of the above is linear in the
+run's data: far enough from a run start, the five filtered values around the frame emitted at
+the lag are one fixed (Ly + Lx, 5) matrix applied to the last ``Ly = max(L + 3, order)`` forward
+outputs and the last ``Lx = max(P + 1, order)`` raw samples (the forward state after the newest
+sample being itself a combination of its last ``order`` inputs and outputs), the same for every
+coordinate. The stream evaluates it once per frame (one small product instead of re-filtering
+pad and window); ``segment_states(lag=L)`` on a trial with every coordinate measured and no
+dropped frame evaluates it over all sliding windows at once (the first frames, before the map
+applies, and the flushed last L frames through the class itself), with ``np.einsum`` on both
+sides so the numbers are the same to the bit; other trials step the class. Angles are unwrapped
+by whole turns, ``angle = raw + 2 pi n`` with n advanced by ``round((previous raw - raw) / 2 pi)``
+per emitted frame (exact integers, so the batch continues the stream's count with a cumulative
+sum).
 
 **Other estimators.** ``FixedLagKinematics(..., estimator='kalman' | 'predictive')`` keeps steps
 1-3 and replaces the filter stage (steps 4-5) by a fixed-lag Kalman/RTS smoother or by the
@@ -60,6 +74,7 @@ Butterworth with a stride-matched end extension (core/estimators.py documents bo
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -67,15 +82,123 @@ import numpy as np
 from scipy.signal import butter, lfilter, lfilter_zi
 
 from .errors import ConfigError, DataError
+from .screening import RawFrame
+from .stages import AttrState, capture_attrs, restore_attrs
 from .types import SEGMENTS, SegmentFrames, SegmentStates
 
 __all__ = [
-    "Gap", "KinematicsReport", "FixedLagKinematics", "butter_coefficients", "edge_frames",
+    "KinematicsParams", "KinematicsState", "KinematicsStage",
+    "Gap", "KinematicsReport", "FixedLagKinematics", "LagMap", "butter_coefficients",
+    "edge_frames",
     "zero_phase_filter", "fill_gaps", "segment_states", "estimate_rate",
 ]
 
 _ENDPOINTS = ("proximal", "distal")
 _AXES = ("x", "y")
+
+
+# ----------------------------------------------------------------------------- stage protocol
+@dataclass(frozen=True)
+class KinematicsParams:
+    """Parameters of the kinematics stage (core/stages.py protocol); the defaults live here
+    (config/pipeline.yaml's kinematics section and ``FixedLagKinematics`` read them): the stream
+    (segment COM fractions, frame rate, names, floor height) and the treatment (module docstring:
+    Butterworth ``order`` at ``cutoff_hz``, gaps up to ``max_gap`` frames, ``lag_frames`` of
+    fixed lag, odd-reflection ``padlen`` (None = ``edge_frames``), ``min_run``, the time-base
+    tolerance, the filter stage ``estimator`` and its parameters, core/estimators.py).
+    Validated when the stage is built (``FixedLagKinematics``'s checks)."""
+
+    com_fraction: tuple
+    rate_hz: float
+    names: tuple
+    floor_y: float = 0.0
+    cutoff_hz: float = 6.0
+    order: int = 4
+    lag_frames: int | None = 12
+    max_gap: int = 15
+    padlen: int | None = None
+    min_run: int = 3
+    time_tol: float = 0.25
+    estimator: str = "butterworth"
+    estimator_params: tuple = ()          # (key, value) pairs
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "com_fraction",
+                           tuple(float(v) for v in np.asarray(self.com_fraction, float).ravel()))
+        object.__setattr__(self, "names", tuple(self.names))
+        ep = self.estimator_params
+        items = ep.items() if hasattr(ep, "items") else (ep or ())
+        object.__setattr__(self, "estimator_params", tuple(sorted(dict(items).items())))
+
+
+@dataclass(frozen=True, eq=False)
+class KinematicsState(AttrState):
+    """State of the kinematics stage: the time base, the per-frame records of the gap stage, the
+    open filter run and the counters of a ``FixedLagKinematics`` (a generic snapshot, deep copies
+    of its mutable attributes: core/stages.py ``AttrState``)."""
+
+
+_KP = KinematicsParams     # the defaults FixedLagKinematics's signature reads
+
+
+def _rows(states: SegmentStates | None) -> list[SegmentStates]:
+    """The N = 1 rows of an emission (N > 1 only right after dropped frames)."""
+    if states is None:
+        return []
+    n = len(states)
+    return [states] if n == 1 else [states.take(slice(i, i + 1)) for i in range(n)]
+
+
+class KinematicsStage:
+    """The kinematics stage (core/stages.py) around a :class:`FixedLagKinematics`:
+    ``step(RawFrame)`` returns the N = 1 SegmentStates that fell due (usually one, the frame
+    ``lag_frames`` back; none while the lag fills, several after dropped frames); ``flush()``
+    the held frames' rows; ``state`` (KinematicsState) / ``from_state(params, state)``.
+    ``segment_states(..., lag=L)`` is its batch kernel (the same class run over a trial)."""
+
+    #: FixedLagKinematics attributes built from the params alone (not snapshotted)
+    _SHARED = ("estimator", "estimator_params", "com_fraction", "S", "C", "rate_hz", "dt",
+               "cutoff_hz", "order", "lag", "max_gap", "min_run", "time_tol", "floor_y", "b",
+               "a", "edge_frames", "padlen", "names", "_keep")
+
+    def __init__(self, params: KinematicsParams):
+        self.params = params
+        self.kin = FixedLagKinematics(
+            params.com_fraction, params.rate_hz, params.cutoff_hz, params.order,
+            lag_frames=params.lag_frames, max_gap=params.max_gap, names=params.names,
+            floor_y=params.floor_y, padlen=params.padlen, min_run=params.min_run,
+            time_tol=params.time_tol, estimator=params.estimator,
+            estimator_params=dict(params.estimator_params))
+
+    from_params = classmethod(lambda cls, params: cls(params))
+
+    @property
+    def state(self) -> KinematicsState:
+        return KinematicsState(capture_attrs(self.kin, self._SHARED))
+
+    @classmethod
+    def from_state(cls, params: KinematicsParams, state: KinematicsState) -> "KinematicsStage":
+        stage = cls(params)
+        restore_attrs(stage.kin, state)
+        return stage
+
+    def step(self, x: RawFrame) -> list[SegmentStates]:
+        return _rows(self.kin.step(x.t, x.proximal, x.distal))
+
+    def flush(self) -> list[SegmentStates]:
+        return _rows(self.kin.flush())
+
+    @property
+    def names(self) -> tuple:
+        return self.kin.names
+
+    @property
+    def stats(self) -> dict:
+        return self.kin.stats
+
+    @property
+    def gaps(self) -> list:
+        return self.kin.gaps
 
 
 # ----------------------------------------------------------------------------- filter design
@@ -289,16 +412,21 @@ def _wrap(a):
 def _derive(win: np.ndarray, com_fraction: np.ndarray, dt: float):
     """Kinematics at the centres of 5-point windows.
 
-    win: (M + 4, C) filtered coordinates, consecutive frames; returns per centre frame (M of them)
-    proximal, distal, com, com_vel, com_acc (M, S, 2) and raw angle, omega, alpha (M, S).
+    win: (..., M + 4, C) filtered coordinates, consecutive frames along the second-to-last axis
+    (any leading axes: the batch fixed-lag path stacks one 5-row window per frame); returns per
+    centre frame (M of them) proximal, distal, com, com_vel, com_acc (..., M, S, 2) and raw
+    angle, omega, alpha (..., M, S). Elementwise operations only, so a frame's numbers do not
+    depend on how many windows are stacked.
     """
-    mm = win.shape[0] - 4
-    s = win.shape[1] // 4
-    prox = win[:, :2 * s].reshape(-1, s, 2)
-    dist = win[:, 2 * s:].reshape(-1, s, 2)
-    com = prox + com_fraction[None, :, None] * (dist - prox)
+    mm = win.shape[-2] - 4
+    s = win.shape[-1] // 4
+    lead = win.shape[:-2]
+    prox = win[..., :2 * s].reshape(*lead, mm + 4, s, 2)
+    dist = win[..., 2 * s:].reshape(*lead, mm + 4, s, 2)
+    com = prox + com_fraction[:, None] * (dist - prox)
     ax = dist - prox
     ang = np.arctan2(ax[..., 1], ax[..., 0])
+
     def stencil(rows, coef):
         # sum_k coef[k] rows[k] over the 5 shifted copies (slices: no (M, 5, ...) copy)
         out = coef[0] * rows[0]
@@ -307,16 +435,70 @@ def _derive(win: np.ndarray, com_fraction: np.ndarray, dt: float):
                 out = out + coef[k] * rows[k]
         return out
 
-    cw = [com[k:k + mm] for k in range(5)]
+    cw = [com[..., k:k + mm, :, :] for k in range(5)]
     com_vel = stencil(cw, _D1) / dt
     com_acc = stencil(cw, _D2) / dt ** 2
-    centre = ang[2:2 + mm]
+    centre = ang[..., 2:2 + mm, :]
     # unwrap each window about its centre sample before differentiating
-    aw = [centre + _wrap(ang[k:k + mm] - centre) for k in range(5)]
+    aw = [centre + _wrap(ang[..., k:k + mm, :] - centre) for k in range(5)]
     omega = stencil(aw, _D1) / dt
     alpha = stencil(aw, _D2) / dt ** 2
-    c = slice(2, 2 + mm)
-    return prox[c], dist[c], com[c], com_vel, com_acc, ang[c], omega, alpha
+    return (prox[..., 2:2 + mm, :, :], dist[..., 2:2 + mm, :, :], com[..., 2:2 + mm, :, :],
+            com_vel, com_acc, centre, omega, alpha)
+
+
+@functools.lru_cache(maxsize=16)
+def _stencils(dt: float) -> np.ndarray:
+    """The first- and second-derivative 5-point stencils over dt, as (5, 2) columns."""
+    w = np.stack([_D1 / dt, _D2 / dt ** 2], axis=1)
+    w.setflags(write=False)
+    return w
+
+
+def _derive5(win: np.ndarray, com_fraction: np.ndarray, dt: float, f2=None):
+    """:func:`_derive` of one 5-point window per frame, win (B, 5, C) -> per frame (B, ...):
+    the same quantities (COM = p + f (d - p), 5-point first and second derivatives, angles
+    unwrapped about the centre sample) in fewer, larger operations; the stencils as
+    ``np.einsum`` sums in order, so a frame's numbers do not depend on B (the LagMap path of
+    the streaming step, B = 1, and of the batch, B = all frames). ``f2``: the COM fractions
+    repeated per coordinate (x, y of each segment), when the caller keeps them."""
+    B = win.shape[0]
+    s = win.shape[-1] // 4
+    p, d = win[..., :2 * s], win[..., 2 * s:]
+    ax = d - p
+    com = p + (np.repeat(com_fraction, 2) if f2 is None else f2) * ax  # (B, 5, 2S)
+    w = _stencils(dt)                                                   # (5, 2)
+    cva = np.einsum("bkc,kw->bwc", com, w)                              # (B, 2, 2S)
+    ang = np.arctan2(ax[..., 1::2], ax[..., 0::2])                      # (B, 5, S)
+    centre = ang[:, 2:3]
+    aw = centre + _wrap(ang - centre)
+    oa = np.einsum("bks,kw->bws", aw, w)                                # (B, 2, S)
+    return (p[:, 2].reshape(B, s, 2), d[:, 2].reshape(B, s, 2), com[:, 2].reshape(B, s, 2),
+            cva[:, 0].reshape(B, s, 2), cva[:, 1].reshape(B, s, 2), ang[:, 2], oa[:, 0],
+            oa[:, 1])
+
+
+_TWO_PI = 2.0 * np.pi
+
+
+def _unwrap_rows(ang: np.ndarray, last_raw, turns):
+    """Angles unwrapped along a run, emission by emission: ``angle = raw + 2 pi n`` with the
+    whole number of turns n advanced by ``round((previous raw - raw) / 2 pi)`` (the branch
+    nearest the previous emitted angle; n = 0 at the run's first emitted frame, the principal
+    branch). ang (R, S) raw angles of R consecutive emissions; ``last_raw``/``turns`` the run's
+    state before them (None: none emitted yet). Returns (angles, last_raw, turns). The same
+    elementwise operations frame by frame (streaming) and over a block (batch fixed lag): the
+    turn counts are whole numbers, so their cumulative sum is exact."""
+    if ang.shape[0] == 1 and turns is not None:   # one emission (the stream): same numbers
+        n = np.round((last_raw - ang[0]) / _TWO_PI) + turns
+        return (ang[0] + _TWO_PI * n)[None], ang[0], n
+    d = np.round((np.concatenate([ang[:1] if last_raw is None else last_raw[None], ang[:-1]])
+                  - ang) / _TWO_PI)
+    if turns is None:
+        d[0] = 0.0
+        turns = np.zeros(ang.shape[1])
+    n = np.cumsum(d, axis=0) + turns
+    return ang + _TWO_PI * n, ang[-1].copy(), n[-1].copy()
 
 
 def _derive_pva(pos: np.ndarray, vel: np.ndarray, acc: np.ndarray, com_fraction: np.ndarray):
@@ -364,10 +546,89 @@ def _empty_states(t, names, s, floor_y) -> SegmentStates:
 
 
 # ----------------------------------------------------------------------------- streaming
+def _df2t_step(b: np.ndarray, a: np.ndarray, z: np.ndarray, x: np.ndarray):
+    """One sample of ``lfilter(b, a, x[None], axis=0, zi=z)`` (direct form II transposed, the
+    operations of scipy's C loop in its order, so the numbers are the same to the bit; a[0] = 1).
+    Returns (y, new state)."""
+    y = z[0] + b[0] * x
+    zn = np.empty_like(z)
+    zn[:-1] = (z[1:] + x * b[1:-1, None]) - y * a[1:-1, None]
+    zn[-1] = x * b[-1] - y * a[-1]
+    return y, zn
+
+
+def _forward_state(b: np.ndarray, a: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """The DF2T state after the last sample from the last ``order`` inputs x and outputs y
+    (rows, oldest first): z_i = sum_k (b_{i+1+k} x[-1-k] - a_{i+1+k} y[-1-k])."""
+    n = len(a) - 1
+    z = np.zeros((n,) + x.shape[1:])
+    for i in range(n):
+        for k in range(n - i):
+            z[i] += b[i + 1 + k] * x[-1 - k] - a[i + 1 + k] * y[-1 - k]
+    return z
+
+
+def _tail_window(yf_seq: np.ndarray, pad: np.ndarray, zf: np.ndarray, b, a, zi):
+    """The zero-phase values at the frames of ``yf_seq`` (forward output up to the newest
+    sample) with the run truncated at the newest sample: the end extension ``pad`` (the odd
+    reflection of the last P + 1 raw samples, ``_odd_pad_end``, or an estimator's own) run
+    through the forward filter from the forward state ``zf``, then the backward pass from the
+    pad end (steady-state start)."""
+    ypad, _ = lfilter(b, a, pad, axis=0, zi=zf)
+    full = np.concatenate([yf_seq, ypad], axis=0)
+    yb, _ = lfilter(b, a, full[::-1], axis=0, zi=zi[:, None] * full[-1])
+    return yb[::-1]
+
+
+class LagMap:
+    """The fixed-lag emission of a long run as one linear map.
+
+    Far enough from a run start, the frame ``j = m - L`` emitted when frame m is the newest is
+    (module docstring, steps 4-5) the backward pass over [forward output yf[j-2..m], forward
+    filter of the odd-reflection end pad from the forward state after m], and the forward state
+    after m is itself a linear combination of the last ``order`` inputs and forward outputs
+    (:func:`_forward_state`). So the five filtered values at j-2..j+2 are
+    ``yfwin @ My + xwin @ Mx`` with ``yfwin`` the last ``Ly = max(L + 3, order)`` forward
+    outputs and ``xwin`` the last ``Lx = max(P + 1, order)`` raw samples, for every coordinate
+    at once (the matrices are that procedure applied to unit inputs). Evaluated with
+    ``np.einsum`` (elementwise products summed in order, not BLAS), so the streaming frame
+    and the batch over all sliding windows give the same numbers to the bit.
+    """
+
+    def __init__(self, b: np.ndarray, a: np.ndarray, padlen: int, lag: int):
+        order = len(a) - 1
+        self.lag = int(lag)
+        self.Ly = max(self.lag + 3, order)
+        self.Lx = max(int(padlen) + 1, order)
+        ly, lx = self.Ly, self.Lx
+        eye = np.eye(ly + lx)
+        yw, xw = eye[:ly], eye[ly:]                    # rows = time, columns = unit inputs
+        zf = _forward_state(b, a, xw, yw)
+        y = _tail_window(yw[ly - (self.lag + 3):], _odd_pad_end(xw, int(padlen)), zf, b, a,
+                         lfilter_zi(b, a))
+        y = y[:5]                                      # (5, Ly + Lx): frames j-2 .. j+2
+        self.My = np.ascontiguousarray(y[:, :ly].T)    # (Ly, 5)
+        self.Mx = np.ascontiguousarray(y[:, ly:].T)    # (Lx, 5)
+
+    def one(self, yfwin: np.ndarray, xwin: np.ndarray) -> np.ndarray:
+        """(5, C) values at j-2..j+2 from (Ly, C) forward outputs and (Lx, C) raw samples."""
+        return (np.einsum("kc,kt->tc", yfwin, self.My)
+                + np.einsum("kc,kt->tc", xwin, self.Mx))
+
+    def many(self, yf: np.ndarray, x: np.ndarray, m0: int, m1: int) -> np.ndarray:
+        """(m1 - m0, 5, C): ``one`` for every newest frame m in m0..m1-1 of the arrays yf, x
+        (n, C) (sliding windows, no copies of them)."""
+        wy = np.lib.stride_tricks.sliding_window_view(yf, self.Ly, axis=0)   # (., C, Ly)
+        wx = np.lib.stride_tricks.sliding_window_view(x, self.Lx, axis=0)
+        sy = wy[m0 - self.Ly + 1:m1 - self.Ly + 1]
+        sx = wx[m0 - self.Lx + 1:m1 - self.Lx + 1]
+        return np.einsum("nck,kt->ntc", sy, self.My) + np.einsum("nck,kt->ntc", sx, self.Mx)
+
+
 class _Run:
     """One run of valid frames in the streaming filter stage."""
 
-    def __init__(self, start: int, b, a, padlen: int, keep: int):
+    def __init__(self, start: int, b, a, padlen: int, keep: int, lagmap: LagMap | None = None):
         self.start = start          # grid index of the first frame
         self.n = 0
         self.b, self.a = b, a
@@ -380,14 +641,21 @@ class _Run:
         self.pad_yf = None               # forward output of the last 2 start-pad samples
         self.offset = 0                  # grid index of x[0] minus start
         self.last_angle = None           # last emitted unwrapped angle (S,)
+        self.last_raw = None             # last emitted raw angle (S,) and whole turns (S,)
+        self.turns = None
         self.zi = lfilter_zi(b, a)
+        self.lagmap = lagmap             # fast emission at the stream's lag (LagMap), or None
+        self._pad = None                 # a subclass's end pad, computed by fast_window
+        self._ring = None                # the last samples for the LagMap (see _ring_init)
 
     def append(self, xk: np.ndarray) -> None:
         self.x.append(xk)
         self.n += 1
         if self.committed:
-            y, self.zf = lfilter(self.b, self.a, xk[None, :], axis=0, zi=self.zf)
-            self.yf.append(y[0])
+            y, self.zf = _df2t_step(self.b, self.a, self.zf, xk)
+            self.yf.append(y)
+            if getattr(self, "_ring", None) is not None:
+                self._ring_put(xk, y)
         elif self.n >= self.padlen + 1:
             xa = np.asarray(self.x)
             p = self.padlen
@@ -396,15 +664,61 @@ class _Run:
             self.pad_yf = y[p - 2:p] if p >= 2 else None
             self.yf = list(y[p:])
             self.committed = True
+            if self.lagmap is not None:
+                self._ring_init()
         if len(self.x) > self.keep and self.committed:
             drop = len(self.x) - self.keep
             del self.x[:drop]
             del self.yf[:drop]
             self.offset += drop
 
+    def _ring_init(self) -> None:
+        """Ring buffers of the last ``cap`` raw samples and forward outputs, each sample written
+        twice (rows i and i + cap), so the last w <= cap samples are always one contiguous
+        block (no list-to-array copy per frame)."""
+        cap = max(self.lagmap.Ly, self.lagmap.Lx)
+        C = self.x[-1].shape[0]
+        self._ring = (np.empty((2 * cap, C)), np.empty((2 * cap, C)))
+        self._cap, self._pos = cap, 0
+        for xk, yk in zip(self.x[-cap:], self.yf[-cap:]):
+            self._ring_put(xk, yk)
+
+    def _ring_put(self, xk: np.ndarray, yk: np.ndarray) -> None:
+        xr, yr = self._ring
+        i, cap = self._pos, self._cap
+        xr[i] = xr[i + cap] = xk
+        yr[i] = yr[i + cap] = yk
+        self._pos = (i + 1) % cap
+
+    def _ring_last(self, w: int):
+        """Views of the last w raw samples and forward outputs, oldest first."""
+        hi = (self._pos - 1) % self._cap + self._cap + 1
+        return self._ring[0][hi - w:hi], self._ring[1][hi - w:hi]
+
     def end_pad(self, p: int) -> np.ndarray:
         """The P samples that stand in for the future past the newest: odd reflection."""
         return _odd_pad_end(np.asarray(self.x[-(p + 1):]), p)
+
+    def fast_window(self, j0: int, j1: int):
+        """The (1, 5, C) window of frame j0 = j1 from the LagMap, when it applies (one frame at
+        exactly the lag behind the newest, committed run with the map's history), else None."""
+        lm = getattr(self, "lagmap", None)
+        if not (lm is not None and self.committed and j0 == j1
+                and self.start + self.n - 1 - j0 == lm.lag
+                and len(self.yf) >= lm.Ly and len(self.x) >= lm.Lx):
+            return None
+        if type(self).end_pad is not _Run.end_pad:
+            # a subclass's end extension (core/estimators.py): the map holds only when it
+            # falls back to the odd reflection; otherwise window() uses the pad computed here
+            p = self.padlen
+            pad = self.end_pad(p)
+            if not (pad.shape[0] == p and np.array_equal(
+                    pad, _odd_pad_end(np.asarray(self.x[-(p + 1):]), p))):
+                self._pad = pad
+                return None
+        if getattr(self, "_ring", None) is None:
+            self._ring_init()
+        return lm.one(self._ring_last(lm.Ly)[1], self._ring_last(lm.Lx)[0])[None]
 
     def window(self, j0: int, j1: int) -> np.ndarray:
         """Filtered values (zero-phase, data up to the newest sample) at grid frames
@@ -416,8 +730,6 @@ class _Run:
             lo = p + (j0 - self.start) - 2
             return y[lo:p + (j1 - self.start) + 3]
         p = self.padlen  # n >= padlen + 1 here
-        pad = self.end_pad(p)
-        ypad, _ = lfilter(self.b, self.a, pad, axis=0, zi=self.zf)
         lo_rel = (j0 - self.start) - 2 - self.offset   # index into self.yf of frame j0-2
         if lo_rel >= 0:
             seq = np.asarray(self.yf[lo_rel:])
@@ -425,10 +737,11 @@ class _Run:
             if lo_rel < -2 or self.pad_yf is None or self.offset > 0:
                 raise AssertionError("kinematics: streaming window outside the kept buffer")
             seq = np.concatenate([self.pad_yf[lo_rel:], np.asarray(self.yf)], axis=0)
-        full = np.concatenate([seq, ypad], axis=0)
-        yb, _ = lfilter(self.b, self.a, full[::-1], axis=0, zi=self.zi[:, None] * full[-1])
-        y = yb[::-1]
-        return y[: (j1 - j0) + 5]
+        pad = getattr(self, "_pad", None)
+        if pad is None:
+            pad = self.end_pad(p)
+        self._pad = None           # (a subclass's pad, already computed by fast_window)
+        return _tail_window(seq, pad, self.zf, self.b, self.a, self.zi)[: (j1 - j0) + 5]
 
 
 class FixedLagKinematics:
@@ -446,10 +759,12 @@ class FixedLagKinematics:
     ``max_gap + 1`` lets every fillable gap be filled before its frames fall due.
     """
 
-    def __init__(self, com_fraction, rate_hz: float, cutoff_hz: float = 6.0, order: int = 4,
-                 lag_frames: int = 20, max_gap: int = 15, *, names=None, floor_y: float = 0.0,
-                 padlen: int | None = None, min_run: int = 3, time_tol: float = 0.25,
-                 estimator: str = "butterworth", estimator_params=None):
+    def __init__(self, com_fraction, rate_hz: float, cutoff_hz: float = _KP.cutoff_hz,
+                 order: int = _KP.order, lag_frames: int = _KP.lag_frames,
+                 max_gap: int = _KP.max_gap, *, names=None, floor_y: float = 0.0,
+                 padlen: int | None = None, min_run: int = _KP.min_run,
+                 time_tol: float = _KP.time_tol, estimator: str = _KP.estimator,
+                 estimator_params=None):
         from .estimators import check_estimator
         _check_filter(rate_hz, cutoff_hz, order)
         self.estimator, self.estimator_params = check_estimator(estimator, estimator_params)
@@ -514,6 +829,7 @@ class FixedLagKinematics:
         self._run: _Run | None = None
         self._final: dict[int, tuple] = {}     # grid index -> finished-run state row
         self._keep = self.lag + self.max_gap + self.padlen + 8
+        self._f2 = np.repeat(self.com_fraction, 2)     # per coordinate (x, y of each segment)
         self._new_run = self._run_factory()
 
     def _run_factory(self):
@@ -524,15 +840,22 @@ class FixedLagKinematics:
                                    self.estimator_params["kalman_order"],
                                    self.estimator_params["kalman_noise_m"])
             return lambda j: E.KalmanRun(j, model, self._keep)
+        lagmap = LagMap(self.b, self.a, self.padlen, self.lag)
         if self.estimator == "predictive":
             cls = E.make_predictive_run(_Run)
-            return lambda j: cls(j, self.b, self.a, self.padlen, self._keep, self.rate_hz,
-                                 self.estimator_params, self.stats)
+
+            def predictive(j):
+                run = cls(j, self.b, self.a, self.padlen, self._keep, self.rate_hz,
+                          self.estimator_params, self.stats)
+                run.lagmap = lagmap            # used where its end pad is the odd reflection
+                return run
+            return predictive
         if self.estimator_params.get("end_pad_factor", 1) > 1:
+            # no LagMap: the map is the P-sample odd reflection (fast_window checks the pad)
             cls = E.make_long_pad_run(_Run)
             return lambda j: cls(j, self.b, self.a, self.padlen, self._keep,
                                  self.estimator_params["end_pad_factor"])
-        return lambda j: _Run(j, self.b, self.a, self.padlen, self._keep)
+        return lambda j: _Run(j, self.b, self.a, self.padlen, self._keep, lagmap)
 
     # -- public -------------------------------------------------------------------------------
     @property
@@ -590,16 +913,19 @@ class FixedLagKinematics:
         self._k += 1
         k = self._k
         self.stats["frames"] += int(t is not None)
-        meas = np.isfinite(x)
-        rec = {"t": t, "x": x.copy(), "status": np.where(meas, 0, 3).astype(np.int8)}
-        self._frames[k] = rec   # status: 0 measured, 1 filled, 2 bad, 3 pending
-        if meas.all() and not (self._closing >= 0).any() and not (self._gap_start >= 0).any() \
+        if math.isfinite(x.sum()) and self._gap_start.max() < 0 and self._closing.max() < 0 \
                 and not self._long.any():
+            # every coordinate measured and no gap open: no per-coordinate work
+            rec = {"t": t, "x": x, "status": np.zeros(self.C, np.int8), "clean": True}
+            self._frames[k] = rec   # status: 0 measured, 1 filled, 2 bad, 3 pending
             self._prev_meas = self._last_idx == k - 1
-            self._prev_val = self._last_val.copy()
-            self._last_val = x.copy()
+            self._prev_val = self._last_val
+            self._last_val = x.copy()            # mutated per coordinate by later gaps
             self._last_idx[:] = k
         else:
+            meas = np.isfinite(x)
+            rec = {"t": t, "x": x.copy(), "status": np.where(meas, 0, 3).astype(np.int8)}
+            self._frames[k] = rec
             for c in range(self.C):
                 self._arrive_coord(c, k, x[c], meas[c])
         self._advance_resolved()
@@ -686,10 +1012,19 @@ class FixedLagKinematics:
     def _advance_resolved(self) -> None:
         while self._next_resolve <= self._k:
             j = self._next_resolve
-            st = self._frames[j]["status"]
+            rec = self._frames[j]
+            if rec.get("clean"):              # measured on arrival, nothing pending
+                rec["filled"] = 0
+                rec["valid_in"] = True
+                if self._run is None:
+                    self._run = self._new_run(j)
+                self._run.append(rec["x"])
+                rec["run"] = self._run
+                self._next_resolve += 1
+                continue
+            st = rec["status"]
             if (st == 3).any():
                 break
-            rec = self._frames[j]
             rec["filled"] = int((st == 1).sum())
             if (st == 2).any():
                 rec["valid_in"] = False
@@ -721,6 +1056,9 @@ class FixedLagKinematics:
         if hasattr(run, "derivatives"):
             prox, dist, com, cv, ca, ang, om, al = _derive_pva(*run.derivatives(j0, j1),
                                                                self.com_fraction)
+        elif (win := run.fast_window(j0, j1)) is not None:     # the LagMap (one frame)
+            prox, dist, com, cv, ca, ang, om, al = _derive5(win, self.com_fraction, self.dt,
+                                                            self._f2)
         else:
             win = run.window(j0, j1)
             prox, dist, com, cv, ca, ang, om, al = _derive(win, self.com_fraction, self.dt)
@@ -764,15 +1102,39 @@ class FixedLagKinematics:
             out_rows.append((j, rec, row))
         self._next_emit = upto + 1
         # forget records no longer needed (emitted and resolved, outside the gap-fill reach)
-        horizon = min(self._next_emit, self._next_resolve) - 2
-        for j in [j for j in self._frames if j < horizon]:
-            if j < self._k - self.max_gap - 3:
-                del self._frames[j]
+        cut = min(min(self._next_emit, self._next_resolve) - 2, self._k - self.max_gap - 3)
+        frames = self._frames
+        while frames:                     # keys are consecutive grid indices, oldest first
+            j = next(iter(frames))
+            if j >= cut:
+                break
+            del frames[j]
         if not out_rows:
             return None
         return self._states(out_rows)
 
+    @staticmethod
+    def _angle_state(run):
+        """(last raw angle, turns) of a run; from ``last_angle`` alone (a run restored with only
+        that) the raw angle is its principal value and the turns the rest."""
+        turns = getattr(run, "turns", None)
+        if turns is None and run.last_angle is not None:
+            raw = _wrap(np.asarray(run.last_angle, float))
+            return raw, np.round((run.last_angle - raw) / _TWO_PI)
+        return getattr(run, "last_raw", None), turns
+
     def _states(self, out_rows) -> SegmentStates:
+        if len(out_rows) == 1 and out_rows[0][2] is not None:     # the usual one frame
+            _, rec, (prox, dist, com, cv, ca, ang, om, al, run) = out_rows[0]
+            angle, run.last_raw, run.turns = _unwrap_rows(ang[None], *self._angle_state(run))
+            run.last_angle = angle[0]
+            filled = rec.get("filled", int((rec["status"] == 1).sum()))
+            self.stats["emitted"] += 1
+            self.stats["filled_coords"] += filled
+            return SegmentStates(np.array([rec["t"]], float), self.names, prox[None],
+                                 dist[None], com[None], cv[None], ca[None], angle,
+                                 om[None], al[None], np.ones(1, bool),
+                                 np.array([filled]), self.floor_y)
         t = [rec["t"] for _, rec, _ in out_rows]
         st = _empty_states(t, self.names, self.S, self.floor_y)
         for i, (j, rec, row) in enumerate(out_rows):
@@ -781,10 +1143,8 @@ class FixedLagKinematics:
                 self.stats["invalid"] += 1
                 continue
             prox, dist, com, cv, ca, ang, om, al, run = row
-            if run.last_angle is None:
-                angle = ang
-            else:
-                angle = run.last_angle + _wrap(ang - run.last_angle)
+            angle, run.last_raw, run.turns = _unwrap_rows(ang[None], *self._angle_state(run))
+            angle = angle[0]
             run.last_angle = angle
             st.proximal[i], st.distal[i], st.com[i] = prox, dist, com
             st.com_vel[i], st.com_acc[i] = cv, ca
@@ -800,9 +1160,15 @@ def _frames_to_grid(frames: SegmentFrames, rate_hz: float, max_gap: int, time_to
     n = len(frames)
     period = 1.0 / rate_hz
     steps = np.ones(n, dtype=int)
-    for i in range(1, n):
-        steps[i] = _grid_steps(float(frames.t[i] - frames.t[i - 1]), period, time_tol, max_gap,
-                               f"SegmentFrames frame {i} (t={frames.t[i]:.6g} s)")
+    if n > 1:        # _grid_steps on every interval at once; the first refused one re-raised
+        dt = np.diff(np.asarray(frames.t, float))
+        m = np.round(dt / period)
+        off = (m < 1) | (np.abs(dt - m * period) > time_tol * period)
+        if off.any():
+            i = int(np.flatnonzero(off)[0]) + 1
+            _grid_steps(float(frames.t[i] - frames.t[i - 1]), period, time_tol, max_gap,
+                        f"SegmentFrames frame {i} (t={frames.t[i]:.6g} s)")
+        steps[1:] = np.minimum(m, max_gap + 3)
     gidx = np.cumsum(steps) - 1
     ng = int(gidx[-1]) + 1 if n else 0
     s = len(frames.names)
@@ -812,11 +1178,12 @@ def _frames_to_grid(frames: SegmentFrames, rate_hz: float, max_gap: int, time_to
     return gidx, x
 
 
-def segment_states(frames: SegmentFrames, com_fraction, cutoff_hz: float = 6.0, order: int = 4,
-                   max_gap: int = 15, lag: int | None = None, *, rate_hz: float | None = None,
-                   padlen: int | None = None, min_run: int = 3, strict: bool = False,
-                   time_tol: float = 0.25, return_report: bool = False,
-                   estimator: str = "butterworth", estimator_params=None):
+def segment_states(frames: SegmentFrames, com_fraction, cutoff_hz: float = _KP.cutoff_hz,
+                   order: int = _KP.order, max_gap: int = _KP.max_gap, lag: int | None = None, *,
+                   rate_hz: float | None = None, padlen: int | None = None,
+                   min_run: int = _KP.min_run, strict: bool = False,
+                   time_tol: float = _KP.time_tol, return_report: bool = False,
+                   estimator: str = _KP.estimator, estimator_params=None):
     """Filtered segment states of a whole trial (module docstring, steps 1-5).
 
     Implements the kinematic inputs of eqs 1a/1b (COM acceleration a_i, angular acceleration
@@ -847,7 +1214,15 @@ def segment_states(frames: SegmentFrames, com_fraction, cutoff_hz: float = 6.0, 
         raise DataError(f"segment_states: segment(s) {sorted({frames.names[i] for i in all_nan})} "
                         f"never seen in {n} frames; drop them from SegmentFrames.names")
     gidx, xg = _frames_to_grid(frames, rate, int(max_gap), time_tol)
-    if lag is not None:
+    fast = None
+    if (lag is not None and estimator == "butterworth"
+            and dict(estimator_params or {}).get("end_pad_factor", 1) == 1):
+        # (the LagMap is the P-sample odd reflection: a longer end pad steps the stream)
+        fast = _fixed_lag_batch(frames, f, rate, cutoff_hz, order, lag, max_gap, p, min_run,
+                                time_tol, xg)
+    if fast is not None:
+        states, gaps, stats = fast
+    elif lag is not None:
         kin = FixedLagKinematics(f, rate, cutoff_hz, order, lag_frames=lag, max_gap=max_gap,
                                  names=frames.names, floor_y=frames.floor_y, padlen=p,
                                  min_run=min_run, time_tol=time_tol, estimator=estimator,
@@ -878,6 +1253,75 @@ def segment_states(frames: SegmentFrames, com_fraction, cutoff_hz: float = 6.0, 
                               n_filled_coords=int(states.filled.sum()), gaps=gaps, edge=edge,
                               stats=stats)
     return states, report
+
+
+def _fixed_lag_batch(frames, f, rate, cutoff_hz, order, lag, max_gap, padlen, min_run,
+                     time_tol, xg, block: int = 4096):
+    """``FixedLagKinematics`` (Butterworth) over a whole trial without stepping frame by frame,
+    the same numbers to the bit; None when the trial does not qualify (then the caller steps).
+
+    Qualifies: every coordinate measured in every frame and no dropped frame (one run over the
+    whole trial, newest resolved frame = newest frame). Frames emitted before the stream's
+    LagMap applies (the first ``max(P + 1, Ly, Lx, min_run) - 1 - L``) come from a
+    FixedLagKinematics fed the first frames; the frames emitted at the lag while the run is
+    long enough come from ``LagMap.many`` over all sliding windows of the run's forward output
+    (``lfilter`` over the run: the streaming forward pass to the bit) and raw samples; the last
+    L frames are the complete-run result (``_tail_window``), as ``flush`` gives them; angles
+    unwrapped by ``_unwrap_rows`` continuing the streaming state."""
+    n, C = xg.shape
+    L = int(lag)
+    if n != len(frames) or not np.isfinite(xg).all():
+        return None
+    kin = FixedLagKinematics(f, rate, cutoff_hz, order, lag_frames=L, max_gap=max_gap,
+                             names=frames.names, floor_y=frames.floor_y, padlen=padlen,
+                             min_run=min_run, time_tol=time_tol)
+    lm = LagMap(kin.b, kin.a, kin.padlen, L)
+    P = kin.padlen
+    j_fast = max(0, max(P + 1, lm.Ly, lm.Lx, kin.min_run) - 1 - L)
+    n_fast = n - L - j_fast                    # frames emitted at the lag through the map
+    if n_fast < 1:
+        return None
+    parts = []
+    for i in range(j_fast + L):                # the stream's first frames: its own code
+        out = kin.step(frames.t[i], frames.proximal[i], frames.distal[i])
+        if out is not None:
+            parts.append(out)
+    b, a, zi = kin.b, kin.a, lfilter_zi(kin.b, kin.a)
+    ext = np.concatenate([_odd_pad_start(xg, P), xg], axis=0)
+    yfe, zf = lfilter(b, a, ext, axis=0, zi=zi[:, None] * ext[0])
+    yf = yfe[P:]
+    s = len(frames.names)
+    run = kin._run
+    last_raw, turns = getattr(run, "last_raw", None), getattr(run, "turns", None)
+    j_end = n - L                              # first frame of the flush
+    fields = {k: [] for k in ("proximal", "distal", "com", "com_vel", "com_acc", "angle",
+                              "omega", "alpha")}
+
+    def add(vals):
+        nonlocal last_raw, turns
+        prox, dist, com, cv, ca, ang, om, al = vals
+        angle, last_raw, turns = _unwrap_rows(ang, last_raw, turns)
+        for k, v in zip(fields, (prox, dist, com, cv, ca, angle, om, al)):
+            fields[k].append(v)
+
+    for m0 in range(j_fast + L, n, block):     # newest frame m = j + L
+        m1 = min(m0 + block, n)
+        add(_derive5(lm.many(yf, xg, m0, m1), f, kin.dt))
+    if L > 0:
+        seq = yf[j_end - 2:]
+        y = _tail_window(seq, _odd_pad_end(xg, P), zf, b, a, zi)
+        add(_derive(y[:L + 4], f, kin.dt))
+    block_st = SegmentStates(
+        t=np.asarray(frames.t[j_fast:], float), names=frames.names,
+        **{k: np.concatenate(v, axis=0) for k, v in fields.items()},
+        valid=np.ones(n - j_fast, bool), filled=np.zeros(n - j_fast, int),
+        floor_y=frames.floor_y)
+    states = _concat(parts + [block_st], frames)
+    stats = dict(kin.stats)
+    stats["frames"] = n
+    stats["emitted"] += n - j_fast
+    gaps = list(kin.gaps)
+    return states, gaps, stats
 
 
 def _edge_mask(valid: np.ndarray, width: int) -> np.ndarray:
