@@ -31,7 +31,7 @@ the lag = the streaming classes fed frame by frame): against the zero-phase refe
 0.5 s .. end - 0.3 s, and the rows after ``predict_max_stride_s + predict_match_s``, where the
 predictive estimator has a whole stride of history, when the trial is that long) and against
 the force plates (vertical and fore-aft ground force, RMSE in % body weight, pack off,
-validation.validate_trial masks). ``biofeedback`` entries repeat 50 ms with predicted gait
+studies.validation.validate_trial masks). ``biofeedback`` entries repeat 50 ms with predicted gait
 events (``gait.predict_frames: 1``: no confirmation delay). Each trial's RMS residual of the raw
 endpoints about their zero-phase result is the marker noise ``kinematics.kalman_noise_m`` is set
 from.
@@ -236,7 +236,7 @@ def biofeedback_looped(frames, cfg, rate: float, loop: int, skip_cycles: int, es
 def shared_trials():
     """The shared recorded trials with force plates (/work/shared/data README): name -> (trial,
     plates, native rate); a trial whose files are absent is left out."""
-    from loadcarriage_ros.commands.validate import measured_plates
+    from loadcarriage_ros.io.plates import measured_plates
     from loadcarriage_ros.io.trial import load_trial
     data = U.REPO.parent / "shared" / "data"
     out = {}
@@ -291,7 +291,7 @@ def real_entry(fr, rate, base, plates, estimators) -> dict:
     configuration, against the zero-phase result (same streaming contact rule) and the plates."""
     from loadcarriage_ros.core.kinematics import segment_states
     from loadcarriage_ros.core.pipeline import run_batch
-    from loadcarriage_ros.validation import validate_trial
+    from loadcarriage_ros.studies.validation import validate_trial
     zp, ref = zero_phase_reference(fr, base)
     t = zp.t - zp.t[0]
     rows = np.flatnonzero((t >= 0.5) & (t <= t[-1] - 0.3))

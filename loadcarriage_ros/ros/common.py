@@ -77,6 +77,7 @@ class GraphNode(Node):
         self._last_frame: dict[str, int] = {}
         self._inputs: dict[str, str] = {}          # resolved topic -> upstream node role
         self._outputs: dict[str, object] = {}      # topic as given (relative) -> publisher
+        self._pub_names: dict[object, str] = {}    # publisher -> its resolved topic name
         self.ready_nodes: set[str] = set()
         self._expected: dict[str, int] = {}
         self._ended_upstream: set[str] = set()
@@ -226,10 +227,11 @@ class GraphNode(Node):
         source can wait before it sends data that volatile topics would otherwise lose."""
         self._expected_subs = {t: n for t, n in expected.items() if t in self._outputs}
         self._ready_sent = False
-        self.create_timer(0.05, self._check_ready)
+        self._ready_timer = self.create_timer(0.05, self._check_ready)
 
     def _check_ready(self) -> None:
         if self._ready_sent:
+            self._ready_timer.cancel()       # announced once: no 20 Hz callback for the run
             return
         if all(self._outputs[t].get_subscription_count() >= n
                for t, n in self._expected_subs.items()):
@@ -243,12 +245,20 @@ class GraphNode(Node):
         self._inputs[resolved] = upstream
         self.received.setdefault(resolved, 0)
         gap_counted = topic != T_GAIT_EVENTS      # events are sparse: no frame-gap counting
+        # SegmentKinematics arrives as its CDR bytes and is read into a read-only view
+        # (convert.kinematics_from_cdr: same fields, bit-exact, without rclpy's message objects)
+        view = not raw and _is_segment_kinematics(msg_type)
+        if view:
+            from .convert import kinematics_from_cdr
+        received = self.received
 
         def _cb(msg, _topic=resolved):
             if self.finished:
                 self.late[_topic] += 1          # after our end of stream: counted, not used
                 return
-            self.received[_topic] += 1
+            if view:
+                msg = kinematics_from_cdr(msg, msg_type)
+            dict.__setitem__(received, _topic, dict.__getitem__(received, _topic) + 1)
             self._last_input = time.monotonic()
             self._stalled = False
             frame = None if raw else getattr(msg, "frame", None)
@@ -258,9 +268,10 @@ class GraphNode(Node):
                     self.dropped[_topic] += frame - last - 1
                 self._last_frame[_topic] = max(frame, last if last is not None else frame)
             callback(msg)
-            self._check_end()
+            if self._ended_upstream:            # nothing can be complete before an end notice
+                self._check_end()
 
-        return self.create_subscription(msg_type, topic, _cb, DATA_QOS, raw=raw)
+        return self.create_subscription(msg_type, topic, _cb, DATA_QOS, raw=raw or view)
 
     def foreign_publishers(self) -> dict[str, list[str]]:
         """Input topics with more publishers than the one upstream node of the graph: the
@@ -281,8 +292,12 @@ class GraphNode(Node):
             self.get_logger().warning(f"{what}: {exc} (rejected so far: {self.rejected})")
 
     def send(self, pub, msg) -> None:
+        """Publish ``msg`` (a message, or its CDR bytes) and count it."""
         pub.publish(msg)
-        self.published[pub.topic_name] += 1
+        name = self._pub_names.get(pub)
+        if name is None:
+            name = self._pub_names[pub] = pub.topic_name
+        dict.__setitem__(self.published, name, dict.get(self.published, name, 0) + 1)
 
     # -- end of stream ----------------------------------------------------------------------------
     def announce_end(self) -> None:
@@ -458,6 +473,11 @@ class _TopicCounts(defaultdict):
 
     def __reduce__(self):                     # dict(...) / json see plain resolved keys
         return (dict, (dict(self),))
+
+
+def _is_segment_kinematics(msg_type) -> bool:
+    return getattr(msg_type, "__name__", "") == "SegmentKinematics" and \
+        getattr(msg_type, "__module__", "").startswith("loadcarriage_ros.msg")
 
 
 def _fq(namespace: str, name: str) -> str:

@@ -53,7 +53,7 @@ class KinematicsNode(GraphNode):
                 k = self._next_frame
                 self._next_frame += 1
                 self._frame_of[t] = k
-                self.send(self.pub_kin, convert.states_to_msg(row.states, 0, k))
+                self.send(self.pub_kin, convert.states_to_cdr(row.states, 0, k))
             for ev in row.contact.events:
                 self.send(self.pub_events, convert.event_to_msg(ev, self._frame_near(ev.t)))
             if row.contact.contact is not None:
