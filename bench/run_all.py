@@ -249,7 +249,7 @@ def table(doc: dict) -> str:
         out.append("")
         out.append("Accuracy against lag: RMS error of streaming vs zero-phase batch, % of each "
                    "signal's range (mean over channels: ground Fx/Fy of both feet, 12 joint "
-                   "moments, pack Fx/Fy)")
+                   "moments, pack Fx/Fy)" + _join_note(acc["curves"][0]))
         out.append("")
         hdr = "| lag (ms) |" + "".join(f" {c.get('estimator', 'butterworth')} {c['rate_hz']:.0f}"
                                        f" Hz: lag frames / ground / moments / pack |"
@@ -274,32 +274,61 @@ def table(doc: dict) -> str:
                        + ("none in range" if r is None else
                           f"{r['lag_frames']} frames = {r['lag_ms']:.1f} ms"))
     real = acc.get("real", {})
-    if real.get("rates"):
+    trials = real.get("trials") or ({"gait2354": {"rates": real["rates"]}} if real.get("rates")
+                                    else {})
+    for name, tr in trials.items():
         out.append("")
-        out.append("Recorded gait2354 trial (2.5 s, not looped): RMS error vs its zero-phase "
+        dur = f"{tr['duration_s']:.1f} s, " if "duration_s" in tr else ""
+        out.append(f"Recorded {name} trial ({dur}not looped): RMS error vs its zero-phase "
                    "kinematics with the same streaming contact rule, % of range, ground / "
-                   "moments / pack (rows 0.5 s .. end - 0.3 s; in brackets the second stride, "
-                   "where the predictive estimator has a stride of history), and total vertical "
-                   "ground force vs the force plates, RMSE % body weight")
+                   "moments / pack (rows 0.5 s .. end - 0.3 s; then the rows after the "
+                   "predictive estimator has its whole stride range of history, - when the trial "
+                   "is too short), and total vertical ground force vs the force plates, RMSE % "
+                   "body weight")
         out.append("")
-        out.append("| rate | estimator | lag (ms) | vs zero-phase | second stride | vs plates |")
+        out.append("| rate | estimator | lag (ms) | vs zero-phase | with stride history | "
+                   "vs plates |")
         out.append("| --- | --- | --- | --- | --- | --- |")
-        for r in real["rates"]:
+
+        def cells(e):
+            return "-" if e is None else " / ".join(f"{e[g]['mean_pct']:.2f}" for g in e)
+        for r in tr["rates"]:
             zpv = r["zero_phase_vs_plates"]["total_vertical_bw_pct"]
             out.append(f"| {r['rate_hz']:.0f} Hz | zero-phase | - | - | - | {zpv:.2f} |")
-            for p in r["points"]:
-                e, e2 = p["errors"], p["errors_second_stride"]
+            for p in r["points"] + [dict(q, estimator=q["estimator"] + " + predicted events")
+                                    for q in r.get("biofeedback", [])]:
                 out.append(f"| {r['rate_hz']:.0f} Hz | {p['estimator']} | {p['lag_ms']:.0f} | "
-                           + " / ".join(f"{e[g]['mean_pct']:.2f}" for g in e) + " | "
-                           + " / ".join(f"{e2[g]['mean_pct']:.2f}" for g in e2) + " | "
+                           f"{cells(p['errors'])} | {cells(p['errors_second_stride'])} | "
                            f"{p['vs_plates']['total_vertical_bw_pct']:.2f} |")
-            for p in r.get("biofeedback", []):
-                e, e2 = p["errors"], p["errors_second_stride"]
-                out.append(f"| {r['rate_hz']:.0f} Hz | {p['estimator']} + predicted events | "
-                           f"{p['lag_ms']:.0f} | "
-                           + " / ".join(f"{e[g]['mean_pct']:.2f}" for g in e) + " | "
-                           + " / ".join(f"{e2[g]['mean_pct']:.2f}" for g in e2) + " | "
-                           f"{p['vs_plates']['total_vertical_bw_pct']:.2f} |")
+    lim = acc.get("limits")
+    if lim:
+        out.append("")
+        out.append(f"Why the short lags cost what they cost ({lim['rate_hz']:.0f} Hz, segment COM "
+                   "accelerations, the inverse dynamics' input, RMS error vs zero-phase, % of "
+                   "range; bench_accuracy.lag_limits): the zero-phase kernel's share beyond the "
+                   "lag, the change of gait's accelerations over the lag beyond a linear "
+                   "extrapolation, each estimator's error split into the part from the smooth "
+                   "walking (lag) and from the residual the filter removes (noise, > cut-off), "
+                   f"and the best {lim['fir_taps']}-tap linear filter fit to the trial itself "
+                   "(in-sample floor) and to the other trial")
+        out.append("")
+        kern = {k["lag_ms"]: k for k in lim["kernel"]["lags"]}
+        out.append("| trial | lag (ms) | kernel beyond lag: position / acceleration | acc. change "
+                   "| " + " | ".join(f"{e}: total (smooth, residual)" for e in
+                                     next(iter(lim["trials"].values()))["lags"][0]["estimators"])
+                   + " | best FIR in-sample / other trial |")
+        ne = len(next(iter(lim["trials"].values()))["lags"][0]["estimators"])
+        out.append("| --- | --- | --- | --- |" + " --- |" * ne + " --- |")
+        for name, tr in lim["trials"].items():
+            for r in tr["lags"]:
+                k = kern[r["lag_ms"]]
+                cells = [f"{v['com_acc_pct']:.2f} ({v['com_acc_smooth_pct']:.2f}, "
+                         f"{v['com_acc_residual_pct']:.2f})" for v in r["estimators"].values()]
+                other = r.get("best_fir_other_trial_com_acc_pct")
+                out.append(f"| {name} | {r['lag_ms']:.0f} | {k['position_beyond_pct']:.1f} / "
+                           f"{k['acceleration_beyond_pct']:.1f} % | {r['acc_change_pct']:.1f} | "
+                           + " | ".join(cells) + f" | {r['best_fir_in_sample_com_acc_pct']:.2f} / "
+                           + ("-" if other is None else f"{other:.2f}") + " |")
     if acc.get("biofeedback_looped"):
         out.append("")
         out.append("Biofeedback configuration on the looped cycle (50 ms lag and predicted gait "
@@ -310,6 +339,19 @@ def table(doc: dict) -> str:
             e = p["errors"]
             out.append(f"* {p['estimator']} {p['rate_hz']:.0f} Hz, {p['lag_frames']} frames: "
                        + " / ".join(f"{e[g]['mean_pct']:.2f}" for g in e))
+    spl = acc.get("curves_spliced")
+    if spl:
+        out.append("")
+        j = spl[0].get("join") or {}
+        out.append("Looped cycle as spliced by loop_frames (join steps kept), 120 Hz, ground / "
+                   "moments / pack at 50 / 100 / 200 ms (the curves above remove the join "
+                   "mismatch)")
+        out.append("")
+        for c in spl:
+            pts = {round(p["lag_ms"]): p["errors"] for p in c["points"]}
+            out.append(f"* {c['estimator']}: " + "; ".join(
+                f"{ms} ms " + " / ".join(f"{pts[ms][g]['mean_pct']:.2f}" for g in pts[ms])
+                for ms in (50, 100, 200) if ms in pts))
     cost = acc.get("cost")
     if cost:
         out.append("")
@@ -318,6 +360,18 @@ def table(doc: dict) -> str:
                    + ", ".join(f"{e} {v:.0f} µs ({cost['ratio_to_butterworth'][e]:.2f}x)"
                                for e, v in cost["us_per_frame"].items()))
     return "\n".join(out) + "\n"
+
+
+def _join_note(curve: dict) -> str:
+    j = curve.get("join")
+    if not j:
+        return ""
+    return (f"; the bag's first gait cycle looped, its join mismatch "
+            f"({1000 * j['join_mismatch_rms_m']:.1f} mm RMS, "
+            f"{1000 * j['join_mismatch_max_m']:.0f} mm at worst, against a "
+            f"{1000 * j['frame_step_rms_m']:.1f} mm RMS frame-to-frame step at "
+            f"{curve['rate_hz']:.0f} Hz) removed by a linear ramp (bench_accuracy.seamless_cycle); reference: zero-phase with the "
+            "streaming contact rule")
 
 
 def main(argv=None) -> int:

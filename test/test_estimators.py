@@ -54,6 +54,37 @@ def _gait_like(n=1200, rate=RATE, noise=0.0, seed=0, stride=STRIDE):
     return fr, (pos, vel, acc)
 
 
+def _varying_positions(t):
+    """Endpoint coordinates (len(t), 12) of a gait-like motion whose strides all differ: the
+    harmonics of HARM on a phase whose stride time drifts 1.0 .. 1.2 s (period 7 s) and with
+    amplitudes modulated by +-15 % (period 3.3 s), so no stride repeats the one before."""
+    w0, beta, big = 2 * np.pi / STRIDE, 0.6, 2 * np.pi / 7.0
+    phase = w0 * t + beta * np.sin(big * t)
+    amp = 1.0 + 0.15 * np.sin(2 * np.pi * t / 3.3)
+    base = np.array([0.0, 1.0, 0.1, 0.5, 0.1, 0.05, 0.0, 1.5, 0.1, 0.08, 0.3, 0.05])
+    pos = np.repeat(base[None, :], len(t), axis=0)
+    for j in range(12):
+        scale = 0.3 + 0.7 * ((j * 7) % 5) / 4.0
+        for k, a, ph in HARM:
+            pos[:, j] += scale * a * amp * np.sin(k * phase + ph + 0.7 * j)
+    return pos
+
+
+def _varying_gait(n=1500, rate=RATE, noise=0.001, seed=0):
+    """(frames, (pos, vel, acc)) of :func:`_varying_positions`; the derivatives by central
+    differences of the analytic function with h = 1e-4 s (truncation ~1e-8 of the values)."""
+    t = np.arange(n) / rate
+    h = 1e-4
+    pos = _varying_positions(t)
+    p1, m1 = _varying_positions(t + h), _varying_positions(t - h)
+    vel = (p1 - m1) / (2 * h)
+    acc = (p1 - 2 * pos + m1) / h ** 2
+    meas = pos + noise * np.random.default_rng(seed).standard_normal(pos.shape)
+    fr = SegmentFrames(t=t, names=NAMES, proximal=meas[:, :6].reshape(n, 3, 2),
+                       distal=meas[:, 6:].reshape(n, 3, 2))
+    return fr, (pos, vel, acc)
+
+
 def _stream_raw(fr, lag, estimator, **params):
     """The filter stage's endpoint position/velocity/acceleration at lag L (streaming order)."""
     kin = K.FixedLagKinematics(CF, fr.rate, lag_frames=lag, names=NAMES, estimator=estimator,
@@ -65,6 +96,12 @@ def _stream_raw(fr, lag, estimator, **params):
             out.append(s)
     out.append(kin.flush())
     return out, kin
+
+
+def _spec(spec):
+    """(estimator, params) of ``name`` or ``name:key=value`` (as bench_accuracy's specs)."""
+    name, *items = spec.split(":")
+    return name, {k: int(v) for k, v in (i.split("=") for i in items)}
 
 
 def _rel_rms(est, true, rows):
@@ -85,6 +122,9 @@ def test_estimator_names_and_parameters_are_checked():
                                          "predict_max_stride_s": 0.9})
     with pytest.raises(ConfigError, match="unknown estimator parameter"):
         E.check_estimator("kalman", {"kalman_gain": 1.0})
+    with pytest.raises(ConfigError, match="end_pad_factor = 0"):
+        E.check_estimator("butterworth", {"end_pad_factor": 0})
+    assert E.check_estimator("kalman", {"end_pad_factor": 2})[1] == E.ESTIMATOR_DEFAULTS["kalman"]
     with pytest.raises(ConfigError, match="estimator"):
         K.FixedLagKinematics(CF, RATE, names=NAMES, estimator="spline")
 
@@ -129,6 +169,30 @@ def test_kalman_noise_rule_puts_half_power_at_the_cutoff():
     assert m.smoother_gain(m.q_rule, 6.0, np.array([[1.0, 0, 0, 0]])) > 0.51
 
 
+def test_kalman_state_derivatives_equal_the_stencil_of_its_smoothed_positions():
+    """The Kalman's accelerations come from its smoothed state, the zero-phase reference's from
+    the 5-point stencil of filtered positions (kinematics._derive); the two differ by < 1e-3 %
+    of range (measured 1e-4 % at lags 6 and 24): the fixed-lag smoothed trajectory is
+    self-consistent, so the way of differentiating is not what separates the Kalman from the
+    Butterworth at a lag (issue-18 diagnosis)."""
+    fr, _ = _varying_gait(n=700)
+    x = np.concatenate([fr.proximal.reshape(len(fr), -1), fr.distal.reshape(len(fr), -1)], 1)
+    model = E.kalman_model(RATE, 6.0, 4, 0.0015)
+    for lag in (6, 24):
+        run = E.KalmanRun(0, model, 200)
+        a_state, a_stencil = [], []
+        for k in range(len(x)):
+            run.append(x[k])
+            j = k - lag
+            if j >= 300:
+                p, _, a = run.derivatives(j - 2, j + 2)
+                a_state.append(a[2])
+                a_stencil.append(sum(c * p[i] for i, c in enumerate(K._D2)) * RATE ** 2)
+        a_state, a_stencil = np.array(a_state), np.array(a_stencil)
+        diff = np.sqrt(np.mean((a_state - a_stencil) ** 2, axis=0)) / np.ptp(a_state, axis=0)
+        assert np.max(100 * diff) < 1e-3, (lag, np.max(100 * diff))
+
+
 def test_kalman_reproduces_a_cubic_exactly_at_any_lag():
     """A constant-jerk model has zero steady-state error on cubics (positions, velocities and
     accelerations), even at lag 0; the start transient decays within the first second."""
@@ -154,36 +218,152 @@ def test_kalman_reproduces_a_cubic_exactly_at_any_lag():
     assert np.max(np.abs(bw.com_acc[240:n - 3, 1, 0] - ddp(t[240:n - 3]))) > 0.05
 
 
-#: stated bounds (core/estimators.py docstring): RMS error against the TRUE motion,
-#: % of range, gait-like motion at 120 Hz with 1 mm marker noise, after the first 2 s
-BOUNDS = {  # estimator, lag -> (position, velocity, acceleration); measured x ~1.5
-    ("butterworth", 24): (0.25, 0.8, 2.3),
-    ("kalman", 6): (0.3, 1.3, 4.5),
-    ("kalman", 24): (0.25, 0.8, 2.2),
-    ("predictive", 6): (0.25, 1.1, 3.6),
-    ("predictive", 24): (0.25, 0.8, 2.0),
+#: stated bounds (core/estimators.py docstring): RMS error against the TRUE motion, % of range,
+#: 120 Hz, 1 mm marker noise; (motion, estimator, lag) -> (position, COM velocity, COM
+#: acceleration). "periodic": _gait_like after the first 2 s, measured x ~1.5; "varying":
+#: _varying_gait (no stride repeats) after 2.5 s, measured x ~1.4
+BOUNDS = {
+    ("periodic", "butterworth", 6): (0.45, 2.6, 5.0),
+    ("periodic", "butterworth", 24): (0.25, 0.8, 2.3),
+    ("periodic", "kalman", 6): (0.3, 1.3, 4.5),
+    ("periodic", "kalman", 24): (0.25, 0.8, 2.2),
+    ("periodic", "predictive", 6): (0.25, 1.1, 3.6),
+    ("periodic", "predictive", 24): (0.25, 0.8, 2.0),
+    ("varying", "butterworth", 6): (0.4, 2.0, 3.7),
+    ("varying", "butterworth", 24): (0.2, 0.6, 1.6),
+    ("varying", "kalman", 6): (0.25, 1.0, 3.3),
+    ("varying", "kalman", 24): (0.2, 0.6, 1.5),
+    ("varying", "predictive", 6): (0.3, 1.3, 3.7),
+    ("varying", "predictive", 24): (0.2, 0.6, 1.5),
+    # the Butterworth with a twice longer end pad (measured 0.30 / 1.80 / 3.46, 0.15 / 0.49 /
+    # 1.51, 0.26 / 1.41 / 2.57, 0.14 / 0.39 / 1.11): the Butterworth's bounds hold
+    ("periodic", "butterworth:end_pad_factor=2", 6): (0.45, 2.6, 5.0),
+    ("periodic", "butterworth:end_pad_factor=2", 24): (0.25, 0.8, 2.3),
+    ("varying", "butterworth:end_pad_factor=2", 6): (0.4, 2.0, 3.7),
+    ("varying", "butterworth:end_pad_factor=2", 24): (0.2, 0.6, 1.6),
 }
 
 
-@pytest.mark.parametrize("estimator,lag", sorted(BOUNDS))
-def test_estimators_meet_their_error_bound_on_gait_like_motion(estimator, lag):
-    fr, (pos, vel, acc) = _gait_like(noise=0.001)
-    out, kin = _stream_raw(fr, lag, estimator)
+def _errors_vs_truth(fr, truth, estimator, lag, start_s):
+    """RMS errors (% of range) of the streamed endpoint positions and of the COM velocities and
+    accelerations (linear in the endpoints: the same truth applies) against the truth."""
+    pos, vel, acc = truth
+    name, params = _spec(estimator)
+    out, _ = _stream_raw(fr, lag, name, **params)
     st = K._concat([o for o in out if o is not None], fr)
     n = len(fr)
-    rows = slice(int(2 * RATE), n - lag - 5)
+    rows = slice(int(start_s * RATE), n - lag - 5)
     got_p = np.concatenate([st.proximal.reshape(n, -1), st.distal.reshape(n, -1)], axis=1)
-    e_p = _rel_rms(got_p, pos, rows)
-    # velocities/accelerations of the COMs (linear in the endpoints: the same truth applies)
     f = CF[None, :, None]
-    true_cv = (vel[:, :6].reshape(n, 3, 2) * (1 - f) + vel[:, 6:].reshape(n, 3, 2) * f)
-    true_ca = (acc[:, :6].reshape(n, 3, 2) * (1 - f) + acc[:, 6:].reshape(n, 3, 2) * f)
-    e_v = _rel_rms(st.com_vel.reshape(n, -1), true_cv.reshape(n, -1), rows)
-    e_a = _rel_rms(st.com_acc.reshape(n, -1), true_ca.reshape(n, -1), rows)
-    bp, bv, ba = BOUNDS[(estimator, lag)]
-    print(f"{estimator} lag {lag}: position {e_p:.3f} %, velocity {e_v:.3f} %, "
-          f"acceleration {e_a:.3f} % of range")
-    assert e_p < bp and e_v < bv and e_a < ba, (e_p, e_v, e_a)
+    cv = vel[:, :6].reshape(n, 3, 2) * (1 - f) + vel[:, 6:].reshape(n, 3, 2) * f
+    ca = acc[:, :6].reshape(n, 3, 2) * (1 - f) + acc[:, 6:].reshape(n, 3, 2) * f
+    return (_rel_rms(got_p, pos, rows), _rel_rms(st.com_vel.reshape(n, -1), cv.reshape(n, -1), rows),
+            _rel_rms(st.com_acc.reshape(n, -1), ca.reshape(n, -1), rows))
+
+
+@pytest.mark.parametrize("motion,estimator,lag", sorted(BOUNDS))
+def test_estimators_meet_their_error_bound(motion, estimator, lag):
+    """Sines at gait frequencies plus 1 mm marker noise, periodic or with drifting stride time
+    and amplitude: the stated bound against the true positions, COM velocities and
+    accelerations."""
+    if motion == "periodic":
+        fr, truth = _gait_like(noise=0.001)
+        e = _errors_vs_truth(fr, truth, estimator, lag, 2.0)
+    else:
+        fr, truth = _varying_gait()
+        e = _errors_vs_truth(fr, truth, estimator, lag, 2.5)
+    print(f"{estimator} lag {lag} {motion}: position / velocity / acceleration "
+          + " / ".join(f"{x:.3f}" for x in e) + " % of range")
+    assert all(x < b for x, b in zip(e, BOUNDS[(motion, estimator, lag)])), e
+
+
+#: uniform motion (0.9 m/s forward, -0.2 m/s down): max |error| of COM position (m), velocity
+#: (m/s), acceleration (m/s^2) at lags 0, 6, 24 after 2 s. The Kalman's type-4 loop is exact to
+#: rounding; the Butterworth's backward pass starts from the steady state of a *constant* at the
+#: end of the pad (P = edge_frames samples, 1 % decay), which a ramp is not, so its short-lag
+#: error is that residual transient (measured 0.17 mm, 8 mm/s, 0.16 m/s^2 at worst); the stride
+#: match falls back to it or continues the line.
+UNIFORM_BOUNDS = {"butterworth": (3e-4, 0.012, 0.25), "kalman": (1e-9, 1e-9, 1e-9),
+                  "predictive": (3e-4, 0.012, 0.25),
+                  # twice the pad: the transient has decayed to 1e-4 (measured 2e-6 m,
+                  # 4e-5 m/s, 3e-3 m/s^2)
+                  "butterworth:end_pad_factor=2": (1e-5, 2e-4, 6e-3)}
+
+
+@pytest.mark.parametrize("estimator", sorted(UNIFORM_BOUNDS))
+def test_estimators_on_a_uniform_motion_at_every_lag(estimator):
+    """Constant velocity in every coordinate (a polynomial of degree 1): positions, velocities
+    and the zero accelerations within UNIFORM_BOUNDS at lags 0, 6 and 24; pure translation, so
+    the angular acceleration is zero to rounding for all."""
+    n = 480
+    t = np.arange(n) / RATE
+    v = np.array([0.9, -0.2])
+    prox = np.zeros((n, 3, 2)) + np.array([0.0, 1.0]) + t[:, None, None] * v
+    dist = prox + np.array([[0.1, -0.4], [0.05, -0.45], [0.2, -0.05]])
+    fr = SegmentFrames(t=t, names=NAMES, proximal=prox, distal=dist)
+    com = prox + CF[None, :, None] * (dist - prox)
+    bp, bv, ba = UNIFORM_BOUNDS[estimator]
+    name, params = _spec(estimator)
+    for lag in (0, 6, 24):
+        st = K.segment_states(fr, CF, lag=lag, rate_hz=RATE, estimator=name,
+                              estimator_params=params)
+        rows = slice(240, n - lag)
+        assert np.max(np.abs(st.com[rows] - com[rows])) < bp, lag
+        assert np.max(np.abs(st.com_vel[rows] - v)) < bv, lag
+        assert np.max(np.abs(st.com_acc[rows])) < ba, lag
+        assert np.max(np.abs(st.alpha[rows])) < 1e-8, lag
+
+
+def test_no_estimator_worse_than_the_butterworth_at_200ms_on_recorded_walking():
+    """The issue-18 rule on the recorded gait2354 trial (60 Hz, lag 12 = 200 ms): every
+    estimator's COM and angular accelerations (the inverse dynamics' inputs) are at least as
+    close to the zero-phase result as the Butterworth's (rows 0.5 s .. end - 0.3 s)."""
+    from conftest import gait2354_frames
+    from loadcarriage_ros.core.body import BodyModel
+    fr = gait2354_frames()
+    cf = BodyModel.default(72.6).com_fractions(fr.names)
+    zp = K.segment_states(fr, cf)
+    t = fr.t - fr.t[0]
+    rows = np.flatnonzero((t >= 0.5) & (t <= t[-1] - 0.3))
+    n = len(fr)
+
+    def err(spec):
+        est, params = _spec(spec)
+        st = K.segment_states(fr, cf, lag=12, estimator=est, estimator_params=params)
+        return (_rel_rms(st.com_acc.reshape(n, -1), zp.com_acc.reshape(n, -1), rows),
+                _rel_rms(st.alpha, zp.alpha, rows))
+    bw = err("butterworth")
+    for est in ("kalman", "predictive", "butterworth:end_pad_factor=2"):
+        e = err(est)
+        print(est, e, "butterworth", bw)
+        assert e[0] <= bw[0] and e[1] <= bw[1], (est, e, bw)
+
+
+def test_long_end_pad_is_the_zero_phase_of_the_data_so_far_with_a_longer_pad():
+    """``end_pad_factor = F``: frame j emitted at lag L is the forward-backward Butterworth of
+    frames 0..j+L extended by odd reflection, P samples before the first and F * P after the
+    newest (P = edge_frames), both passes started from the steady state of their first
+    sample (kinematics.zero_phase_filter with a longer end pad), then the 5-point derivatives."""
+    from scipy.signal import lfilter, lfilter_zi
+    fr, _ = _gait_like(n=400, noise=0.001)
+    b, a = K.butter_coefficients(RATE, 6.0, 4)
+    p = K.edge_frames(RATE)
+    zi = lfilter_zi(b, a)
+    x = np.concatenate([fr.proximal.reshape(len(fr), -1), fr.distal.reshape(len(fr), -1)], 1)
+    for lag, factor in ((6, 2), (12, 3)):
+        st = K.segment_states(fr, CF, lag=lag, rate_hz=RATE,
+                              estimator_params={"end_pad_factor": factor})
+        for j in (150, 260, 330):
+            xs = x[:j + lag + 1]
+            q = min(factor * p, len(xs) - 1)
+            ext = np.concatenate([K._odd_pad_start(xs, p), xs, K._odd_pad_end(xs, q)], axis=0)
+            y, _ = lfilter(b, a, ext, axis=0, zi=zi[:, None] * ext[0])
+            y, _ = lfilter(b, a, y[::-1], axis=0, zi=zi[:, None] * y[-1])
+            y = y[::-1][p:p + len(xs)]
+            ref = K._derive(y[j - 2:j + 3], CF, 1.0 / RATE)
+            np.testing.assert_allclose(st.com[j], ref[2][0], atol=1e-9)
+            np.testing.assert_allclose(st.com_acc[j], ref[4][0], atol=1e-7)
+            np.testing.assert_allclose(st.alpha[j], ref[7][0], atol=1e-7)
 
 
 # ------------------------------------------------------------------ predictive
@@ -221,7 +401,8 @@ def test_predictive_falls_back_without_a_matching_stride():
 
 
 # ------------------------------------------------------------------ batch == streaming
-@pytest.mark.parametrize("estimator", ["kalman", "predictive"])
+@pytest.mark.parametrize("estimator", ["kalman", "predictive", "butterworth:end_pad_factor=2",
+                                       "predictive:end_pad_factor=2"])
 def test_batch_lag_mode_is_the_streaming_code_with_gaps(estimator):
     """segment_states(lag=L) equals FixedLagKinematics fed frame by frame (to 1e-9), with short
     (filled) and long (run-breaking) gaps and a dropped frame."""
@@ -231,10 +412,11 @@ def test_batch_lag_mode_is_the_streaming_code_with_gaps(estimator):
     dist[300:330, 2] = np.nan            # too long: breaks the run
     keep = np.r_[0:450, 451:700]          # a dropped frame
     gf = SegmentFrames(t=fr.t[keep], names=NAMES, proximal=prox[keep], distal=dist[keep])
+    estimator, params = _spec(estimator)
     for lag in (0, 6, 20):
         batch, rep = K.segment_states(gf, CF, lag=lag, rate_hz=RATE, estimator=estimator,
-                                      return_report=True)
-        out, kin = _stream_raw(gf, lag, estimator)
+                                      return_report=True, estimator_params=params)
+        out, kin = _stream_raw(gf, lag, estimator, **params)
         st = K._concat([o for o in out if o is not None], gf)
         for key in ("proximal", "com", "com_vel", "com_acc", "angle", "omega", "alpha"):
             a, b = getattr(st, key), getattr(batch, key)

@@ -850,6 +850,11 @@ class FixedLagKinematics:
                 run.lagmap = lagmap            # used where its end pad is the odd reflection
                 return run
             return predictive
+        if self.estimator_params.get("end_pad_factor", 1) > 1:
+            # no LagMap: the map is the P-sample odd reflection (fast_window checks the pad)
+            cls = E.make_long_pad_run(_Run)
+            return lambda j: cls(j, self.b, self.a, self.padlen, self._keep,
+                                 self.estimator_params["end_pad_factor"])
         return lambda j: _Run(j, self.b, self.a, self.padlen, self._keep, lagmap)
 
     # -- public -------------------------------------------------------------------------------
@@ -1210,7 +1215,9 @@ def segment_states(frames: SegmentFrames, com_fraction, cutoff_hz: float = _KP.c
                         f"never seen in {n} frames; drop them from SegmentFrames.names")
     gidx, xg = _frames_to_grid(frames, rate, int(max_gap), time_tol)
     fast = None
-    if lag is not None and estimator == "butterworth":
+    if (lag is not None and estimator == "butterworth"
+            and dict(estimator_params or {}).get("end_pad_factor", 1) == 1):
+        # (the LagMap is the P-sample odd reflection: a longer end pad steps the stream)
         fast = _fixed_lag_batch(frames, f, rate, cutoff_hz, order, lag, max_gap, p, min_run,
                                 time_tol, xg)
     if fast is not None:
