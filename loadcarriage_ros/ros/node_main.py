@@ -144,6 +144,14 @@ def main(argv=None) -> int:
         return found
 
     def refuse(found: dict) -> int:
+        # DDS can know a publisher before its node's name (rmw reports
+        # _NODE_NAME_UNKNOWN_ until the participant's node info arrives): wait briefly for the
+        # name, so that the refusal says which node feeds the topic
+        deadline = _time.monotonic() + 3.0
+        while any("_UNKNOWN_" in n for ns in found.values() for n in ns) \
+                and _time.monotonic() < deadline:
+            _time.sleep(0.1)
+            found = foreign_feeds() or found
         print(f"{name}: error: other publishers already feed this graph's topics: "
               + "; ".join(f"{t} (published by {', '.join(n)})" for t, n in sorted(found.items()))
               + "; give this graph its own namespace (-r __ns:=/subject2)", file=sys.stderr)
