@@ -183,7 +183,15 @@ def test_ctrl_c_leaves_a_complete_indexed_recording(tmp_path, ros):
     from loadcarriage_ros.io.recording import read_recording
     p = _cli(["run", "--bag", str(BAG), "--output", str(tmp_path), "--speed", "1", "--loop", "4",
               "--no-rerun"])
-    time.sleep(6.0)          # start-up, then about a gait cycle of real-time replay
+    # wait for the replay to be under way (the recording grows as frames are written: a fixed
+    # sleep fired before the first frame on a loaded machine), then about a gait cycle more
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and p.poll() is None:
+        mcaps = list((tmp_path / "recording").glob("*.mcap"))
+        if mcaps and mcaps[0].stat().st_size > 100_000:
+            break
+        time.sleep(0.1)
+    time.sleep(1.0)
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=120)
     assert (tmp_path / "recording" / "metadata.yaml").is_file(), err
