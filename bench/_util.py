@@ -77,21 +77,12 @@ def looped(frames, cfg, n_frames: int):
 
 
 def resample(frames, rate_hz: float):
-    """The same motion sampled at ``rate_hz`` (cubic spline through every endpoint coordinate).
-
-    Used to make 120 Hz input from the 60 Hz bag without changing the walking speed (a time
-    stretch would double the cadence and quadruple the accelerations).
-    """
-    import numpy as np
-    from scipy.interpolate import CubicSpline
-    from loadcarriage_ros.core.types import SegmentFrames
-    t = frames.t
-    n = int(math.floor((t[-1] - t[0]) * rate_hz + 1e-9)) + 1
-    tn = t[0] + np.arange(n) / rate_hz
-    prox = CubicSpline(t, frames.proximal, axis=0)(tn)
-    dist = CubicSpline(t, frames.distal, axis=0)(tn)
-    return SegmentFrames(t=tn, names=frames.names, proximal=prox, distal=dist,
-                         floor_y=frames.floor_y)
+    """The same motion sampled at ``rate_hz`` (io.segments.resample_frames: a cubic spline
+    through every endpoint coordinate). Used to make 120 Hz input from the 60 Hz bag without
+    changing the walking speed (a time stretch would double the cadence and quadruple the
+    accelerations)."""
+    from loadcarriage_ros.io.segments import resample_frames
+    return resample_frames(frames, rate_hz)
 
 
 def write_json(path, doc) -> None:

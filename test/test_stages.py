@@ -482,10 +482,7 @@ def _front_cfg(lag=10, predict=0):
 def _real_frames():
     """gait2354 (60 Hz, whole body, via the io layer), a jump the screen rejects at row 90."""
     from conftest import gait2354_frames
-    try:
-        fr = gait2354_frames()
-    except Exception as exc:                     # noqa: BLE001 - ../shared/data not found
-        pytest.skip(f"gait2354 not available: {exc}")
+    fr = gait2354_frames()                       # skips when ../shared/data is absent
     prox, dist = fr.proximal.copy(), fr.distal.copy()
     prox[90, 0] += 0.5
     dist[90, 0] += 0.5
@@ -609,10 +606,7 @@ def test_loop_cycle_rows_is_the_first_heel_strike_cycle():
     gait cycle; a trial shorter than a cycle has none."""
     from conftest import gait2354_frames
     from loadcarriage_ros.core.pipeline import first_cycle_rows, run_batch
-    try:
-        fr = gait2354_frames()
-    except Exception as exc:                     # noqa: BLE001 - ../shared/data not found
-        pytest.skip(f"gait2354 not available: {exc}")
+    fr = gait2354_frames()                       # skips when ../shared/data is absent
     cfg = load_config(body_mass=72.6, pack=None)
     rows = loop_cycle_rows(fr, cfg)
     zp = run_batch(fr, cfg.with_lag(None))

@@ -410,8 +410,7 @@ def _detect_all(det: GaitDetector, t: np.ndarray, heel: np.ndarray, toe: np.ndar
     w, back = det.w, det.back
     rel = {HS: heel - refx[:, None], TO: -(toe - refx[:, None])}    # sign applied: maxima
     bad = ~(np.isfinite(heel).all(axis=1) & np.isfinite(toe).all(axis=1) & np.isfinite(refx))
-    passing: dict[tuple[int, int, str], bool] = {}
-    cand_frames: set[int] = set()
+    passing: set[tuple[int, int, str]] = set()      # (frame, foot, kind) passing the tests
     if n - w > 1:
         c = np.arange(1, n - w)                       # a candidate needs frames c-1 and c+w
         for kind in (HS, TO):
@@ -431,12 +430,11 @@ def _detect_all(det: GaitDetector, t: np.ndarray, heel: np.ndarray, toe: np.ndar
                     padded = np.concatenate([np.full(back, np.inf), np.where(fin, s, np.inf)])
                     win = np.lib.stride_tricks.sliding_window_view(padded, back + 1)[idx]
                     keep = ~(s[idx] - win.min(axis=1) < det.min_excursion)
-                    for i in idx[keep].tolist():
-                        passing[(i, f, kind)] = True
-                        cand_frames.add(i)
+                    passing.update((i, f, kind) for i in idx[keep].tolist())
     events: list[GaitEvent] = []
     last = [None, None]
     resets = set(np.flatnonzero(bad).tolist())
+    cand_frames = {i for i, _, _ in passing}
     # frame k: an invalid frame k resets the alternation before the candidate k - w is judged
     for k in sorted(resets | {i + w for i in cand_frames}):
         if k in resets:

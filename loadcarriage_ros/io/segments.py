@@ -16,6 +16,7 @@ per-foot ground reaction from plates, and a body-mass estimate from the plates.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -322,6 +323,24 @@ def complete_frames(frames: SegmentFrames) -> np.ndarray:
 # ------------------------------------------------------------------------------------------
 # force plates
 # ------------------------------------------------------------------------------------------
+def resample_frames(frames: SegmentFrames, rate_hz: float) -> SegmentFrames:
+    """The segment endpoints resampled to ``rate_hz`` over the same time span, by a cubic
+    spline per coordinate (scipy CubicSpline, not-a-knot): the same walking at another camera
+    rate (a time stretch would change the cadence). A trial with unseen endpoints (NaN) is
+    refused: the spline would invent the gaps."""
+    from scipy.interpolate import CubicSpline
+    t = frames.t
+    if not (np.all(np.isfinite(frames.proximal)) and np.all(np.isfinite(frames.distal))):
+        raise DataError(f"resample_hz {rate_hz:g}: the trial has unseen endpoints (gaps); "
+                        "resampling would invent them")
+    n = int(math.floor((t[-1] - t[0]) * rate_hz + 1e-9)) + 1
+    tn = t[0] + np.arange(n) / rate_hz
+    prox = CubicSpline(t, frames.proximal, axis=0)(tn)
+    dist = CubicSpline(t, frames.distal, axis=0)(tn)
+    return SegmentFrames(t=tn, names=frames.names, proximal=prox, distal=dist,
+                         floor_y=frames.floor_y)
+
+
 def forceplates_to_sagittal(fp: ForcePlateData, marker_map) -> ForcePlateData:
     """The same plates with force, CoP, moment and corners in sagittal axes (fwd, up, right).
 
@@ -538,7 +557,7 @@ def body_mass_from_plates(fp: ForcePlateData, *, threshold: float = 20.0,
 
 __all__ = [
     "markers_to_segments", "segment_points", "calibrate", "Calibration", "CastCalibration",
-    "rigid_fit", "calibrate_cast", "harrington_hjc", "to_sagittal", "complete_frames",
+    "rigid_fit", "calibrate_cast", "harrington_hjc", "to_sagittal", "complete_frames", "resample_frames",
     "forceplates_to_sagittal", "plate_contacts", "assign_plates_to_feet", "plates_by_foot",
     "body_mass_from_impulse",
     "contact_intervals", "body_mass_from_plates", "SEGMENTS",

@@ -17,6 +17,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ...core.errors import ConfigError, DataError
+from ...io.segments import resample_frames
 from ...io.tables import write_study_table
 from .manifest import Manifest, TrialSpec, _optimize_setup
 from .provenance import _sources, code_version, input_hash
@@ -32,24 +33,6 @@ BASE_COLUMNS: tuple[str, ...] = (
 
 
 # ----------------------------------------------------------------------------- one trial
-def resample_frames(frames, rate_hz: float):
-    """The segment endpoints resampled to ``rate_hz`` over the same time span, by a cubic
-    spline per coordinate (scipy CubicSpline, not-a-knot). A trial with unseen endpoints (NaN)
-    is refused: the spline would invent the gaps."""
-    from scipy.interpolate import CubicSpline
-    from ...core.types import SegmentFrames
-    t = frames.t
-    if not (np.all(np.isfinite(frames.proximal)) and np.all(np.isfinite(frames.distal))):
-        raise DataError(f"resample_hz {rate_hz:g}: the trial has unseen endpoints (gaps); "
-                        "resampling would invent them")
-    n = int(math.floor((t[-1] - t[0]) * rate_hz + 1e-9)) + 1
-    tn = t[0] + np.arange(n) / rate_hz
-    prox = CubicSpline(t, frames.proximal, axis=0)(tn)
-    dist = CubicSpline(t, frames.distal, axis=0)(tn)
-    return SegmentFrames(t=tn, names=frames.names, proximal=prox, distal=dist,
-                         floor_y=frames.floor_y)
-
-
 @dataclass
 class TrialJob:
     """Everything one worker needs for one trial (picklable)."""
