@@ -40,6 +40,7 @@ setup(
         (f"share/{PACKAGE}/launch", sorted(glob("launch/*.launch.py"))),
     ],
     install_requires=["numpy", "scipy", "PyYAML"],
+    extras_require={"fast": ["numba"]},
     # the CLI, and one executable per node of the graph (``pack_node --ros-args ...``)
     entry_points={"console_scripts": ["loadcarriage = loadcarriage_ros.cli:main"] + [
         f"{role}_node = loadcarriage_ros.ros.node_main:{role}_node" for role in NODE_ROLES]},
