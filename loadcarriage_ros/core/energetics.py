@@ -21,13 +21,49 @@ trapezoid bridges the gap (counted as ``skipped``).
 
 from __future__ import annotations
 
+import functools
 from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from ._jit import kernel
 from .errors import ConfigError, DataError
+
+
+@kernel
+def _mee_sample(p, dt, g0, b0, c0, k0, has_prev, g, bad, C, K):
+    """One power sample p (J,) of the streaming MEE: g (3 J) = |P|, max(P, 0), min(P, 0) per
+    joint with NaN -> 0 and bad (J,) its NaN flags (``_transform``); with a previous sample
+    (g0, b0, its cumulative integrals c0 (3 J) and NaN counts k0 (J,)) dt seconds before, the
+    trapezoid increments ``0.5 (g0 + g) dt`` (``_increment``; 0 on an interval touching a NaN)
+    added to c0 into C, and k0 + the NaN interval flags into K; without one C = 0, K = 0."""
+    J = p.shape[0]
+    for j in range(J):
+        x = p[j]
+        if x - x == 0.0:
+            g[3 * j] = abs(x)
+            g[3 * j + 1] = x if x > 0.0 else 0.0
+            g[3 * j + 2] = x if x < 0.0 else 0.0
+            bad[j] = False
+        else:
+            g[3 * j] = 0.0
+            g[3 * j + 1] = 0.0
+            g[3 * j + 2] = 0.0
+            bad[j] = True
+    for j in range(J):
+        if not has_prev:
+            C[3 * j] = C[3 * j + 1] = C[3 * j + 2] = 0.0
+            K[j] = 0
+        elif b0[j] or bad[j]:
+            for q in range(3 * j, 3 * j + 3):
+                C[q] = c0[q] + 0.0
+            K[j] = k0[j] + 1
+        else:
+            for q in range(3 * j, 3 * j + 3):
+                C[q] = c0[q] + 0.5 * (g0[q] + g[q]) * dt
+            K[j] = k0[j]
 
 
 @dataclass
@@ -228,6 +264,16 @@ class MeeState:
     skipped: int = 0
 
 
+@functools.lru_cache(maxsize=1)
+def _warm_kernels() -> bool:
+    """Compile (or load from numba's cache) :func:`_mee_sample` once per process, before the
+    first live sample."""
+    g, c = np.zeros(3), np.zeros(3)
+    bad, k = np.zeros(1, np.bool_), np.zeros(1, np.int64)
+    _mee_sample(np.ones(1), 0.01, g, bad, c, k, True, g.copy(), bad.copy(), c.copy(), k.copy())
+    return True
+
+
 class MeeAccumulator:
     """Streaming MEE per gait cycle, the energetics stage (core/stages.py): ``step(MeeSample)``
     per frame (cycle bounds first, then the power sample) returns the cycles completed;
@@ -247,7 +293,7 @@ class MeeAccumulator:
         self.nan = nan
         self.history = self.params.history
         self._t: deque = deque()     # sample times
-        # per sample, plain Python lists (joint-major, as (J, 3) rows flattened):
+        # per sample, arrays (joint-major, as (J, 3) rows flattened):
         self._g: deque = deque()     # 3J transformed samples |P|, max(P,0), min(P,0)
         self._bad: deque = deque()   # J NaN flags
         self._C: deque = deque()     # 3J cumulative integrals at the samples
@@ -259,6 +305,7 @@ class MeeAccumulator:
         self._first_t: float | None = None
         self.dropped = 0
         self.skipped = 0
+        _warm_kernels()
 
     @classmethod
     def from_params(cls, params: MeeParams) -> "MeeAccumulator":
@@ -267,7 +314,7 @@ class MeeAccumulator:
     @property
     def state(self) -> MeeState:
         """A snapshot of the stage's state (arrays copied)."""
-        cp = lambda d: tuple(tuple(x) for x in d)   # noqa: E731
+        cp = lambda d: tuple(tuple(x.tolist()) for x in d)   # noqa: E731
         op = None if self._open is None else (self._open[0], self._open[1].copy(),
                                               self._open[2].copy())
         return MeeState(tuple(self._t), cp(self._g), cp(self._bad), cp(self._C), cp(self._K),
@@ -278,8 +325,9 @@ class MeeAccumulator:
     def from_state(cls, params: MeeParams, state: MeeState) -> "MeeAccumulator":
         acc = cls.from_params(params)
         acc._t = deque(state.t)
-        acc._g, acc._bad, acc._C, acc._K = (deque(list(x) for x in d)
-                                            for d in (state.g, state.bad, state.C, state.K))
+        acc._g, acc._bad, acc._C, acc._K = (
+            deque(np.array(x, dtype) for x in d) for d, dtype in (
+                (state.g, float), (state.bad, np.bool_), (state.C, float), (state.K, np.int64)))
         acc._pending = list(state.pending)
         acc._open = None if state.open is None else (state.open[0], state.open[1].copy(),
                                                      state.open[2].copy())
@@ -325,32 +373,19 @@ class MeeAccumulator:
         if self.nan == "skip" and not np.isfinite(p).all():
             self.skipped += 1
             return []
-        # |P|, max(P, 0), min(P, 0) per joint with NaN -> 0 (``_transform``), on plain floats;
-        # the increments and sums are the batch's (``_increment``, cumsum), element by element
-        g: list[float] = []
-        bad: list[bool] = []
-        for x in p.tolist():
-            if x - x == 0.0:
-                g += (abs(x), x if x > 0.0 else 0.0, x if x < 0.0 else 0.0)
-                bad.append(False)
-            else:
-                g += (0.0, 0.0, 0.0)
-                bad.append(True)
+        # |P|, max(P, 0), min(P, 0) per joint with NaN -> 0 (``_transform``); the increments
+        # and sums are the batch's (``_increment``, cumsum), element by element (_mee_sample)
+        J = self.J
+        g = np.empty(3 * J)
+        bad = np.empty(J, np.bool_)
+        C = np.empty(3 * J)
+        K = np.empty(J, np.int64)
         if self._t:
-            t0, g0, b0 = self._t[-1], self._g[-1], self._bad[-1]
-            dt = t - t0
-            inc = [0.5 * (a + b) * dt for a, b in zip(g0, g)]
-            bi = [u or w for u, w in zip(b0, bad)]
-            if True in bi:
-                for j, z in enumerate(bi):
-                    if z:
-                        inc[3 * j] = inc[3 * j + 1] = inc[3 * j + 2] = 0.0
-            C = [c + i for c, i in zip(self._C[-1], inc)]
-            K = [k + z for k, z in zip(self._K[-1], bi)]
+            _mee_sample(p, t - self._t[-1], self._g[-1], self._bad[-1], self._C[-1],
+                        self._K[-1], True, g, bad, C, K)
         else:
             self._first_t = t
-            C = [0.0] * (3 * self.J)
-            K = [0] * self.J
+            _mee_sample(p, 0.0, g, bad, C, K, False, g, bad, C, K)
         self._t.append(t)
         self._g.append(g)
         self._bad.append(bad)

@@ -13,7 +13,9 @@ newest frame. Three estimators, selected by ``kinematics.estimator`` (config/pip
 
     ``end_pad_factor`` (default 1: the emitted state is then exactly the zero-phase Butterworth of
     the data so far, P = edge_frames samples of odd reflection at each end): the end pad is
-    ``end_pad_factor * P`` samples instead (:func:`make_long_pad_run`). The backward pass starts
+    ``end_pad_factor * P`` samples instead (``kinematics._Run(factor=...)``; its ``LagMap`` is
+    built for the longer reflection, so the stream and the batch keep the one-product fast
+    path). The backward pass starts
     at the pad's end from the steady state of a *constant*; a moving segment is not one, and
     after P samples 1 % of that start transient is still there, which at a short lag is a
     visible error in the accelerations (0.16 m/s^2 on uniform motion at lag 6, 120 Hz); after
@@ -122,10 +124,12 @@ from typing import Any, Mapping
 import numpy as np
 from scipy.linalg import expm, solve_discrete_are
 
+from ._jit import kernel
 from .errors import ConfigError
+from .kinematics import _pva_row, _unwrap_row
 
 __all__ = ["ESTIMATORS", "ESTIMATOR_DEFAULTS", "KalmanModel", "KalmanRun", "kalman_model",
-           "make_long_pad_run", "make_predictive_run", "check_estimator"]
+           "make_predictive_run", "check_estimator"]
 
 ESTIMATORS = ("butterworth", "kalman", "predictive")
 
@@ -282,8 +286,17 @@ class KalmanModel:
 @functools.lru_cache(maxsize=32)
 def kalman_model(rate_hz: float, cutoff_hz: float, order: int, noise_m: float) -> KalmanModel:
     """The shared (read-only) model of these parameters: its calibration and gain sequences are
-    computed once per process, not per stream."""
-    return KalmanModel(rate_hz, cutoff_hz, order, noise_m)
+    computed once per process, not per stream (and the run's kernels compiled for it)."""
+    model = KalmanModel(rate_hz, cutoff_hz, order, noise_m)
+    run = KalmanRun(0, model, 4)                 # compile the kernels before the first frame
+    f2 = np.zeros(2)
+    x = np.arange(1.0, 5.0)
+    for _ in range(3):
+        run.append(x)
+    run.derivatives(1, 2)
+    run.last_raw, run.turns = np.zeros(1), np.zeros(1)
+    run.step_emit(x, 1, f2, None, np.empty(13))
+    return model
 
 
 class KalmanRun:
@@ -292,36 +305,55 @@ class KalmanRun:
     Same role as ``kinematics._Run``: ``append(x)`` one filled sample (C,), and
     ``derivatives(j0, j1)`` the smoothed position, velocity, acceleration (M, C) each at grid
     frames j0..j1 given the data up to the newest sample (``start <= j0 <= j1 <= newest``).
+    The filtered and predicted states of the last ``keep`` samples are kept in ring buffers
+    (``xf``, ``xp``: (keep, order, C), row = run index modulo keep) and both steps are compiled
+    kernels (:func:`_kalman_filter`, :func:`_kalman_smooth`); ``step_emit`` is the streaming
+    frame in one call (filter step, smoother back to the lag, kinematics of the state).
     """
+
+    _fast = True                            # FixedLagKinematics may use step_emit
 
     def __init__(self, start: int, model: KalmanModel, keep: int):
         self.start = start
         self.n = 0
         self.model = model
         self.keep = max(int(keep), 2)
-        self.xf: list[np.ndarray] = []     # filtered states (order, C), last `keep`
-        self.xp: list[np.ndarray] = []     # predicted states, aligned with xf
-        self.offset = 0                    # run index of xf[0]
+        self.xf = None                     # (keep, order, C) filtered states, ring
+        self.xp = None                     # predicted states, same rows
         self.last_angle = None
         self.committed = True
 
+    @property
+    def offset(self) -> int:
+        """Run index of the oldest kept sample."""
+        return max(0, self.n - self.keep)
+
+    def _alloc(self, C: int) -> None:
+        m = self.model
+        self.xf = np.zeros((self.keep, m.n, C))
+        self.xp = np.zeros((self.keep, m.n, C))
+
     def append(self, z: np.ndarray) -> None:
+        if self.xf is None:
+            self._alloc(z.shape[0])
         m = self.model
         k, _ = m.gains(self.n)
-        if self.n == 0:
-            xp = np.zeros((m.n, z.shape[0]))
-            xp[0] = z
-        else:
-            xp = m.F @ self.xf[-1]
-        xf = xp + k[:, None] * (z - xp[0])[None, :]
-        self.xf.append(xf)
-        self.xp.append(xp)
+        _kalman_filter(np.ascontiguousarray(z, dtype=float), m.F, k, self.xf, self.xp, self.n)
         self.n += 1
-        if len(self.xf) > self.keep:
-            drop = len(self.xf) - self.keep
-            del self.xf[:drop]
-            del self.xp[:drop]
-            self.offset += drop
+
+    def fast_ready(self, lag: int) -> bool:
+        """True when ``step_emit`` applies (a sample kept, the lag inside the kept buffer)."""
+        return self.n >= 1 and lag + 1 < self.keep and getattr(self, "turns", None) is not None
+
+    def step_emit(self, z: np.ndarray, lag: int, f2: np.ndarray, w, out: np.ndarray) -> None:
+        """``append(z)``, then the kinematics (``kinematics._derive_pva``'s rule, compiled) of the
+        frame ``lag`` samples back into out (13 S,), angles unwrapped by whole turns
+        (``kinematics._unwrap_rows``' rule, ``last_raw``/``turns`` updated in place)."""
+        m = self.model
+        k, _ = m.gains(self.n)
+        _kalman_emit(z, m.F, k, self.xf, self.xp, self.n, m.G, m.steady, lag, f2, self.last_raw,
+                     self.turns, out)
+        self.n += 1
 
     def derivatives(self, j0: int, j1: int):
         m = self.model
@@ -329,17 +361,79 @@ class KalmanRun:
         i0, i1 = j0 - self.start, j1 - self.start
         if not (0 <= i0 <= i1 <= newest) or i0 < self.offset:
             raise AssertionError("kinematics: Kalman window outside the kept buffer")
-        count = i1 - i0 + 1
-        out = np.empty((count, 3, self.xf[-1].shape[1]))
-        s = self.xf[newest - self.offset]
-        if i1 == newest:
-            out[count - 1] = s[:3]
-        for i in range(newest - 1, i0 - 1, -1):
-            _, g = m.gains(i)
-            s = self.xf[i - self.offset] + g @ (s - self.xp[i + 1 - self.offset])
-            if i <= i1:
-                out[i - i0] = s[:3]
+        out = np.empty((i1 - i0 + 1, 3, self.xf.shape[2]))
+        _kalman_smooth(self.xf, self.xp, newest, i0, i1, m.G, m.steady, out)
         return out[:, 0], out[:, 1], out[:, 2]
+
+
+@kernel
+def _kalman_filter(z, F, k, xf, xp, i):
+    """Filter step of run sample i (module docstring): ``s-_i = F s_{i-1}`` (the prior mean
+    (z, 0, ...) at i = 0), ``s_i = s-_i + K_i (z_i - s-_i[0])``, into ring row i % keep of
+    xf, xp (keep, n, C)."""
+    keep, n, C = xf.shape
+    r = i % keep
+    if i == 0:
+        for c in range(C):
+            xp[r, 0, c] = z[c]
+            for a in range(1, n):
+                xp[r, a, c] = 0.0
+    else:
+        q = (i - 1) % keep
+        for a in range(n):
+            for c in range(C):
+                xp[r, a, c] = 0.0
+            for b in range(n):
+                fab = F[a, b]
+                for c in range(C):
+                    xp[r, a, c] += fab * xf[q, b, c]
+    for a in range(n):
+        ka = k[a]
+        for c in range(C):
+            xf[r, a, c] = xp[r, a, c] + ka * (z[c] - xp[r, 0, c])
+
+
+@kernel
+def _kalman_smooth(xf, xp, newest, i0, i1, G, steady, out):
+    """Rauch-Tung-Striebel pass from the newest filtered state back to run index i0:
+    ``s^_i = s_i + G_i (s^_{i+1} - s-_{i+1})``; position, velocity, acceleration of i0..i1 into
+    out (i1 - i0 + 1, 3, C)."""
+    keep, n, C = xf.shape
+    s = xf[newest % keep].copy()
+    d = np.empty((n, C))
+    if i1 == newest:
+        for a in range(3):
+            for c in range(C):
+                out[i1 - i0, a, c] = s[a, c]
+    for i in range(newest - 1, i0 - 1, -1):
+        g = G[min(i, steady)]
+        r, q = i % keep, (i + 1) % keep
+        for a in range(n):
+            for c in range(C):
+                d[a, c] = s[a, c] - xp[q, a, c]
+        for a in range(n):
+            for c in range(C):
+                s[a, c] = xf[r, a, c]
+            for b in range(n):
+                gab = g[a, b]
+                for c in range(C):
+                    s[a, c] += gab * d[b, c]
+        if i <= i1:
+            for a in range(3):
+                for c in range(C):
+                    out[i - i0, a, c] = s[a, c]
+
+
+@kernel
+def _kalman_emit(z, F, k, xf, xp, i, G, steady, lag, f2, last_raw, turns, out):
+    """:func:`_kalman_filter` of sample i, :func:`_kalman_smooth` of sample i - lag, its
+    kinematics (kinematics._pva_row) and the angles unwrapped (kinematics._lag_step's rule)."""
+    C = z.shape[0]
+    _kalman_filter(z, F, k, xf, xp, i)
+    pva = np.empty((1, 3, C))
+    _kalman_smooth(xf, xp, i, i - lag, i - lag, G, steady, pva)
+    _pva_row(pva[0, 0], pva[0, 1], pva[0, 2], f2, out)
+    _unwrap_row(out, last_raw, turns)
 
 
 # ----------------------------------------------------------------------------- long end pad
@@ -349,24 +443,6 @@ def long_odd_pad(run, p: int, factor: int) -> np.ndarray:
     from .kinematics import _odd_pad_end
     q = max(p, min(factor * p, len(run.x) - 1))
     return _odd_pad_end(np.asarray(run.x[-(q + 1):], float), q)
-
-
-@functools.lru_cache(maxsize=None)
-def make_long_pad_run(base_cls):
-    """The Butterworth run class ``base_cls`` (kinematics._Run) with an odd-reflection end pad of
-    ``end_pad_factor`` x P samples (module docstring, ``end_pad_factor``)."""
-
-    class LongPadRun(base_cls):
-        """``kinematics._Run`` whose end pad is ``factor`` times the Butterworth pad."""
-
-        def __init__(self, start, b, a, padlen, keep, factor):
-            self.factor = int(factor)
-            super().__init__(start, b, a, padlen, max(keep, self.factor * padlen + 2))
-
-        def end_pad(self, p: int) -> np.ndarray:
-            return long_odd_pad(self, p, self.factor)
-
-    return LongPadRun
 
 
 # ----------------------------------------------------------------------------- predictive

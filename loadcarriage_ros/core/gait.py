@@ -225,32 +225,38 @@ class GaitDetector:
     def update(self, t: float, heel_x, toe_x, ref_x: float) -> list[GaitEvent]:
         self._k += 1
         ref = float(ref_x)
-        rel_h = (float(heel_x[0]) - ref, float(heel_x[1]) - ref)
-        rel_t = (float(toe_x[0]) - ref, float(toe_x[1]) - ref)
-        if not all(math.isfinite(v) for v in rel_h + rel_t):
+        h0, h1 = float(heel_x[0]) - ref, float(heel_x[1]) - ref
+        t0, t1 = float(toe_x[0]) - ref, float(toe_x[1]) - ref
+        if not (math.isfinite(h0) and math.isfinite(h1) and math.isfinite(t0)
+                and math.isfinite(t1)):
             # unseen/invalid frame: events may have been missed, so forget the alternation
             self.stats["nan_frames"] += 1
             self.last_kind = [None, None]
         self._t.append(float(t))
-        for f in range(2):
-            self._sig[HS][f].append(rel_h[f])
-            self._sig[TO][f].append(rel_t[f])
+        sh, st = self._sig[HS], self._sig[TO]
+        sh[0].append(h0)
+        sh[1].append(h1)
+        st[0].append(t0)
+        st[1].append(t1)
         if len(self._t) > self.maxlen:
             del self._t[0]
-            for kind in (HS, TO):
-                for f in range(2):
-                    del self._sig[kind][f][0]
+            del sh[0][0], sh[1][0], st[0][0], st[1][0]
         events = []
         n = len(self._t)
         i = n - 1 - self.w          # candidate index in the buffers
         if i >= 1:
             frame = self._k - self.w
             for f in range(2):
-                for kind in (HS, TO):
-                    ev = self._candidate(kind, f, i, frame)
-                    if ev is not None:
-                        events.append(ev)
-            events.sort(key=lambda e: e.t)
+                # (the cheapest test of _candidate first: the centre above / below the frame
+                # before; False for NaN as there)
+                a, b = sh[f][i], sh[f][i - 1]
+                if a > b and (ev := self._candidate(HS, f, i, frame)) is not None:
+                    events.append(ev)
+                a, b = st[f][i], st[f][i - 1]
+                if -a > -b and (ev := self._candidate(TO, f, i, frame)) is not None:
+                    events.append(ev)
+            if len(events) > 1:
+                events.sort(key=lambda e: e.t)
         if self.predict_frames:
             self._update_predictions(events)
         return events
@@ -666,6 +672,7 @@ class ContactTracker:
         self._k = -1
         self._t_out: float | None = None       # time of the last frame whose contact was given
         self.stats = {"late_events": 0}
+        self._foot_idx = None                  # (names, foot_r, foot_l, reference) indices
         self.rule.prepare(self.events)
 
     @classmethod
@@ -678,7 +685,7 @@ class ContactTracker:
                    predict_frames=g.predict_frames)
 
     #: attributes of the params alone (not snapshotted; the detector and the rule are)
-    _SHARED = ("params", "max_events", "reference", "delay_frames")
+    _SHARED = ("params", "max_events", "reference", "delay_frames", "_foot_idx")
 
     @property
     def state(self) -> ContactTrackerState:
@@ -701,15 +708,33 @@ class ContactTracker:
         return ContactState(stance=np.array([s], bool), ds_progress=np.array([p]),
                             leading=np.array([ld]), ds_duration=np.array([d]))
 
+    def _foot_row(self, state: SegmentStates):
+        """(heel_x (2,), toe_x (2,), ref_x) of an N = 1 frame: ``_foot_signals``' values, the
+        segment indices looked up once per segment names."""
+        cache = self._foot_idx
+        if cache is None or cache[0] is not state.names and cache[0] != state.names:
+            heel, toe, refx = _foot_signals(state, self.reference)      # (validates names)
+            fr, fl = state.index("foot_r"), state.index("foot_l")
+            refs = [self.reference] + [r for r in ("pelvis", "trunk") if r != self.reference]
+            ir = state.index(next(r for r in refs if r in state.names))
+            self._foot_idx = (state.names, fr, fl, ir)
+            return heel[0], toe[0], refx[0]
+        _, fr, fl, ir = cache
+        if not state.valid[0]:
+            nan = math.nan
+            return (nan, nan), (nan, nan), nan
+        p, d = state.proximal[0], state.distal[0]
+        return (p[fr, 0], p[fl, 0]), (d[fr, 0], d[fl, 0]), state.com[0, ir, 0]
+
     def step(self, state: SegmentStates) -> ContactStep:
-        if len(state) != 1:
+        if state.t.shape[0] != 1:
             raise DataError(f"ContactTracker.step: expected a SegmentStates with N = 1, "
                             f"got N = {len(state)}")
-        heel, toe, refx = _foot_signals(state, self.reference)
+        heel, toe, refx = self._foot_row(state)
         self._k += 1
-        t = float(np.asarray(state.t)[0])
+        t = float(state.t[0])
         self._times.append(t)
-        new = self.detector.update(t, heel[0], toe[0], refx[0])
+        new = self.detector.update(t, heel, toe, refx)
         if new:
             # an event at or before a frame already emitted would make streaming differ from
             # batch; the delay is chosen so that this cannot happen, but count it if it does

@@ -81,6 +81,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.signal import butter, lfilter, lfilter_zi
 
+from ._jit import kernel
 from .errors import ConfigError, DataError
 from .screening import RawFrame
 from .stages import AttrState, capture_attrs, restore_attrs
@@ -458,24 +459,229 @@ def _stencils(dt: float) -> np.ndarray:
 def _derive5(win: np.ndarray, com_fraction: np.ndarray, dt: float, f2=None):
     """:func:`_derive` of one 5-point window per frame, win (B, 5, C) -> per frame (B, ...):
     the same quantities (COM = p + f (d - p), 5-point first and second derivatives, angles
-    unwrapped about the centre sample) in fewer, larger operations; the stencils as
-    ``np.einsum`` sums in order, so a frame's numbers do not depend on B (the LagMap path of
-    the streaming step, B = 1, and of the batch, B = all frames). ``f2``: the COM fractions
-    repeated per coordinate (x, y of each segment), when the caller keeps them."""
-    B = win.shape[0]
-    s = win.shape[-1] // 4
-    p, d = win[..., :2 * s], win[..., 2 * s:]
-    ax = d - p
-    com = p + (np.repeat(com_fraction, 2) if f2 is None else f2) * ax  # (B, 5, 2S)
-    w = _stencils(dt)                                                   # (5, 2)
-    cva = np.einsum("bkc,kw->bwc", com, w)                              # (B, 2, 2S)
-    ang = np.arctan2(ax[..., 1::2], ax[..., 0::2])                      # (B, 5, S)
-    centre = ang[:, 2:3]
-    aw = centre + _wrap(ang - centre)
-    oa = np.einsum("bks,kw->bws", aw, w)                                # (B, 2, S)
-    return (p[:, 2].reshape(B, s, 2), d[:, 2].reshape(B, s, 2), com[:, 2].reshape(B, s, 2),
-            cva[:, 0].reshape(B, s, 2), cva[:, 1].reshape(B, s, 2), ang[:, 2], oa[:, 0],
-            oa[:, 1])
+    unwrapped about the centre sample) by the compiled row kernel :func:`_derive_row`, the one
+    the streaming LagMap step (B = 1) and the batch over all frames run, so a frame's numbers do
+    not depend on B. ``f2``: the COM fractions repeated per coordinate (x, y of each segment),
+    when the caller keeps them."""
+    win = np.ascontiguousarray(win, dtype=float)
+    B, C = win.shape[0], win.shape[-1]
+    f2 = np.repeat(np.asarray(com_fraction, float), 2) if f2 is None else f2
+    out = np.empty((B, 13 * (C // 4)))
+    _derive_rows(win, f2, _stencils(dt), out)
+    return _split_rows(out, C // 4)
+
+
+def _split_rows(out: np.ndarray, s: int):
+    """The (B, 13 S) rows of :func:`_derive_row` as (prox, dist, com, com_vel, com_acc (B, S, 2),
+    angle, omega, alpha (B, S)) views."""
+    B = out.shape[0]
+    v = [out[:, 2 * s * i:2 * s * (i + 1)].reshape(B, s, 2) for i in range(5)]
+    return (*v, out[:, 10 * s:11 * s], out[:, 11 * s:12 * s], out[:, 12 * s:13 * s])
+
+
+# ----------------------------------------------------------------------------- kernels
+# Compiled per-frame kernels (core/_jit.py): loops over floats written so that numba vectorises
+# across coordinates while every sum runs in the order written (fastmath off), the same order in
+# the stream and in the batch, so both give the same numbers to the bit.
+@kernel
+def _df2t(b, a, z, x, y):
+    """One sample of ``lfilter(b, a, x[None], axis=0, zi=z)`` for every coordinate, in place:
+    direct form II transposed with scipy's operations in its order (a[0] = 1), so the numbers
+    are the same to the bit; z (order, C) becomes the state after the sample, y (C,) the
+    output."""
+    nz = z.shape[0]
+    for c in range(x.shape[0]):
+        xc = x[c]
+        yc = z[0, c] + b[0] * xc
+        for i in range(nz - 1):
+            z[i, c] = (z[i + 1, c] + xc * b[i + 1]) - yc * a[i + 1]
+        z[nz - 1, c] = xc * b[nz] - yc * a[nz]
+        y[c] = yc
+
+
+@kernel
+def _lag_window(yw, xw, my, mx, win):
+    """win (5, C) = yw (Ly, C)^T-weighted by my (Ly, 5) plus xw (Lx, C) by mx (Lx, 5): per
+    output, the two sums over time in order (k = 0, 1, ...), then added (LagMap)."""
+    ly, C = yw.shape
+    lx = xw.shape[0]
+    acc = np.empty(C)
+    for t in range(5):
+        for c in range(C):
+            win[t, c] = 0.0
+            acc[c] = 0.0
+        for k in range(ly):
+            m = my[k, t]
+            for c in range(C):
+                win[t, c] += yw[k, c] * m
+        for k in range(lx):
+            m = mx[k, t]
+            for c in range(C):
+                acc[c] += xw[k, c] * m
+        for c in range(C):
+            win[t, c] += acc[c]
+
+
+@kernel
+def _derive_row(win, f2, w, out):
+    """Kinematics at the centre of one 5-point window win (5, C) (module docstring, step 5):
+    out (13 S,) = proximal, distal, COM, COM velocity, COM acceleration (2 S each, x/y per
+    segment), raw angle, omega, alpha (S each). COM = p + f (d - p); derivatives the 5-point
+    stencils w (5, 2) summed in order; angles unwrapped about the centre sample."""
+    C = win.shape[1]
+    s2 = C // 2
+    S = C // 4
+    com = np.empty(5)
+    for c in range(s2):
+        fc = f2[c]
+        for k in range(5):
+            p = win[k, c]
+            com[k] = p + fc * (win[k, s2 + c] - p)
+        v = 0.0
+        acc = 0.0
+        for k in range(5):
+            v += com[k] * w[k, 0]
+            acc += com[k] * w[k, 1]
+        out[c] = win[2, c]
+        out[s2 + c] = win[2, s2 + c]
+        out[2 * s2 + c] = com[2]
+        out[3 * s2 + c] = v
+        out[4 * s2 + c] = acc
+    ang = np.empty(5)
+    for i in range(S):
+        for k in range(5):
+            ang[k] = math.atan2(win[k, s2 + 2 * i + 1] - win[k, 2 * i + 1],
+                                win[k, s2 + 2 * i] - win[k, 2 * i])
+        centre = ang[2]
+        om = 0.0
+        al = 0.0
+        for k in range(5):
+            aw = centre + ((ang[k] - centre + math.pi) % (2.0 * math.pi) - math.pi)
+            om += aw * w[k, 0]
+            al += aw * w[k, 1]
+        out[10 * S + i] = centre
+        out[11 * S + i] = om
+        out[12 * S + i] = al
+
+
+@kernel
+def _derive_rows(win, f2, w, out):
+    """:func:`_derive_row` over B windows win (B, 5, C) -> out (B, 13 S)."""
+    for r in range(win.shape[0]):
+        _derive_row(win[r], f2, w, out[r])
+
+
+@kernel
+def _lag_rows(yf, x, m0, m1, my, mx, f2, w, out):
+    """The LagMap emission for every newest frame m in m0..m1-1 of a run's forward output yf
+    and raw samples x (n, C): :func:`_lag_window` over the sliding windows ending at m, then
+    :func:`_derive_row` into out (m1 - m0, 13 S) (raw angles)."""
+    ly, lx = my.shape[0], mx.shape[0]
+    win = np.empty((5, yf.shape[1]))
+    for m in range(m0, m1):
+        _lag_window(yf[m - ly + 1:m + 1], x[m - lx + 1:m + 1], my, mx, win)
+        _derive_row(win, f2, w, out[m - m0])
+
+
+@kernel
+def _lag_step(x, b, a, z, y, xr, yr, pos, my, mx, f2, w, last_raw, turns, out):
+    """One streamed frame of a long run (the LagMap fast path of FixedLagKinematics.step):
+    the forward filter step (:func:`_df2t`: z, y), the sample and its forward output into the
+    doubled ring buffers xr, yr (2 cap, C) at row ``pos``, the LagMap window of the frame at
+    the lag (:func:`_lag_window`), its kinematics (:func:`_derive_row`, into out (13 S,)) and
+    the angles unwrapped by whole turns (``_unwrap_rows``' rule; last_raw, turns (S,) updated
+    in place). Returns the next ring position."""
+    _df2t(b, a, z, x, y)
+    cap = xr.shape[0] // 2
+    C = x.shape[0]
+    for c in range(C):
+        xr[pos, c] = x[c]
+        xr[pos + cap, c] = x[c]
+        yr[pos, c] = y[c]
+        yr[pos + cap, c] = y[c]
+    hi = pos + cap + 1
+    ly, lx = my.shape[0], mx.shape[0]
+    win = np.empty((5, C))
+    _lag_window(yr[hi - ly:hi], xr[hi - lx:hi], my, mx, win)
+    _derive_row(win, f2, w, out)
+    _unwrap_row(out, last_raw, turns)
+    return (pos + 1) % cap
+
+
+@kernel
+def _unwrap_row(out, last_raw, turns):
+    """The raw angles of a row out (13 S,) (offset 10 S) unwrapped by whole turns, in place:
+    ``n = round((last raw - raw) / 2 pi) + turns``, ``angle = raw + 2 pi n`` (``_unwrap_rows``'
+    rule for one emission); last_raw, turns (S,) updated."""
+    S = out.shape[0] // 13
+    two_pi = 2.0 * math.pi
+    for i in range(S):
+        raw = out[10 * S + i]
+        n = np.rint((last_raw[i] - raw) / two_pi) + turns[i]
+        out[10 * S + i] = raw + two_pi * n
+        last_raw[i] = raw
+        turns[i] = n
+
+
+@kernel
+def _pva_row(pos, vel, acc, f2, out):
+    """Kinematics from estimated endpoint positions, velocities, accelerations (C,) each
+    (:func:`_derive_pva`'s formulas) into out (13 S,), the layout of :func:`_derive_row`
+    (raw angle)."""
+    C = pos.shape[0]
+    s2 = C // 2
+    S = C // 4
+    for c in range(s2):
+        fc = f2[c]
+        p, d = pos[c], pos[s2 + c]
+        out[c] = p
+        out[s2 + c] = d
+        out[2 * s2 + c] = p + fc * (d - p)
+        out[3 * s2 + c] = vel[c] + fc * (vel[s2 + c] - vel[c])
+        out[4 * s2 + c] = acc[c] + fc * (acc[s2 + c] - acc[c])
+    for i in range(S):
+        ex = pos[s2 + 2 * i] - pos[2 * i]
+        ey = pos[s2 + 2 * i + 1] - pos[2 * i + 1]
+        e1x = vel[s2 + 2 * i] - vel[2 * i]
+        e1y = vel[s2 + 2 * i + 1] - vel[2 * i + 1]
+        e2x = acc[s2 + 2 * i] - acc[2 * i]
+        e2y = acc[s2 + 2 * i + 1] - acc[2 * i + 1]
+        n2 = ex ** 2 + ey ** 2
+        out[10 * S + i] = math.atan2(ey, ex)
+        if n2 == 0.0:                      # a zero-length segment has no rotation rate: NaN
+            out[11 * S + i] = math.nan
+            out[12 * S + i] = math.nan
+            continue
+        om = (ex * e1y - ey * e1x) / n2
+        dot = ex * e1x + ey * e1y
+        out[11 * S + i] = om
+        out[12 * S + i] = (ex * e2y - ey * e2x) / n2 - 2.0 * dot * om / n2
+
+
+@kernel
+def _pva_rows(pos, vel, acc, f2, out):
+    """:func:`_pva_row` over M rows (M, C) -> out (M, 13 S)."""
+    for r in range(pos.shape[0]):
+        _pva_row(pos[r], vel[r], acc[r], f2, out[r])
+
+
+@functools.lru_cache(maxsize=1)
+def _warm_kernels() -> bool:
+    """Compile (or load from numba's cache) the kinematics kernels on dummy inputs of the real
+    dtypes and layouts, once per process, so the first live frame does not compile."""
+    C, order = 4, 4
+    b, a = np.ones(order + 1), np.ones(order + 1)
+    z, x, y = np.zeros((order, C)), np.zeros(C), np.zeros(C)
+    xr, yr = np.zeros((8, C)), np.zeros((8, C))
+    my, mx = np.zeros((3, 5)), np.zeros((4, 5))
+    f2, w = np.zeros(C // 2), np.zeros((5, 2))
+    out = np.zeros(13)
+    _lag_step(x, b, a, z, y, xr, yr, 0, my, mx, f2, w, np.zeros(1), np.zeros(1), out)
+    _lag_rows(np.zeros((6, C)), np.zeros((6, C)), 4, 6, my, mx, f2, w, np.zeros((2, 13)))
+    _derive_rows(np.zeros((1, 5, C)), f2, w, np.zeros((1, 13)))
+    _pva_rows(np.arange(1.0, C + 1)[None], np.ones((1, C)), np.ones((1, C)), f2,
+              np.zeros((1, 13)))
+    return True
 
 
 _TWO_PI = 2.0 * np.pi
@@ -491,7 +697,7 @@ def _unwrap_rows(ang: np.ndarray, last_raw, turns):
     turn counts are whole numbers, so their cumulative sum is exact."""
     if ang.shape[0] == 1 and turns is not None:   # one emission (the stream): same numbers
         n = np.round((last_raw - ang[0]) / _TWO_PI) + turns
-        return (ang[0] + _TWO_PI * n)[None], ang[0], n
+        return (ang[0] + _TWO_PI * n)[None], ang[0].copy(), n
     d = np.round((np.concatenate([ang[:1] if last_raw is None else last_raw[None], ang[:-1]])
                   - ang) / _TWO_PI)
     if turns is None:
@@ -507,23 +713,14 @@ def _derive_pva(pos: np.ndarray, vel: np.ndarray, acc: np.ndarray, com_fraction:
     COM quantities are the same linear combination of the endpoints as the position; with the
     segment axis ``e = d - p``: angle ``atan2(e_y, e_x)``, ``omega = (e x e') / |e|^2`` and
     ``alpha = (e x e'') / |e|^2 - 2 (e . e') omega / |e|^2`` (its time derivative). Same outputs as
-    :func:`_derive` (raw, not yet unwrapped, angle).
+    :func:`_derive` (raw, not yet unwrapped, angle); computed by the row kernel
+    :func:`_pva_row` (the streaming Kalman step's).
     """
+    pos, vel, acc = (np.ascontiguousarray(v, dtype=float) for v in (pos, vel, acc))
     s = pos.shape[1] // 4
-
-    def split(a):
-        return a[:, :2 * s].reshape(-1, s, 2), a[:, 2 * s:].reshape(-1, s, 2)
-
-    (pp, pd), (vp, vd), (ap, ad) = split(pos), split(vel), split(acc)
-    fr = com_fraction[None, :, None]
-    com, cv, ca = pp + fr * (pd - pp), vp + fr * (vd - vp), ap + fr * (ad - ap)
-    e, e1, e2 = pd - pp, vd - vp, ad - ap
-    n2 = e[..., 0] ** 2 + e[..., 1] ** 2
-    ang = np.arctan2(e[..., 1], e[..., 0])
-    om = (e[..., 0] * e1[..., 1] - e[..., 1] * e1[..., 0]) / n2
-    dot = e[..., 0] * e1[..., 0] + e[..., 1] * e1[..., 1]
-    al = (e[..., 0] * e2[..., 1] - e[..., 1] * e2[..., 0]) / n2 - 2.0 * dot * om / n2
-    return pp, pd, com, cv, ca, ang, om, al
+    out = np.empty((pos.shape[0], 13 * s))
+    _pva_rows(pos, vel, acc, np.repeat(np.asarray(com_fraction, float), 2), out)
+    return _split_rows(out, s)
 
 
 def _check_com_fraction(com_fraction, s: int) -> np.ndarray:
@@ -547,13 +744,11 @@ def _empty_states(t, names, s, floor_y) -> SegmentStates:
 
 # ----------------------------------------------------------------------------- streaming
 def _df2t_step(b: np.ndarray, a: np.ndarray, z: np.ndarray, x: np.ndarray):
-    """One sample of ``lfilter(b, a, x[None], axis=0, zi=z)`` (direct form II transposed, the
-    operations of scipy's C loop in its order, so the numbers are the same to the bit; a[0] = 1).
+    """One sample of ``lfilter(b, a, x[None], axis=0, zi=z)`` (:func:`_df2t` on copies).
     Returns (y, new state)."""
-    y = z[0] + b[0] * x
-    zn = np.empty_like(z)
-    zn[:-1] = (z[1:] + x * b[1:-1, None]) - y * a[1:-1, None]
-    zn[-1] = x * b[-1] - y * a[-1]
+    zn = np.array(z, float, order="C")
+    y = np.empty(x.shape[0])
+    _df2t(b, a, zn, x, y)
     return y, zn
 
 
@@ -589,51 +784,63 @@ class LagMap:
     after m is itself a linear combination of the last ``order`` inputs and forward outputs
     (:func:`_forward_state`). So the five filtered values at j-2..j+2 are
     ``yfwin @ My + xwin @ Mx`` with ``yfwin`` the last ``Ly = max(L + 3, order)`` forward
-    outputs and ``xwin`` the last ``Lx = max(P + 1, order)`` raw samples, for every coordinate
-    at once (the matrices are that procedure applied to unit inputs). Evaluated with
-    ``np.einsum`` (elementwise products summed in order, not BLAS), so the streaming frame
-    and the batch over all sliding windows give the same numbers to the bit.
+    outputs and ``xwin`` the last ``Lx = max(Q + 1, order)`` raw samples, for every coordinate
+    at once (the matrices are that procedure applied to unit inputs). ``Q`` is the end pad's
+    length: ``pad`` (default ``padlen``, the P-sample odd reflection; ``end_pad_factor`` F
+    gives ``pad = F * P``, the same construction with a longer reflection,
+    core/estimators.py). Evaluated by the compiled kernel :func:`_lag_window` (sums over
+    time in order), so the streaming frame and the batch over all sliding windows give the same
+    numbers to the bit.
     """
 
-    def __init__(self, b: np.ndarray, a: np.ndarray, padlen: int, lag: int):
+    def __init__(self, b: np.ndarray, a: np.ndarray, padlen: int, lag: int,
+                 pad: int | None = None):
         order = len(a) - 1
         self.lag = int(lag)
+        self.pad = int(padlen) if pad is None else int(pad)
+        if self.pad < int(padlen):
+            raise ConfigError(f"LagMap: end pad {self.pad} shorter than the pad length {padlen}")
         self.Ly = max(self.lag + 3, order)
-        self.Lx = max(int(padlen) + 1, order)
+        self.Lx = max(self.pad + 1, order)
         ly, lx = self.Ly, self.Lx
         eye = np.eye(ly + lx)
         yw, xw = eye[:ly], eye[ly:]                    # rows = time, columns = unit inputs
         zf = _forward_state(b, a, xw, yw)
-        y = _tail_window(yw[ly - (self.lag + 3):], _odd_pad_end(xw, int(padlen)), zf, b, a,
+        y = _tail_window(yw[ly - (self.lag + 3):], _odd_pad_end(xw, self.pad), zf, b, a,
                          lfilter_zi(b, a))
         y = y[:5]                                      # (5, Ly + Lx): frames j-2 .. j+2
         self.My = np.ascontiguousarray(y[:, :ly].T)    # (Ly, 5)
         self.Mx = np.ascontiguousarray(y[:, ly:].T)    # (Lx, 5)
+        _warm_kernels()
 
     def one(self, yfwin: np.ndarray, xwin: np.ndarray) -> np.ndarray:
         """(5, C) values at j-2..j+2 from (Ly, C) forward outputs and (Lx, C) raw samples."""
-        return (np.einsum("kc,kt->tc", yfwin, self.My)
-                + np.einsum("kc,kt->tc", xwin, self.Mx))
+        yfwin = np.ascontiguousarray(yfwin, dtype=float)
+        win = np.empty((5, yfwin.shape[1]))
+        _lag_window(yfwin, np.ascontiguousarray(xwin, dtype=float), self.My, self.Mx, win)
+        return win
 
-    def many(self, yf: np.ndarray, x: np.ndarray, m0: int, m1: int) -> np.ndarray:
-        """(m1 - m0, 5, C): ``one`` for every newest frame m in m0..m1-1 of the arrays yf, x
-        (n, C) (sliding windows, no copies of them)."""
-        wy = np.lib.stride_tricks.sliding_window_view(yf, self.Ly, axis=0)   # (., C, Ly)
-        wx = np.lib.stride_tricks.sliding_window_view(x, self.Lx, axis=0)
-        sy = wy[m0 - self.Ly + 1:m1 - self.Ly + 1]
-        sx = wx[m0 - self.Lx + 1:m1 - self.Lx + 1]
-        return np.einsum("nck,kt->ntc", sy, self.My) + np.einsum("nck,kt->ntc", sx, self.Mx)
+    def rows(self, yf: np.ndarray, x: np.ndarray, m0: int, m1: int, f2: np.ndarray,
+             dt: float) -> np.ndarray:
+        """(m1 - m0, 13 S): the kinematics rows (:func:`_derive_row`, raw angles) of ``one``
+        for every newest frame m in m0..m1-1 of the arrays yf, x (n, C)."""
+        out = np.empty((m1 - m0, 13 * (yf.shape[1] // 4)))
+        _lag_rows(np.ascontiguousarray(yf), np.ascontiguousarray(x), int(m0), int(m1),
+                  self.My, self.Mx, f2, _stencils(dt), out)
+        return out
 
 
 class _Run:
     """One run of valid frames in the streaming filter stage."""
 
-    def __init__(self, start: int, b, a, padlen: int, keep: int, lagmap: LagMap | None = None):
+    def __init__(self, start: int, b, a, padlen: int, keep: int, lagmap: LagMap | None = None,
+                 factor: int = 1):
         self.start = start          # grid index of the first frame
         self.n = 0
         self.b, self.a = b, a
         self.padlen = padlen
-        self.keep = keep
+        self.factor = int(factor)   # end pad = factor x padlen samples (end_pad_factor)
+        self.keep = max(keep, self.factor * padlen + 2)
         self.x: list[np.ndarray] = []    # raw (filled) samples, trimmed to the last `keep`
         self.yf: list[np.ndarray] = []   # forward output (committed runs), aligned with x
         self.zf = None                   # forward state after the last sample
@@ -647,12 +854,14 @@ class _Run:
         self.lagmap = lagmap             # fast emission at the stream's lag (LagMap), or None
         self._pad = None                 # a subclass's end pad, computed by fast_window
         self._ring = None                # the last samples for the LagMap (see _ring_init)
+        self._fast = False               # ring set up and the end pad the odd reflection
 
     def append(self, xk: np.ndarray) -> None:
         self.x.append(xk)
         self.n += 1
         if self.committed:
-            y, self.zf = _df2t_step(self.b, self.a, self.zf, xk)
+            y = np.empty(xk.shape[0])
+            _df2t(self.b, self.a, self.zf, xk, y)      # (zf: this run's own array, in place)
             self.yf.append(y)
             if getattr(self, "_ring", None) is not None:
                 self._ring_put(xk, y)
@@ -660,7 +869,8 @@ class _Run:
             xa = np.asarray(self.x)
             p = self.padlen
             ext = np.concatenate([_odd_pad_start(xa, p), xa], axis=0)
-            y, self.zf = lfilter(self.b, self.a, ext, axis=0, zi=self.zi[:, None] * ext[0])
+            y, zf = lfilter(self.b, self.a, ext, axis=0, zi=self.zi[:, None] * ext[0])
+            self.zf = np.ascontiguousarray(zf)
             self.pad_yf = y[p - 2:p] if p >= 2 else None
             self.yf = list(y[p:])
             self.committed = True
@@ -680,8 +890,34 @@ class _Run:
         C = self.x[-1].shape[0]
         self._ring = (np.empty((2 * cap, C)), np.empty((2 * cap, C)))
         self._cap, self._pos = cap, 0
+        # the one-call step (FixedLagKinematics._lag_step_fast) needs the plain odd reflection
+        self._fast = type(self).end_pad is _Run.end_pad
         for xk, yk in zip(self.x[-cap:], self.yf[-cap:]):
             self._ring_put(xk, yk)
+
+    def fast_ready(self, lag: int) -> bool:
+        """True when ``step_emit`` applies: the ring set up for a plain odd-reflection pad, an
+        emission unwrapped already, the map's history kept."""
+        lm = self.lagmap
+        return (self.turns is not None and len(self.yf) >= lm.Ly and len(self.x) >= lm.Lx
+                and lm.lag == lag)
+
+    def step_emit(self, x: np.ndarray, lag: int, f2: np.ndarray, w: np.ndarray,
+                  out: np.ndarray) -> None:
+        """``append(x)`` and the kinematics row (13 S,) of the frame ``lag`` back into out, in
+        one compiled call (:func:`_lag_step`), angles unwrapped."""
+        self.x.append(x)
+        self.n += 1
+        y = np.empty(x.shape[0])
+        lm = self.lagmap
+        xr, yr = self._ring
+        self._pos = _lag_step(x, self.b, self.a, self.zf, y, xr, yr, self._pos, lm.My, lm.Mx,
+                              f2, w, self.last_raw, self.turns, out)
+        self.yf.append(y)
+        if len(self.x) > self.keep:
+            del self.x[0]
+            del self.yf[0]
+            self.offset += 1
 
     def _ring_put(self, xk: np.ndarray, yk: np.ndarray) -> None:
         xr, yr = self._ring
@@ -696,8 +932,11 @@ class _Run:
         return self._ring[0][hi - w:hi], self._ring[1][hi - w:hi]
 
     def end_pad(self, p: int) -> np.ndarray:
-        """The P samples that stand in for the future past the newest: odd reflection."""
-        return _odd_pad_end(np.asarray(self.x[-(p + 1):]), p)
+        """The samples that stand in for the future past the newest: odd reflection, ``factor``
+        x P of them (fewer while the run is shorter: at most ``len(x) - 1``, never fewer than
+        P)."""
+        q = p if self.factor == 1 else max(p, min(self.factor * p, len(self.x) - 1))
+        return _odd_pad_end(np.asarray(self.x[-(q + 1):]), q)
 
     def fast_window(self, j0: int, j1: int):
         """The (1, 5, C) window of frame j0 = j1 from the LagMap, when it applies (one frame at
@@ -710,10 +949,10 @@ class _Run:
         if type(self).end_pad is not _Run.end_pad:
             # a subclass's end extension (core/estimators.py): the map holds only when it
             # falls back to the odd reflection; otherwise window() uses the pad computed here
-            p = self.padlen
+            p, q = self.padlen, lm.pad
             pad = self.end_pad(p)
-            if not (pad.shape[0] == p and np.array_equal(
-                    pad, _odd_pad_end(np.asarray(self.x[-(p + 1):]), p))):
+            if not (pad.shape[0] == q and np.array_equal(
+                    pad, _odd_pad_end(np.asarray(self.x[-(q + 1):]), q))):
                 self._pad = pad
                 return None
         if getattr(self, "_ring", None) is None:
@@ -830,6 +1069,8 @@ class FixedLagKinematics:
         self._final: dict[int, tuple] = {}     # grid index -> finished-run state row
         self._keep = self.lag + self.max_gap + self.padlen + 8
         self._f2 = np.repeat(self.com_fraction, 2)     # per coordinate (x, y of each segment)
+        self._w = _stencils(self.dt)                   # the 5-point stencils (5, 2)
+        self._quiet = True                             # no gap open (see _no_gap_open)
         self._new_run = self._run_factory()
 
     def _run_factory(self):
@@ -840,7 +1081,9 @@ class FixedLagKinematics:
                                    self.estimator_params["kalman_order"],
                                    self.estimator_params["kalman_noise_m"])
             return lambda j: E.KalmanRun(j, model, self._keep)
-        lagmap = LagMap(self.b, self.a, self.padlen, self.lag)
+        factor = int(self.estimator_params.get("end_pad_factor", 1))
+        # the map of the end pad the run uses when it is the odd reflection: factor x P samples
+        lagmap = LagMap(self.b, self.a, self.padlen, self.lag, factor * self.padlen)
         if self.estimator == "predictive":
             cls = E.make_predictive_run(_Run)
 
@@ -850,12 +1093,7 @@ class FixedLagKinematics:
                 run.lagmap = lagmap            # used where its end pad is the odd reflection
                 return run
             return predictive
-        if self.estimator_params.get("end_pad_factor", 1) > 1:
-            # no LagMap: the map is the P-sample odd reflection (fast_window checks the pad)
-            cls = E.make_long_pad_run(_Run)
-            return lambda j: cls(j, self.b, self.a, self.padlen, self._keep,
-                                 self.estimator_params["end_pad_factor"])
-        return lambda j: _Run(j, self.b, self.a, self.padlen, self._keep, lagmap)
+        return lambda j: _Run(j, self.b, self.a, self.padlen, self._keep, lagmap, factor)
 
     # -- public -------------------------------------------------------------------------------
     @property
@@ -865,11 +1103,9 @@ class FixedLagKinematics:
 
     def step(self, t: float, proximal, distal) -> SegmentStates | None:
         """Feed one frame; return the states that fell due (usually the frame k - lag), or None."""
-        prox = np.asarray(proximal, float).reshape(self.S, 2) if np.size(proximal) == 2 * self.S \
-            else None
-        dist = np.asarray(distal, float).reshape(self.S, 2) if np.size(distal) == 2 * self.S \
-            else None
-        if prox is None or dist is None:
+        prox = np.asarray(proximal, float)
+        dist = np.asarray(distal, float)
+        if prox.size != 2 * self.S or dist.size != 2 * self.S:
             raise DataError(f"FixedLagKinematics.step(t={t}): proximal/distal shapes "
                             f"{np.shape(proximal)}, {np.shape(distal)}, expected ({self.S}, 2)")
         t = float(t)
@@ -887,12 +1123,62 @@ class FixedLagKinematics:
                 return None
             m = _grid_steps(dt, self.dt, self.time_tol, self.max_gap,
                             f"FixedLagKinematics.step(t={t:.6g})")
+        x = np.concatenate((prox.reshape(-1), dist.reshape(-1)))
+        run = self._run
+        if (m == 1 and self._quiet and run is not None and run._fast and self.lag > 0
+                and self._next_resolve == self._k + 1 and self._next_emit == self._k + 1 - self.lag
+                and run.fast_ready(self.lag) and math.isfinite(x.sum())):
+            rec = self._frames.get(self._next_emit)
+            if rec is not None and rec["t"] is not None:
+                return self._lag_step_fast(t, x, run, rec)
         self._t_last = t
         for i in range(m - 1):
             self.stats["dropped_frames"] += 1
             self._arrive(np.full(self.C, np.nan), None)
-        self._arrive(np.concatenate([prox.reshape(-1), dist.reshape(-1)]), t)
+        self._arrive(x, t)
         return self._emit_due(self._k - self.lag)
+
+    def _lag_step_fast(self, t: float, x: np.ndarray, run: "_Run", rec_j: dict) -> SegmentStates:
+        """``step`` of a measured frame in a long run with nothing pending (the usual frame):
+        what ``_arrive``, ``_advance_resolved`` and ``_emit_due`` do for it, with the filter
+        step, the emission of the frame at the lag, its kinematics and the angle unwrapping in
+        one compiled call (``run.step_emit``: :func:`_lag_step` for the Butterworth's LagMap,
+        ``estimators._kalman_emit`` for the Kalman; the kernels of the other paths, so the same
+        numbers)."""
+        self._t_last = t
+        self._k = k = self._k + 1
+        stats = self.stats
+        stats["frames"] += 1
+        # the gap stage's records of a clean frame (as _arrive's clean branch)
+        self._frames[k] = {"t": t, "x": x, "status": np.zeros(self.C, np.int8), "clean": True,
+                           "filled": 0, "valid_in": True, "run": run}
+        self._prev_meas = self._last_idx == k - 1
+        self._prev_val = self._last_val
+        self._last_val = x.copy()
+        self._last_idx[:] = k
+        self._next_resolve = k + 1
+        # the run's append and the emission (one compiled call)
+        S = self.S
+        out = np.empty(13 * S)
+        run.step_emit(x, self.lag, self._f2, self._w, out)
+        j = k - self.lag
+        self._next_emit = j + 1
+        filled = rec_j.get("filled", int((rec_j["status"] == 1).sum()))
+        stats["emitted"] += 1
+        stats["filled_coords"] += filled
+        run.last_angle = out[10 * S:11 * S]
+        cut = min(j - 1, k - self.max_gap - 3)
+        frames = self._frames
+        while frames:                     # keys are consecutive grid indices, oldest first
+            i = next(iter(frames))
+            if i >= cut:
+                break
+            del frames[i]
+        v5 = out[:10 * S].reshape(5, 1, S, 2)
+        v3 = out[10 * S:].reshape(3, 1, S)
+        return SegmentStates(np.array([rec_j["t"]]), self.names, v5[0], v5[1], v5[2], v5[3],
+                             v5[4], v3[0], v3[1], v3[2], np.ones(1, bool), np.array([filled]),
+                             self.floor_y)
 
     def flush(self) -> SegmentStates | None:
         """End of data: resolve open gaps as trailing, finish the run, emit every held frame."""
@@ -904,17 +1190,23 @@ class FixedLagKinematics:
             self._gap_start[c] = -1
         for c in np.flatnonzero(self._long):
             self._record_long(c, at_end=True)
+        self._quiet = self._no_gap_open()
         self._advance_resolved()
         self._finish_run()
         return self._emit_due(self._k)
+
+    def _no_gap_open(self) -> bool:
+        """No coordinate has an open, closing or long gap (``_quiet``, kept by ``_arrive`` and
+        ``flush``, the only places that change them)."""
+        return bool(self._gap_start.max() < 0 and self._closing.max() < 0
+                    and not self._long.any())
 
     # -- gap stage ----------------------------------------------------------------------------
     def _arrive(self, x: np.ndarray, t) -> None:
         self._k += 1
         k = self._k
         self.stats["frames"] += int(t is not None)
-        if math.isfinite(x.sum()) and self._gap_start.max() < 0 and self._closing.max() < 0 \
-                and not self._long.any():
+        if self._quiet and math.isfinite(x.sum()):
             # every coordinate measured and no gap open: no per-coordinate work
             rec = {"t": t, "x": x, "status": np.zeros(self.C, np.int8), "clean": True}
             self._frames[k] = rec   # status: 0 measured, 1 filled, 2 bad, 3 pending
@@ -928,6 +1220,7 @@ class FixedLagKinematics:
             self._frames[k] = rec
             for c in range(self.C):
                 self._arrive_coord(c, k, x[c], meas[c])
+            self._quiet = self._no_gap_open()
         self._advance_resolved()
 
     def _arrive_coord(self, c: int, k: int, v: float, measured: bool) -> None:
@@ -1215,11 +1508,9 @@ def segment_states(frames: SegmentFrames, com_fraction, cutoff_hz: float = _KP.c
                         f"never seen in {n} frames; drop them from SegmentFrames.names")
     gidx, xg = _frames_to_grid(frames, rate, int(max_gap), time_tol)
     fast = None
-    if (lag is not None and estimator == "butterworth"
-            and dict(estimator_params or {}).get("end_pad_factor", 1) == 1):
-        # (the LagMap is the P-sample odd reflection: a longer end pad steps the stream)
+    if lag is not None and estimator == "butterworth":
         fast = _fixed_lag_batch(frames, f, rate, cutoff_hz, order, lag, max_gap, p, min_run,
-                                time_tol, xg)
+                                time_tol, xg, estimator_params)
     if fast is not None:
         states, gaps, stats = fast
     elif lag is not None:
@@ -1256,7 +1547,7 @@ def segment_states(frames: SegmentFrames, com_fraction, cutoff_hz: float = _KP.c
 
 
 def _fixed_lag_batch(frames, f, rate, cutoff_hz, order, lag, max_gap, padlen, min_run,
-                     time_tol, xg, block: int = 4096):
+                     time_tol, xg, estimator_params=None):
     """``FixedLagKinematics`` (Butterworth) over a whole trial without stepping frame by frame,
     the same numbers to the bit; None when the trial does not qualify (then the caller steps).
 
@@ -1264,19 +1555,22 @@ def _fixed_lag_batch(frames, f, rate, cutoff_hz, order, lag, max_gap, padlen, mi
     whole trial, newest resolved frame = newest frame). Frames emitted before the stream's
     LagMap applies (the first ``max(P + 1, Ly, Lx, min_run) - 1 - L``) come from a
     FixedLagKinematics fed the first frames; the frames emitted at the lag while the run is
-    long enough come from ``LagMap.many`` over all sliding windows of the run's forward output
-    (``lfilter`` over the run: the streaming forward pass to the bit) and raw samples; the last
-    L frames are the complete-run result (``_tail_window``), as ``flush`` gives them; angles
-    unwrapped by ``_unwrap_rows`` continuing the streaming state."""
+    long enough come from ``LagMap.rows`` over all sliding windows of the run's forward output
+    (``lfilter`` over the run: the streaming forward pass to the bit) and raw samples (the
+    stream's kernels); the last L frames are the complete-run result (``_tail_window``, with
+    the end pad of ``end_pad_factor`` x P samples), as ``flush`` gives them; angles unwrapped
+    by ``_unwrap_rows`` continuing the streaming state."""
     n, C = xg.shape
     L = int(lag)
     if n != len(frames) or not np.isfinite(xg).all():
         return None
     kin = FixedLagKinematics(f, rate, cutoff_hz, order, lag_frames=L, max_gap=max_gap,
                              names=frames.names, floor_y=frames.floor_y, padlen=padlen,
-                             min_run=min_run, time_tol=time_tol)
-    lm = LagMap(kin.b, kin.a, kin.padlen, L)
+                             min_run=min_run, time_tol=time_tol,
+                             estimator_params=estimator_params)
     P = kin.padlen
+    factor = int(kin.estimator_params.get("end_pad_factor", 1))
+    lm = LagMap(kin.b, kin.a, P, L, factor * P)
     j_fast = max(0, max(P + 1, lm.Ly, lm.Lx, kin.min_run) - 1 - L)
     n_fast = n - L - j_fast                    # frames emitted at the lag through the map
     if n_fast < 1:
@@ -1304,12 +1598,10 @@ def _fixed_lag_batch(frames, f, rate, cutoff_hz, order, lag, max_gap, padlen, mi
         for k, v in zip(fields, (prox, dist, com, cv, ca, angle, om, al)):
             fields[k].append(v)
 
-    for m0 in range(j_fast + L, n, block):     # newest frame m = j + L
-        m1 = min(m0 + block, n)
-        add(_derive5(lm.many(yf, xg, m0, m1), f, kin.dt))
+    add(_split_rows(lm.rows(yf, xg, j_fast + L, n, kin._f2, kin.dt), s))   # newest m = j + L
     if L > 0:
         seq = yf[j_end - 2:]
-        y = _tail_window(seq, _odd_pad_end(xg, P), zf, b, a, zi)
+        y = _tail_window(seq, _odd_pad_end(xg, lm.pad), zf, b, a, zi)
         add(_derive(y[:L + 4], f, kin.dt))
     block_st = SegmentStates(
         t=np.asarray(frames.t[j_fast:], float), names=frames.names,
