@@ -327,6 +327,8 @@ def streaming_stages(frames, cfg, n_frames: int, rate_hz: float) -> dict:
         stage = getattr(sp, attr, None)
         if stage is not None and hasattr(stage, "step"):
             stage.step = timed(stage.step, key)
+            if hasattr(stage, "put"):     # the pipeline's call without the input dataclass
+                stage.put = timed(stage.put, key)
     orig_pack = getattr(PL, "pack_frame", None)
     if orig_pack is not None:
         PL.pack_frame = timed(orig_pack, "pack (RK4 + straps)")

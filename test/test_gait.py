@@ -449,3 +449,23 @@ def test_batch_detector_equals_frame_by_frame_on_real_walking():
         assert len(ref) == 8
         assert [(e.foot, e.kind, e.frame, e.t) for e in got] == \
             [(e.foot, e.kind, e.frame, e.t) for e in ref]
+
+
+@pytest.mark.parametrize("predict", [False, True])
+@pytest.mark.parametrize("start", [0, 7, 40])
+def test_contact_state_vectorised_equals_the_rule_frame_by_frame(predict, start):
+    """contact_state evaluates the contact rule for all frames at once (one searchsorted per
+    foot, one duration per heel strike); it equals ``_ContactRule.at`` called frame by frame,
+    bit for bit, in hindsight and predicting, including the start of data before a foot's first
+    event (events dropped from the start so each foot begins with either kind)."""
+    st = _states()
+    ev = sorted(G.detect_events(st), key=lambda e: e.t)[start:]
+    rule = G._ContactRule(predict, 0.12, 3)
+    rule.prepare(ev)
+    t = np.concatenate([st.t, st.t[-1] + np.arange(1, 30) / 60.0])   # and past the last event
+    c = G.contact_state(ev, t, predict=predict)
+    for k, tau in enumerate(t):
+        s, p, ld, d = rule.at(float(tau))
+        assert c.stance[k].tolist() == list(s)
+        assert c.leading[k] == ld
+        assert np.array_equal([c.ds_progress[k], c.ds_duration[k]], [p, d], equal_nan=True), k

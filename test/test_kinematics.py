@@ -410,48 +410,76 @@ def test_real_trial_streaming_converges():
 
 
 # ------------------------------------------------------------------ the fixed-lag linear map
+@pytest.mark.parametrize("factor", [1, 2])
 @pytest.mark.parametrize("rate,L", [(60.0, 0), (60.0, 7), (120.0, 12), (120.0, 40)])
-def test_lag_map_is_the_truncated_zero_phase_window(rate, L):
+def test_lag_map_is_the_truncated_zero_phase_window(rate, L, factor):
     """LagMap (one matrix product of the last forward outputs and raw samples) gives the window
-    the procedure it replaces gives: odd end pad, forward filter from the state after the newest
-    sample, backward pass (the zero-phase filter of the run truncated at the newest sample)."""
+    the procedure it replaces gives: odd end pad (P samples, or factor x P with
+    ``end_pad_factor``), forward filter from the state after the newest sample, backward pass
+    (the zero-phase filter of the run truncated at the newest sample)."""
+    from scipy.signal import lfilter, lfilter_zi
     b, a = K.butter_coefficients(rate)
     P = K.edge_frames(rate)
-    lm = K.LagMap(b, a, P, L)
+    q = factor * P
+    lm = K.LagMap(b, a, P, L, q)
+    assert lm.Lx == q + 1 and lm.pad == q
+    zi = lfilter_zi(b, a)[:, None]
     rng = np.random.default_rng(3)
     x = np.cumsum(rng.standard_normal((300, 5)), axis=0)
     for m in (150, 299):
         xs = x[:m + 1]
-        ref = K.zero_phase_filter(xs, b, a, P, keep_pad=True)[P:P + m + 1]   # frames 0..m
-        from scipy.signal import lfilter, lfilter_zi
         ext = np.concatenate([K._odd_pad_start(xs, P), xs])
-        yf = lfilter(b, a, ext, axis=0, zi=lfilter_zi(b, a)[:, None] * ext[0])[0][P:]
+        yf = lfilter(b, a, ext, axis=0, zi=zi * ext[0])[0][P:]
+        full = np.concatenate([K._odd_pad_start(xs, P), xs, K._odd_pad_end(xs, q)])
+        y = lfilter(b, a, full, axis=0, zi=zi * full[0])[0]
+        ref = lfilter(b, a, y[::-1], axis=0, zi=zi * y[-1])[0][::-1][P:]   # frames 0..m, pad
+        if factor == 1:          # the library's zero-phase filter, with its P-sample pads
+            np.testing.assert_allclose(ref[:m + 1 + P], K.zero_phase_filter(
+                xs, b, a, P, keep_pad=True)[P:], rtol=0, atol=1e-12 * np.abs(x).max())
         got = lm.one(yf[-lm.Ly:], xs[-lm.Lx:])            # frames m-L-2 .. m-L+2
         j = m - L
-        want = ref[j - 2:j + 3] if L >= 2 else np.concatenate(
-            [ref[j - 2:], K.zero_phase_filter(xs, b, a, P, keep_pad=True)[P + m + 1:][:2 - L]])
-        np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.abs(x).max())
+        np.testing.assert_allclose(got, ref[j - 2:j + 3], rtol=0, atol=1e-9 * np.abs(x).max())
 
 
+@pytest.mark.parametrize("factor", [1, 2])
 @pytest.mark.parametrize("L", [0, 3, 12, 40, 400])
-def test_batch_fixed_lag_is_bit_identical_to_stepping(L):
+def test_batch_fixed_lag_is_bit_identical_to_stepping(L, factor, monkeypatch):
     """segment_states(lag=L) on a gap-free trial (the vectorised path: LagMap over all sliding
     windows) equals FixedLagKinematics stepped frame by frame to the last bit, counters and
     angles unwrapped over several full turns included; L = 400 > the trial takes the stepping
-    path (nothing for the map to do)."""
+    path (nothing for the map to do). With ``end_pad_factor = 2`` the same: the map is built
+    for the 2P-sample reflection and both sides take it (the stream's one-call LagMap step and
+    the batch's sliding windows, counted)."""
+    used = {"stream": 0, "batch": 0}
+    step_fast, batch_fast = K.FixedLagKinematics._lag_step_fast, K._fixed_lag_batch
+
+    def count_step(self, *a):
+        used["stream"] += 1
+        return step_fast(self, *a)
+
+    def count_batch(*a, **k):
+        out = batch_fast(*a, **k)
+        used["batch"] += out is not None
+        return out
+    monkeypatch.setattr(K.FixedLagKinematics, "_lag_step_fast", count_step)
+    monkeypatch.setattr(K, "_fixed_lag_batch", count_batch)
+    ep = {"end_pad_factor": factor}
     fr = _frames(rate=120.0, n=360, noise=1e-3)
     t = fr.t
     prox, dist = fr.proximal.copy(), fr.distal.copy()
     th = 2.5 * 2 * np.pi * t / t[-1]                 # the foot turns 2.5 times
     dist[:, 2] = prox[:, 2] + 0.2 * np.c_[np.cos(th), np.sin(th)]
     fr = SegmentFrames(t=t, names=NAMES, proximal=prox, distal=dist)
-    batch, rep = K.segment_states(fr, CF, lag=L, rate_hz=120.0, return_report=True)
-    kin = K.FixedLagKinematics(CF, 120.0, lag_frames=L, names=NAMES)
+    batch, rep = K.segment_states(fr, CF, lag=L, rate_hz=120.0, return_report=True,
+                                  estimator_params=ep)
+    kin = K.FixedLagKinematics(CF, 120.0, lag_frames=L, names=NAMES, estimator_params=ep)
     parts = [kin.step(t[k], prox[k], dist[k]) for k in range(len(t))] + [kin.flush()]
     parts = [p for p in parts if p is not None]
     for key in _fields(batch) + ("t", "valid", "filled"):
         got = np.concatenate([getattr(p, key) for p in parts])
         assert np.array_equal(got, getattr(batch, key), equal_nan=True), key
     assert rep.stats == kin.stats
+    if 0 < L < 400:            # both sides ran the map for most frames
+        assert used["batch"] == 1 and used["stream"] > len(t) - 2 * factor * 39 - L, used
     d = np.diff(batch.angle[batch.valid, 2])
     assert np.abs(d).max() < 0.5 and batch.angle[batch.valid, 2].max() > 4 * np.pi

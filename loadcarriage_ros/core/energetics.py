@@ -350,15 +350,19 @@ class MeeAccumulator:
         """Add a MeeSample (bounds, then its power sample), or one sample (time s, power (J,)
         W); returns the cycles completed."""
         if isinstance(t, MeeSample):
-            out = []
-            for b in t.bounds:
-                c = self.close_cycle(b)
-                if c is not None:
-                    out.append(c)
-            if t.t is not None:
-                out.extend(self._sample(t.t, t.power))
-            return out
+            return self.put(t.t, t.power, t.bounds)
         return self._sample(t, power)
+
+    def put(self, t, power, bounds=()) -> list[CycleMee]:
+        """``step`` of the MeeSample with these fields (without building one)."""
+        out = []
+        for b in bounds:
+            c = self.close_cycle(b)
+            if c is not None:
+                out.append(c)
+        if t is not None:
+            out.extend(self._sample(t, power))
+        return out
 
     def _sample(self, t: float, power) -> list[CycleMee]:
         t = float(t)

@@ -535,6 +535,18 @@ class _ContactRule:
             return self.ds_default
         return float(np.mean(self._ds_durs[max(0, j - self.ds_history):j]))
 
+    def duration(self, lead: int, t_hs: float) -> float:
+        """The double-support duration from the heel strike of ``lead`` at ``t_hs``: in
+        hindsight the trailing foot's next toe-off (within its next 4 events), else (and always
+        when predicting) the mean of the last ``ds_history`` measured ones (``_predicted``)."""
+        if not self.predict:
+            trail = 1 - lead
+            j0 = bisect.bisect_right(self.times[trail], t_hs)
+            nxt = next((e for e in self.by_foot[trail][j0:j0 + 4] if e.kind == TO), None)
+            if nxt is not None:
+                return nxt.t - t_hs
+        return self._predicted(t_hs)
+
     def at(self, tau: float):
         stance = [False, False]
         last_hs = [None, None]
@@ -553,15 +565,7 @@ class _ContactRule:
         if known:
             lead = max(known, key=lambda f: last_hs[f])
             t_hs = last_hs[lead]
-            trail = 1 - lead
-            dur = None
-            if not self.predict:
-                j0 = bisect.bisect_right(self.times[trail], t_hs)
-                nxt = next((e for e in self.by_foot[trail][j0:j0 + 4] if e.kind == TO), None)
-                if nxt is not None:
-                    dur = nxt.t - t_hs
-            if dur is None:
-                dur = self._predicted(t_hs)
+            dur = self.duration(lead, t_hs)
             prog = min(max((tau - t_hs) / dur, 0.0), 1.0)
             return stance, prog, lead, dur
         if self.predict:
@@ -627,15 +631,57 @@ def contact_state(events: list[GaitEvent], t, predict: bool = False, *,
     t = np.atleast_1d(np.asarray(t, float))
     rule = _ContactRule(predict, ds_default_s, ds_history)
     rule.prepare(events)
+    return _contact_many(rule, t)
+
+
+def _contact_many(rule: "_ContactRule", t: np.ndarray) -> ContactState:
+    """``rule.at`` for every time of t (N,) at once: each foot's last event by one
+    ``searchsorted`` (``bisect_right``), the double-support duration once per leading heel
+    strike (not per frame), the progress ``min(max((t - t_HS) / T, 0), 1)`` elementwise; the
+    few frames of double support with no heel strike known in hindsight (start of data) by
+    ``rule.at`` itself. Same numbers as ``rule.at`` frame by frame (test_gait)."""
     n = t.shape[0]
     stance = np.zeros((n, 2), bool)
+    last_hs = np.full((n, 2), np.nan)
+    for f in range(2):
+        evs = rule.by_foot[f]
+        j = np.searchsorted(np.asarray(rule.times[f], float), t, side="right") - 1
+        has = j >= 0
+        is_hs = np.array([e.kind == HS for e in evs], bool)
+        if rule.predict or not evs:
+            st = np.ones(n, bool)
+        else:
+            st = np.full(n, evs[0].kind == TO)
+        st[has] = is_hs[j[has]]
+        stance[:, f] = st
+        sel = has & st
+        last_hs[sel, f] = np.asarray(rule.times[f], float)[j[sel]]
     prog = np.full(n, np.nan)
     lead = np.full(n, -1, int)
     dur = np.full(n, np.nan)
-    for k in range(n):
-        s, p, ld, d = rule.at(float(t[k]))
-        stance[k] = s
-        prog[k], lead[k], dur[k] = p, ld, d
+    ds = stance[:, 0] & stance[:, 1]
+    k0, k1 = ~np.isnan(last_hs[:, 0]), ~np.isnan(last_hs[:, 1])
+    known = ds & (k0 | k1)
+    # the foot that struck last (the first of equal ones, as max() picks)
+    ld = np.where(k0 & k1, (last_hs[:, 1] > last_hs[:, 0]).astype(int), np.where(k0, 0, 1))
+    rows = np.flatnonzero(known)
+    if rows.size:
+        ld = ld[rows]
+        t_hs = last_hs[rows, ld]
+        d = np.empty(rows.size)
+        cache: dict = {}
+        for i, key in enumerate(zip(ld.tolist(), t_hs.tolist())):
+            if key not in cache:
+                cache[key] = rule.duration(*key)
+            d[i] = cache[key]
+        lead[rows], dur[rows] = ld, d
+        prog[rows] = np.minimum(np.maximum((t[rows] - t_hs) / d, 0.0), 1.0)
+    rest = np.flatnonzero(ds & ~known)
+    if rest.size and rule.predict:
+        prog[rest] = 0.5
+    elif rest.size:
+        for k in rest.tolist():
+            _, prog[k], lead[k], dur[k] = rule.at(float(t[k]))
     return ContactState(stance=stance, ds_progress=prog, leading=lead, ds_duration=dur)
 
 

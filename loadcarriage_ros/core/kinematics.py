@@ -254,14 +254,20 @@ def zero_phase_filter(x: np.ndarray, b: np.ndarray, a: np.ndarray, padlen: int,
     x = np.asarray(x, float)
     n = x.shape[0]
     p = min(int(padlen), n - 1)
-    zi = lfilter_zi(b, a)[:, None]
+    zi = lfilter_zi(b, a)
     if p > 0:
         ext = np.concatenate([_odd_pad_start(x, p), x, _odd_pad_end(x, p)], axis=0)
     else:
         ext = x.copy()
-    yf, _ = lfilter(b, a, ext, axis=0, zi=zi * ext[0])
-    yb, _ = lfilter(b, a, yf[::-1], axis=0, zi=zi * yf[-1])
-    y = yb[::-1]
+    # both passes over all coordinates at once, each a contiguous row of the transposed array
+    # (the same per-sample recursion as along axis 0, so the same numbers, without the strided
+    # access of filtering a (n, C) array down its columns)
+    et = np.ascontiguousarray(ext.T if ext.ndim > 1 else ext)
+    yf, _ = lfilter(b, a, et, axis=-1, zi=zi * et[..., :1])
+    yf = np.ascontiguousarray(yf[..., ::-1])
+    yb, _ = lfilter(b, a, yf, axis=-1, zi=zi * yf[..., :1])
+    y = yb[..., ::-1]
+    y = y.T if y.ndim > 1 else y
     return y if keep_pad else y[p:p + n]
 
 

@@ -36,7 +36,7 @@ from .gait import (ContactParams, ContactStep, ContactTracker, ContactTrackerSta
 from .inverse_dynamics import IDOptions, IDResult, InverseDynamicsStream, inverse_dynamics
 from .estimators import ESTIMATOR_DEFAULTS, check_estimator
 from .kinematics import (FixedLagKinematics, KinematicsParams, KinematicsStage, KinematicsState,
-                         estimate_rate, segment_states)
+                         _rows, estimate_rate, segment_states)
 from .screening import FrameScreen, RawFrame, ScreenParams, ScreenState, screen_frames
 from .pack import PackIntegrator, PackModel, PackParams, PackResult, StrapForces, TrunkMotion, \
     pack_frame, simulate_pack, strap_forces
@@ -526,16 +526,20 @@ class KinematicsContact:
         return [KinematicsRow(st, self.contact.step(st)) for st in states]
 
     def step(self, x: MocapFrame) -> list[KinematicsRow]:
-        names = tuple(x.names)
-        if self.names is None:
-            self._bind(names, float(x.floor_y))
-        elif names != self.names:
-            raise DataError(f"segment names changed from {self.names} to {names}")
-        if self.screen is None:
-            frame = RawFrame(x.t, x.proximal, x.distal)
-        else:
-            frame = RawFrame(x.t, *self.screen.step(x.t, x.proximal, x.distal))
-        return self._rows(self.kinematics.step(frame))
+        return self.put(x.t, x.proximal, x.distal, x.names, x.floor_y)
+
+    def put(self, t, proximal, distal, names, floor_y: float = 0.0) -> list[KinematicsRow]:
+        """``step`` of the MocapFrame with these fields (without building one, nor the
+        RawFrame between screening and kinematics)."""
+        if names is not self.names:
+            names = tuple(names)
+            if self.names is None:
+                self._bind(names, float(floor_y))
+            elif names != self.names:
+                raise DataError(f"segment names changed from {self.names} to {names}")
+        if self.screen is not None:
+            proximal, distal = self.screen.step(t, proximal, distal)
+        return self._rows(_rows(self.kinematics.kin.step(t, proximal, distal)))
 
     def flush(self) -> list[KinematicsRow]:
         if self.kinematics is None:
@@ -616,16 +620,21 @@ class FrameJoin:
         return not self.params.with_pack or "pack" in parts or not self._valid.get(key, True)
 
     def step(self, x: FramePart) -> list[dict]:
-        parts = self.held.setdefault(x.key, {})
-        parts[x.kind] = x.value
-        if x.kind == "kin":
-            self._valid[x.key] = bool(x.valid)
-            if x.frame is not None:
-                parts["frame"] = x.frame
+        return self.put(x.key, x.kind, x.value, x.valid, x.frame)
+
+    def put(self, key, kind: str, value, valid: bool = True, frame: int | None = None
+            ) -> list[dict]:
+        """``step`` of the FramePart with these fields (without building one)."""
+        parts = self.held.setdefault(key, {})
+        parts[kind] = value
+        if kind == "kin":
+            self._valid[key] = bool(valid)
+            if frame is not None:
+                parts["frame"] = frame
         out = []
-        if self._complete(x.key, parts):
-            del self.held[x.key]
-            self._valid.pop(x.key, None)
+        if self._complete(key, parts):
+            del self.held[key]
+            self._valid.pop(key, None)
             out.append(parts)
         while len(self.held) > self.params.cache_frames:
             k, _ = self.held.popitem(last=False)
@@ -696,8 +705,13 @@ class FrameDynamics:
         return d
 
     def step(self, x: FramePart) -> list[FrameLoads]:
+        return self.put(x.key, x.kind, x.value, x.valid, x.frame)
+
+    def put(self, key, kind: str, value, valid: bool = True, frame: int | None = None
+            ) -> list[FrameLoads]:
+        """``step`` of the FramePart with these fields (without building one)."""
         return [FrameLoads(parts, self.id.step(parts["kin"], parts["phase"], parts.get("pack")))
-                for parts in self.join.step(x)]
+                for parts in self.join.put(key, kind, value, valid, frame)]
 
     def flush(self) -> list:
         return self.join.flush()
@@ -765,18 +779,22 @@ class CycleEnergetics:
         return c
 
     def step(self, x: CycleInput) -> list:
-        bounds = heel_strikes(x.events, self.params.cycle_foot)
+        return self.put(x.t, x.power, x.events, x.joint_names)
+
+    def put(self, t, power, events=(), joint_names=None) -> list:
+        """``step`` of the CycleInput with these fields (without building one)."""
+        bounds = heel_strikes(events, self.params.cycle_foot) if events else []
         if self.acc is None:
-            if x.power is None:
+            if power is None:
                 self._pending.extend(bounds)
                 return []
-            self._bind(x.joint_names, len(x.power))
+            self._bind(joint_names, len(power))
             held, self._pending = tuple(self._pending), []
-            out = list(self.acc.step(MeeSample(bounds=held))) if held else []
-            return out + list(self.acc.step(MeeSample(x.t, x.power, tuple(bounds))))
-        if x.power is None and not bounds:
+            out = self.acc.put(None, None, held) if held else []
+            return out + self.acc.put(t, power, bounds)
+        if power is None and not bounds:
             return []
-        return list(self.acc.step(MeeSample(x.t, x.power, tuple(bounds))))
+        return self.acc.put(t, power, bounds)
 
     def flush(self) -> list:
         return []
@@ -828,29 +846,31 @@ class StreamingPipeline:
             if st is not None:
                 t = float(st.t[0])
                 valid = bool(st.valid[0])
+                dyn = self.dynamics
                 if self.pack is not None and valid:
                     sample, straps = pack_frame(self.pack, st)
-                    self.dynamics.step(FramePart(t, "pack_out", (sample, straps)))
-                    self.dynamics.step(FramePart(t, "pack", sample.wrench))
-                self.dynamics.step(FramePart(t, "kin", st, valid))
+                    dyn.put(t, "pack_out", (sample, straps))
+                    dyn.put(t, "pack", sample.wrench)
+                dyn.put(t, "kin", st, valid)
             c = row.contact
             if c.events:
-                self.completed.extend(self.cycles.step(CycleInput(events=c.events)))
+                self.completed.extend(self.cycles.put(None, None, c.events))
             if c.contact is not None:
-                for done in self.dynamics.step(FramePart(c.t, "phase", c.contact)):
+                for done in self.dynamics.put(c.t, "phase", c.contact):
                     out.append(self._finish(c.t, done))
         return out
 
     def _finish(self, t: float, done: FrameLoads) -> FrameResult:
         parts, res = done.parts, done.id
         sample, straps = parts.get("pack_out", (None, None))
-        self.completed.extend(self.cycles.step(CycleInput(t, res.joint_power[0])))
+        done_cycles = self.cycles.put(t, res.joint_power[0])
+        if done_cycles:
+            self.completed.extend(done_cycles)
         return FrameResult(t=t, states=parts["kin"], contact=parts["phase"], pack=sample,
                            straps=straps, id=res)
 
     def step(self, t: float, proximal, distal) -> list[FrameResult]:
-        return self._chain(self.front.step(MocapFrame(t, proximal, distal, self.names,
-                                                      self.floor_y)))
+        return self._chain(self.front.put(t, proximal, distal, self.names, self.floor_y))
 
     def flush(self) -> list[FrameResult]:
         return self._chain(self.front.flush())
