@@ -17,6 +17,9 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
+if os.environ.get("LOADCARRIAGE_BENCH_PKG"):
+    # another tree's package (bench/compare_ref.py: the reference side of a side-by-side run)
+    sys.path.insert(0, os.environ["LOADCARRIAGE_BENCH_PKG"])
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 BAG = REPO / "bags" / "gait2354_walk1"

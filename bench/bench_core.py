@@ -354,6 +354,41 @@ def streaming_stages(frames, cfg, n_frames: int, rate_hz: float) -> dict:
             "stages_us_mean": dict(sorted(mean.items(), key=lambda kv: -kv[1]))}
 
 
+#: the kinematics estimators timed alone (``kinematics_estimators``): config estimator and params
+ESTIMATOR_SPECS = {"butterworth": ("butterworth", {}),
+                   "butterworth:end_pad_factor=2": ("butterworth", {"end_pad_factor": 2}),
+                   "kalman": ("kalman", {}),
+                   "predictive": ("predictive", {})}
+
+
+def kinematics_estimators(frames, cfg, n_frames: int, rate_hz: float, specs=None) -> dict:
+    """The kinematics stage alone (``KinematicsStage.step`` per frame: time base, gap stage,
+    filter, derivatives, the N = 1 SegmentStates) for each estimator of ``ESTIMATOR_SPECS`` at
+    the config's lag, on the trial resampled to ``rate_hz`` and looped: µs per frame, p50 and
+    p99 over the warm frames (after 2 x edge_frames: the runs' start transients)."""
+    from dataclasses import replace
+    from loadcarriage_ros.core.pipeline import KinematicsContact, KinematicsContactParams
+    from loadcarriage_ros.core.screening import RawFrame
+    lf = U.looped(U.resample(frames, rate_hz), cfg, n_frames)
+    raws = [RawFrame(lf.t[k], lf.proximal[k], lf.distal[k]) for k in range(len(lf))]
+    out = {}
+    for name in specs or ESTIMATOR_SPECS:
+        est, ep = ESTIMATOR_SPECS[name]
+        c = replace(cfg, estimator=est, estimator_params={**cfg.estimator_params, **ep})
+        stage = KinematicsContact(KinematicsContactParams(c, rate_hz), lf.names,
+                                  lf.floor_y).kinematics
+        dts = np.empty(len(raws))
+        gc.collect()
+        for k, r in enumerate(raws):
+            t0 = time.perf_counter()
+            stage.step(r)
+            dts[k] = time.perf_counter() - t0
+        warm = dts[2 * stage.kin.edge_frames * 2 + cfg.lag_frames:] * 1e6
+        out[name] = {"p50_us": U.pct(warm, 50), "p99_us": U.pct(warm, 99),
+                     "frames": int(warm.size)}
+    return out
+
+
 def streaming_profile(frames, cfg, n_frames: int, rate_hz: float) -> list:
     from loadcarriage_ros.core.pipeline import StreamingPipeline
     lf = U.looped(U.resample(frames, rate_hz), cfg, n_frames)
@@ -375,6 +410,11 @@ def main(argv=None) -> int:
     ap.add_argument("--stream-frames", type=int, default=6_000)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--profile-frames", type=int, default=3_000)
+    ap.add_argument("--estimators", default="butterworth,butterworth:end_pad_factor=2,kalman",
+                    help="comma-separated kinematics estimators timed alone (ESTIMATOR_SPECS; "
+                         "predictive is slow: not by default)")
+    ap.add_argument("--no-profile", action="store_true",
+                    help="skip the cProfile runs (for side-by-side runs, bench/compare_ref.py)")
     ap.add_argument("--only", default="id,streaming,batch",
                     help="comma-separated parts to run (id, streaming, batch); default all")
     args = ap.parse_args(argv)
@@ -403,17 +443,24 @@ def main(argv=None) -> int:
         doc["streaming"] = streaming_cost(frames, cfg120, args.stream_frames, rate)
         print(f"streaming: p50 {doc['streaming']['p50_us']:.0f} us, p99 "
               f"{doc['streaming']['p99_us']:.0f} us", flush=True)
-        prof["streaming"] = streaming_profile(frames, cfg120, args.profile_frames, rate)
+        if not args.no_profile:
+            prof["streaming"] = streaming_profile(frames, cfg120, args.profile_frames, rate)
         doc["streaming"]["stages"] = streaming_stages(frames, cfg120, args.profile_frames, rate)
         st = doc["streaming"]["stages"]
         print(f"  per stage (µs, median; total {st['total_us_p50']:.0f}): " + ", ".join(
             f"{k} {v:.0f}" for k, v in st["stages_us_p50"].items()), flush=True)
+        specs = [x for x in args.estimators.split(",") if x]
+        doc["streaming"]["kinematics_estimators"] = kinematics_estimators(
+            frames, cfg120, args.profile_frames, rate, specs)
+        print("  kinematics alone (µs p50 / p99): " + ", ".join(
+            f"{k} {v['p50_us']:.0f} / {v['p99_us']:.0f}"
+            for k, v in doc["streaming"]["kinematics_estimators"].items()), flush=True)
     if "batch" in parts:
         doc["batch"] = batch_throughput(frames, cfg, args.batch_frames, args.batch_repeats)
         print(f"batch: zero-phase {doc['batch']['zero_phase_fps_median']:.0f} frames/s, fixed "
               f"lag {doc['batch']['fixed_lag_fps_median']:.0f} frames/s", flush=True)
-        if doc["batch"]["zero_phase_fps_median"] < 100_000 or \
-                doc["batch"]["fixed_lag_fps_median"] < 50_000:
+        if not args.no_profile and (doc["batch"]["zero_phase_fps_median"] < 100_000
+                                    or doc["batch"]["fixed_lag_fps_median"] < 50_000):
             prof["batch"] = batch_profile(frames, cfg, args.profile_frames)
     doc["profile"] = prof
     doc["elapsed_s"] = time.monotonic() - t0
