@@ -506,11 +506,14 @@ def _df2t(b, a, z, x, y):
 
 
 @kernel
-def _lag_window(yw, xw, my, mx, win):
-    """win (5, C) = yw (Ly, C)^T-weighted by my (Ly, 5) plus xw (Lx, C) by mx (Lx, 5): per
-    output, the two sums over time in order (k = 0, 1, ...), then added (LagMap)."""
-    ly, C = yw.shape
-    lx = xw.shape[0]
+def _lag_window(yr, y0, xr, x0, my, mx, win):
+    """win (5, C) = the Ly forward outputs yr[y0 ..] weighted by my (Ly, 5) plus the Lx raw
+    samples xr[x0 ..] by mx (Lx, 5) (LagMap), rows taken modulo the arrays' lengths (ring
+    buffers; a plain array with no wrap-around in the batch): per output, the two sums over
+    time in order (k = 0, 1, ...), then added."""
+    ny, C = yr.shape
+    nx = xr.shape[0]
+    ly, lx = my.shape[0], mx.shape[0]
     acc = np.empty(C)
     for t in range(5):
         for c in range(C):
@@ -518,12 +521,14 @@ def _lag_window(yw, xw, my, mx, win):
             acc[c] = 0.0
         for k in range(ly):
             m = my[k, t]
+            r = (y0 + k) % ny
             for c in range(C):
-                win[t, c] += yw[k, c] * m
+                win[t, c] += yr[r, c] * m
         for k in range(lx):
             m = mx[k, t]
+            r = (x0 + k) % nx
             for c in range(C):
-                acc[c] += xw[k, c] * m
+                acc[c] += xr[r, c] * m
         for c in range(C):
             win[t, c] += acc[c]
 
@@ -585,7 +590,7 @@ def _lag_rows(yf, x, m0, m1, my, mx, f2, w, out):
     ly, lx = my.shape[0], mx.shape[0]
     win = np.empty((5, yf.shape[1]))
     for m in range(m0, m1):
-        _lag_window(yf[m - ly + 1:m + 1], x[m - lx + 1:m + 1], my, mx, win)
+        _lag_window(yf, m - ly + 1, x, m - lx + 1, my, mx, win)
         _derive_row(win, f2, w, out[m - m0])
 
 
@@ -593,22 +598,19 @@ def _lag_rows(yf, x, m0, m1, my, mx, f2, w, out):
 def _lag_step(x, b, a, z, y, xr, yr, pos, my, mx, f2, w, last_raw, turns, out):
     """One streamed frame of a long run (the LagMap fast path of FixedLagKinematics.step):
     the forward filter step (:func:`_df2t`: z, y), the sample and its forward output into the
-    doubled ring buffers xr, yr (2 cap, C) at row ``pos``, the LagMap window of the frame at
+    ring buffers xr, yr (cap, C) at row ``pos``, the LagMap window of the frame at
     the lag (:func:`_lag_window`), its kinematics (:func:`_derive_row`, into out (13 S,)) and
     the angles unwrapped by whole turns (``_unwrap_rows``' rule; last_raw, turns (S,) updated
     in place). Returns the next ring position."""
     _df2t(b, a, z, x, y)
-    cap = xr.shape[0] // 2
+    cap = xr.shape[0]
     C = x.shape[0]
     for c in range(C):
         xr[pos, c] = x[c]
-        xr[pos + cap, c] = x[c]
         yr[pos, c] = y[c]
-        yr[pos + cap, c] = y[c]
-    hi = pos + cap + 1
     ly, lx = my.shape[0], mx.shape[0]
     win = np.empty((5, C))
-    _lag_window(yr[hi - ly:hi], xr[hi - lx:hi], my, mx, win)
+    _lag_window(yr, pos + 1 - ly + cap, xr, pos + 1 - lx + cap, my, mx, win)
     _derive_row(win, f2, w, out)
     _unwrap_row(out, last_raw, turns)
     return (pos + 1) % cap
@@ -678,7 +680,7 @@ def _warm_kernels() -> bool:
     C, order = 4, 4
     b, a = np.ones(order + 1), np.ones(order + 1)
     z, x, y = np.zeros((order, C)), np.zeros(C), np.zeros(C)
-    xr, yr = np.zeros((8, C)), np.zeros((8, C))
+    xr, yr = np.zeros((4, C)), np.zeros((4, C))
     my, mx = np.zeros((3, 5)), np.zeros((4, 5))
     f2, w = np.zeros(C // 2), np.zeros((5, 2))
     out = np.zeros(13)
@@ -823,7 +825,8 @@ class LagMap:
         """(5, C) values at j-2..j+2 from (Ly, C) forward outputs and (Lx, C) raw samples."""
         yfwin = np.ascontiguousarray(yfwin, dtype=float)
         win = np.empty((5, yfwin.shape[1]))
-        _lag_window(yfwin, np.ascontiguousarray(xwin, dtype=float), self.My, self.Mx, win)
+        _lag_window(yfwin, 0, np.ascontiguousarray(xwin, dtype=float), 0, self.My, self.Mx,
+                    win)
         return win
 
     def rows(self, yf: np.ndarray, x: np.ndarray, m0: int, m1: int, f2: np.ndarray,
@@ -889,17 +892,16 @@ class _Run:
             self.offset += drop
 
     def _ring_init(self) -> None:
-        """Ring buffers of the last ``cap`` raw samples and forward outputs, each sample written
-        twice (rows i and i + cap), so the last w <= cap samples are always one contiguous
-        block (no list-to-array copy per frame)."""
+        """Ring buffers of the last ``cap`` raw samples and forward outputs (row = sample index
+        modulo cap; the kernels read them modulo cap, no list-to-array copy per frame)."""
         cap = max(self.lagmap.Ly, self.lagmap.Lx)
         C = self.x[-1].shape[0]
-        self._ring = (np.empty((2 * cap, C)), np.empty((2 * cap, C)))
+        self._ring = (np.empty((cap, C)), np.empty((cap, C)))
         self._cap, self._pos = cap, 0
-        # the one-call step (FixedLagKinematics._lag_step_fast) needs the plain odd reflection
-        self._fast = type(self).end_pad is _Run.end_pad
         for xk, yk in zip(self.x[-cap:], self.yf[-cap:]):
             self._ring_put(xk, yk)
+        # the one-call step (FixedLagKinematics._lag_step_fast) needs the plain odd reflection
+        self._fast = type(self).end_pad is _Run.end_pad
 
     def fast_ready(self, lag: int) -> bool:
         """True when ``step_emit`` applies: the ring set up for a plain odd-reflection pad, an
@@ -927,15 +929,16 @@ class _Run:
 
     def _ring_put(self, xk: np.ndarray, yk: np.ndarray) -> None:
         xr, yr = self._ring
-        i, cap = self._pos, self._cap
-        xr[i] = xr[i + cap] = xk
-        yr[i] = yr[i + cap] = yk
-        self._pos = (i + 1) % cap
+        i = self._pos
+        xr[i] = xk
+        yr[i] = yk
+        self._pos = (i + 1) % self._cap
 
-    def _ring_last(self, w: int):
-        """Views of the last w raw samples and forward outputs, oldest first."""
-        hi = (self._pos - 1) % self._cap + self._cap + 1
-        return self._ring[0][hi - w:hi], self._ring[1][hi - w:hi]
+    def _ring_window(self, lm: "LagMap", win: np.ndarray) -> None:
+        """The LagMap window (5, C) from the ring (the last Ly outputs, Lx samples) into win."""
+        xr, yr = self._ring
+        cap, pos = self._cap, self._pos
+        _lag_window(yr, pos - lm.Ly + cap, xr, pos - lm.Lx + cap, lm.My, lm.Mx, win)
 
     def end_pad(self, p: int) -> np.ndarray:
         """The samples that stand in for the future past the newest: odd reflection, ``factor``
@@ -963,7 +966,9 @@ class _Run:
                 return None
         if getattr(self, "_ring", None) is None:
             self._ring_init()
-        return lm.one(self._ring_last(lm.Ly)[1], self._ring_last(lm.Lx)[0])[None]
+        win = np.empty((1, 5, self._ring[0].shape[1]))
+        self._ring_window(lm, win[0])
+        return win
 
     def window(self, j0: int, j1: int) -> np.ndarray:
         """Filtered values (zero-phase, data up to the newest sample) at grid frames
