@@ -419,39 +419,19 @@ def _wrap(a):
 def _derive(win: np.ndarray, com_fraction: np.ndarray, dt: float):
     """Kinematics at the centres of 5-point windows.
 
-    win: (..., M + 4, C) filtered coordinates, consecutive frames along the second-to-last axis
-    (any leading axes: the batch fixed-lag path stacks one 5-row window per frame); returns per
-    centre frame (M of them) proximal, distal, com, com_vel, com_acc (..., M, S, 2) and raw
-    angle, omega, alpha (..., M, S). Elementwise operations only, so a frame's numbers do not
-    depend on how many windows are stacked.
+    win: (M + 4, C) filtered coordinates of consecutive frames; returns per centre frame (M of
+    them) proximal, distal, com, com_vel, com_acc (M, S, 2) and raw angle, omega, alpha (M, S)
+    (views of one (M, 13 S) block). Computed by the compiled :func:`_derive_span`: per frame the
+    operations of :func:`_derive_row` (COM, 5-point stencils summed in order, angles unwrapped
+    about the centre sample), so a frame's numbers do not depend on how many are computed.
     """
-    mm = win.shape[-2] - 4
-    s = win.shape[-1] // 4
-    lead = win.shape[:-2]
-    prox = win[..., :2 * s].reshape(*lead, mm + 4, s, 2)
-    dist = win[..., 2 * s:].reshape(*lead, mm + 4, s, 2)
-    com = prox + com_fraction[:, None] * (dist - prox)
-    ax = dist - prox
-    ang = np.arctan2(ax[..., 1], ax[..., 0])
-
-    def stencil(rows, coef):
-        # sum_k coef[k] rows[k] over the 5 shifted copies (slices: no (M, 5, ...) copy)
-        out = coef[0] * rows[0]
-        for k in range(1, 5):
-            if coef[k] != 0.0:
-                out = out + coef[k] * rows[k]
-        return out
-
-    cw = [com[..., k:k + mm, :, :] for k in range(5)]
-    com_vel = stencil(cw, _D1) / dt
-    com_acc = stencil(cw, _D2) / dt ** 2
-    centre = ang[..., 2:2 + mm, :]
-    # unwrap each window about its centre sample before differentiating
-    aw = [centre + _wrap(ang[..., k:k + mm, :] - centre) for k in range(5)]
-    omega = stencil(aw, _D1) / dt
-    alpha = stencil(aw, _D2) / dt ** 2
-    return (prox[..., 2:2 + mm, :, :], dist[..., 2:2 + mm, :, :], com[..., 2:2 + mm, :, :],
-            com_vel, com_acc, centre, omega, alpha)
+    win = np.ascontiguousarray(win, dtype=float)
+    if win.ndim != 2:
+        raise ValueError(f"_derive: windows of shape {win.shape}, expected (M + 4, C)")
+    s = win.shape[1] // 4
+    out = np.empty((win.shape[0] - 4, 13 * s))
+    _derive_span(win, np.repeat(np.asarray(com_fraction, float), 2), _stencils(dt), out)
+    return _split_rows(out, s)
 
 
 @functools.lru_cache(maxsize=16)
@@ -576,6 +556,49 @@ def _derive_row(win, f2, w, out):
 
 
 @kernel
+def _derive_span(y, f2, w, out):
+    """:func:`_derive_row` of every 5-row window of y (M + 4, C) -> out (M, 13 S), the COM and
+    the angle of each frame computed once (the same operations, so the same numbers as the
+    row kernel on each window)."""
+    n, C = y.shape
+    s2 = C // 2
+    S = C // 4
+    com = np.empty((n, s2))
+    ang = np.empty((n, S))
+    for r in range(n):
+        for c in range(s2):
+            p = y[r, c]
+            com[r, c] = p + f2[c] * (y[r, s2 + c] - p)
+        for i in range(S):
+            ang[r, i] = math.atan2(y[r, s2 + 2 * i + 1] - y[r, 2 * i + 1],
+                                   y[r, s2 + 2 * i] - y[r, 2 * i])
+    for m in range(n - 4):
+        o = out[m]
+        for c in range(s2):
+            v = 0.0
+            acc = 0.0
+            for k in range(5):
+                v += com[m + k, c] * w[k, 0]
+                acc += com[m + k, c] * w[k, 1]
+            o[c] = y[m + 2, c]
+            o[s2 + c] = y[m + 2, s2 + c]
+            o[2 * s2 + c] = com[m + 2, c]
+            o[3 * s2 + c] = v
+            o[4 * s2 + c] = acc
+        for i in range(S):
+            centre = ang[m + 2, i]
+            om = 0.0
+            al = 0.0
+            for k in range(5):
+                aw = centre + ((ang[m + k, i] - centre + math.pi) % (2.0 * math.pi) - math.pi)
+                om += aw * w[k, 0]
+                al += aw * w[k, 1]
+            o[10 * S + i] = centre
+            o[11 * S + i] = om
+            o[12 * S + i] = al
+
+
+@kernel
 def _derive_rows(win, f2, w, out):
     """:func:`_derive_row` over B windows win (B, 5, C) -> out (B, 13 S)."""
     for r in range(win.shape[0]):
@@ -687,6 +710,7 @@ def _warm_kernels() -> bool:
     _lag_step(x, b, a, z, y, xr, yr, 0, my, mx, f2, w, np.zeros(1), np.zeros(1), out)
     _lag_rows(np.zeros((6, C)), np.zeros((6, C)), 4, 6, my, mx, f2, w, np.zeros((2, 13)))
     _derive_rows(np.zeros((1, 5, C)), f2, w, np.zeros((1, 13)))
+    _derive_span(np.zeros((6, C)), f2, w, np.zeros((2, 13)))
     _pva_rows(np.arange(1.0, C + 1)[None], np.ones((1, C)), np.ones((1, C)), f2,
               np.zeros((1, 13)))
     return True
@@ -741,12 +765,13 @@ def _check_com_fraction(com_fraction, s: int) -> np.ndarray:
 
 def _empty_states(t, names, s, floor_y) -> SegmentStates:
     n = len(t)
-    nan2 = np.full((n, s, 2), np.nan)
-    nan1 = np.full((n, s), np.nan)
-    return SegmentStates(t=np.asarray(t, float), names=names, proximal=nan2.copy(),
-                         distal=nan2.copy(), com=nan2.copy(), com_vel=nan2.copy(),
-                         com_acc=nan2.copy(), angle=nan1.copy(), omega=nan1.copy(),
-                         alpha=nan1.copy(), valid=np.zeros(n, bool), filled=np.zeros(n, int),
+
+    def nan(*shape):
+        return np.full((n,) + shape, np.nan)
+    return SegmentStates(t=np.asarray(t, float), names=names, proximal=nan(s, 2),
+                         distal=nan(s, 2), com=nan(s, 2), com_vel=nan(s, 2),
+                         com_acc=nan(s, 2), angle=nan(s), omega=nan(s),
+                         alpha=nan(s), valid=np.zeros(n, bool), filled=np.zeros(n, int),
                          floor_y=floor_y)
 
 
@@ -1178,13 +1203,7 @@ class FixedLagKinematics:
         stats["emitted"] += 1
         stats["filled_coords"] += filled
         run.last_angle = out[10 * S:11 * S]
-        cut = min(j - 1, k - self.max_gap - 3)
-        frames = self._frames
-        while frames:                     # keys are consecutive grid indices, oldest first
-            i = next(iter(frames))
-            if i >= cut:
-                break
-            del frames[i]
+        self._forget_records()
         v5 = out[:10 * S].reshape(5, 1, S, 2)
         v3 = out[10 * S:].reshape(3, 1, S)
         return SegmentStates(np.array([rec_j["t"]]), self.names, v5[0], v5[1], v5[2], v5[3],
@@ -1405,7 +1424,14 @@ class FixedLagKinematics:
                 row = None
             out_rows.append((j, rec, row))
         self._next_emit = upto + 1
-        # forget records no longer needed (emitted and resolved, outside the gap-fill reach)
+        self._forget_records()
+        if not out_rows:
+            return None
+        return self._states(out_rows)
+
+    def _forget_records(self) -> None:
+        """Drop the per-frame records no longer needed (emitted and resolved, outside the
+        gap-fill reach)."""
         cut = min(min(self._next_emit, self._next_resolve) - 2, self._k - self.max_gap - 3)
         frames = self._frames
         while frames:                     # keys are consecutive grid indices, oldest first
@@ -1413,9 +1439,6 @@ class FixedLagKinematics:
             if j >= cut:
                 break
             del frames[j]
-        if not out_rows:
-            return None
-        return self._states(out_rows)
 
     @staticmethod
     def _angle_state(run):
@@ -1512,8 +1535,9 @@ def segment_states(frames: SegmentFrames, com_fraction, cutoff_hz: float = _KP.c
         raise ConfigError(f"segment_states: max_gap={max_gap!r}, expected an integer >= 0")
     ef = edge_frames(rate, cutoff_hz, order)
     p = max(2, int(padlen) if padlen is not None else ef)
-    all_nan = [i for i in range(s) for arr in (frames.proximal, frames.distal)
-               if not np.isfinite(arr[:, i, :]).any()]
+    seen = (np.isfinite(frames.proximal).any(axis=(0, 2))
+            & np.isfinite(frames.distal).any(axis=(0, 2)))
+    all_nan = np.flatnonzero(~seen).tolist()
     if all_nan:
         raise DataError(f"segment_states: segment(s) {sorted({frames.names[i] for i in all_nan})} "
                         f"never seen in {n} frames; drop them from SegmentFrames.names")
@@ -1599,27 +1623,33 @@ def _fixed_lag_batch(frames, f, rate, cutoff_hz, order, lag, max_gap, padlen, mi
     run = kin._run
     last_raw, turns = getattr(run, "last_raw", None), getattr(run, "turns", None)
     j_end = n - L                              # first frame of the flush
-    fields = {k: [] for k in ("proximal", "distal", "com", "com_vel", "com_acc", "angle",
-                              "omega", "alpha")}
+    # the output, filled in place: the stream's first frames, the map's rows, the flushed tail
+    first = _concat(parts, None) if parts else None
+    states = _empty_states(frames.t.copy(), frames.names, s, frames.floor_y)
+    states.valid[:] = True
+    keys = ("proximal", "distal", "com", "com_vel", "com_acc", "angle", "omega", "alpha")
+    i0 = 0
+    if first is not None:
+        i0 = len(first)
+        for k in keys + ("valid", "filled"):
+            getattr(states, k)[:i0] = getattr(first, k)
 
-    def add(vals):
-        nonlocal last_raw, turns
+    def put(vals):
+        nonlocal last_raw, turns, i0
         prox, dist, com, cv, ca, ang, om, al = vals
         angle, last_raw, turns = _unwrap_rows(ang, last_raw, turns)
-        for k, v in zip(fields, (prox, dist, com, cv, ca, angle, om, al)):
-            fields[k].append(v)
+        i1 = i0 + len(angle)
+        for k, v in zip(keys, (prox, dist, com, cv, ca, angle, om, al)):
+            getattr(states, k)[i0:i1] = v
+        i0 = i1
 
-    add(_split_rows(lm.rows(yf, xg, j_fast + L, n, kin._f2, kin.dt), s))   # newest m = j + L
+    put(_split_rows(lm.rows(yf, xg, j_fast + L, n, kin._f2, kin.dt), s))   # newest m = j + L
     if L > 0:
         seq = yf[j_end - 2:]
         y = _tail_window(seq, _odd_pad_end(xg, lm.pad), zf, b, a, zi)
-        add(_derive(y[:L + 4], f, kin.dt))
-    block_st = SegmentStates(
-        t=np.asarray(frames.t[j_fast:], float), names=frames.names,
-        **{k: np.concatenate(v, axis=0) for k, v in fields.items()},
-        valid=np.ones(n - j_fast, bool), filled=np.zeros(n - j_fast, int),
-        floor_y=frames.floor_y)
-    states = _concat(parts + [block_st], frames)
+        put(_derive(y[:L + 4], f, kin.dt))
+    if i0 != n:
+        raise AssertionError(f"kinematics: fixed-lag batch filled {i0} of {n} frames")
     stats = dict(kin.stats)
     stats["frames"] = n
     stats["emitted"] += n - j_fast
@@ -1638,15 +1668,16 @@ def _edge_mask(valid: np.ndarray, width: int) -> np.ndarray:
     return edge
 
 
-def _concat(parts, frames: SegmentFrames) -> SegmentStates:
+def _concat(parts, frames: SegmentFrames | None) -> SegmentStates:
     def cat(key):
         return np.concatenate([getattr(p, key) for p in parts], axis=0)
-    st = SegmentStates(t=cat("t"), names=frames.names, proximal=cat("proximal"),
+    ref = frames if frames is not None else parts[0]
+    st = SegmentStates(t=cat("t"), names=ref.names, proximal=cat("proximal"),
                        distal=cat("distal"), com=cat("com"), com_vel=cat("com_vel"),
                        com_acc=cat("com_acc"), angle=cat("angle"), omega=cat("omega"),
                        alpha=cat("alpha"), valid=cat("valid"), filled=cat("filled"),
-                       floor_y=frames.floor_y)
-    if len(st) != len(frames):
+                       floor_y=ref.floor_y)
+    if frames is not None and len(st) != len(frames):
         raise AssertionError(f"kinematics: streaming emitted {len(st)} of {len(frames)} frames")
     return st
 
@@ -1679,7 +1710,8 @@ def _zero_phase_states(frames, f, rate, cutoff_hz, order, max_gap, padlen, min_r
         out.angle[sl] = np.unwrap(ang, axis=0)
         out.omega[sl], out.alpha[sl] = om, al
         out.valid[sl] = True
-    st = out.take(gidx)
+    # rows of the real frames (all of them when no frame was dropped: no copy)
+    st = out if ng == len(frames) else out.take(gidx)
     st.t = frames.t.copy()
     stats = {"frames": len(frames), "invalid": int((~st.valid).sum()),
              "short_run": int((~st.valid & valid_in[gidx]).sum()),
