@@ -56,13 +56,16 @@ complete-run result) to the last bit.
 **The fixed-lag emission as a linear map** (:class:`LagMap`). All of the above is linear in the
 run's data: far enough from a run start, the five filtered values around the frame emitted at
 the lag are one fixed (Ly + Lx, 5) matrix applied to the last ``Ly = max(L + 3, order)`` forward
-outputs and the last ``Lx = max(P + 1, order)`` raw samples (the forward state after the newest
-sample being itself a combination of its last ``order`` inputs and outputs), the same for every
-coordinate. The stream evaluates it once per frame (one small product instead of re-filtering
-pad and window); ``segment_states(lag=L)`` on a trial with every coordinate measured and no
-dropped frame evaluates it over all sliding windows at once (the first frames, before the map
-applies, and the flushed last L frames through the class itself), with ``np.einsum`` on both
-sides so the numbers are the same to the bit; other trials step the class. Angles are unwrapped
+outputs and the last ``Lx = max(Q + 1, order)`` raw samples (the forward state after the newest
+sample being itself a combination of its last ``order`` inputs and outputs; Q the end pad's
+length, P, or ``end_pad_factor`` x P for the longer reflection of core/estimators.py), the same
+for every coordinate. The stream evaluates it once per frame, together with the forward filter
+step, the 5-point derivatives and the angle unwrapping, in one compiled call (:func:`_lag_step`,
+core/_jit.py; ring buffers of the map's inputs); ``segment_states(lag=L)`` on a trial with every
+coordinate measured and no dropped frame evaluates it over all sliding windows at once
+(:func:`_lag_rows`; the first frames, before the map applies, and the flushed last L frames
+through the class itself), with the same kernels (sums in the order written, fastmath off) on
+both sides so the numbers are the same to the bit; other trials step the class. Angles are unwrapped
 by whole turns, ``angle = raw + 2 pi n`` with n advanced by ``round((previous raw - raw) / 2 pi)``
 per emitted frame (exact integers, so the batch continues the stream's count with a cumulative
 sum).
