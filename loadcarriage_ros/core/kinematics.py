@@ -517,40 +517,45 @@ def _lag_window(yr, y0, xr, x0, my, mx, win):
 
 
 @kernel
-def _derive_row(win, f2, w, out):
-    """Kinematics at the centre of one 5-point window win (5, C) (module docstring, step 5):
-    out (13 S,) = proximal, distal, COM, COM velocity, COM acceleration (2 S each, x/y per
-    segment), raw angle, omega, alpha (S each). COM = p + f (d - p); derivatives the 5-point
-    stencils w (5, 2) summed in order; angles unwrapped about the centre sample."""
-    C = win.shape[1]
+def _com_angles(y, f2, com, ang):
+    """Per row of filtered coordinates y (n, C): COM = p + f (d - p) per coordinate into com
+    (n, 2 S) and the segment angle atan2(d - p) into ang (n, S)."""
+    n, C = y.shape
     s2 = C // 2
-    S = C // 4
-    com = np.empty(5)
+    for r in range(n):
+        for c in range(s2):
+            p = y[r, c]
+            com[r, c] = p + f2[c] * (y[r, s2 + c] - p)
+        for i in range(C // 4):
+            ang[r, i] = math.atan2(y[r, s2 + 2 * i + 1] - y[r, 2 * i + 1],
+                                   y[r, s2 + 2 * i] - y[r, 2 * i])
+
+
+@kernel
+def _centre_row(y, com, ang, m, w, out):
+    """Kinematics at row m + 2 from rows m .. m + 4 of y, com, ang (:func:`_com_angles`) into
+    out (13 S,): proximal, distal, COM, COM velocity, COM acceleration (2 S each, x/y per
+    segment), raw angle, omega, alpha (S each); derivatives the 5-point stencils w (5, 2)
+    summed in order, angles unwrapped about the centre sample."""
+    s2 = com.shape[1]
+    S = ang.shape[1]
     for c in range(s2):
-        fc = f2[c]
-        for k in range(5):
-            p = win[k, c]
-            com[k] = p + fc * (win[k, s2 + c] - p)
         v = 0.0
         acc = 0.0
         for k in range(5):
-            v += com[k] * w[k, 0]
-            acc += com[k] * w[k, 1]
-        out[c] = win[2, c]
-        out[s2 + c] = win[2, s2 + c]
-        out[2 * s2 + c] = com[2]
+            v += com[m + k, c] * w[k, 0]
+            acc += com[m + k, c] * w[k, 1]
+        out[c] = y[m + 2, c]
+        out[s2 + c] = y[m + 2, s2 + c]
+        out[2 * s2 + c] = com[m + 2, c]
         out[3 * s2 + c] = v
         out[4 * s2 + c] = acc
-    ang = np.empty(5)
     for i in range(S):
-        for k in range(5):
-            ang[k] = math.atan2(win[k, s2 + 2 * i + 1] - win[k, 2 * i + 1],
-                                win[k, s2 + 2 * i] - win[k, 2 * i])
-        centre = ang[2]
+        centre = ang[m + 2, i]
         om = 0.0
         al = 0.0
         for k in range(5):
-            aw = centre + ((ang[k] - centre + math.pi) % (2.0 * math.pi) - math.pi)
+            aw = centre + ((ang[m + k, i] - centre + math.pi) % (2.0 * math.pi) - math.pi)
             om += aw * w[k, 0]
             al += aw * w[k, 1]
         out[10 * S + i] = centre
@@ -559,46 +564,27 @@ def _derive_row(win, f2, w, out):
 
 
 @kernel
+def _derive_row(win, f2, w, out):
+    """Kinematics at the centre of one 5-point window win (5, C) (module docstring, step 5)
+    into out (13 S,) (:func:`_centre_row`'s layout)."""
+    C = win.shape[1]
+    com = np.empty((5, C // 2))
+    ang = np.empty((5, C // 4))
+    _com_angles(win, f2, com, ang)
+    _centre_row(win, com, ang, 0, w, out)
+
+
+@kernel
 def _derive_span(y, f2, w, out):
     """:func:`_derive_row` of every 5-row window of y (M + 4, C) -> out (M, 13 S), the COM and
     the angle of each frame computed once (the same operations, so the same numbers as the
     row kernel on each window)."""
     n, C = y.shape
-    s2 = C // 2
-    S = C // 4
-    com = np.empty((n, s2))
-    ang = np.empty((n, S))
-    for r in range(n):
-        for c in range(s2):
-            p = y[r, c]
-            com[r, c] = p + f2[c] * (y[r, s2 + c] - p)
-        for i in range(S):
-            ang[r, i] = math.atan2(y[r, s2 + 2 * i + 1] - y[r, 2 * i + 1],
-                                   y[r, s2 + 2 * i] - y[r, 2 * i])
+    com = np.empty((n, C // 2))
+    ang = np.empty((n, C // 4))
+    _com_angles(y, f2, com, ang)
     for m in range(n - 4):
-        o = out[m]
-        for c in range(s2):
-            v = 0.0
-            acc = 0.0
-            for k in range(5):
-                v += com[m + k, c] * w[k, 0]
-                acc += com[m + k, c] * w[k, 1]
-            o[c] = y[m + 2, c]
-            o[s2 + c] = y[m + 2, s2 + c]
-            o[2 * s2 + c] = com[m + 2, c]
-            o[3 * s2 + c] = v
-            o[4 * s2 + c] = acc
-        for i in range(S):
-            centre = ang[m + 2, i]
-            om = 0.0
-            al = 0.0
-            for k in range(5):
-                aw = centre + ((ang[m + k, i] - centre + math.pi) % (2.0 * math.pi) - math.pi)
-                om += aw * w[k, 0]
-                al += aw * w[k, 1]
-            o[10 * S + i] = centre
-            o[11 * S + i] = om
-            o[12 * S + i] = al
+        _centre_row(y, com, ang, m, w, out[m])
 
 
 @kernel
