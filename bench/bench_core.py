@@ -186,15 +186,20 @@ def id_vs_pinocchio(frames, cfg, n_frames: int, repeats: int, stream_frames: int
                              leading=contact.leading[n:n + 1],
                              ds_duration=contact.ds_duration[n:n + 1]),
                 BodyWrench("trunk", pack.force[n:n + 1], pack.moment[n:n + 1])) for n in range(M)]
-    # the Model/Data call on prepared plain-float inputs, as pin.rnea gets prepared q, v, a, fext
+    # the Model/Data call on prepared float64 arrays, as pin.rnea gets prepared q, v, a, fext
     idm = IDModel.build(body, st.names, **cfg.id_params)
     idd = idm.create_data()
-    prepared = [(s.proximal.ravel().tolist(), s.distal.ravel().tolist(), s.com.ravel().tolist(),
-                 s.com_acc.ravel().tolist(), s.omega[0].tolist(), s.alpha[0].tolist(),
+    prepared = [(np.ascontiguousarray(s.proximal), np.ascontiguousarray(s.distal),
+                 np.ascontiguousarray(s.com), np.ascontiguousarray(s.com_acc),
+                 np.ascontiguousarray(s.omega), np.ascontiguousarray(s.alpha),
                  bool(s.valid[0]), bool(c.stance[0, 0]), bool(c.stance[0, 1]),
                  float(c.ds_progress[0]), int(c.leading[0]), float(s.floor_y),
                  w.force[0].tolist(), float(w.moment[0])) for s, c, w in singles]
-    ours_batch, ours_stream, ours_kernel, pin_rnea = [], [], [], []
+    ours_batch, ours_stream, ours_kernel, pin_rnea, ours_read = [], [], [], [], []
+    fields = ("ground_force", "cop", "ground_moment", "joint_force", "joint_moment",
+              "joint_position", "joint_power", "residual_force", "residual_moment",
+              "total_ground_force", "total_ground_moment", "hs_ratio", "flags", "counts",
+              "ds_memory", "t")
     for _ in range(repeats):          # alternate the sides
         gc.collect()
         t0 = time.perf_counter()
@@ -209,6 +214,13 @@ def id_vs_pinocchio(frames, cfg, n_frames: int, repeats: int, stream_frames: int
         for s, c, w in singles:
             stream.step(s, c, w)
         ours_stream.append((time.perf_counter() - t0) / M)
+        stream = InverseDynamicsStream(body, **cfg.id_params)
+        t0 = time.perf_counter()
+        for s, c, w in singles:       # the step's FrameResult makes its fields when read
+            r = stream.step(s, c, w)
+            for k in fields:
+                getattr(r, k)
+        ours_read.append((time.perf_counter() - t0) / M)
         t0 = time.perf_counter()
         for args in prepared:
             idm.solve(idd, *args)
@@ -221,6 +233,8 @@ def id_vs_pinocchio(frames, cfg, n_frames: int, repeats: int, stream_frames: int
     # per-repeat ratios (each from the same repeat's Pinocchio run, side by side)
     rk = [k / p for k, p in zip(ours_kernel, pin_rnea[1::2])]
     rs = [s / p for s, p in zip(ours_stream, pin_rnea[1::2])]
+    rr = [s / p for s, p in zip(ours_read, pin_rnea[1::2])]
+    pr = U.median(ours_read) * 1e6
     return {"frames": N, "stream_frames": M, "repeats": repeats,
             "ours_batch_us_per_frame": pb, "ours_stream_us_per_frame": ps,
             "ours_kernel_us_per_frame": pk, "pinocchio_rnea_us_per_frame": pp,
@@ -228,9 +242,12 @@ def id_vs_pinocchio(frames, cfg, n_frames: int, repeats: int, stream_frames: int
             "ratio_kernel_to_pinocchio": pk / pp,
             "ratio_kernel_to_pinocchio_per_repeat": rk,
             "ratio_stream_to_pinocchio_per_repeat": rs,
+            "ours_stream_read_all_us_per_frame": pr, "ratio_stream_read_all_to_pinocchio": pr / pp,
+            "ratio_stream_read_all_to_pinocchio_per_repeat": rr,
             "samples_us": {"ours_batch": [x * 1e6 for x in ours_batch],
                            "ours_stream": [x * 1e6 for x in ours_stream],
                            "ours_kernel": [x * 1e6 for x in ours_kernel],
+                           "ours_stream_read_all": [x * 1e6 for x in ours_read],
                            "pinocchio": [x * 1e6 for x in pin_rnea]},
             "pinocchio_version": pin.__version__,
             "note": "Pinocchio: pin.rnea(model, data, q, v, a, fext) called once per frame from "
@@ -238,8 +255,10 @@ def id_vs_pinocchio(frames, cfg, n_frames: int, repeats: int, stream_frames: int
                     "all frames, after the batch call, and over the streamed frames, after the "
                     "kernel call); ours: inverse_dynamics over all frames at once (batch), "
                     "InverseDynamicsStream.step with N = 1 (SegmentStates in, IDResult out: "
-                    "what the graph's inverse-dynamics node calls per frame) and IDModel.solve "
-                    "(IDModel/IDData, plain-float inputs prepared beforehand: the equivalent of "
+                    "what the graph's inverse-dynamics node calls per frame; its FrameResult "
+                    "makes each field on first read, so 'stream_read_all' also times the step "
+                    "followed by reading every field) and IDModel.solve "
+                    "(IDModel/IDData, the frame's float64 arrays prepared beforehand: the equivalent of "
                     "pin.rnea(model, data, ...))."}
 
 
@@ -390,7 +409,9 @@ def main(argv=None) -> int:
         idp = doc["id_vs_pinocchio"]
         print(f"ID: ours {idp['ours_batch_us_per_frame']:.2f} us/frame batch, "
               f"{idp['ours_stream_us_per_frame']:.1f} us stream step, "
-              f"{idp['ours_kernel_us_per_frame']:.1f} us IDModel.solve; Pinocchio "
+              f"{idp['ours_kernel_us_per_frame']:.1f} us IDModel.solve, "
+              f"{idp['ours_stream_read_all_us_per_frame']:.1f} us step + every field read; "
+              f"Pinocchio "
               f"{idp['pinocchio_rnea_us_per_frame']:.2f} us (kernel "
               f"{idp['ratio_kernel_to_pinocchio']:.1f}x, step "
               f"{idp['ratio_stream_to_pinocchio']:.1f}x)", flush=True)

@@ -476,6 +476,52 @@ def test_streaming_equals_batch():
     np.testing.assert_allclose(gf, batch.ground_force, rtol=1e-12, atol=1e-9)
 
 
+def _one_frame_steps(stream, st, contact, pack, conv=lambda a: a):
+    out = []
+    for n in range(len(st)):
+        s1 = st.take(slice(n, n + 1))
+        for k in ("proximal", "distal", "com", "com_acc", "omega", "alpha"):
+            setattr(s1, k, conv(getattr(s1, k)))
+        c1 = ContactState(contact.stance[n:n + 1], contact.ds_progress[n:n + 1],
+                          contact.leading[n:n + 1], contact.ds_duration[n:n + 1])
+        p1 = BodyWrench("trunk", pack.force[n:n + 1], pack.moment[n:n + 1])
+        out.append(stream.step(s1, c1, p1))
+    return out
+
+
+def test_one_frame_kernel_is_compiled_at_construction_and_takes_any_numeric_input():
+    """The stream compiles its kernel when the model is built (numba on): the live frames add no
+    signature, so no frame pays a compile; float32, Fortran-ordered and list inputs go through
+    the float64 conversion and give the numbers of the same values given as float64."""
+    from loadcarriage_ros.core import _jit
+    from loadcarriage_ros.core.inverse_dynamics import _id_frame
+    body = BodyModel.default(BODY_MASS)
+    t, st, P, contact, pack = _dynamic_case(N=60)
+    stream = InverseDynamicsStream(body, st.names, transfer="smooth")
+    n_sig = len(_id_frame.signatures) if _jit.ENABLED else 0
+    if _jit.ENABLED:
+        assert n_sig >= 1
+    ref = _one_frame_steps(stream, st, contact, pack)
+    if _jit.ENABLED:
+        assert len(_id_frame.signatures) == n_sig
+    f32 = _one_frame_steps(InverseDynamicsStream(body, transfer="smooth"), st, contact, pack,
+                           lambda a: a.astype(np.float32))
+    f32_as_64 = _one_frame_steps(InverseDynamicsStream(body, transfer="smooth"), st, contact,
+                                 pack, lambda a: a.astype(np.float32).astype(np.float64))
+    fort = _one_frame_steps(InverseDynamicsStream(body, transfer="smooth"), st, contact, pack,
+                            np.asfortranarray)
+    lists = _one_frame_steps(InverseDynamicsStream(body, transfer="smooth"), st, contact, pack,
+                             lambda a: a.tolist())
+    for key in ("joint_moment", "ground_force", "cop", "residual_force", "hs_ratio", "flags"):
+        np.testing.assert_array_equal(np.concatenate([getattr(o, key) for o in f32]),
+                                      np.concatenate([getattr(o, key) for o in f32_as_64]), key)
+        for other in (fort, lists):
+            np.testing.assert_array_equal(np.concatenate([getattr(o, key) for o in other]),
+                                          np.concatenate([getattr(o, key) for o in ref]), key)
+    assert not np.array_equal(np.concatenate([o.joint_moment for o in f32]),
+                              np.concatenate([o.joint_moment for o in ref]))
+
+
 def test_flight_nan_and_bad_contact_frames_are_flagged_not_invented():
     body = BodyModel.default(BODY_MASS)
     t, st, P, contact, pack = _dynamic_case(N=120, pack=False)

@@ -80,10 +80,13 @@ inconsistency instead of vanishing. Non-finite measured values reject the frame 
 
 Model/Data split (docs/design.md "Stages"): ``IDModel`` holds what a stream does not change
 (resolved body, index plan, validated ``IDOptions``; built once, memoised, immutable),
-``IDData`` the per-stream output buffers and the double-support memory (``DsMemory``).
-``IDModel.solve`` runs one frame on plain floats (``_solve_frame``: the same equations and
-rules, subtree sums accumulated leaves-first), the streaming path; ``inverse_dynamics`` runs
-``_id_block``, the vectorised kernel, on N frames. Both are tested equal to 1e-12.
+``IDData`` the per-stream buffer (one float64 array: the double-support memory, the frame's
+counts and outputs, scratch). ``IDModel.solve`` runs one frame through ``_id_frame``, a loop
+kernel compiled by numba (core/_jit.py; plain Python without it) over the model's flat constant
+array and the data buffer: the same equations and rules, subtree sums accumulated leaves-first;
+the streaming path (``InverseDynamicsStream.step`` with N = 1) moves a frame's inputs into it
+and wraps the record in a ``FrameResult``. ``inverse_dynamics`` runs ``_id_block``, the
+vectorised kernel, on N frames. Both are tested equal to 1e-12.
 
 Frames that cannot be solved are rejected: every output of such a frame is NaN and ``flags``
 says why (bit 1: ``states.valid`` False or non-finite kinematics; 2: no foot in stance (flight);
@@ -100,8 +103,11 @@ import functools
 import math
 from dataclasses import dataclass, field
 
+from types import MappingProxyType
+
 import numpy as np
 
+from ._jit import kernel
 from .body import BodyModel, ResolvedBody
 from .constants import G, ID_REJECT_MASK, IDFlag
 from .errors import ConfigError, DataError
@@ -201,27 +207,10 @@ class _Plan:
                   self.subtree_T, self.root_children, self.mass, self.icoef, self.along,
                   self.normal):
             a.setflags(write=False)
-        # the same plan as plain Python numbers, for the scalar one-frame kernel (_solve_frame)
         S = len(names)
         self.S, self.J = S, J
-        self.m_l = rb.mass.tolist()
-        self.ic_l = rb.inertia_coef.tolist()
-        self.al_l = rb.com_along.tolist()
-        self.nr_l = rb.com_normal.tolist()
-        self.jpos_l = tuple((int(self.jseg[k]), int(self.jend[k])) for k in range(J))
-        self.jp_l = tuple(int(x) for x in self.jp)
-        self.jc_l = tuple(int(x) for x in self.jc)
-        self.feet_l = tuple(int(x) for x in self.feet)
-        self.ankle_l = tuple(int(x) for x in self.ankle)
-        # leaves first: (segment, its parent joint, child segments of its child joints)
-        self.post = tuple((s, int(rb.parent_joint[s]),
-                           tuple(int(self.jc[k]) for k in self.child_joints[s]))
-                          for s in rb.order if s != rb.root)
-        self.root_children_l = tuple(int(k) for k in self.root_children)
+        self.shape2, self.shape1 = (1, S, 2), (1, S)
         self.index = {n: i for i, n in enumerate(names)}
-        # joint k's point in the flat list prox + dist (x at the index, y after it)
-        self.jpos_flat = tuple(i for sg, end in self.jpos_l
-                               for i in (2 * S * end + 2 * sg, 2 * S * end + 2 * sg + 1))
         self.joint_names = rb.joint_names
 
 
@@ -295,23 +284,46 @@ class DsMemory:
 class IDModel:
     """Everything about one stream's inverse dynamics that does not change from frame to frame
     (Pinocchio's ``Model``): the body resolved for the present segments, the index plan (numpy
-    arrays for the batch kernel, plain numbers for the one-frame kernel) and the validated
-    options. Built once (``IDModel.build``, memoised), immutable; the per-stream mutable part
-    is an :class:`IDData` (``create_data()``), like Pinocchio's ``model.createData()``.
+    arrays for the batch kernel; one flat float64 array ``K`` for the compiled one-frame kernel
+    ``_id_frame``, layout in ``_pack_model``) and the validated options. Built once
+    (``IDModel.build``, memoised), immutable; the per-stream mutable part is an :class:`IDData`
+    (``create_data()``), like Pinocchio's ``model.createData()``. Construction runs the one-frame
+    kernel once on dummy inputs of the live dtypes and shapes, so numba compiles (or loads its
+    cached machine code) here and not on the first live frame.
     """
 
-    __slots__ = ("body", "names", "rb", "options", "plan", "mg_l")
+    __slots__ = ("body", "names", "rb", "options", "plan", "K", "layout", "n_out", "n_buf")
 
     def __init__(self, body: BodyModel, names, options: IDOptions):
         if not isinstance(options, IDOptions):
             raise ConfigError(f"IDModel: options must be an IDOptions, got {options!r}")
         rb = body.resolve(tuple(names))
+        plan = _Plan(rb)
+        K = _pack_model(plan, options)
+        K.setflags(write=False)
+        J = plan.J
+        o = 10 + 6 * J
+        # the IDResult fields of one frame in the data buffer (offsets from _WS_OUT), with shapes
+        lay = {"ground_force": (0, 4, (1, 2, 2)), "cop": (4, 8, (1, 2, 2)),
+               "ground_moment": (8, 10, (1, 2)), "joint_force": (10, 10 + 2 * J, (1, J, 2)),
+               "joint_moment": (10 + 2 * J, 10 + 3 * J, (1, J)),
+               "joint_position": (10 + 3 * J, 10 + 5 * J, (1, J, 2)),
+               "joint_power": (10 + 5 * J, o, (1, J)), "residual_force": (o, o + 2, (1, 2)),
+               "residual_moment": (o + 2, o + 3, (1,)),
+               "total_ground_force": (o + 3, o + 5, (1, 2)),
+               "total_ground_moment": (o + 5, o + 6, (1,)), "hs_ratio": (o + 6, o + 7, (1,)),
+               "t": (o + 7, o + 8, (1,))}
         object.__setattr__(self, "body", body)
         object.__setattr__(self, "names", rb.names)
         object.__setattr__(self, "rb", rb)
         object.__setattr__(self, "options", options)
-        object.__setattr__(self, "plan", _Plan(rb))
-        object.__setattr__(self, "mg_l", tuple(m * options.g for m in self.plan.m_l))
+        object.__setattr__(self, "plan", plan)
+        object.__setattr__(self, "K", K)
+        object.__setattr__(self, "n_out", o + 8)
+        object.__setattr__(self, "n_buf", _WS_OUT + o + 8)     # ws[:n_buf]: a frame's record
+        object.__setattr__(self, "layout", MappingProxyType(
+            {k: (_WS_OUT + a, _WS_OUT + b, shp) for k, (a, b, shp) in lay.items()}))
+        self.create_data()._warm()
 
     def __setattr__(self, key, value):
         raise AttributeError(f"IDModel is immutable (cannot set {key!r})")
@@ -330,14 +342,16 @@ class IDModel:
 
     def solve(self, data: "IDData", prox, dist, com, acc, omega, alpha, valid: bool,
               stance_r: bool, stance_l: bool, progress: float, leading: int, floor_y: float,
-              pack_force=None, pack_moment: float = 0.0, pack_segment: str = "trunk") -> "IDData":
-        """One frame, plain-float kernel (Pinocchio's ``rnea(model, data, q, v, a, fext)``):
-        prox, dist, com, acc flat sequences (x0, y0, x1, y1, ...) of the S present segments in
-        ``names`` order, omega, alpha (S,) sequences, the frame's contact and the pack wrench
-        (force (fx, fy) at the segment's ``com``, moment about it; None = no pack). Writes every
-        output and the double-support memory into ``data`` and returns it (see IDData)."""
-        _solve_frame(self, data, prox, dist, com, acc, omega, alpha, valid, stance_r, stance_l,
-                     progress, leading, floor_y, pack_force, pack_moment, pack_segment)
+              pack_force=None, pack_moment: float = 0.0, pack_segment: str = "trunk",
+              t: float = math.nan) -> "IDData":
+        """One frame (Pinocchio's ``rnea(model, data, q, v, a, fext)``): prox, dist, com, acc
+        float64 arrays (1, S, 2) of the S present segments in ``names`` order, omega, alpha
+        (1, S), the frame's contact and the pack wrench (force (fx, fy) at the segment's
+        ``com``, moment about it; None = no pack). Runs the compiled kernel ``_id_frame``,
+        which writes every output and the double-support memory into ``data.ws``; returns
+        ``data`` (its fields, or ``data.result()`` for an IDResult)."""
+        _frame_call(self, data, prox, dist, com, acc, omega, alpha, valid, stance_r, stance_l,
+                    progress, leading, floor_y, pack_force, pack_moment, pack_segment, t)
         return data
 
 
@@ -346,88 +360,43 @@ def _build_model(body: BodyModel, names: tuple[str, ...], options: IDOptions) ->
     return IDModel(body, names, options)
 
 
-class IDData:
-    """Per-stream buffers and state of the inverse dynamics (Pinocchio's ``Data``): written in
-    place by ``IDModel.solve`` for one frame, overwritten by the next.
-
-    Outputs (plain floats, flat lists, the IDResult fields of one frame): ground_force [fx_r,
-    fy_r, fx_l, fy_l], cop [x_r, y_r, x_l, y_l], ground_moment [M_r, M_l], joint_force (2J),
-    joint_moment (J), joint_position (2J), joint_power (J), residual_force [x, y],
-    residual_moment, total_ground_force [x, y], total_ground_moment, hs_ratio, flags; the
-    frame's counts (``count_*``). State: ``memory`` (DsMemory), carried to the next frame.
-    """
-
-    __slots__ = ("model", "memory", "ground_force", "cop", "ground_moment", "joint_force",
-                 "joint_moment", "joint_position", "joint_power", "residual_force",
-                 "residual_moment", "total_ground_force", "total_ground_moment", "hs_ratio",
-                 "flags", "clipped", "even", "fallback", "unloaded")
-
-    def __init__(self, model: IDModel, memory: DsMemory | None = None):
-        J = model.plan.J
-        self.model = model
-        self.memory = memory if memory is not None else DsMemory()
-        nan = math.nan
-        self.ground_force = [nan] * 4
-        self.cop = [nan] * 4
-        self.ground_moment = [nan] * 2
-        self.joint_force = [nan] * (2 * J)
-        self.joint_moment = [nan] * J
-        self.joint_position = [nan] * (2 * J)
-        self.joint_power = [nan] * J
-        self.residual_force = [nan] * 2
-        self.residual_moment = nan
-        self.total_ground_force = [nan] * 2
-        self.total_ground_moment = nan
-        self.hs_ratio = nan
-        self.flags = 0
-        self.clipped = self.even = self.fallback = self.unloaded = 0
-
-    def counts(self) -> dict:
-        """The frame's counts, keys as ``IDResult.counts``."""
-        f = self.flags
-        return {"frames": 1, "rejected": 1 if f & REJECT_MASK else 0,
-                "invalid_states": f & 1, "no_stance": (f & 2) >> 1,
-                "bad_contact": (f & 4) >> 2, "bad_pack": (f & 8) >> 3,
-                "clipped_progress": self.clipped, "even_split": self.even,
-                "cop_rule_fallback": self.fallback, "unloaded_stance": self.unloaded}
-
-    def result(self, t: float) -> "IDResult":
-        """A one-frame IDResult (fresh arrays, independent of later frames) from the buffers."""
-        J = self.model.plan.J
-        flat = np.array(self.ground_force + self.cop + self.ground_moment + self.joint_force
-                        + self.joint_moment + self.joint_position + self.joint_power
-                        + self.residual_force + [self.residual_moment]
-                        + self.total_ground_force + [self.total_ground_moment, self.hs_ratio, t])
-        o = 10 + 6 * J
-        return IDResult(
-            flat[o + 7:o + 8], self.model.plan.joint_names, flat[0:4].reshape(1, 2, 2),
-            flat[4:8].reshape(1, 2, 2), flat[8:10].reshape(1, 2),
-            flat[10:10 + 2 * J].reshape(1, J, 2), flat[10 + 2 * J:10 + 3 * J].reshape(1, J),
-            flat[10 + 3 * J:10 + 5 * J].reshape(1, J, 2), flat[10 + 5 * J:o].reshape(1, J),
-            flat[o:o + 2].reshape(1, 2), flat[o + 2:o + 3], flat[o + 3:o + 5].reshape(1, 2),
-            flat[o + 5:o + 6], flat[o + 6:o + 7], np.array([self.flags], dtype=np.int64),
-            self.counts(), tuple(self.memory))
+# ---------------------------------------------------------------- the compiled one-frame kernel
+# Model array K (float64, read-only, built by _pack_model): header slots, then the plan.
+_K_HDR = 16         # S, J, root, foot_r, foot_l, ankle_r, ankle_l, transfer (0 linear, 1 smooth),
+                    # cop_rule (0 cop, 1 moment), unknown_leading (1 split, 0 reject), has_normal,
+                    # number of root children, r_to, g, com tolerance (inf = none), unused
+# Data array ws (float64, IDData.ws): the double-support memory, the frame's counts, the outputs
+# (IDModel.layout), then scratch rows (9 S) used inside the kernel.
+_WS_MEM = 0         # ds (0/1), leading, progress, r_HS, Fx(HS), Fy(HS), M_T(HS)
+_WS_CNT = 7         # flags, clipped, even, fallback, unloaded, COM error (m), worst segment
+_WS_OUT = 16
+_REJECT = int(REJECT_MASK)
 
 
-def _nan_frame(D: IDData) -> None:
-    nan = math.nan
-    for buf in (D.ground_force, D.cop, D.ground_moment, D.joint_force, D.joint_moment,
-                D.joint_position, D.joint_power, D.residual_force, D.total_ground_force):
-        for i in range(len(buf)):
-            buf[i] = nan
-    D.residual_moment = D.total_ground_moment = D.hs_ratio = nan
+def _pack_model(pl: "_Plan", o: IDOptions) -> np.ndarray:
+    """The flat float64 model array of the one-frame kernel (layout: ``_K_HDR`` and
+    ``_id_frame``); indices are stored as floats (exact for these small integers)."""
+    S, J = pl.S, pl.J
+    post = [(s, int(pl.rb.parent_joint[s])) for s in pl.rb.order if s != pl.root]
+    kptr, kids = [0], []
+    for s in range(S):
+        kids.extend(int(pl.jc[k]) for k in pl.child_joints[s])
+        kptr.append(len(kids))
+    head = [S, J, pl.root, pl.feet[0], pl.feet[1], pl.ankle[0], pl.ankle[1],
+            0 if o.transfer == "linear" else 1, 0 if o.cop_rule == "cop" else 1,
+            1 if o.unknown_leading == "split" else 0, 1 if pl.has_normal else 0,
+            len(pl.root_children), o.r_to, o.g,
+            math.inf if o.com_tolerance is None else o.com_tolerance, 0.0]
+    return np.ascontiguousarray(np.concatenate([
+        np.array(head, float), pl.jseg, pl.jend, pl.jp, pl.jc, [q[0] for q in post],
+        [q[1] for q in post], kptr, kids, pl.root_children, pl.mass, pl.mass * o.g, pl.icoef,
+        pl.along, pl.normal]).astype(np.float64))
 
 
-def _all_finite(*seqs) -> bool:
-    for s in seqs:
-        for v in s:
-            if not math.isfinite(v):
-                return False
-    return True
-
-
-def _div(a: float, b: float) -> float:
-    """a / b with IEEE semantics (inf or NaN for b = 0, as numpy gives)."""
+@kernel
+def _div(a, b):
+    """a / b with IEEE semantics (inf or NaN for b = 0, as numpy gives; numba's default
+    error model would raise ZeroDivisionError)."""
     if b != 0.0:
         return a / b
     if a != a or a == 0.0:
@@ -435,250 +404,515 @@ def _div(a: float, b: float) -> float:
     return math.copysign(math.inf, a) * math.copysign(1.0, b)
 
 
-def _solve_frame(M: IDModel, D: IDData, prox, dist, com, acc, om, al, valid, st_r, st_l, prog,
-                 lead, floor_y, Fp, Mp, pseg) -> None:
-    """The equations of ``_inverse_dynamics`` (eqs 3a, 3b, the transfer rules, 1a, 1b) for one
-    frame on plain floats: same flags, same rules, same numbers to rounding (tested to 1e-12
-    against the batch kernel). Subtree sums are accumulated leaves-first (the recursion's
-    order) instead of the batch's matrix product."""
-    pl = M.plan
-    opt = M.options
-    S = pl.S
+@kernel
+def _id_frame(K, ws, prox, dist, com, acc, om, al, n, valid, st_r, st_l, prog, lead, floor_y,
+              has_pack, fpx, fpy, mp, ti, t):
+    """Row ``n`` of the states (prox, dist, com, acc (N, S, 2), om, al (N, S)) with its contact
+    (stance flags, double-support progress, leading foot), floor height and pack wrench (force
+    at segment ``ti``'s COM, moment about it): the equations of ``_id_block`` (eqs 3a, 3b, the
+    transfer rules, 1a, 1b) for one frame, with the same flags and rules, the subtree sums
+    accumulated leaves-first (the recursion's order) instead of the batch's matrix product
+    (equal to 1e-12, tested). Reads and updates the double-support memory in ``ws`` and writes
+    the outputs there (IDModel.layout). Returns 0, or 1 when a COM lies farther than the
+    tolerance from its axis point (the error and the segment are in ws[_WS_CNT + 5 : + 7])."""
+    S = int(K[0])
+    J = int(K[1])
+    rt = int(K[2])
+    o_jseg = _K_HDR
+    o_jend = o_jseg + J
+    o_jp = o_jend + J
+    o_jc = o_jp + J
+    o_ps = o_jc + J
+    o_pj = o_ps + S - 1
+    o_kp = o_pj + S - 1
+    o_kid = o_kp + S + 1
+    o_rc = o_kid + int(K[o_kp + S])
+    o_m = o_rc + int(K[11])
+    o_mg = o_m + S
+    o_ic = o_mg + S
+    o_al = o_ic + S
+    o_nr = o_al + S
+    GF = _WS_OUT
+    CP = GF + 4
+    GM = GF + 8
+    JF = GF + 10
+    JM = JF + 2 * J
+    JP = JM + J
+    PW = JP + 2 * J
+    RS = PW + J                       # residual force (2), moment, total force (2), moment,
+    NOUT = RS + 8 - _WS_OUT           # hs_ratio, t
+    Wx = _WS_OUT + NOUT
+    Wy = Wx + S
+    H = Wy + S
+    Cx = H + S
+    Cy = Cx + S
+    Iz = Cy + S
+    Xx = Iz + S
+    Xy = Xx + S
+    Y = Xy + S
+    nan = math.nan
+    ws[RS + 7] = t
     # ---- flags (as the batch kernel)
+    fin = True
+    for s in range(S):
+        if not (math.isfinite(prox[n, s, 0]) and math.isfinite(prox[n, s, 1])
+                and math.isfinite(dist[n, s, 0]) and math.isfinite(dist[n, s, 1])
+                and math.isfinite(com[n, s, 0]) and math.isfinite(com[n, s, 1])
+                and math.isfinite(acc[n, s, 0]) and math.isfinite(acc[n, s, 1])
+                and math.isfinite(om[n, s]) and math.isfinite(al[n, s])):
+            fin = False
+            break
     flags = 0
-    fin = math.isfinite(sum(prox) + sum(dist) + sum(com) + sum(acc) + sum(om) + sum(al))
-    if not fin:     # a non-finite sum may hide only non-finite values, or finite ones that overflow
-        fin = _all_finite(prox, dist, com, acc, om, al)
     if not (valid and fin):
         flags |= 1
-    st_r, st_l = bool(st_r), bool(st_l)
-    lead = int(lead)
-    prog = float(prog)
-    nst = st_r + st_l
+    nst = (1 if st_r else 0) + (1 if st_l else 0)
     if nst == 0:
         flags |= 2
     ds = nst == 2
     single = nst == 1
     lead_known = lead == 0 or lead == 1
-    even = ds and lead == -1 and opt.unknown_leading == "split"
+    even = ds and lead == -1 and K[9] != 0.0
     if ((ds and not lead_known and not even) or (ds and lead_known and not math.isfinite(prog))
             or (single and lead != -1)):
         flags |= 4
     if even:
         flags |= 16
-    ti = -1
-    if Fp is not None:
-        ti = pl.index.get(pseg, -1)
-        if ti < 0:
-            raise DataError(f"inverse_dynamics: pack wrench acts on {pseg!r}, which is not "
-                            f"a present segment ({M.names})")
-        fpx, fpy = float(Fp[0]), float(Fp[1])
-        Mp = float(Mp)
-        if not (math.isfinite(fpx) and math.isfinite(fpy) and math.isfinite(Mp)):
-            flags |= 8
-    ok = (flags & REJECT_MASK) == 0
-    D.flags = flags
-    D.clipped = D.even = D.fallback = D.unloaded = 0
+    if has_pack and not (math.isfinite(fpx) and math.isfinite(fpy) and math.isfinite(mp)):
+        flags |= 8
+    ok = (flags & _REJECT) == 0
+    c0 = _WS_CNT
+    ws[c0] = flags
+    ws[c0 + 1] = 0.0
+    ws[c0 + 2] = 0.0
+    ws[c0 + 3] = 0.0
+    ws[c0 + 4] = 0.0
     p = prog if ds else 0.0
     p = 0.0 if p < 0.0 else (1.0 if p > 1.0 else p)
     dsv = ds and ok and lead_known
-    mem = D.memory
     if not ok:
-        _nan_frame(D)
-        D.memory = DsMemory(False, lead, p, (math.nan,) * 4)
-        return
+        for i in range(_WS_OUT, _WS_OUT + NOUT - 1):
+            ws[i] = nan
+        ws[_WS_MEM] = 0.0
+        ws[_WS_MEM + 1] = lead
+        ws[_WS_MEM + 2] = p
+        for i in range(3, 7):
+            ws[_WS_MEM + i] = nan
+        return 0
     if ds and (prog < 0.0 or prog > 1.0):
-        D.clipped = 1
-    D.even = 1 if even else 0
-    # ---- per segment: W = m (a - g), H = I alpha + c x W (about the origin), COM check
-    tol = opt.com_tolerance
-    g = opt.g
-    Fgx = Fgy = Mg = 0.0
-    werr, worst = -1.0, 0
-    Wx, Wy, H, Cx, Cy, I = [], [], [], [], [], []
-    if not pl.has_normal:
-        awx, awy, ah, ai = Wx.append, Wy.append, H.append, I.append
-        lim = math.inf if tol is None else tol
-        nlim = -lim
-        bad_com = False
-        for px, py, qx, qy, cx, cy, ax, ay, a_s, m, mg, ic, f in zip(
-                prox[0::2], prox[1::2], dist[0::2], dist[1::2], com[0::2], com[1::2],
-                acc[0::2], acc[1::2], al, pl.m_l, M.mg_l, pl.ic_l, pl.al_l):
-            dx = qx - px
-            dy = qy - py
-            if not (nlim <= cx - (px + f * dx) <= lim and nlim <= cy - (py + f * dy) <= lim):
-                bad_com = True
-            Is = ic * (dx * dx + dy * dy)
-            wx = m * ax
-            wy = m * ay + mg
-            h = Is * a_s + (cx * wy - cy * wx)
-            awx(wx)
-            awy(wy)
-            ah(h)
-            ai(Is)
-            Fgx += wx
-            Fgy += wy
-            Mg += h
-        Cx, Cy = com[0::2], com[1::2]
-        if bad_com:                      # the worst segment, for the message
-            for s in range(S):
-                f = pl.al_l[s]
-                e = max(abs(com[2 * s] - (prox[2 * s] + f * (dist[2 * s] - prox[2 * s]))),
-                        abs(com[2 * s + 1] - (prox[2 * s + 1]
-                                              + f * (dist[2 * s + 1] - prox[2 * s + 1]))))
-                if e > werr:
-                    werr, worst = e, s
-    else:       # a lumped COM off its segment's axis: c = com + n L e_n, moved rigidly
-        for s, (px, py, qx, qy, cx, cy, ax, ay, a_s, w, m, ic, f, n) in enumerate(zip(
-                prox[0::2], prox[1::2], dist[0::2], dist[1::2], com[0::2], com[1::2],
-                acc[0::2], acc[1::2], al, om, pl.m_l, pl.ic_l, pl.al_l, pl.nr_l)):
-            dx = qx - px
-            dy = qy - py
-            e = max(abs(cx - (px + f * dx)), abs(cy - (py + f * dy)))
-            if e > werr:
-                werr, worst = e, s
-            if n != 0.0:
-                rx, ry = -n * dy, n * dx
-                cx, cy = cx + rx, cy + ry
-                w2 = w * w
-                ax, ay = ax + a_s * -ry - w2 * rx, ay + a_s * rx - w2 * ry
-            Is = ic * (dx * dx + dy * dy)
-            wx = m * ax
-            wy = m * ay + m * g
-            h = Is * a_s + (cx * wy - cy * wx)
-            Wx.append(wx)
-            Wy.append(wy)
-            H.append(h)
-            Cx.append(cx)
-            Cy.append(cy)
-            I.append(Is)
-            Fgx += wx
-            Fgy += wy
-            Mg += h
-    if tol is not None and werr > tol:
-        raise DataError(
-            f"inverse_dynamics: states.com of {M.names[worst]!r} is {werr:.4g} m from "
-            f"proximal + {pl.al_l[worst]:.4f} (distal - proximal); compute the COMs with "
-            f"body.com_fractions(states.names)")
-    if ti >= 0:
-        Mp_O = Mp + (com[2 * ti] * fpy - com[2 * ti + 1] * fpx)
+        ws[c0 + 1] = 1.0
+    if even:
+        ws[c0 + 2] = 1.0
+    # ---- per segment: W = m (a - g), H = I alpha + c x W (about the origin), COM check;
+    # a lumped COM off its segment's axis (K normal != 0): c = com + n L e_n, moved rigidly
+    Fgx = 0.0
+    Fgy = 0.0
+    Mg = 0.0
+    werr = -1.0
+    worst = 0
+    for s in range(S):
+        px = prox[n, s, 0]
+        py = prox[n, s, 1]
+        dx = dist[n, s, 0] - px
+        dy = dist[n, s, 1] - py
+        cx = com[n, s, 0]
+        cy = com[n, s, 1]
+        ax = acc[n, s, 0]
+        ay = acc[n, s, 1]
+        a_s = al[n, s]
+        f = K[o_al + s]
+        e = max(abs(cx - (px + f * dx)), abs(cy - (py + f * dy)))
+        if e > werr:
+            werr = e
+            worst = s
+        nr = K[o_nr + s]
+        if nr != 0.0:
+            rx = -nr * dy
+            ry = nr * dx
+            cx = cx + rx
+            cy = cy + ry
+            w2 = om[n, s] * om[n, s]
+            ax, ay = ax + a_s * -ry - w2 * rx, ay + a_s * rx - w2 * ry
+        Is = K[o_ic + s] * (dx * dx + dy * dy)
+        m = K[o_m + s]
+        wx = m * ax
+        wy = m * ay + K[o_mg + s]
+        h = Is * a_s + (cx * wy - cy * wx)
+        ws[Wx + s] = wx
+        ws[Wy + s] = wy
+        ws[H + s] = h
+        ws[Cx + s] = cx
+        ws[Cy + s] = cy
+        ws[Iz + s] = Is
+        Fgx += wx
+        Fgy += wy
+        Mg += h
+    if werr > K[14]:
+        ws[c0 + 5] = werr
+        ws[c0 + 6] = worst
+        return 1
+    Mp_O = 0.0
+    if has_pack:
+        Mp_O = mp + (com[n, ti, 0] * fpy - com[n, ti, 1] * fpx)
         Fgx -= fpx
         Fgy -= fpy
         Mg -= Mp_O
     # ---- joint positions, ankles
-    pd = prox + dist
-    JP_ = D.joint_position
-    JP_[:] = [pd[i] for i in pl.jpos_flat]
-    ka, kb = pl.ankle_l
-    ank = ((JP_[2 * ka], JP_[2 * ka + 1]), (JP_[2 * kb], JP_[2 * kb + 1]))
+    for k in range(J):
+        sg = int(K[o_jseg + k])
+        if K[o_jend + k] == 1.0:
+            ws[JP + 2 * k] = dist[n, sg, 0]
+            ws[JP + 2 * k + 1] = dist[n, sg, 1]
+        else:
+            ws[JP + 2 * k] = prox[n, sg, 0]
+            ws[JP + 2 * k + 1] = prox[n, sg, 1]
+    a0 = JP + 2 * int(K[5])
+    a1 = JP + 2 * int(K[6])
+    a0x = ws[a0]
+    a0y = ws[a0 + 1]
+    a1x = ws[a1]
+    a1y = ws[a1 + 1]
     # ---- split between the feet
-    GF = D.ground_force
-    GM = D.ground_moment
-    B_known = False
     if dsv:
         li = lead
         tr = 1 - li
-        atx, aty = ank[tr]
-        vals = (_div(Fgx, Fgy), Fgx, Fgy, Mg - (atx * Fgy - aty * Fgx))
-        cont = mem.ds and mem.leading == li and mem.progress <= p
-        v0 = mem.values if cont else vals
-        D.memory = DsMemory(True, li, p, tuple(float(x) for x in v0))
-        D.hs_ratio = v0[0]
-        gf = [0.0, 0.0, 0.0, 0.0]
-        if opt.transfer == "linear":
-            s_lead = p
-            gf[2 * li + 1] = s_lead * Fgy
-            gf[2 * tr + 1] = (1.0 - s_lead) * Fgy
-            r = (1.0 - p) * v0[0] + p * opt.r_to
-            fx_trail = r * gf[2 * tr + 1]
-        else:
+        atx = a1x if tr == 1 else a0x
+        aty = a1y if tr == 1 else a0y
+        if ws[_WS_MEM] != 0.0 and int(ws[_WS_MEM + 1]) == li and ws[_WS_MEM + 2] <= p:
+            v0 = ws[_WS_MEM + 3]
+            v1 = ws[_WS_MEM + 4]
+            v2 = ws[_WS_MEM + 5]
+            v3 = ws[_WS_MEM + 6]
+        else:                       # a new episode: the totals at its heel strike
+            v0 = _div(Fgx, Fgy)
+            v1 = Fgx
+            v2 = Fgy
+            v3 = Mg - (atx * Fgy - aty * Fgx)
+        ws[_WS_MEM] = 1.0
+        ws[_WS_MEM + 1] = li
+        ws[_WS_MEM + 2] = p
+        ws[_WS_MEM + 3] = v0
+        ws[_WS_MEM + 4] = v1
+        ws[_WS_MEM + 5] = v2
+        ws[_WS_MEM + 6] = v3
+        hs = v0
+        fT = 0.0
+        if K[7] == 0.0:                                         # linear (Ren 2005)
+            ws[GF + 2 * li + 1] = p * Fgy
+            ws[GF + 2 * tr + 1] = (1.0 - p) * Fgy
+            r = (1.0 - p) * v0 + p * K[12]
+            fx_trail = r * ws[GF + 2 * tr + 1]
+        else:                                                   # smooth (Ren 2008)
             fT = math.exp(-(2.0 * p) ** 3)
-            fy_trail = v0[2] * fT
-            gf[2 * tr + 1] = fy_trail
-            gf[2 * li + 1] = Fgy - fy_trail
-            fx_trail = v0[1] * (STA_K1 * math.exp(-(2.0 * p - 2.0 / 3.0) ** 2) - 2.0 * STA_K2 * p)
-        gf[2 * tr] = fx_trail
-        gf[2 * li] = Fgx - fx_trail
-        GF[0], GF[1], GF[2], GF[3] = gf
-        B = Mg - ((ank[0][0] * GF[1] - ank[0][1] * GF[0]) + (ank[1][0] * GF[3] - ank[1][1] * GF[2]))
-        gm = [0.0, 0.0]
-        gm[li] = p * B
-        gm[tr] = (1.0 - p) * B
-        if opt.transfer == "smooth":
-            m_trail = v0[3] * fT
-            gm[tr] = m_trail
-            gm[li] = B - m_trail
-        elif opt.cop_rule == "cop":
-            fyl, fyt = GF[2 * li + 1], GF[2 * tr + 1]
+            fy_trail = v2 * fT
+            ws[GF + 2 * tr + 1] = fy_trail
+            ws[GF + 2 * li + 1] = Fgy - fy_trail
+            fx_trail = v1 * (STA_K1 * math.exp(-(2.0 * p - 2.0 / 3.0) ** 2) - 2.0 * STA_K2 * p)
+        ws[GF + 2 * tr] = fx_trail
+        ws[GF + 2 * li] = Fgx - fx_trail
+        B = Mg - ((a0x * ws[GF + 1] - a0y * ws[GF]) + (a1x * ws[GF + 3] - a1y * ws[GF + 2]))
+        gm_l = p * B                                            # cop_rule="moment"
+        gm_t = (1.0 - p) * B
+        if K[7] != 0.0:
+            m_trail = v3 * fT
+            gm_t = m_trail
+            gm_l = B - m_trail
+        elif K[8] == 0.0:                                       # cop_rule="cop"
+            fyl = ws[GF + 2 * li + 1]
+            fyt = ws[GF + 2 * tr + 1]
             den = p * fyl + (1.0 - p) * fyt
             if den > 0:
                 Ssum = B / den
-                gm[li] = p * Ssum * fyl
-                gm[tr] = (1.0 - p) * Ssum * fyt
-            elif opt.transfer == "linear":
-                D.fallback = 1
-        GM[0], GM[1] = gm
-        B_known = True
+                gm_l = p * Ssum * fyl
+                gm_t = (1.0 - p) * Ssum * fyt
+            else:                       # no vertical load: the moment split, counted
+                ws[c0 + 3] = 1.0
+        ws[GM + li] = gm_l
+        ws[GM + tr] = gm_t
     else:
-        D.memory = DsMemory(False, lead, p, (math.nan,) * 4)
-        D.hs_ratio = math.nan
+        ws[_WS_MEM] = 0.0
+        ws[_WS_MEM + 1] = lead
+        ws[_WS_MEM + 2] = p
+        for i in range(3, 7):
+            ws[_WS_MEM + i] = nan
+        hs = nan
         if even:
-            sr = sl = 0.5
+            sr = 0.5
+            sl = 0.5
+        elif single:
+            sr = 1.0 if st_r else 0.0
+            sl = 1.0 if st_l else 0.0
         else:
-            sr, sl = (float(st_r), float(st_l)) if single else (0.0, 0.0)
-        GF[0], GF[1], GF[2], GF[3] = sr * Fgx, sr * Fgy, sl * Fgx, sl * Fgy
-    if not B_known:
-        B = Mg - ((ank[0][0] * GF[1] - ank[0][1] * GF[0]) + (ank[1][0] * GF[3] - ank[1][1] * GF[2]))
-        GM[0], GM[1] = sr * B, sl * B
+            sr = 0.0
+            sl = 0.0
+        ws[GF] = sr * Fgx
+        ws[GF + 1] = sr * Fgy
+        ws[GF + 2] = sl * Fgx
+        ws[GF + 3] = sl * Fgy
+        B = Mg - ((a0x * ws[GF + 1] - a0y * ws[GF]) + (a1x * ws[GF + 3] - a1y * ws[GF + 2]))
+        ws[GM] = sr * B
+        ws[GM + 1] = sl * B
     # ---- centre of pressure
-    CP = D.cop
-    for f in (0, 1):
-        fy = GF[2 * f + 1]
+    for f in range(2):
+        fy = ws[GF + 2 * f + 1]
         if fy > 0:
-            CP[2 * f] = ank[f][0] + (GM[f] + (floor_y - ank[f][1]) * GF[2 * f]) / fy
-            CP[2 * f + 1] = floor_y
+            ax_ = a0x if f == 0 else a1x
+            ay_ = a0y if f == 0 else a1y
+            ws[CP + 2 * f] = ax_ + (ws[GM + f] + (floor_y - ay_) * ws[GF + 2 * f]) / fy
+            ws[CP + 2 * f + 1] = floor_y
         else:
-            CP[2 * f] = CP[2 * f + 1] = math.nan
+            ws[CP + 2 * f] = nan
+            ws[CP + 2 * f + 1] = nan
     # ---- external loads -> X = W - F_ext, Y = H - M_ext,O per segment
-    Xx, Xy, Y = Wx[:], Wy[:], H[:]
-    for f, sg in enumerate(pl.feet_l):
-        gx, gy = GF[2 * f], GF[2 * f + 1]
-        Xx[sg] -= gx
-        Xy[sg] -= gy
-        Y[sg] -= GM[f] + (ank[f][0] * gy - ank[f][1] * gx)
-    if ti >= 0:
-        Xx[ti] -= fpx
-        Xy[ti] -= fpy
-        Y[ti] -= Mp_O
-    rt = pl.root
-    rfx, rfy, ext_m = Xx[rt], Xy[rt], H[rt] - Y[rt]     # the root's own X, and M_ext,O
-    ext_fx, ext_fy = Wx[rt] - rfx, Wy[rt] - rfy
+    for s in range(S):
+        ws[Xx + s] = ws[Wx + s]
+        ws[Xy + s] = ws[Wy + s]
+        ws[Y + s] = ws[H + s]
+    for f in range(2):
+        sg = int(K[3 + f])
+        gx = ws[GF + 2 * f]
+        gy = ws[GF + 2 * f + 1]
+        ax_ = a0x if f == 0 else a1x
+        ay_ = a0y if f == 0 else a1y
+        ws[Xx + sg] -= gx
+        ws[Xy + sg] -= gy
+        ws[Y + sg] -= ws[GM + f] + (ax_ * gy - ay_ * gx)
+    if has_pack:
+        ws[Xx + ti] -= fpx
+        ws[Xy + ti] -= fpy
+        ws[Y + ti] -= Mp_O
+    rfx = ws[Xx + rt]                       # the root's own X, and M_ext,O
+    rfy = ws[Xy + rt]
+    ext_m = ws[H + rt] - ws[Y + rt]
+    ext_fx = ws[Wx + rt] - rfx
+    ext_fy = ws[Wy + rt] - rfy
     # ---- joint loads (1a, 1b): subtree sums, leaves first
-    JF, JM = D.joint_force, D.joint_moment
-    for s, j, kids in pl.post:
-        fx, fy, y = Xx[s], Xy[s], Y[s]
-        for c in kids:
-            fx += Xx[c]
-            fy += Xy[c]
-            y += Y[c]
-        Xx[s], Xy[s], Y[s] = fx, fy, y      # now the subtree sums of s
-        JF[2 * j] = fx
-        JF[2 * j + 1] = fy
-        JM[j] = y - (JP_[2 * j] * fy - JP_[2 * j + 1] * fx)
+    for q in range(S - 1):
+        s = int(K[o_ps + q])
+        j = int(K[o_pj + q])
+        fx = ws[Xx + s]
+        fy = ws[Xy + s]
+        y = ws[Y + s]
+        for kk in range(int(K[o_kp + s]), int(K[o_kp + s + 1])):
+            c = int(K[o_kid + kk])
+            fx += ws[Xx + c]
+            fy += ws[Xy + c]
+            y += ws[Y + c]
+        ws[Xx + s] = fx                     # now the subtree sums of s
+        ws[Xy + s] = fy
+        ws[Y + s] = y
+        ws[JF + 2 * j] = fx
+        ws[JF + 2 * j + 1] = fy
+        ws[JM + j] = y - (ws[JP + 2 * j] * fy - ws[JP + 2 * j + 1] * fx)
     # ---- root residual (pelvis): its own (1a)/(1b) with its child joints' loads
-    crx, cry = Cx[rt], Cy[rt]
-    rm = I[rt] * al[rt] - (ext_m - (crx * ext_fy - cry * ext_fx))
-    for k in pl.root_children_l:
-        jfx, jfy = JF[2 * k], JF[2 * k + 1]
+    crx = ws[Cx + rt]
+    cry = ws[Cy + rt]
+    rm = ws[Iz + rt] * al[n, rt] - (ext_m - (crx * ext_fy - cry * ext_fx))
+    for q in range(int(K[11])):
+        k = int(K[o_rc + q])
+        jfx = ws[JF + 2 * k]
+        jfy = ws[JF + 2 * k + 1]
         rfx += jfx
         rfy += jfy
-        rm += JM[k] + ((JP_[2 * k] - crx) * jfy - (JP_[2 * k + 1] - cry) * jfx)
-    D.residual_force[0], D.residual_force[1], D.residual_moment = rfx, rfy, rm
-    D.joint_power[:] = [jm * (om[c] - om[p]) for jm, c, p in zip(JM, pl.jc_l, pl.jp_l)]
-    D.total_ground_force[0], D.total_ground_force[1] = Fgx, Fgy
-    D.total_ground_moment = Mg + floor_y * Fgx
+        rm += ws[JM + k] + ((ws[JP + 2 * k] - crx) * jfy - (ws[JP + 2 * k + 1] - cry) * jfx)
+    for k in range(J):
+        ws[PW + k] = ws[JM + k] * (om[n, int(K[o_jc + k])] - om[n, int(K[o_jp + k])])
+    ws[RS] = rfx
+    ws[RS + 1] = rfy
+    ws[RS + 2] = rm
+    ws[RS + 3] = Fgx
+    ws[RS + 4] = Fgy
+    ws[RS + 5] = Mg + floor_y * Fgx
+    ws[RS + 6] = hs
     if Fgy <= 0:
-        D.unloaded = 1
+        ws[c0 + 4] = 1.0
+    return 0
+
+
+_F8 = np.dtype(np.float64)
+
+
+def _f8(a) -> np.ndarray:
+    """``a`` as a C-contiguous float64 array (itself when it already is one)."""
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def _shape_error(model: IDModel, prox, dist, com, acc, om, al) -> DataError:
+    S = model.plan.S
+    for key, arr, shp in (("proximal", prox, (1, S, 2)), ("distal", dist, (1, S, 2)),
+                          ("com", com, (1, S, 2)), ("com_acc", acc, (1, S, 2)),
+                          ("omega", om, (1, S)), ("alpha", al, (1, S))):
+        if np.shape(arr) != shp:
+            return DataError(f"inverse_dynamics: states.{key} has shape {np.shape(arr)}, "
+                             f"expected {shp}")
+    return DataError("inverse_dynamics: states arrays are not numeric")
+
+
+def _frame_call(M: IDModel, D: "IDData", prox, dist, com, acc, om, al, valid, st_r, st_l, prog,
+                lead, floor_y, Fp, Mp, pseg, t) -> None:
+    """Check one frame's inputs (shapes, dtypes: converted to float64 when they differ), run
+    ``_id_frame`` on row 0, raise the COM-placement DataError it reports."""
+    shp2 = M.plan.shape2
+    shp1 = M.plan.shape1
+    if not (type(prox) is type(dist) is type(com) is type(acc) is type(om) is type(al)
+            is np.ndarray and prox.dtype is dist.dtype is com.dtype is acc.dtype is om.dtype
+            is al.dtype is _F8):
+        try:
+            prox, dist, com, acc, om, al = (_f8(a) for a in (prox, dist, com, acc, om, al))
+        except (TypeError, ValueError):
+            raise _shape_error(M, prox, dist, com, acc, om, al) from None
+    if not (prox.shape == dist.shape == com.shape == acc.shape == shp2
+            and om.shape == al.shape == shp1):
+        raise _shape_error(M, prox, dist, com, acc, om, al)
+    if not (prox.flags.c_contiguous and dist.flags.c_contiguous and com.flags.c_contiguous
+            and acc.flags.c_contiguous and om.flags.c_contiguous and al.flags.c_contiguous):
+        prox, dist, com, acc, om, al = (_f8(a) for a in (prox, dist, com, acc, om, al))
+    if Fp is None:
+        has_pack, fpx, fpy, mp, ti = False, 0.0, 0.0, 0.0, -1
+    else:
+        ti = M.plan.index.get(pseg, -1)
+        if ti < 0:
+            raise DataError(f"inverse_dynamics: pack wrench acts on {pseg!r}, which is not "
+                            f"a present segment ({M.names})")
+        has_pack, fpx, fpy, mp = True, float(Fp[0]), float(Fp[1]), float(Mp)
+    if _id_frame(M.K, D.ws, prox, dist, com, acc, om, al, 0, bool(valid), bool(st_r),
+                 bool(st_l), float(prog), int(lead), float(floor_y), has_pack, fpx, fpy, mp,
+                 ti, float(t)):
+        c = D.ws[_WS_CNT + 5:_WS_CNT + 7]
+        worst = int(c[1])
+        raise DataError(
+            f"inverse_dynamics: states.com of {M.names[worst]!r} is {c[0]:.4g} m from "
+            f"proximal + {M.plan.along[worst]:.4f} (distal - proximal); compute the COMs with "
+            f"body.com_fractions(states.names)")
+
+
+class _FrameField:
+    """A field of a one-frame IDResult made on first access from the frame's own copy of the
+    data buffer (a view of it for the arrays), then kept in the instance (a non-data
+    descriptor: later reads are plain attribute reads)."""
+
+    def __init__(self, name: str, make):
+        self.name = name
+        self.make = make
+
+    def __get__(self, obj, cls=None):
+        if obj is None:
+            return self
+        v = self.make(obj, self.name)
+        obj.__dict__[self.name] = v
+        return v
+
+
+def _frame_view(r: "FrameResult", name: str) -> np.ndarray:
+    a, b, shp = r._layout[name]
+    return r._flat[a:b].reshape(shp)
+
+
+def _frame_memory(r: "FrameResult", name: str) -> tuple:
+    f = r._flat[_WS_MEM:_WS_MEM + 7].tolist()
+    return (bool(f[0]), int(f[1]), f[2], tuple(f[3:7]))
+
+
+class FrameResult(IDResult):
+    """The IDResult of one frame (N = 1) from the one-frame kernel: it holds a copy of the
+    frame's data buffer (one allocation per frame, independent of later frames) and makes each
+    field when first read (the arrays as views of that copy); fields, ``counts`` and
+    ``ds_memory`` are those of IDResult."""
+
+    def __init__(self, flat: np.ndarray, model: IDModel):
+        self._flat = flat
+        self._layout = model.layout
+        self.joint_names = model.plan.joint_names
+
+
+for _k in ("ground_force", "cop", "ground_moment", "joint_force", "joint_moment",
+           "joint_position", "joint_power", "residual_force", "residual_moment",
+           "total_ground_force", "total_ground_moment", "hs_ratio", "t"):
+    setattr(FrameResult, _k, _FrameField(_k, _frame_view))
+FrameResult.flags = _FrameField(
+    "flags", lambda r, _: np.array([int(r._flat[_WS_CNT])], dtype=np.int64))
+FrameResult.counts = _FrameField("counts", lambda r, _: _counts(r._flat))
+FrameResult.ds_memory = _FrameField("ds_memory", _frame_memory)
+del _k
+
+
+def _counts(ws) -> dict:
+    """The counts of the frame in a data buffer, keys as ``IDResult.counts``."""
+    c = _WS_CNT
+    f = int(ws[c])
+    return {"frames": 1, "rejected": 1 if f & REJECT_MASK else 0,
+            "invalid_states": f & 1, "no_stance": (f & 2) >> 1,
+            "bad_contact": (f & 4) >> 2, "bad_pack": (f & 8) >> 3,
+            "clipped_progress": int(ws[c + 1]), "even_split": int(ws[c + 2]),
+            "cop_rule_fallback": int(ws[c + 3]), "unloaded_stance": int(ws[c + 4])}
+
+
+class IDData:
+    """Per-stream buffers and state of the inverse dynamics (Pinocchio's ``Data``): one float64
+    array ``ws`` written in place by the kernel for one frame, overwritten by the next
+    (layout: ``_WS_MEM``, ``_WS_CNT``, ``IDModel.layout``, scratch).
+
+    Read-outs (plain floats and lists of the last frame, the IDResult fields of one frame):
+    ground_force [fx_r, fy_r, fx_l, fy_l], cop [x_r, y_r, x_l, y_l], ground_moment [M_r, M_l],
+    joint_force (2J), joint_moment (J), joint_position (2J), joint_power (J), residual_force
+    [x, y], residual_moment, total_ground_force [x, y], total_ground_moment, hs_ratio, flags,
+    ``counts()``; ``result()`` an IDResult. State: ``memory`` (DsMemory), carried to the next
+    frame.
+    """
+
+    __slots__ = ("model", "ws")
+
+    def __init__(self, model: IDModel, memory: DsMemory | None = None):
+        self.model = model
+        self.ws = np.full(_WS_OUT + model.n_out + 9 * model.plan.S, math.nan)
+        self.ws[_WS_CNT:_WS_OUT] = 0.0
+        self.memory = memory if memory is not None else DsMemory()
+
+    def _warm(self) -> None:
+        """Run the kernel once on a dummy frame (compiles it, or loads numba's cache)."""
+        S = self.model.plan.S
+        z2, z1 = np.zeros((1, S, 2)), np.zeros((1, S))
+        _id_frame(self.model.K, self.ws, z2, z2, z2, z2, z1, z1, 0, False, True, True, 0.5, 0,
+                  0.0, True, 0.0, 0.0, 0.0, 0, 0.0)
+
+    @property
+    def memory(self) -> DsMemory:
+        m = self.ws[_WS_MEM:_WS_MEM + 7].tolist()
+        return DsMemory(bool(m[0]), int(m[1]), m[2], tuple(m[3:7]))
+
+    @memory.setter
+    def memory(self, value) -> None:
+        d, ld, pp, v = DsMemory.of(value)
+        self.ws[_WS_MEM:_WS_MEM + 7] = (1.0 if d else 0.0, ld, pp, *v)
+
+    def _field(self, name: str) -> list:
+        a, b, _ = self.model.layout[name]
+        return self.ws[a:b].tolist()
+
+    ground_force = property(lambda self: self._field("ground_force"))
+    cop = property(lambda self: self._field("cop"))
+    ground_moment = property(lambda self: self._field("ground_moment"))
+    joint_force = property(lambda self: self._field("joint_force"))
+    joint_moment = property(lambda self: self._field("joint_moment"))
+    joint_position = property(lambda self: self._field("joint_position"))
+    joint_power = property(lambda self: self._field("joint_power"))
+    residual_force = property(lambda self: self._field("residual_force"))
+    residual_moment = property(lambda self: self._field("residual_moment")[0])
+    total_ground_force = property(lambda self: self._field("total_ground_force"))
+    total_ground_moment = property(lambda self: self._field("total_ground_moment")[0])
+    hs_ratio = property(lambda self: self._field("hs_ratio")[0])
+    flags = property(lambda self: int(self.ws[_WS_CNT]))
+
+    def counts(self) -> dict:
+        """The frame's counts, keys as ``IDResult.counts``."""
+        return _counts(self.ws)
+
+    def result(self, t: float | None = None) -> "IDResult":
+        """A one-frame IDResult (its own copy of the buffer, independent of later frames);
+        ``t`` overrides the frame time given to the kernel."""
+        flat = self.ws[:self.model.n_buf].copy()
+        if t is not None:
+            flat[self.model.layout["t"][0]] = t
+        return FrameResult(flat, self.model)
 
 
 def inverse_dynamics(body: BodyModel, states: SegmentStates, contact: ContactState,
@@ -1087,9 +1321,10 @@ class InverseDynamicsStream:
 
     Model/Data split: ``self.model`` (IDModel: resolved body, plan, validated options) is built
     once, on the first frame's segment names (or at construction when ``names`` is given);
-    ``self.data`` (IDData) holds the per-stream buffers and the double-support memory. An N = 1
-    call without measured ground forces runs the plain-float kernel ``IDModel.solve`` (no
-    re-planning, no re-validation of the string options); other calls the vectorised batch
+    ``self.data`` (IDData) holds the per-stream buffer and the double-support memory. An N = 1
+    call runs the compiled one-frame kernel ``_id_frame`` on the frame's arrays (no
+    allocation but the result's one copy of the frame record, no re-planning, no re-validation
+    of the string options) and returns a ``FrameResult``; other calls the vectorised batch
     kernel with the same model. Stage protocol (core/stages.py): ``state`` is the DsMemory,
     ``from_state`` rebuilds a stream that continues from it, ``flush()`` returns nothing
     (no frame is held back).
@@ -1152,43 +1387,31 @@ class InverseDynamicsStream:
             res = _id_block(model, states, contact, pack, data.memory)
             data.memory = DsMemory.of(res.ds_memory)
             return res
-        S = model.plan.S
-        prox, dist, com, acc = states.proximal, states.distal, states.com, states.com_acc
-        om, al = states.omega, states.alpha
-        shp2, shp1 = (1, S, 2), (1, S)
-        if not (type(prox) is type(dist) is type(com) is type(acc) is type(om) is type(al)
-                is np.ndarray):
-            prox, dist, com, acc, om, al = (np.asarray(a, float)
-                                            for a in (prox, dist, com, acc, om, al))
-        for key, arr, shp in (("proximal", prox, shp2), ("distal", dist, shp2),
-                              ("com", com, shp2), ("com_acc", acc, shp2),
-                              ("omega", om, shp1), ("alpha", al, shp1)):
-            if arr.shape != shp:
-                raise DataError(f"inverse_dynamics: states.{key} has shape {arr.shape}, "
-                                f"expected {shp}")
-        stance = np.asarray(contact.stance)
-        prog = np.asarray(contact.ds_progress)
-        lead = np.asarray(contact.leading)
+        stance, prog, lead = contact.stance, contact.ds_progress, contact.leading
+        if not (type(stance) is type(prog) is type(lead) is np.ndarray):
+            stance, prog, lead = np.asarray(stance), np.asarray(prog), np.asarray(lead)
         if stance.shape != (1, 2) or prog.shape != (1,) or lead.shape != (1,):
             raise DataError(f"inverse_dynamics: contact arrays have shapes stance "
                             f"{stance.shape}, ds_progress {prog.shape}, leading {lead.shape}; "
                             f"expected (N,2), (N,), (N,) with N = 1")
-        valid = np.asarray(states.valid)
-        if valid.shape != (1,):
-            raise DataError(f"inverse_dynamics: states.valid has shape {valid.shape}, "
-                            f"expected (1,)")
+        valid = states.valid
+        if type(valid) is not np.ndarray or valid.shape != (1,):
+            if np.shape(valid) != (1,):
+                raise DataError(f"inverse_dynamics: states.valid has shape {np.shape(valid)}, "
+                                f"expected (1,)")
+            valid = np.asarray(valid)
+        st = stance.tolist()[0]
         Fp = Mp = None
         seg = "trunk"
         if pack is not None:
-            Fp = np.asarray(pack.force, float)
-            Mpa = np.asarray(pack.moment, float)
+            Fp, Mpa = pack.force, pack.moment
+            if not (type(Fp) is type(Mpa) is np.ndarray):
+                Fp, Mpa = np.asarray(Fp, float), np.asarray(Mpa, float)
             if Fp.shape != (1, 2) or Mpa.shape != (1,):
                 raise DataError(f"inverse_dynamics: pack force/moment shapes {Fp.shape}/"
                                 f"{Mpa.shape}, expected {(1, 2)}/{(1,)}")
-            Fp, Mp, seg = Fp[0].tolist(), float(Mpa[0]), pack.segment
-        st = stance[0].tolist()
-        _solve_frame(model, data, prox.ravel().tolist(), dist.ravel().tolist(),
-                     com.ravel().tolist(), acc.ravel().tolist(), om[0].tolist(),
-                     al[0].tolist(), bool(valid[0]), st[0], st[1], float(prog[0]),
-                     int(lead[0]), float(states.floor_y), Fp, Mp, seg)
-        return data.result(float(tt[0]))
+            Fp, Mp, seg = Fp.tolist()[0], Mpa.tolist()[0], pack.segment
+        _frame_call(model, data, states.proximal, states.distal, states.com, states.com_acc,
+                    states.omega, states.alpha, valid[0], st[0], st[1], prog[0], lead[0],
+                    states.floor_y, Fp, Mp, seg, tt[0])
+        return FrameResult(data.ws[:model.n_buf].copy(), model)
