@@ -292,7 +292,8 @@ class IDModel:
     cached machine code) here and not on the first live frame.
     """
 
-    __slots__ = ("body", "names", "rb", "options", "plan", "K", "layout", "n_out", "n_buf")
+    __slots__ = ("body", "names", "rb", "options", "plan", "K", "layout", "n_out", "n_buf",
+                 "record")
 
     def __init__(self, body: BodyModel, names, options: IDOptions):
         if not isinstance(options, IDOptions):
@@ -323,6 +324,13 @@ class IDModel:
         object.__setattr__(self, "n_buf", _WS_OUT + o + 8)     # ws[:n_buf]: a frame's record
         object.__setattr__(self, "layout", MappingProxyType(
             {k: (_WS_OUT + a, _WS_OUT + b, shp) for k, (a, b, shp) in lay.items()}))
+        # the same record as a numpy structured dtype over ws[:n_buf] (FrameResult's fields are
+        # its fields: one C-level view each), with the flags as int64 where the kernel puts them
+        object.__setattr__(self, "record", np.dtype({
+            "names": [*lay, "flags"],
+            "formats": [(np.float64, shp) for _, _, shp in lay.values()] + [(np.int64, (1,))],
+            "offsets": [8 * (_WS_OUT + a) for a, _, _ in lay.values()] + [8 * _WS_IFLAGS],
+            "itemsize": 8 * (_WS_OUT + o + 8)}))
         self.create_data()._warm()
 
     def __setattr__(self, key, value):
@@ -369,6 +377,7 @@ _K_HDR = 16         # S, J, root, foot_r, foot_l, ankle_r, ankle_l, transfer (0 
 # (IDModel.layout), then scratch rows (9 S) used inside the kernel.
 _WS_MEM = 0         # ds (0/1), leading, progress, r_HS, Fx(HS), Fy(HS), M_T(HS)
 _WS_CNT = 7         # flags, clipped, even, fallback, unloaded, COM error (m), worst segment
+_WS_IFLAGS = 14     # the flags again, as the bits of an int64 (FrameResult.flags)
 _WS_OUT = 16
 _REJECT = int(REJECT_MASK)
 
@@ -482,6 +491,7 @@ def _id_frame(K, ws, prox, dist, com, acc, om, al, n, valid, st_r, st_l, prog, l
     ok = (flags & _REJECT) == 0
     c0 = _WS_CNT
     ws[c0] = flags
+    ws.view(np.int64)[_WS_IFLAGS] = flags
     ws[c0 + 1] = 0.0
     ws[c0 + 2] = 0.0
     ws[c0 + 3] = 0.0
@@ -785,65 +795,69 @@ def _frame_call(M: IDModel, D: "IDData", prox, dist, com, acc, om, al, valid, st
             f"body.com_fractions(states.names)")
 
 
-class _FrameField:
-    """A field of a one-frame IDResult made on first access from the frame's own copy of the
-    data buffer (a view of it for the arrays), then kept in the instance (a non-data
-    descriptor: later reads are plain attribute reads)."""
+_FRAME_ARRAYS = ("t", "ground_force", "cop", "ground_moment", "joint_force", "joint_moment",
+                 "joint_position", "joint_power", "residual_force", "residual_moment",
+                 "total_ground_force", "total_ground_moment", "hs_ratio", "flags")
 
-    def __init__(self, name: str, make):
+
+class _FrameDerived:
+    """``counts`` and ``ds_memory`` of a one-frame IDResult, made from its buffer on first read
+    and then kept in the instance (a non-data descriptor: later reads are attribute reads)."""
+
+    __slots__ = ("name",)
+
+    def __init__(self, name: str):
         self.name = name
-        self.make = make
 
     def __get__(self, obj, cls=None):
         if obj is None:
             return self
-        v = self.make(obj, self.name)
+        f = obj._flat
+        if self.name == "counts":
+            v = _counts(f)
+        else:
+            m = f[_WS_MEM:_WS_MEM + 7].tolist()
+            v = (m[0] != 0.0, int(m[1]), m[2], (m[3], m[4], m[5], m[6]))
         obj.__dict__[self.name] = v
         return v
 
 
-def _frame_view(r: "FrameResult", name: str) -> np.ndarray:
-    a, b, shp = r._layout[name]
-    return r._flat[a:b].reshape(shp)
-
-
-def _frame_memory(r: "FrameResult", name: str) -> tuple:
-    f = r._flat[_WS_MEM:_WS_MEM + 7].tolist()
-    return (bool(f[0]), int(f[1]), f[2], tuple(f[3:7]))
-
-
 class FrameResult(IDResult):
-    """The IDResult of one frame (N = 1) from the one-frame kernel: it holds a copy of the
-    frame's data buffer (one allocation per frame, independent of later frames) and makes each
-    field when first read (the arrays as views of that copy); fields, ``counts`` and
-    ``ds_memory`` are those of IDResult."""
+    """The IDResult of one frame (N = 1) from the one-frame kernel: its arrays are the fields of
+    the frame's record (``IDModel.record``, a numpy structured dtype) over the result's own copy
+    of the data buffer (one allocation per frame, independent of later frames); ``counts`` and
+    ``ds_memory`` are made from it when first read."""
 
     def __init__(self, flat: np.ndarray, model: IDModel):
-        self._flat = flat
-        self._layout = model.layout
-        self.joint_names = model.plan.joint_names
+        rec = np.ndarray((), model.record, flat)
+        d = self.__dict__
+        d["_flat"] = flat
+        d["joint_names"] = model.plan.joint_names
+        for k in _FRAME_ARRAYS:
+            d[k] = rec[k]
 
 
-for _k in ("ground_force", "cop", "ground_moment", "joint_force", "joint_moment",
-           "joint_position", "joint_power", "residual_force", "residual_moment",
-           "total_ground_force", "total_ground_moment", "hs_ratio", "t"):
-    setattr(FrameResult, _k, _FrameField(_k, _frame_view))
-FrameResult.flags = _FrameField(
-    "flags", lambda r, _: np.array([int(r._flat[_WS_CNT])], dtype=np.int64))
-FrameResult.counts = _FrameField("counts", lambda r, _: _counts(r._flat))
-FrameResult.ds_memory = _FrameField("ds_memory", _frame_memory)
-del _k
+FrameResult.counts = _FrameDerived("counts")
+FrameResult.ds_memory = _FrameDerived("ds_memory")
+
+_COUNTS: dict = {}
 
 
 def _counts(ws) -> dict:
-    """The counts of the frame in a data buffer, keys as ``IDResult.counts``."""
-    c = _WS_CNT
-    f = int(ws[c])
-    return {"frames": 1, "rejected": 1 if f & REJECT_MASK else 0,
-            "invalid_states": f & 1, "no_stance": (f & 2) >> 1,
-            "bad_contact": (f & 4) >> 2, "bad_pack": (f & 8) >> 3,
-            "clipped_progress": int(ws[c + 1]), "even_split": int(ws[c + 2]),
-            "cop_rule_fallback": int(ws[c + 3]), "unloaded_stance": int(ws[c + 4])}
+    """The counts of the frame in a data buffer, keys as ``IDResult.counts`` (a new dict; the
+    few distinct ones are memoised by their five numbers)."""
+    key = tuple(ws[_WS_CNT:_WS_CNT + 5].tolist())
+    c = _COUNTS.get(key)
+    if c is None:
+        fl, cl, ev, fb, un = (int(x) for x in key)
+        c = {"frames": 1, "rejected": 1 if fl & _REJECT else 0,
+             "invalid_states": fl & 1, "no_stance": (fl & 2) >> 1,
+             "bad_contact": (fl & 4) >> 2, "bad_pack": (fl & 8) >> 3,
+             "clipped_progress": cl, "even_split": ev, "cop_rule_fallback": fb,
+             "unloaded_stance": un}
+        if len(_COUNTS) < 4096:
+            _COUNTS[key] = c
+    return dict(c)
 
 
 class IDData:
