@@ -522,6 +522,50 @@ def test_one_frame_kernel_is_compiled_at_construction_and_takes_any_numeric_inpu
                               np.concatenate([o.joint_moment for o in ref]))
 
 
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("opts", [dict(), dict(cop_rule="moment", unknown_leading="reject"),
+                                  dict(transfer="smooth")])
+def test_batch_kernel_equals_vectorised_batch(seed, opts):
+    """``method="kernel"`` (the compiled one-frame kernel over the rows, the default) against
+    the vectorised ``method="subtree"`` and ``"recursion"`` on random states with rejected,
+    even-split and clipped frames: every output to 1e-12 (relative to the largest load), NaNs,
+    flags, counts and the double-support memory equal; also across blocks and without pack."""
+    import copy as _copy
+
+    from test_id_model import FIELDS, _random_case
+
+    from loadcarriage_ros.core.body import DEFAULT_TABLE
+    body, st, c, pack = _random_case(seed)
+    if seed == 3:                                   # an off-axis lumped COM (head off the trunk)
+        table = _copy.deepcopy(DEFAULT_TABLE)
+        table["segments"]["head"]["carried"]["proximal"] = [1.0, 0.08]
+        table["segments"]["head"]["carried"]["distal"] = [1.5, 0.12]
+        names = tuple(n for n in SEGMENTS if n != "head")
+        body, st, c, pack = _random_case(seed, body=BodyModel.from_table(table, 80.0),
+                                         names=names)
+    for p in (pack, None):
+        ref = inverse_dynamics(body, st, c, p, method="subtree", r_to=0.3, **opts)
+        rec = inverse_dynamics(body, st, c, p, method="recursion", r_to=0.3, **opts)
+        for got in (inverse_dynamics(body, st, c, p, r_to=0.3, **opts),
+                    inverse_dynamics(body, st, c, p, method="kernel", r_to=0.3, block=7, **opts)):
+            scale = max(1.0, float(np.nanmax(np.abs(ref.joint_moment))),
+                        float(np.nanmax(np.abs(ref.joint_force))))
+            for key in FIELDS + ("t",):
+                for want in (ref, rec):
+                    a, b = getattr(got, key), getattr(want, key)
+                    assert a.shape == b.shape, key
+                    np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=key)
+                    np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * scale, err_msg=key)
+            np.testing.assert_array_equal(got.flags, ref.flags)
+            assert got.flags.dtype == ref.flags.dtype and got.joint_names == ref.joint_names
+            assert got.counts == ref.counts
+            assert got.ds_memory[:3] == ref.ds_memory[:3] or (
+                got.ds_memory[:2] == ref.ds_memory[:2] and np.isnan(ref.ds_memory[2])
+                and np.isnan(got.ds_memory[2]))
+            np.testing.assert_allclose(got.ds_memory[3], ref.ds_memory[3], rtol=1e-12)
+    assert ref.counts["rejected"] >= 4
+
+
 def test_flight_nan_and_bad_contact_frames_are_flagged_not_invented():
     body = BodyModel.default(BODY_MASS)
     t, st, P, contact, pack = _dynamic_case(N=120, pack=False)

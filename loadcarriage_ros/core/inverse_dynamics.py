@@ -13,12 +13,13 @@ Sequence per frame (MODEL.md "Sequence per frame"):
    (0, floor_y));
    single support: all of it on the stance foot; double support: split by the transfer rules;
 4.-7. joint forces (1a) and net moments (1b) from the loaded feet and the free ends (head,
-   forearms, swing foot) inwards to the pelvis. ``method="subtree"`` (default) evaluates the
-   recursion in closed form: the load at joint j equals the sum of (1a)/(1b) over the segments
+   forearms, swing foot) inwards to the pelvis. ``method="kernel"`` (default) runs the
+   compiled one-frame kernel ``_id_frame`` over the rows (the recursion leaves-first, frame by
+   frame); ``method="subtree"`` evaluates the recursion vectorised over the frames in closed form: the load at joint j equals the sum of (1a)/(1b) over the segments
    distal to j, F_j = sum_T [m_s (a_s - g) - F_ext,s] and M_j = sum_T [I_s alpha_s + c_s x m_s
    (a_s - g) - M_ext,s,O] - p_j x F_j (two matrix products with a precomputed (J, S) subtree
-   matrix); ``method="recursion"`` runs the explicit segment-by-segment recursion; both give the
-   same numbers (tested). The pelvis (root) is the last segment: its own (1a)/(1b), evaluated with
+   matrix); ``method="recursion"`` runs the explicit segment-by-segment recursion; all three
+   give the same numbers (tested to 1e-12). The pelvis (root) is the last segment: its own (1a)/(1b), evaluated with
    the loads of its child joints, is the residual (force, and moment about the pelvis COM), zero to
    rounding when the ground totals are consistent.
 
@@ -85,8 +86,10 @@ counts and outputs, scratch). ``IDModel.solve`` runs one frame through ``_id_fra
 kernel compiled by numba (core/_jit.py; plain Python without it) over the model's flat constant
 array and the data buffer: the same equations and rules, subtree sums accumulated leaves-first;
 the streaming path (``InverseDynamicsStream.step`` with N = 1) moves a frame's inputs into it
-and wraps the record in a ``FrameResult``. ``inverse_dynamics`` runs ``_id_block``, the
-vectorised kernel, on N frames. Both are tested equal to 1e-12.
+and wraps the record in a ``FrameResult``. ``inverse_dynamics`` (``_id_block``) runs, on N
+frames, by default (``method="kernel"``) the same compiled kernel over the rows (``_id_rows``),
+or the vectorised numpy kernel (``"subtree"``, ``"recursion"``, and always with measured ground
+forces). The compiled and the vectorised kernels are tested equal to 1e-12.
 
 Frames that cannot be solved are rejected: every output of such a frame is NaN and ``flags``
 says why (bit 1: ``states.valid`` False or non-finite kinematics; 2: no foot in stance (flight);
@@ -219,8 +222,10 @@ class IDOptions:
     """The inverse dynamics' options (module docstring), validated once on construction.
 
     transfer "linear" | "smooth"; r_to (linear rule: trailing Fx/Fy at toe-off); cop_rule
-    "cop" | "moment"; g > 0 [m/s^2]; method "subtree" | "recursion" (batch evaluation; the
-    one-frame kernel accumulates the same sums leaves-first); unknown_leading "split" |
+    "cop" | "moment"; g > 0 [m/s^2]; method "kernel" | "subtree" | "recursion" (batch
+    evaluation: the compiled one-frame kernel over the rows, or the vectorised kernel with the
+    subtree matrix or the explicit recursion; measured ground forces always take the vectorised
+    kernel, "kernel" then meaning "subtree"); unknown_leading "split" |
     "reject"; com_tolerance [m] or None (no COM placement check).
     """
 
@@ -228,18 +233,18 @@ class IDOptions:
     r_to: float = 0.35
     cop_rule: str = "cop"
     g: float = G
-    method: str = "subtree"
+    method: str = "kernel"
     unknown_leading: str = "split"
     com_tolerance: float | None = 1e-3
 
     def __post_init__(self) -> None:
         for name, allowed in (("transfer", ("linear", "smooth")), ("cop_rule", ("cop", "moment")),
-                              ("method", ("subtree", "recursion")),
+                              ("method", ("kernel", "subtree", "recursion")),
                               ("unknown_leading", ("split", "reject"))):
             value = getattr(self, name)
             if value not in allowed:
                 raise ConfigError(f"inverse_dynamics: {name}={value!r}, expected "
-                                  f"{allowed[0]!r} or {allowed[1]!r}")
+                                  + " or ".join(repr(a) for a in allowed))
         try:
             r_to, g = float(self.r_to), float(self.g)
         except (TypeError, ValueError):
@@ -787,12 +792,17 @@ def _frame_call(M: IDModel, D: "IDData", prox, dist, com, acc, om, al, valid, st
     if _id_frame(M.K, D.ws, prox, dist, com, acc, om, al, 0, bool(valid), bool(st_r),
                  bool(st_l), float(prog), int(lead), float(floor_y), has_pack, fpx, fpy, mp,
                  ti, float(t)):
-        c = D.ws[_WS_CNT + 5:_WS_CNT + 7]
-        worst = int(c[1])
-        raise DataError(
-            f"inverse_dynamics: states.com of {M.names[worst]!r} is {c[0]:.4g} m from "
-            f"proximal + {M.plan.along[worst]:.4f} (distal - proximal); compute the COMs with "
-            f"body.com_fractions(states.names)")
+        _raise_com(M, D)
+
+
+def _raise_com(M: IDModel, D: "IDData") -> None:
+    """The DataError for the COM-placement failure the kernel left in ``D.ws``."""
+    c = D.ws[_WS_CNT + 5:_WS_CNT + 7]
+    worst = int(c[1])
+    raise DataError(
+        f"inverse_dynamics: states.com of {M.names[worst]!r} is {c[0]:.4g} m from "
+        f"proximal + {M.plan.along[worst]:.4f} (distal - proximal); compute the COMs with "
+        f"body.com_fractions(states.names)")
 
 
 _FRAME_ARRAYS = ("t", "ground_force", "cop", "ground_moment", "joint_force", "joint_moment",
@@ -887,6 +897,13 @@ class IDData:
         z2, z1 = np.zeros((1, S, 2)), np.zeros((1, S))
         _id_frame(self.model.K, self.ws, z2, z2, z2, z2, z1, z1, 0, False, True, True, 0.5, 0,
                   0.0, True, 0.0, 0.0, 0.0, 0, 0.0)
+        if self.model.options.method == "kernel":      # the batch form: compiled here too
+            e2, e1 = np.zeros((0, S, 2)), np.zeros(0)
+            _id_rows(self.model.K, self.ws, e2, e2, e2, e2, np.zeros((0, S)), np.zeros((0, S)),
+                     np.zeros(0, np.bool_), np.zeros((0, 2), np.bool_), e1,
+                     np.zeros(0, np.int64), 0.0, True, np.zeros((0, 2)), e1, 0, e1,
+                     np.zeros((0, self.model.n_buf)))
+        self.memory = DsMemory()
 
     @property
     def memory(self) -> DsMemory:
@@ -932,7 +949,7 @@ class IDData:
 def inverse_dynamics(body: BodyModel, states: SegmentStates, contact: ContactState,
                      pack: BodyWrench | None = None, transfer: str = "linear",
                      r_to: float = 0.35, cop_rule: str = "cop", g: float = G,
-                     method: str = "subtree", ds_memory: tuple | None = None,
+                     method: str = "kernel", ds_memory: tuple | None = None,
                      unknown_leading: str = "split", com_tolerance: float = 1e-3,
                      block: int = 2048, ground: tuple | None = None) -> IDResult:
     """Whole-body inverse dynamics (MODEL.md eqs 3a, 3b, transfer rules, 1a, 1b), vectorised.
@@ -940,7 +957,7 @@ def inverse_dynamics(body: BodyModel, states: SegmentStates, contact: ContactSta
     body: BodyModel; states: SegmentStates (N frames; COMs must sit at ``body.com_fractions``,
     checked to ``com_tolerance`` m); contact: ContactState (N); pack: optional BodyWrench;
     transfer: "linear" (2005) | "smooth" (Ren 2008 as published); r_to: trailing-foot Fx/Fy at
-    toe-off and cop_rule: "cop" | "moment" (both for "linear"); method: "subtree" | "recursion"; ds_memory: from the previous call's result when
+    toe-off and cop_rule: "cop" | "moment" (both for "linear"); method: "kernel" | "subtree" | "recursion" (IDOptions); ds_memory: from the previous call's result when
     streaming frame by frame; unknown_leading: "split" | "reject" for double support with
     ``leading == -1``; ground: optional measured (force (N,2,2), cop (N,2,2)) per foot to drive
     the recursion instead of the predicted split (traditional ID; ``contact`` may then be None).
@@ -1001,7 +1018,9 @@ def _inverse_dynamics(body, states, contact, pack, transfer, r_to, cop_rule, g, 
 
 
 def _id_block(model: "IDModel", states, contact, pack, ds_memory, ground=None) -> IDResult:
-    """The vectorised kernel over N frames for a built IDModel (options already validated)."""
+    """N frames for a built IDModel (options already validated): the inputs checked, then the
+    compiled kernel over the rows (``method="kernel"`` without measured ground forces,
+    ``_id_rows_result``) or the vectorised kernel below."""
     o = model.options
     transfer, r_to, cop_rule, g, method = o.transfer, o.r_to, o.cop_rule, o.g, o.method
     unknown_leading, com_tolerance = o.unknown_leading, o.com_tolerance
@@ -1046,6 +1065,9 @@ def _id_block(model: "IDModel", states, contact, pack, ds_memory, ground=None) -
     stance = stance.astype(bool)
     lead = lead.astype(int)
     floor_y = float(states.floor_y)
+    if method == "kernel" and ground is None:
+        return _id_rows_result(model, states, prox, dist, com, acc, om, al, stance, prog, lead,
+                               floor_y, pack, ds_memory)
 
     # ---- per-frame validity
     flags = np.zeros(N, dtype=np.int64)
@@ -1068,14 +1090,7 @@ def _id_block(model: "IDModel", states, contact, pack, ds_memory, ground=None) -
     flags[bad_c] |= FLAG_CONTACT
     flags[even] |= FLAG_EVEN_SPLIT
     if pack is not None:
-        if pack.segment not in rb.names:
-            raise DataError(f"inverse_dynamics: pack wrench acts on {pack.segment!r}, which is not "
-                            f"a present segment ({rb.names})")
-        Fp = np.asarray(pack.force, float)
-        Mp = np.asarray(pack.moment, float)
-        if Fp.shape != (N, 2) or Mp.shape != (N,):
-            raise DataError(f"inverse_dynamics: pack force/moment shapes {Fp.shape}/{Mp.shape}, "
-                            f"expected {(N, 2)}/{(N,)}")
+        Fp, Mp = _pack_arrays(pack, rb, N)
         flags[~(np.isfinite(Fp).all(axis=1) & np.isfinite(Mp))] |= FLAG_PACK
     if ground is not None:
         gF = np.asarray(ground[0], float)
@@ -1257,6 +1272,78 @@ def _id_block(model: "IDModel", states, contact, pack, ds_memory, ground=None) -
     }
     return IDResult(np.asarray(states.t, float), rb.joint_names, GF, cop, GM, JF, JM, P, JP,
                     RF, RM, Fg, TGM, rhs_all, flags, counts, ds_memory_out)
+
+
+def _pack_arrays(pack: BodyWrench, rb: ResolvedBody, N: int):
+    """The pack wrench's (N, 2) force and (N,) moment, checked (segment present, shapes)."""
+    if pack.segment not in rb.names:
+        raise DataError(f"inverse_dynamics: pack wrench acts on {pack.segment!r}, which is not "
+                        f"a present segment ({rb.names})")
+    Fp = np.asarray(pack.force, float)
+    Mp = np.asarray(pack.moment, float)
+    if Fp.shape != (N, 2) or Mp.shape != (N,):
+        raise DataError(f"inverse_dynamics: pack force/moment shapes {Fp.shape}/{Mp.shape}, "
+                        f"expected {(N, 2)}/{(N,)}")
+    return Fp, Mp
+
+
+@kernel
+def _id_rows(K, ws, prox, dist, com, acc, om, al, valid, stance, prog, lead, floor_y, has_pack,
+             Fp, Mp, ti, t, out):
+    """``_id_frame`` over every row n (the double-support memory carried in ``ws`` from row to
+    row), row n's record ws[:n_buf] copied to out[n]. Returns -1, or the first row whose COM
+    check failed (its error in ws, as ``_id_frame`` leaves it)."""
+    nb = out.shape[1]
+    for n in range(prox.shape[0]):
+        fpx = 0.0
+        fpy = 0.0
+        mp = 0.0
+        if has_pack:
+            fpx = Fp[n, 0]
+            fpy = Fp[n, 1]
+            mp = Mp[n]
+        if _id_frame(K, ws, prox, dist, com, acc, om, al, n, valid[n], stance[n, 0],
+                     stance[n, 1], prog[n], lead[n], floor_y, has_pack, fpx, fpy, mp, ti, t[n]):
+            return n
+        for i in range(nb):
+            out[n, i] = ws[i]
+    return -1
+
+
+def _id_rows_result(M: IDModel, states, prox, dist, com, acc, om, al, stance, prog, lead,
+                    floor_y, pack, ds_memory) -> IDResult:
+    """``method="kernel"``: the N frames through ``_id_rows`` (inputs checked by ``_id_block``),
+    the records gathered into an IDResult. A COM farther than the tolerance from its axis point
+    raises for the first such frame."""
+    N = prox.shape[0]
+    data = IDData(M, DsMemory.of(ds_memory))
+    if pack is not None:
+        Fp, Mp = _pack_arrays(pack, M.rb, N)
+        ti = M.plan.index[pack.segment]
+    else:
+        Fp, Mp, ti = np.zeros((0, 2)), np.zeros(0), -1
+    out = np.empty((N, M.n_buf))
+    bad = _id_rows(M.K, data.ws, *(_f8(a) for a in (prox, dist, com, acc, om, al)),
+                   np.ascontiguousarray(states.valid, dtype=np.bool_),
+                   np.ascontiguousarray(stance, dtype=np.bool_), _f8(prog),
+                   np.ascontiguousarray(lead, dtype=np.int64), floor_y, pack is not None,
+                   _f8(Fp), _f8(Mp), ti, _f8(states.t), out)
+    if bad >= 0:
+        _raise_com(M, data)
+    f = {k: np.ascontiguousarray(out[:, a:b]).reshape((N,) + shp[1:])
+         for k, (a, b, shp) in M.layout.items()}
+    flags = out[:, _WS_CNT].astype(np.int64)
+    cnt = out[:, _WS_CNT + 1:_WS_CNT + 5].sum(axis=0).astype(int).tolist()
+    counts = {"frames": N, "rejected": int(np.count_nonzero(flags & _REJECT)),
+              "invalid_states": int(np.count_nonzero(flags & FLAG_STATES)),
+              "no_stance": int(np.count_nonzero(flags & FLAG_NO_STANCE)),
+              "bad_contact": int(np.count_nonzero(flags & FLAG_CONTACT)),
+              "bad_pack": int(np.count_nonzero(flags & FLAG_PACK)),
+              "clipped_progress": cnt[0], "even_split": cnt[1], "cop_rule_fallback": cnt[2],
+              "unloaded_stance": cnt[3]}
+    t = f.pop("t")
+    return IDResult(t, M.plan.joint_names, flags=flags, counts=counts,
+                    ds_memory=tuple(data.memory), **f)
 
 
 def _episode_start(dsv, lead, p, vals, memory):
