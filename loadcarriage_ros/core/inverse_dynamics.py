@@ -298,7 +298,7 @@ class IDModel:
     """
 
     __slots__ = ("body", "names", "rb", "options", "plan", "K", "layout", "n_out", "n_buf",
-                 "record")
+                 "record", "fields")
 
     def __init__(self, body: BodyModel, names, options: IDOptions):
         if not isinstance(options, IDOptions):
@@ -329,6 +329,16 @@ class IDModel:
         object.__setattr__(self, "n_buf", _WS_OUT + o + 8)     # ws[:n_buf]: a frame's record
         object.__setattr__(self, "layout", MappingProxyType(
             {k: (_WS_OUT + a, _WS_OUT + b, shp) for k, (a, b, shp) in lay.items()}))
+        # per slot of a frame's record: where its field starts and how wide it is (one slot
+        # per field below _WS_OUT), for the batch kernel's field-by-field output (_id_rows)
+        fa = np.arange(_WS_OUT + o + 8, dtype=np.int64)
+        fw = np.ones(_WS_OUT + o + 8, dtype=np.int64)
+        for a, b, _ in lay.values():
+            fa[_WS_OUT + a:_WS_OUT + b] = _WS_OUT + a
+            fw[_WS_OUT + a:_WS_OUT + b] = b - a
+        for x in (fa, fw):
+            x.setflags(write=False)
+        object.__setattr__(self, "fields", (fa, fw))
         # the same record as a numpy structured dtype over ws[:n_buf] (FrameResult's fields are
         # its fields: one C-level view each), with the flags as int64 where the kernel puts them
         object.__setattr__(self, "record", np.dtype({
@@ -902,7 +912,7 @@ class IDData:
             _id_rows(self.model.K, self.ws, e2, e2, e2, e2, np.zeros((0, S)), np.zeros((0, S)),
                      np.zeros(0, np.bool_), np.zeros((0, 2), np.bool_), e1,
                      np.zeros(0, np.int64), 0.0, True, np.zeros((0, 2)), e1, 0, e1,
-                     np.zeros((0, self.model.n_buf)))
+                     *self.model.fields, e1)
         self.memory = DsMemory()
 
     @property
@@ -961,11 +971,12 @@ def inverse_dynamics(body: BodyModel, states: SegmentStates, contact: ContactSta
     streaming frame by frame; unknown_leading: "split" | "reject" for double support with
     ``leading == -1``; ground: optional measured (force (N,2,2), cop (N,2,2)) per foot to drive
     the recursion instead of the predicted split (traditional ID; ``contact`` may then be None).
-    See the module docstring for the conventions and rules. Large batches are processed in blocks of ``block`` frames (cache-friendly; the
-    double-support memory is carried across blocks, so the result does not depend on it).
+    See the module docstring for the conventions and rules. With the vectorised methods large batches are processed in blocks of ``block`` frames
+    (cache-friendly; the double-support memory is carried across blocks, so the result does not
+    depend on it); ``method="kernel"`` runs all frames in one compiled loop.
     """
     N = len(states)
-    if block is None or N <= block:
+    if block is None or N <= block or (method == "kernel" and ground is None):
         return _inverse_dynamics(body, states, contact, pack, transfer, r_to, cop_rule, g, method,
                                  ds_memory, unknown_leading, com_tolerance, ground)
     if int(block) < 1:
@@ -1289,12 +1300,15 @@ def _pack_arrays(pack: BodyWrench, rb: ResolvedBody, N: int):
 
 @kernel
 def _id_rows(K, ws, prox, dist, com, acc, om, al, valid, stance, prog, lead, floor_y, has_pack,
-             Fp, Mp, ti, t, out):
-    """``_id_frame`` over every row n (the double-support memory carried in ``ws`` from row to
-    row), row n's record ws[:n_buf] copied to out[n]. Returns -1, or the first row whose COM
-    check failed (its error in ws, as ``_id_frame`` leaves it)."""
-    nb = out.shape[1]
-    for n in range(prox.shape[0]):
+             Fp, Mp, ti, t, fa, fw, out):
+    """``_id_frame`` over every row n of N (the double-support memory carried in ``ws`` from
+    row to row), row n's record ws[:n_buf] scattered into ``out`` (N n_buf) field by field:
+    slot i of a field starting at fa[i] with fw[i] values per frame goes to
+    out[N fa[i] + n fw[i] + i - fa[i]], so each field is one C-ordered (N, ...) block. Returns
+    -1, or the first row whose COM check failed (its error in ws, as ``_id_frame`` leaves it)."""
+    N = prox.shape[0]
+    nb = fa.shape[0]
+    for n in range(N):
         fpx = 0.0
         fpy = 0.0
         mp = 0.0
@@ -1306,7 +1320,7 @@ def _id_rows(K, ws, prox, dist, com, acc, om, al, valid, stance, prog, lead, flo
                      stance[n, 1], prog[n], lead[n], floor_y, has_pack, fpx, fpy, mp, ti, t[n]):
             return n
         for i in range(nb):
-            out[n, i] = ws[i]
+            out[N * fa[i] + n * fw[i] + i - fa[i]] = ws[i]
     return -1
 
 
@@ -1322,18 +1336,18 @@ def _id_rows_result(M: IDModel, states, prox, dist, com, acc, om, al, stance, pr
         ti = M.plan.index[pack.segment]
     else:
         Fp, Mp, ti = np.zeros((0, 2)), np.zeros(0), -1
-    out = np.empty((N, M.n_buf))
+    out = np.empty(N * M.n_buf)
+    fa, fw = M.fields
     bad = _id_rows(M.K, data.ws, *(_f8(a) for a in (prox, dist, com, acc, om, al)),
                    np.ascontiguousarray(states.valid, dtype=np.bool_),
                    np.ascontiguousarray(stance, dtype=np.bool_), _f8(prog),
                    np.ascontiguousarray(lead, dtype=np.int64), floor_y, pack is not None,
-                   _f8(Fp), _f8(Mp), ti, _f8(states.t), out)
+                   _f8(Fp), _f8(Mp), ti, _f8(states.t), fa, fw, out)
     if bad >= 0:
         _raise_com(M, data)
-    f = {k: np.ascontiguousarray(out[:, a:b]).reshape((N,) + shp[1:])
-         for k, (a, b, shp) in M.layout.items()}
-    flags = out[:, _WS_CNT].astype(np.int64)
-    cnt = out[:, _WS_CNT + 1:_WS_CNT + 5].sum(axis=0).astype(int).tolist()
+    f = {k: out[N * a:N * b].reshape((N,) + shp[1:]) for k, (a, b, shp) in M.layout.items()}
+    flags = out[N * _WS_CNT:N * (_WS_CNT + 1)].astype(np.int64)
+    cnt = out[N * (_WS_CNT + 1):N * (_WS_CNT + 5)].reshape(4, N).sum(axis=1).astype(int).tolist()
     counts = {"frames": N, "rejected": int(np.count_nonzero(flags & _REJECT)),
               "invalid_states": int(np.count_nonzero(flags & FLAG_STATES)),
               "no_stance": int(np.count_nonzero(flags & FLAG_NO_STANCE)),
