@@ -47,3 +47,29 @@ def test_id_frame_kernel_compiled_equals_python(seed, opts):
         scale = max(1.0, float(np.nanmax(np.abs(b))))
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * scale, err_msg=f"frame {n}")
     assert dj.memory.leading == dp.memory.leading and dj.memory.ds == dp.memory.ds
+
+
+def test_id_rows_batch_kernel_compiled_equals_python():
+    """``inverse_dynamics._id_rows`` (the batch form: ``_id_frame`` over the rows, records
+    scattered field by field) compiled vs its plain-Python source on the same rows."""
+    _needs_numba()
+    from test_id_model import _random_case
+
+    from loadcarriage_ros.core.inverse_dynamics import IDModel, _f8, _id_rows
+    body, st, c, pack = _random_case(4)
+    model = IDModel.build(body, st.names, transfer="smooth")
+    N = len(st)
+    args = [_f8(a) for a in (st.proximal, st.distal, st.com, st.com_acc, st.omega, st.alpha)]
+    rest = (np.asarray(st.valid, np.bool_), np.asarray(c.stance, np.bool_), _f8(c.ds_progress),
+            np.asarray(c.leading, np.int64), float(st.floor_y), True, _f8(pack.force),
+            _f8(pack.moment), st.names.index("trunk"), _f8(st.t), *model.fields)
+    outs = []
+    for fn in (_id_rows, _id_rows.py_func):
+        d = model.create_data()
+        out = np.full(N * model.n_buf, -7.0)
+        assert fn(model.K, d.ws, *args, *rest, out) == -1
+        outs.append(out)
+    assert not np.any(outs[0] == -7.0)                    # every slot of every frame written
+    np.testing.assert_array_equal(np.isnan(outs[0]), np.isnan(outs[1]))
+    scale = max(1.0, float(np.nanmax(np.abs(outs[1]))))
+    np.testing.assert_allclose(outs[0], outs[1], rtol=1e-12, atol=1e-12 * scale)
