@@ -512,10 +512,19 @@ def test_one_frame_kernel_is_compiled_at_construction_and_takes_any_numeric_inpu
                             np.asfortranarray)
     lists = _one_frame_steps(InverseDynamicsStream(body, transfer="smooth"), st, contact, pack,
                              lambda a: a.tolist())
+
+    def read_only(a):
+        a = a.copy()
+        a.setflags(write=False)
+        return a
+    ro = _one_frame_steps(InverseDynamicsStream(body, transfer="smooth"), st, contact, pack,
+                          read_only)
+    if _jit.ENABLED:                    # converted, not compiled for: still no new signature
+        assert len(_id_frame.signatures) == n_sig
     for key in ("joint_moment", "ground_force", "cop", "residual_force", "hs_ratio", "flags"):
         np.testing.assert_array_equal(np.concatenate([getattr(o, key) for o in f32]),
                                       np.concatenate([getattr(o, key) for o in f32_as_64]), key)
-        for other in (fort, lists):
+        for other in (fort, lists, ro):
             np.testing.assert_array_equal(np.concatenate([getattr(o, key) for o in other]),
                                           np.concatenate([getattr(o, key) for o in ref]), key)
     assert not np.array_equal(np.concatenate([o.joint_moment for o in f32]),

@@ -756,9 +756,16 @@ def _id_frame(K, ws, prox, dist, com, acc, om, al, n, valid, st_r, st_l, prog, l
 _F8 = np.dtype(np.float64)
 
 
+def _karr(a, dtype=np.float64) -> np.ndarray:
+    """``a`` as an aligned, writeable, C-contiguous array of ``dtype`` (itself when it already is
+    one): the array type the kernels are compiled for (numba types read-only and
+    non-contiguous arrays apart, and would compile again for them)."""
+    return np.require(a, dtype, ("C", "A", "W"))
+
+
 def _f8(a) -> np.ndarray:
-    """``a`` as a C-contiguous float64 array (itself when it already is one)."""
-    return np.ascontiguousarray(a, dtype=np.float64)
+    """``a`` as the kernels' float64 array (``_karr``)."""
+    return _karr(a)
 
 
 def _shape_error(model: IDModel, prox, dist, com, acc, om, al) -> DataError:
@@ -788,8 +795,8 @@ def _frame_call(M: IDModel, D: "IDData", prox, dist, com, acc, om, al, valid, st
     if not (prox.shape == dist.shape == com.shape == acc.shape == shp2
             and om.shape == al.shape == shp1):
         raise _shape_error(M, prox, dist, com, acc, om, al)
-    if not (prox.flags.c_contiguous and dist.flags.c_contiguous and com.flags.c_contiguous
-            and acc.flags.c_contiguous and om.flags.c_contiguous and al.flags.c_contiguous):
+    if not (prox.flags.carray and dist.flags.carray and com.flags.carray and acc.flags.carray
+            and om.flags.carray and al.flags.carray):       # C order, aligned, writeable
         prox, dist, com, acc, om, al = (_f8(a) for a in (prox, dist, com, acc, om, al))
     if Fp is None:
         has_pack, fpx, fpy, mp, ti = False, 0.0, 0.0, 0.0, -1
@@ -1339,9 +1346,8 @@ def _id_rows_result(M: IDModel, states, prox, dist, com, acc, om, al, stance, pr
     out = np.empty(N * M.n_buf)
     fa, fw = M.fields
     bad = _id_rows(M.K, data.ws, *(_f8(a) for a in (prox, dist, com, acc, om, al)),
-                   np.ascontiguousarray(states.valid, dtype=np.bool_),
-                   np.ascontiguousarray(stance, dtype=np.bool_), _f8(prog),
-                   np.ascontiguousarray(lead, dtype=np.int64), floor_y, pack is not None,
+                   _karr(states.valid, np.bool_), _karr(stance, np.bool_), _f8(prog),
+                   _karr(lead, np.int64), floor_y, pack is not None,
                    _f8(Fp), _f8(Mp), ti, _f8(states.t), fa, fw, out)
     if bad >= 0:
         _raise_com(M, data)
