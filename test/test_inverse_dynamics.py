@@ -476,6 +476,105 @@ def test_streaming_equals_batch():
     np.testing.assert_allclose(gf, batch.ground_force, rtol=1e-12, atol=1e-9)
 
 
+def _one_frame_steps(stream, st, contact, pack, conv=lambda a: a):
+    out = []
+    for n in range(len(st)):
+        s1 = st.take(slice(n, n + 1))
+        for k in ("proximal", "distal", "com", "com_acc", "omega", "alpha"):
+            setattr(s1, k, conv(getattr(s1, k)))
+        c1 = ContactState(contact.stance[n:n + 1], contact.ds_progress[n:n + 1],
+                          contact.leading[n:n + 1], contact.ds_duration[n:n + 1])
+        p1 = BodyWrench("trunk", pack.force[n:n + 1], pack.moment[n:n + 1])
+        out.append(stream.step(s1, c1, p1))
+    return out
+
+
+def test_one_frame_kernel_is_compiled_at_construction_and_takes_any_numeric_input():
+    """The stream compiles its kernel when the model is built (numba on): the live frames add no
+    signature, so no frame pays a compile; float32, Fortran-ordered and list inputs go through
+    the float64 conversion and give the numbers of the same values given as float64."""
+    from loadcarriage_ros.core import _jit
+    from loadcarriage_ros.core.inverse_dynamics import _id_frame
+    body = BodyModel.default(BODY_MASS)
+    t, st, P, contact, pack = _dynamic_case(N=60)
+    stream = InverseDynamicsStream(body, st.names, transfer="smooth")
+    n_sig = len(_id_frame.signatures) if _jit.ENABLED else 0
+    if _jit.ENABLED:
+        assert n_sig >= 1
+    ref = _one_frame_steps(stream, st, contact, pack)
+    if _jit.ENABLED:
+        assert len(_id_frame.signatures) == n_sig
+    f32 = _one_frame_steps(InverseDynamicsStream(body, transfer="smooth"), st, contact, pack,
+                           lambda a: a.astype(np.float32))
+    f32_as_64 = _one_frame_steps(InverseDynamicsStream(body, transfer="smooth"), st, contact,
+                                 pack, lambda a: a.astype(np.float32).astype(np.float64))
+    fort = _one_frame_steps(InverseDynamicsStream(body, transfer="smooth"), st, contact, pack,
+                            np.asfortranarray)
+    lists = _one_frame_steps(InverseDynamicsStream(body, transfer="smooth"), st, contact, pack,
+                             lambda a: a.tolist())
+
+    def read_only(a):
+        a = a.copy()
+        a.setflags(write=False)
+        return a
+    ro = _one_frame_steps(InverseDynamicsStream(body, transfer="smooth"), st, contact, pack,
+                          read_only)
+    if _jit.ENABLED:                    # converted, not compiled for: still no new signature
+        assert len(_id_frame.signatures) == n_sig
+    for key in ("joint_moment", "ground_force", "cop", "residual_force", "hs_ratio", "flags"):
+        np.testing.assert_array_equal(np.concatenate([getattr(o, key) for o in f32]),
+                                      np.concatenate([getattr(o, key) for o in f32_as_64]), key)
+        for other in (fort, lists, ro):
+            np.testing.assert_array_equal(np.concatenate([getattr(o, key) for o in other]),
+                                          np.concatenate([getattr(o, key) for o in ref]), key)
+    assert not np.array_equal(np.concatenate([o.joint_moment for o in f32]),
+                              np.concatenate([o.joint_moment for o in ref]))
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("opts", [dict(), dict(cop_rule="moment", unknown_leading="reject"),
+                                  dict(transfer="smooth")])
+def test_batch_kernel_equals_vectorised_batch(seed, opts):
+    """``method="kernel"`` (the compiled one-frame kernel over the rows, the default) against
+    the vectorised ``method="subtree"`` and ``"recursion"`` on random states with rejected,
+    even-split and clipped frames: every output to 1e-12 (relative to the largest load), NaNs,
+    flags, counts and the double-support memory equal; also across blocks and without pack."""
+    import copy as _copy
+
+    from test_id_model import FIELDS, _random_case
+
+    from loadcarriage_ros.core.body import DEFAULT_TABLE
+    body, st, c, pack = _random_case(seed)
+    if seed == 3:                                   # an off-axis lumped COM (head off the trunk)
+        table = _copy.deepcopy(DEFAULT_TABLE)
+        table["segments"]["head"]["carried"]["proximal"] = [1.0, 0.08]
+        table["segments"]["head"]["carried"]["distal"] = [1.5, 0.12]
+        names = tuple(n for n in SEGMENTS if n != "head")
+        body, st, c, pack = _random_case(seed, body=BodyModel.from_table(table, 80.0),
+                                         names=names)
+    for p in (pack, None):
+        ref = inverse_dynamics(body, st, c, p, method="subtree", r_to=0.3, **opts)
+        rec = inverse_dynamics(body, st, c, p, method="recursion", r_to=0.3, **opts)
+        for got in (inverse_dynamics(body, st, c, p, r_to=0.3, **opts),
+                    inverse_dynamics(body, st, c, p, method="kernel", r_to=0.3, block=7, **opts)):
+            scale = max(1.0, float(np.nanmax(np.abs(ref.joint_moment))),
+                        float(np.nanmax(np.abs(ref.joint_force))))
+            for key in FIELDS + ("t",):
+                for want in (ref, rec):
+                    a, b = getattr(got, key), getattr(want, key)
+                    assert a.shape == b.shape, key
+                    np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=key)
+                    np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * scale, err_msg=key)
+            np.testing.assert_array_equal(got.flags, ref.flags)
+            assert got.flags.dtype == ref.flags.dtype and got.joint_names == ref.joint_names
+            assert got.counts == ref.counts
+            assert got.ds_memory[:3] == ref.ds_memory[:3] or (
+                got.ds_memory[:2] == ref.ds_memory[:2] and np.isnan(ref.ds_memory[2])
+                and np.isnan(got.ds_memory[2]))
+            np.testing.assert_allclose(got.ds_memory[3], ref.ds_memory[3], rtol=1e-12)
+    assert ref.counts["rejected"] >= 4
+
+
 def test_flight_nan_and_bad_contact_frames_are_flagged_not_invented():
     body = BodyModel.default(BODY_MASS)
     t, st, P, contact, pack = _dynamic_case(N=120, pack=False)
