@@ -162,3 +162,30 @@ def test_streaming_kernels_compiled_equal_plain_python(tmp_path):
     for d in (jit, py):
         for name in ("bw", "bw2", "kal"):
             np.testing.assert_array_equal(d[f"{name}_alpha"], d[f"{name}_batch_alpha"])
+
+
+@pytest.mark.parametrize("estimator,params", [("butterworth", {}),
+                                              ("butterworth", {"end_pad_factor": 2}),
+                                              ("kalman", {})])
+def test_streaming_kernels_compiled_at_construction(estimator, params):
+    """Building the kinematics stage (and the MEE accumulator) compiles, or loads from numba's
+    cache, every kernel its frames use, for the argument types a live frame passes: streaming
+    frames and the flush add no signature (a first live frame never waits for a compile)."""
+    _needs_numba()
+    from loadcarriage_ros.core import energetics as EN
+    from loadcarriage_ros.core import estimators as E
+    from loadcarriage_ros.core import kinematics as K
+    names = ("pelvis", "thigh_r", "foot_r")
+    kin = K.FixedLagKinematics(np.array([0.6, 0.43, 0.44]), 120.0, lag_frames=12, names=names,
+                               estimator=estimator, estimator_params=params)
+    acc = EN.MeeAccumulator(3)
+    kernels = (K._lag_step, K._derive_rows, K._derive_span, K._pva_rows, EN._mee_sample,
+               E._kalman_emit, E._kalman_filter, E._kalman_smooth)
+    before = [len(f.signatures) for f in kernels]
+    t = np.arange(300) / 120.0
+    for k in range(300):
+        p = np.c_[1.2 * t[k] + np.zeros(3), np.array([1.0, 0.9, 0.1])]
+        kin.step(t[k], p, p + np.array([0.1, -0.4]))
+        acc.put(t[k], np.sin(np.arange(3) + k / 9.0))
+    kin.flush()
+    assert [len(f.signatures) for f in kernels] == before

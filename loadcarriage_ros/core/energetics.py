@@ -366,7 +366,9 @@ class MeeAccumulator:
 
     def _sample(self, t: float, power) -> list[CycleMee]:
         t = float(t)
-        p = np.asarray(power, float).reshape(-1)
+        # (a fresh C-ordered float64 array: the type _mee_sample was compiled for, whatever the
+        # power's memory, e.g. a field of a read-only structured record)
+        p = np.array(power, float).reshape(-1)
         if p.shape != (self.J,):
             raise DataError(f"MeeAccumulator.step: power has {p.size} values, expected {self.J}")
         if not np.isfinite(t):

@@ -439,10 +439,10 @@ def _derive(win: np.ndarray, com_fraction: np.ndarray, dt: float):
 
 @functools.lru_cache(maxsize=16)
 def _stencils(dt: float) -> np.ndarray:
-    """The first- and second-derivative 5-point stencils over dt, as (5, 2) columns."""
-    w = np.stack([_D1 / dt, _D2 / dt ** 2], axis=1)
-    w.setflags(write=False)
-    return w
+    """The first- and second-derivative 5-point stencils over dt, as (5, 2) columns (shared:
+    never written; left writeable because numba types read-only arrays apart, and a kernel
+    compiled for one would compile again for the other on a live frame)."""
+    return np.stack([_D1 / dt, _D2 / dt ** 2], axis=1)
 
 
 def _derive5(win: np.ndarray, com_fraction: np.ndarray, dt: float, f2=None):
