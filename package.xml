@@ -30,11 +30,11 @@
   <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- pip-only (no rosdep key in rosdistro, see docs/rosdep_keys.yaml): ezc3d, rosbags, mcap,
-       mcap-ros2-support, rerun-sdk, pyarrow, dask, distributed. Install them with
+       mcap-ros2-support, rerun-sdk, pyarrow, dask, distributed; numba (optional, compiles the per-frame kernels;
+       python3-numba has no noble key). Install them with
        `pip install -r requirements.txt` (pinned) before `colcon build`. -->
 
   <test_depend>python3-pytest</test_depend>

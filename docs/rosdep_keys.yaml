@@ -49,3 +49,8 @@ pip_only:
   pyarrow: pyarrow
   dask: dask            # python3-dask not verified in rosdep/python.yaml: pip (requirements.txt)
   distributed: distributed
+  # python3-numba IS a key in rosdep/python.yaml at the commit above, but it resolves on debian and
+  # on ubuntu bionic/focal only (no noble entry, Jazzy's Ubuntu): as an <exec_depend> it would make
+  # `rosdep install` fail on Jazzy. numba is optional (core/_jit.py runs the kernels as Python
+  # without it): pip (requirements.txt).
+  numba: numba

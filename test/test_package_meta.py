@@ -41,6 +41,7 @@ IMPORT_TO_DEP = {
     "dask": (None, "dask"),
     "distributed": (None, "distributed"),
     "pinocchio": ("pinocchio", "pin"),
+    "numba": (None, "numba"),        # optional: core/_jit.py (no noble rosdep key)
 }
 
 
