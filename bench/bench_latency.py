@@ -19,6 +19,11 @@ Split of the latency of frame k:
   * compute + transport = arrival of frame k's output - publication of the first pose of the
     frame that released it (k + L + c or k + L), i.e. the mocap -> source -> kinematics -> pack -> inverse dynamics
     -> probe path and all the computation on it. Target p99 <= 5 ms.
+Frames are the simulator's: an output is placed by its stamp on the source's grid index and by
+that frame's endpoints on the simulator frame it came from (live_probe.py, ``latencies``), and
+the releasing frame is the simulator frame of grid index + L + c (+ L): exact even when the
+simulator's timer runs late and the source's grid numbers frames ahead of the simulator's
+(which made compute + transport negative before, p50 -46 ms with --processes).
 total = arrival - publication of frame k's first pose. The last L + c frames (released by the
 end-of-stream flush, not by a frame) are left out.
 Peers: OpenSimRT ~30 ms for real-time inverse dynamics, RTOSIM < 31.5 ms; gait biofeedback
@@ -89,41 +94,67 @@ def one_run(mode: str, work: Path, live: Path, domain: int, tag: str, start_dela
     return {"probe": json.loads(out.read_text()), "source": res["nodes"]["source"]}
 
 
-def latencies(probe: dict, rate: float, L: int, c: int) -> dict:
-    t = np.asarray(probe["t"])
-    del t
+def frame_map(probe: dict) -> tuple[dict, np.ndarray, np.ndarray]:
+    """(stamp key -> grid index, sorted grid indices, their simulator frames) of the raw segments
+    frames the probe matched to a simulator frame by their endpoints
+    (live_probe.match_sim_frames: exact, whatever the grid did). A probe output without that
+    match (older probes) falls back to grid index = simulator frame."""
+    if "segment_sim_frames" in probe:
+        items = {int(s): (int(g), int(k)) for s, (g, k) in probe["segment_sim_frames"].items()}
+    else:
+        items = {int(s): (int(g), int(g)) for s, g in probe.get("segment_frames", {}).items()}
+    grid = {s: g for s, (g, _k) in items.items()}
+    pairs = sorted({g: k for g, k in items.values()}.items())
+    return (grid, np.array([g for g, _ in pairs], dtype=np.int64),
+            np.array([k for _, k in pairs], dtype=np.int64))
+
+
+def latencies(probe: dict, rate: float, L: int, c: int,
+              source_frames: int | None = None) -> dict:
+    """Total and compute + transport latency of every output (module docstring). An output's
+    stamp is its raw segments frame's (the source's grid time: downstream stamps are the same
+    time to within the ns rounding of the core's seconds, so within 1 us), which gives its grid
+    index g and, by the frame's endpoints, the simulator frame k it came from (``frame_map``);
+    it was released by the first grid index at or after g + release (a dropped grid index is
+    filled by the kinematics when the next frame arrives), whose simulator frame k_r is the one
+    whose publication starts the compute + transport. When the probe saw fewer raw segments
+    frames than the source published (``source_frames``: one lost on the way would make a later
+    one look like the releaser), only outputs whose grid index + release was itself seen
+    count."""
     pub = np.array([np.nan if w is None else w for w in probe["publish_wall"]])
     n = len(pub)
     out = {}
-    # outputs are placed on camera frames by their stamp: the live source stamps frame k with
-    # its grid time on the driver's clock (segments: stamp -> frame k); downstream stamps are
-    # the same time to within the ns rounding of the core's seconds
-    seg = sorted((int(s), int(k)) for s, k in probe.get("segment_frames", {}).items())
-    seg_ns = np.array([s for s, _ in seg], dtype=np.int64)
-    seg_k = np.array([k for _, k in seg])
+    grid, g_sorted, k_of = frame_map(probe)
+    seg_ns = np.array(sorted(grid), dtype=np.int64)
+    exact = source_frames is not None and len(grid) < int(source_frames)
     for kind, release in (("joint_loads", L + c), ("pack_wrench", L)):
-        total, ct, seen = [], [], 0
+        total, ct, seen, unmapped = [], [], 0, 0
         for key, w in probe["recv"][kind].items():
             i = int(np.searchsorted(seg_ns, int(key)))
             cand = [j for j in (i - 1, i) if 0 <= j < len(seg_ns)]
-            if not cand:
+            j = min(cand, key=lambda j: abs(int(seg_ns[j]) - int(key))) if cand else None
+            if j is None or abs(int(seg_ns[j]) - int(key)) > 1000:
+                unmapped += 1
                 continue
-            j = min(cand, key=lambda j: abs(int(seg_ns[j]) - int(key)))
-            if abs(int(seg_ns[j]) - int(key)) > 1000:
-                continue
-            k = int(seg_k[j])
+            g = grid[int(seg_ns[j])]
+            a = int(np.searchsorted(g_sorted, g))
+            k = int(k_of[a]) if a < len(g_sorted) and g_sorted[a] == g else -1
             if not (0 <= k < n):
+                unmapped += 1
                 continue
             seen += 1
-            if k + release < n:
+            r = int(np.searchsorted(g_sorted, g + release))
+            # released by a frame (not by the end-of-stream flush), itself placed
+            if r < len(g_sorted) and 0 <= k_of[r] < n and \
+                    not (exact and g_sorted[r] != g + release):
                 total.append(w - pub[k])
-                ct.append(w - pub[k + release])
+                ct.append(w - pub[k_of[r]])
         ct = np.array(ct) * 1e3
         # backlog: does compute + transport grow through the run (the graph not keeping up)?
         half = len(ct) // 2
         growth = float(np.median(ct[half:]) - np.median(ct[:half])) if half > 10 else np.nan
         out[kind] = {"total_ms": np.array(total) * 1e3, "ct_ms": ct, "received": seen,
-                     "frames": n, "ct_growth_ms": growth}
+                     "unmapped": unmapped, "frames": n, "ct_growth_ms": growth}
     return out
 
 
@@ -148,6 +179,9 @@ def main(argv=None) -> int:
                          "--set kinematics.lag_frames=6 (the biofeedback configuration)")
     ap.add_argument("--no-tf", action="store_true",
                     help="leave the TF / MarkerArray node out (as `run --no-tf`)")
+    ap.add_argument("--late-every", type=int, default=0,
+                    help="make every N-th tick of the simulator's timer late (live_probe.py)")
+    ap.add_argument("--late-ms", type=float, default=0.0, help="how late, ms")
     ap.add_argument("--modes", default="one process,processes",
                     help="comma-separated: 'one process', 'processes' (domain +1)")
     args = ap.parse_args(argv)
@@ -168,17 +202,22 @@ def main(argv=None) -> int:
             tag = f"{rep}_{j}"
             r = one_run(mode, work, live, args.domain + (0 if mode == "one process" else 1), tag,
                         start_delay=5.0 if mode == "one process" else 9.0,
-                        overrides=overrides, tf=not args.no_tf)
-            lat = latencies(r["probe"], args.rate, L, c)
+                        overrides=overrides, tf=not args.no_tf,
+                        probe_args=("--late-every", args.late_every, "--late-ms", args.late_ms))
             src = r["source"]
+            lat = latencies(r["probe"], args.rate, L, c, src.get("frames"))
             info = {"mode": mode, "frames": len(lf), "source_frames": src.get("frames"),
                     "incomplete_frames": src.get("incomplete_frames"),
                     "late_samples": src.get("late_samples"),
-                    "assembly": src.get("assembly_summary")}
+                    "assembly": src.get("assembly_summary"),
+                    "probe_segments": len(r["probe"].get("segment_frames", {})),
+                    "segments_unmatched": r["probe"].get("segment_unmatched"),
+                    "segments_ambiguous": r["probe"].get("segment_ambiguous")}
             for kind in ("joint_loads", "pack_wrench"):
                 for part in ("total_ms", "ct_ms"):
                     pooled[mode][kind][part].extend(lat[kind][part].tolist())
                 info[kind] = {"received": lat[kind]["received"],
+                              "unmapped": lat[kind]["unmapped"],
                               "ct_growth_second_half_ms": lat[kind]["ct_growth_ms"],
                               "compute_transport_ms": stats(lat[kind]["ct_ms"]),
                               "total_ms": stats(lat[kind]["total_ms"])}

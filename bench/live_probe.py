@@ -6,6 +6,30 @@ and the pack wrench as any consumer of the graph would (DATA_QOS), recording whe
 message arrives. Both clocks are time.monotonic() (CLOCK_MONOTONIC, shared by all processes).
 
     python bench/live_probe.py FRAMES.npz LIVE.yaml DOMAIN OUT.json [--start-delay S]
+        [--late-every N --late-ms MS]
+
+Placing the outputs on the simulator's frames (:func:`match_sim_frames`). The outputs carry the
+live source's frame stamp, its grid time (io/frame_assembly.py step 3), and the source's frame
+number is its grid index. Neither is the simulator's frame: when the simulator's timer runs
+late, the frames it then hands out carry late stamps, the grid counts camera frames as skipped
+and numbers every later frame ahead (each late frame is "crowded" onto the next slot), and the
+offset stays. Nearest stamp is no better (the driver's per-body stamps jitter by more than half
+a frame). What the source does carry through exactly is the poses: its raw segments frame holds
+the endpoints it computed from the poses it assembled (io.mocap.endpoints_from_poses, the
+inverse of the simulator's poses_from_frames to rounding). So the probe keeps every raw
+segments frame's stamp, frame number and endpoints, and after the run matches the endpoints to
+the simulator's frames: among the frames whose first pose was stamped within
+:data:`MATCH_WINDOW_S` of the segments frame's stamp (the looped trial repeats its cycle, so the
+window is shorter than a cycle), the one whose endpoints equal the frame's to
+:data:`MATCH_TOL_M` (every seen coordinate) is its simulator frame; a frame matching none (a
+frame the assembler mixed from two camera frames) or more than one is left unmatched and
+counted. An output then maps stamp -> grid index -> simulator frame, and the frame that released
+it is the simulator frame of the first grid index at or after its own + the release lag
+(bench_latency.latencies).
+
+``--late-every N --late-ms MS`` makes the simulator's timer late on purpose: every N-th tick of
+its timer sleeps MS before it polls (the frames due by then go out together, stamped late), as
+a loaded machine does; for the test of the mapping (test/test_live_latency.py).
 """
 
 from __future__ import annotations
@@ -17,6 +41,46 @@ import time
 import numpy as np
 
 import _util as U  # noqa: F401  (sys.path, LOCALHOST discovery)
+
+#: simulator frames considered for a segments frame: first pose stamped within this of its
+#: stamp (s); shorter than the looped cycle (~1.1 s), longer than any grid offset seen
+MATCH_WINDOW_S = 0.4
+#: endpoints equal to this (m): the pose round trip is exact to ~1e-15 m, consecutive frames at
+#: 1 kHz differ by > 1e-5 m
+MATCH_TOL_M = 1e-7
+
+
+def match_sim_frames(seg: dict, proximal: np.ndarray, distal: np.ndarray,
+                     pub_stamp_ns) -> dict:
+    """Simulator frame of each raw segments frame, by its endpoints (module docstring).
+
+    ``seg``: stamp key (int ns) -> (grid index, proximal (S, 2), distal (S, 2)) as the source
+    published it (NaN: unseen); ``proximal``/``distal``: the simulator's frames (N, S, 2);
+    ``pub_stamp_ns``: the stamp of each simulator frame's first pose (N,), on the same clock as
+    the segments' stamps. Returns stamp key -> (grid index, simulator frame or -1) and the
+    counts of unmatched / ambiguous frames."""
+    ps = np.asarray(pub_stamp_ns, dtype=np.int64)
+    both = np.concatenate([proximal.reshape(len(proximal), -1),
+                           distal.reshape(len(distal), -1)], axis=1)
+    win = int(MATCH_WINDOW_S * 1e9)
+    out, unmatched, ambiguous = {}, 0, 0
+    for key, (g, p, d) in seg.items():
+        x = np.concatenate([np.asarray(p, float).ravel(), np.asarray(d, float).ravel()])
+        seen = np.isfinite(x)
+        lo, hi = np.searchsorted(ps, int(key) - win), np.searchsorted(ps, int(key) + win)
+        hit = []
+        if seen.any():
+            dev = np.abs(both[lo:hi][:, seen] - x[seen]).max(axis=1)
+            hit = (lo + np.flatnonzero(dev <= MATCH_TOL_M)).tolist()
+        if len(hit) == 1:
+            out[int(key)] = (int(g), int(hit[0]))
+            continue
+        out[int(key)] = (int(g), -1)
+        if hit:
+            ambiguous += 1
+        else:
+            unmatched += 1
+    return {"frames": out, "unmatched": unmatched, "ambiguous": ambiguous}
 
 
 def main() -> int:
@@ -31,6 +95,9 @@ def main() -> int:
                     "per body) or mocap4r2 (one RigidBodies array per camera frame)")
     ap.add_argument("--hard-end", type=float, default=60.0,
                     help="s to listen at most after the last pose")
+    ap.add_argument("--late-every", type=int, default=0,
+                    help="make every N-th tick of the simulator's timer late (0: never)")
+    ap.add_argument("--late-ms", type=float, default=0.0, help="how late, ms")
     args = ap.parse_args()
     import rclpy
     from rclpy.node import Node
@@ -57,13 +124,28 @@ def main() -> int:
     # from the first pose of the frame instead (the publisher of the first segment, wrapped;
     # with an array driver the frame's one message)
     first_pose: list[float] = []
+    first_stamp: list[int] = []          # the header stamp the simulator put in that pose
     pub0 = sim.pub_array if args.driver == "mocap4r2" else sim.pubs[0]
     orig_publish = pub0.publish
 
     def publish_first(msg):
         first_pose.append(time.monotonic())
+        first_stamp.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
         orig_publish(msg)
     pub0.publish = publish_first
+    late = {"ticks": 0, "late": 0}
+    if args.late_every > 0 and args.late_ms > 0:
+        # the simulator's timer made late on purpose: every N-th tick sleeps before it polls
+        def late_tick(cb):
+            def f():
+                late["ticks"] += 1
+                if sim._t0 is not None and late["ticks"] % args.late_every == 0:
+                    late["late"] += 1
+                    time.sleep(args.late_ms * 1e-3)
+                return cb()
+            return f
+        for tm in sim.timers:
+            tm.callback = late_tick(tm.callback)
     probe = Node("latency_probe", namespace="/loadcarriage")   # the graph's topics are relative
     recv = {"joint_loads": {}, "pack_wrench": {}}
 
@@ -78,9 +160,21 @@ def main() -> int:
     from loadcarriage_ros.msg import SegmentKinematics
     from loadcarriage_ros.ros.common import T_SEGMENTS
     seg_frame: dict[int, int] = {}
+    seg_xy: dict[int, tuple] = {}       # stamp -> (grid index, proximal, distal) as published
+    cfg_names = [sg.name for sg in cfg.segments]
 
     def on_seg(msg):
-        seg_frame[msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec] = msg.frame
+        if msg.filtered:
+            return
+        key = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        seg_frame[key] = msg.frame
+        # in the live config's segment order (unseen, and segments it does not have: NaN)
+        order = [list(msg.names).index(nm) if nm in msg.names else -1 for nm in cfg_names]
+        p = np.column_stack([msg.proximal_x, msg.proximal_y])
+        d = np.column_stack([msg.distal_x, msg.distal_y])
+        pad = np.full((1, 2), np.nan)
+        p, d = np.vstack([p, pad])[order], np.vstack([d, pad])[order]
+        seg_xy[key] = (msg.frame, p, d)
     probe.create_subscription(SegmentKinematics, T_SEGMENTS, on_seg, DATA_QOS)
     probe.create_subscription(JointLoads, T_JOINT_LOADS, cb("joint_loads"), DATA_QOS)
     probe.create_subscription(WrenchStamped, T_PACK_WRENCH, cb("pack_wrench"), DATA_QOS)
@@ -109,10 +203,18 @@ def main() -> int:
         rclpy.try_shutdown()
     if len(first_pose) != n:
         raise SystemExit(f"live_probe: {len(first_pose)} first poses for {n} frames")
-    doc = {"t": frames.t.tolist(), "publish_wall": first_pose,
+    # the endpoints the source computes from each simulator frame's poses (its round trip)
+    from loadcarriage_ros.io.mocap import endpoints_from_poses, poses_from_frames
+    ends = [endpoints_from_poses(cfg, *poses_from_frames(frames, k, cfg)) for k in range(n)]
+    m = match_sim_frames(seg_xy, np.stack([p for p, _ in ends]), np.stack([d for _, d in ends]),
+                         first_stamp)
+    doc = {"t": frames.t.tolist(), "publish_wall": first_pose, "publish_stamp_ns": first_stamp,
            "publish_wall_after_poses": [sim.publish_wall.get(k) for k in range(n)],
            "recv": {k: {str(s): w for s, w in v.items()} for k, v in recv.items()},
-           "segment_frames": {str(s): k for s, k in seg_frame.items()}}
+           "segment_frames": {str(s): k for s, k in seg_frame.items()},
+           "segment_sim_frames": {str(s): v for s, v in m["frames"].items()},
+           "segment_unmatched": m["unmatched"], "segment_ambiguous": m["ambiguous"],
+           "late_ticks": late["late"]}
     with open(args.out, "w") as f:
         json.dump(doc, f)
     return 0
