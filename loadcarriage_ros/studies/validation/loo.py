@@ -2,7 +2,9 @@
 
 ``python -m loadcarriage_ros.studies.validation.loo [--data ../shared/data] [--json out.json]
 [--plot-double-supports PNG]`` prints the tables of docs/validation.md ("Defaults chosen by leave-one-trial-out",
-"Double-support transfer, measured") and optionally draws its double-support figure.
+"Double-support transfer, measured") and optionally draws its double-support figure;
+with ``--estimator`` instead the leave-one-trial-out choice of the default streaming estimator
+(``kinematics.estimator``, :mod:`.estimator_loo`).
 
 Every parameter of the kinematics-only prediction that is chosen or fitted on data is chosen on
 the OTHER trials and judged on the one left out, never on the trial it is judged on:
@@ -353,11 +355,23 @@ def main(argv=None) -> int:
     ap.add_argument("--plot-double-supports", metavar="PNG",
                     help="also plot the plates' double supports against both rules "
                          "(validation.plot_double_supports) to this PNG")
+    ap.add_argument("--estimator", action="store_true",
+                    help="the default streaming estimator by leave-one-trial-out "
+                         "(estimator_loo) instead of the tables of docs/validation.md")
     a = ap.parse_args(argv)
     trials = load(Path(a.data))
     if len(trials) < 2:
         raise SystemExit(f"{a.data}: leave-one-trial-out needs at least 2 trials with plates, "
                          f"found {len(trials)}")
+    if a.estimator:
+        from . import estimator_loo as E
+        res = {"folds": [E.estimator_folds(trials),
+                         E.estimator_folds(trials, lag_frames=E.DEFAULT_LAG_FRAMES)],
+               "robustness": E.robustness(trials)}
+        if a.json:
+            Path(a.json).write_text(json.dumps(res, indent=1, default=float))
+        print(E.markdown(res["folds"], res["robustness"]), end="")
+        return 0
     if a.plot_double_supports:
         from .analysis import measured_double_supports
         from .plots import plot_double_supports
