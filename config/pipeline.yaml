@@ -8,8 +8,9 @@ kinematics:
   order: 4
   max_gap: 15              # longest gap filled, frames (paper: 15); longer gaps are flagged
   lag_frames: 12           # fixed lag of the streaming filter, frames (null = zero-phase batch)
-  estimator: butterworth   # streaming filter stage (core/estimators.py): butterworth | kalman |
-                           #   predictive (Butterworth + stride-matched extension; README lag)
+  estimator: kalman        # streaming filter stage (core/estimators.py): kalman (fixed-lag RTS
+                           #   smoother; chosen by leave-one-trial-out, README lag) | butterworth
+                           #   | predictive (Butterworth + stride-matched extension)
   kalman_order: 4          # kalman: integrators per coordinate (3 const. acceleration, 4 jerk)
   kalman_noise_m: 0.0015   # kalman: marker noise RMS, m (start prior; gains follow cutoff_hz)
   predict_match_s: 0.25    # predictive: recent window matched against the stride before, s

@@ -214,7 +214,7 @@ def test_kalman_reproduces_a_cubic_exactly_at_any_lag():
         assert np.max(np.abs(st.com_acc[rows, 1, 0] - ddp(t[rows]))) < 1e-5
         assert np.max(np.abs(st.omega[rows])) < 1e-9     # pure translation
     # the Butterworth's odd reflection cannot do this at a short lag (the curvature flips)
-    bw = K.segment_states(fr, CF, lag=3, rate_hz=RATE)
+    bw = K.segment_states(fr, CF, lag=3, rate_hz=RATE, estimator="butterworth")
     assert np.max(np.abs(bw.com_acc[240:n - 3, 1, 0] - ddp(t[240:n - 3]))) > 0.05
 
 
@@ -351,7 +351,7 @@ def test_long_end_pad_is_the_zero_phase_of_the_data_so_far_with_a_longer_pad():
     zi = lfilter_zi(b, a)
     x = np.concatenate([fr.proximal.reshape(len(fr), -1), fr.distal.reshape(len(fr), -1)], 1)
     for lag, factor in ((6, 2), (12, 3)):
-        st = K.segment_states(fr, CF, lag=lag, rate_hz=RATE,
+        st = K.segment_states(fr, CF, lag=lag, rate_hz=RATE, estimator="butterworth",
                               estimator_params={"end_pad_factor": factor})
         for j in (150, 260, 330):
             xs = x[:j + lag + 1]
@@ -395,7 +395,7 @@ def test_predictive_falls_back_without_a_matching_stride():
     fr = SegmentFrames(t=t, names=NAMES, proximal=prox, distal=dist)
     st, rep = K.segment_states(fr, CF, lag=6, rate_hz=RATE, estimator="predictive",
                                return_report=True, estimator_params={"predict_max_rms_m": 0.002})
-    bw = K.segment_states(fr, CF, lag=6, rate_hz=RATE)
+    bw = K.segment_states(fr, CF, lag=6, rate_hz=RATE, estimator="butterworth")
     assert rep.stats["predict_used"] == 0 and rep.stats["predict_fallback"] > 0
     assert np.array_equal(st.com_acc, bw.com_acc)
 

@@ -698,7 +698,8 @@ def test_real_trial_fixed_lag_kinematics_converge_to_batch(real_trial):
     ref = inverse_dynamics(body, st, contact)
     errs = {}
     for lag in (10, 20, 40):
-        sl = segment_states(frames, body.com_fractions(frames.names), lag=lag)
+        sl = segment_states(frames, body.com_fractions(frames.names), lag=lag,
+                            estimator="butterworth")
         r = inverse_dynamics(body, sl, contact)
         d = (r.joint_moment - ref.joint_moment)[20:131]
         errs[lag] = float(np.sqrt(np.mean(d ** 2)))

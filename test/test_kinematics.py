@@ -136,7 +136,7 @@ def test_streaming_output_is_zero_phase_of_data_so_far():
     """Frame j emitted at lag L equals the zero-phase batch of frames 0..j+L, at row j."""
     fr = _frames(noise=1e-3)
     for L in (0, 3, 12, 30):
-        kin = K.FixedLagKinematics(CF, 60.0, lag_frames=L, names=NAMES)
+        kin = K.FixedLagKinematics(CF, 60.0, lag_frames=L, names=NAMES, estimator="butterworth")
         out = {}
         for k in range(len(fr)):
             s = kin.step(fr.t[k], fr.proximal[k], fr.distal[k])
@@ -180,7 +180,7 @@ def test_streaming_converges_to_zero_phase_as_lag_grows():
     ref = K.segment_states(fr, CF)
     pos, acc, alp = [], [], []
     for L in (5, 10, 20, 40):
-        st = K.segment_states(fr, CF, lag=L)
+        st = K.segment_states(fr, CF, lag=L, estimator="butterworth")
         assert st.valid.all()
         pos.append(np.abs(st.com - ref.com).max())
         acc.append(np.abs(st.com_acc - ref.com_acc).max())
@@ -190,7 +190,7 @@ def test_streaming_converges_to_zero_phase_as_lag_grows():
         assert e[-1] < 1e-3 * e[0]
     assert pos[-1] < 1e-5 and acc[-1] < 1e-2
     # with a lag beyond the trial everything comes from the complete run: the batch result
-    st = K.segment_states(fr, CF, lag=len(fr) + 5)
+    st = K.segment_states(fr, CF, lag=len(fr) + 5, estimator="butterworth")
     for key in _fields(st):
         np.testing.assert_allclose(getattr(st, key), getattr(ref, key), atol=1e-12)
 
@@ -265,7 +265,7 @@ def test_streaming_with_random_gaps_equals_batch_at_full_lag():
             arr[g:g + ln, rng.integers(3), ax] = np.nan
         gf = SegmentFrames(fr.t, fr.names, p, d)
         z, rz = K.segment_states(gf, CF, return_report=True)
-        s, rs = K.segment_states(gf, CF, lag=400, return_report=True)
+        s, rs = K.segment_states(gf, CF, lag=400, return_report=True, estimator="butterworth")
         assert np.array_equal(z.valid, s.valid) and np.array_equal(z.filled, s.filled)
         assert sorted(map(str, rz.gaps)) == sorted(map(str, rs.gaps))
         for key in _fields(z):
@@ -401,7 +401,7 @@ def test_real_trial_streaming_converges():
     assert ref.valid.all()
     errs = []
     for L in (5, 10, 20, 40):
-        st = K.segment_states(fr, cf, lag=L)
+        st = K.segment_states(fr, cf, lag=L, estimator="butterworth")
         errs.append((np.abs(st.com - ref.com).max(), np.abs(st.com_acc - ref.com_acc).max(),
                      np.abs(st.alpha - ref.alpha).max()))
     errs = np.array(errs)

@@ -330,7 +330,8 @@ def test_kinematics_is_a_stage_step_by_step_equals_segment_states_and_flush(lag)
     assert all(len(r) == 1 for o in outs for r in o) and len(tail) == lag
     assert sum(len(o) for o in outs[:lag]) == 0          # the lag fills first
     rows = [r for o in outs for r in o] + tail
-    _assert_states_equal(_cat(rows), segment_states(fr, GAIT_CF, lag=lag, rate_hz=100.0))
+    _assert_states_equal(_cat(rows), segment_states(fr, GAIT_CF, lag=lag, rate_hz=100.0,
+                                                    estimator="butterworth"))
     assert stage.stats["dropped_frames"] == 1 and stage.gaps
 
 

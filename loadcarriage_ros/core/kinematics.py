@@ -119,7 +119,7 @@ class KinematicsParams:
     padlen: int | None = None
     min_run: int = 3
     time_tol: float = 0.25
-    estimator: str = "butterworth"
+    estimator: str = "kalman"
     estimator_params: tuple = ()          # (key, value) pairs
 
     def __post_init__(self) -> None:
@@ -1274,7 +1274,7 @@ def _fixed_lag_batch(frames, f, rate, cutoff_hz, order, lag, max_gap, padlen, mi
         return None
     kin = FixedLagKinematics(f, rate, cutoff_hz, order, lag_frames=L, max_gap=max_gap,
                              names=frames.names, floor_y=frames.floor_y, padlen=padlen,
-                             min_run=min_run, time_tol=time_tol)
+                             min_run=min_run, time_tol=time_tol, estimator="butterworth")
     lm = LagMap(kin.b, kin.a, kin.padlen, L)
     P = kin.padlen
     j_fast = max(0, max(P + 1, lm.Ly, lm.Lx, kin.min_run) - 1 - L)
