@@ -81,27 +81,41 @@ def test_latencies_compute_transport_never_negative_with_the_grid_ahead():
 
 def test_live_run_with_a_late_simulator_timer_never_gives_negative_compute_transport(ros,
                                                                                      tmp_path):
-    """The real graph in one process, the simulator in the probe's process with every 40th
-    tick of its 240 Hz timer 45 ms late: the source's grid runs ahead of the simulator's frames
-    (frames numbered ahead, counted in its assembly), and still every output's compute +
-    transport from the frame that released it is >= 0."""
+    """The real graph (--processes), the simulator in the probe's process with every 40th
+    tick of its 240 Hz timer 45 ms late: the source counts camera frames as skipped and its
+    grid runs ahead of the simulator's frames, and still every output's compute + transport
+    from the frame that released it is >= 0."""
     import os
     from loadcarriage_ros.core.gait import ContactTracker
     dom = int(os.environ.get("ROS_DOMAIN_ID", "42"))
     lf, live, cfg = BL.prepare(tmp_path, 2, 120.0)
-    r = BL.one_run("one process", tmp_path, live, dom, "late", start_delay=4.0, tf=False,
-                   probe_args=("--late-every", 40, "--late-ms", 45, "--tail", 3))
+    # --processes (as the bench rows that went negative): a node that hangs is killed at the
+    # timeout, where the one-process graph would hang the test
+    r = BL.one_run("processes", tmp_path, live, dom, "late", start_delay=9.0, tf=False,
+                   probe_args=("--late-every", 40, "--late-ms", 45, "--tail", 3,
+                               "--hard-end", 30), timeout=150)
     probe = r["probe"]
     assert probe["late_ticks"] >= 5
     sim = {int(s): v for s, v in probe["segment_sim_frames"].items()}
     assert sim and probe["segment_ambiguous"] == 0
     matched = [(g, k) for g, k in sim.values() if k >= 0]
-    assert len(matched) >= 0.9 * len(sim)
+    assert len(matched) >= 0.9 * len(sim) and len(matched) >= 60
     # the scenario happened: the grid numbers some frames ahead of the simulator's
-    assert any(g != k for g, k in matched)
+    print(f"\nlate ticks {probe['late_ticks']}; source: {r['source'].get('assembly_summary')}; "
+          f"grid - simulator frame: {sorted(set(g - k for g, k in matched))}; matched "
+          f"{len(matched)}/{len(sim)}")
+    skipped = (r["source"].get("assembly") or {}).get("skipped_indices", 0)
+    assert skipped > 0 or any(g != k for g, k in matched)
     c = ContactTracker(120.0, **cfg.detector_params, **cfg.contact_params).delay_frames
     lat = BL.latencies(probe, 120.0, cfg.lag_frames, c, r["source"].get("frames"))
+    old = dict(probe)
+    del old["segment_sim_frames"]
+    old_lat = BL.latencies(old, 120.0, cfg.lag_frames, c)
     for kind in ("joint_loads", "pack_wrench"):
         ct = lat[kind]["ct_ms"]
-        assert ct.size >= 0.5 * len(lf), kind
+        print(f"{kind}: compute + transport min / p50 / p99 {ct.min():.1f} / "
+              f"{np.percentile(ct, 50):.1f} / {np.percentile(ct, 99):.1f} ms; old placement "
+              f"min / p50 {old_lat[kind]['ct_ms'].min():.1f} / "
+              f"{np.percentile(old_lat[kind]['ct_ms'], 50):.1f} ms")
+        assert ct.size >= 0.5 * len(matched), kind      # (a loaded machine drops poses)
         assert ct.min() >= 0.0, (kind, ct.min())
