@@ -6,6 +6,8 @@ plates, joint moments against OpenSim's inverse dynamics, gait events against th
 ``plots``     the figures (matplotlib)
 ``loo``       the defaults chosen by leave-one-trial-out over the shared trials
               (``python -m loadcarriage_ros.studies.validation.loo``)
+``estimator_loo`` the default streaming estimator chosen the same way, and its robustness
+              (``python -m loadcarriage_ros.studies.validation.loo --estimator``)
 
 The plates themselves are read in io/ (io/plates.py: one entry point over the plate formats).
 """

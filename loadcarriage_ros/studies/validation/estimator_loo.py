@@ -8,7 +8,8 @@ The project's rule (docs/validation.md): a default is chosen on the other trials
 the one left out. Here the default is the filter stage of the streaming kinematics
 (core/estimators.py: ``butterworth``, ``kalman``, ``predictive``) at the default algorithmic lag,
 200 ms (``kinematics.lag_frames: 12`` at 60 Hz; the same 200 ms is 24 frames at 120 Hz and 50 at
-250 Hz). Every shared trial with plates (:func:`loo.load`) is run at 60 and 120 Hz and at its
+250 Hz), and again with the config's 12 frames at every rate (:data:`DEFAULT_LAG_FRAMES`:
+100 ms at 120 Hz, 48 ms at 250 Hz). Every shared trial with plates (:func:`loo.load`) is run at 60 and 120 Hz and at its
 native rate (gait2354 60 Hz; walking5 250 Hz; other rates resampled by
 ``io.segments.resample_frames``, as bench/bench_accuracy.py does). Per trial and rate each
 candidate gets two errors:
