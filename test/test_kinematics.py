@@ -136,7 +136,7 @@ def test_streaming_output_is_zero_phase_of_data_so_far():
     """Frame j emitted at lag L equals the zero-phase batch of frames 0..j+L, at row j."""
     fr = _frames(noise=1e-3)
     for L in (0, 3, 12, 30):
-        kin = K.FixedLagKinematics(CF, 60.0, lag_frames=L, names=NAMES)
+        kin = K.FixedLagKinematics(CF, 60.0, lag_frames=L, names=NAMES, estimator="butterworth")
         out = {}
         for k in range(len(fr)):
             s = kin.step(fr.t[k], fr.proximal[k], fr.distal[k])
@@ -180,7 +180,7 @@ def test_streaming_converges_to_zero_phase_as_lag_grows():
     ref = K.segment_states(fr, CF)
     pos, acc, alp = [], [], []
     for L in (5, 10, 20, 40):
-        st = K.segment_states(fr, CF, lag=L)
+        st = K.segment_states(fr, CF, lag=L, estimator="butterworth")
         assert st.valid.all()
         pos.append(np.abs(st.com - ref.com).max())
         acc.append(np.abs(st.com_acc - ref.com_acc).max())
@@ -190,7 +190,7 @@ def test_streaming_converges_to_zero_phase_as_lag_grows():
         assert e[-1] < 1e-3 * e[0]
     assert pos[-1] < 1e-5 and acc[-1] < 1e-2
     # with a lag beyond the trial everything comes from the complete run: the batch result
-    st = K.segment_states(fr, CF, lag=len(fr) + 5)
+    st = K.segment_states(fr, CF, lag=len(fr) + 5, estimator="butterworth")
     for key in _fields(st):
         np.testing.assert_allclose(getattr(st, key), getattr(ref, key), atol=1e-12)
 
@@ -265,7 +265,7 @@ def test_streaming_with_random_gaps_equals_batch_at_full_lag():
             arr[g:g + ln, rng.integers(3), ax] = np.nan
         gf = SegmentFrames(fr.t, fr.names, p, d)
         z, rz = K.segment_states(gf, CF, return_report=True)
-        s, rs = K.segment_states(gf, CF, lag=400, return_report=True)
+        s, rs = K.segment_states(gf, CF, lag=400, return_report=True, estimator="butterworth")
         assert np.array_equal(z.valid, s.valid) and np.array_equal(z.filled, s.filled)
         assert sorted(map(str, rz.gaps)) == sorted(map(str, rs.gaps))
         for key in _fields(z):
@@ -401,7 +401,7 @@ def test_real_trial_streaming_converges():
     assert ref.valid.all()
     errs = []
     for L in (5, 10, 20, 40):
-        st = K.segment_states(fr, cf, lag=L)
+        st = K.segment_states(fr, cf, lag=L, estimator="butterworth")
         errs.append((np.abs(st.com - ref.com).max(), np.abs(st.com_acc - ref.com_acc).max(),
                      np.abs(st.alpha - ref.alpha).max()))
     errs = np.array(errs)
@@ -441,15 +441,17 @@ def test_lag_map_is_the_truncated_zero_phase_window(rate, L, factor):
         np.testing.assert_allclose(got, ref[j - 2:j + 3], rtol=0, atol=1e-9 * np.abs(x).max())
 
 
-@pytest.mark.parametrize("factor", [1, 2])
+@pytest.mark.parametrize("estimator,factor", [("butterworth", 1), ("butterworth", 2),
+                                              ("kalman", 1)])
 @pytest.mark.parametrize("L", [0, 3, 12, 40, 400])
-def test_batch_fixed_lag_is_bit_identical_to_stepping(L, factor, monkeypatch):
+def test_batch_fixed_lag_is_bit_identical_to_stepping(L, estimator, factor, monkeypatch):
     """segment_states(lag=L) on a gap-free trial (the vectorised path: LagMap over all sliding
     windows) equals FixedLagKinematics stepped frame by frame to the last bit, counters and
     angles unwrapped over several full turns included; L = 400 > the trial takes the stepping
     path (nothing for the map to do). With ``end_pad_factor = 2`` the same: the map is built
     for the 2P-sample reflection and both sides take it (the stream's one-call LagMap step and
-    the batch's sliding windows, counted)."""
+    the batch's sliding windows, counted). The Kalman (the default estimator) steps its own
+    class in the batch: equal to the stream too, its compiled one-call step counted."""
     used = {"stream": 0, "batch": 0}
     step_fast, batch_fast = K.FixedLagKinematics._lag_step_fast, K._fixed_lag_batch
 
@@ -471,15 +473,18 @@ def test_batch_fixed_lag_is_bit_identical_to_stepping(L, factor, monkeypatch):
     dist[:, 2] = prox[:, 2] + 0.2 * np.c_[np.cos(th), np.sin(th)]
     fr = SegmentFrames(t=t, names=NAMES, proximal=prox, distal=dist)
     batch, rep = K.segment_states(fr, CF, lag=L, rate_hz=120.0, return_report=True,
-                                  estimator_params=ep)
-    kin = K.FixedLagKinematics(CF, 120.0, lag_frames=L, names=NAMES, estimator_params=ep)
+                                  estimator=estimator, estimator_params=ep)
+    kin = K.FixedLagKinematics(CF, 120.0, lag_frames=L, names=NAMES, estimator=estimator,
+                               estimator_params=ep)
     parts = [kin.step(t[k], prox[k], dist[k]) for k in range(len(t))] + [kin.flush()]
     parts = [p for p in parts if p is not None]
     for key in _fields(batch) + ("t", "valid", "filled"):
         got = np.concatenate([getattr(p, key) for p in parts])
         assert np.array_equal(got, getattr(batch, key), equal_nan=True), key
     assert rep.stats == kin.stats
-    if 0 < L < 400:            # both sides ran the map for most frames
+    if 0 < L < 400 and estimator == "butterworth":    # both sides ran the map for most frames
         assert used["batch"] == 1 and used["stream"] > len(t) - 2 * factor * 39 - L, used
+    elif 0 < L < 400:           # the Kalman's one-call step, here in the stream and the batch
+        assert used["batch"] == 0 and used["stream"] > 2 * (len(t) - L - 5), used
     d = np.diff(batch.angle[batch.valid, 2])
     assert np.abs(d).max() < 0.5 and batch.angle[batch.valid, 2].max() > 4 * np.pi
