@@ -242,18 +242,29 @@ def test_strap_forces_one_frame_equals_the_batch_rows():
 
 
 @pytest.mark.parametrize("p", [2, 3, 4])
-def test_pack_float_drive_equals_the_batch_interpolant(p):
-    from loadcarriage_ros.core.pack import (_drive, _interval_drives_1, _lagrange_last_interval,
-                                            _node_fractions)
+def test_pack_kernel_drive_equals_the_lagrange_interpolant(p):
+    """The kernel's drive at the RK4 nodes (``_node_drive``, what batch and streaming both run)
+    equals eq. (8)'s r, q of the Lagrange polynomial through the stencil, here evaluated with
+    numpy as sum_i w_i(tau) c_i on the whole node grid at once."""
+    from loadcarriage_ros.core.pack import G as g, _kernel_params, _node_drive
     rng = np.random.default_rng(p)
     model = PackModel()
     tn = np.cumsum(rng.uniform(0.007, 0.01, p))
     ch = rng.normal(0, 2, (p, 5))
-    frac = _node_fractions(3)
-    r, q = _drive(model, *(_lagrange_last_interval(tn[None, :], ch[None], frac)[0].T))
-    R, Q = _interval_drives_1(model, tn.tolist(), [tuple(c) for c in ch.tolist()], frac.tolist())
-    np.testing.assert_allclose(R, r, rtol=1e-14, atol=1e-13)
-    np.testing.assert_allclose(Q, q, rtol=1e-14, atol=1e-13)
+    rel = tn - tn[-2]
+    tau = np.arange(7) / 6.0 * rel[-1]                  # 3 sub-steps: nodes j / (2 n)
+    w = np.ones((p, tau.size))
+    for i in range(p):
+        for j in range(p):
+            if j != i:
+                w[i] = w[i] * ((tau - rel[j]) / (rel[i] - rel[j]))
+    ax, ay, th, om, al = (w[:, :, None] * ch[:, None, :]).sum(0).T
+    r = ax * np.cos(th) + ay * np.sin(th) + al * model.d_x - om ** 2 * model.d_y_unloaded \
+        + g * np.sin(th)
+    par = _kernel_params(model)
+    RQ = np.array([_node_drive(par, tn, ch, 0, p - 1, x) for x in tau.tolist()])
+    np.testing.assert_allclose(RQ[:, 0], r, rtol=1e-14, atol=1e-13)
+    np.testing.assert_allclose(RQ[:, 1], om ** 2, rtol=1e-14, atol=1e-13)
 
 
 def test_pack_frame_is_trunk_step_straps():

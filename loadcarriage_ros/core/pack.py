@@ -92,6 +92,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .constants import G, PackFlag, damping_from_ratio, damping_ratio
+from ._jit import kernel
 from .errors import ConfigError, DataError
 from .types import BodyWrench, SegmentStates
 
@@ -109,12 +110,6 @@ FLAG_TENSILE = PackFlag.TENSILE               #: frame flag: F_yp < 0 (== 2)
 
 #: Default config file (repository's ``config/pack.yaml``).
 DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "config" / "pack.yaml"
-
-
-def _odd_cubic(s, p1: float, p2: float, p3: float):
-    """P(s) = p1 s + p2 sign(s) s^2 + p3 s^3 (one term of eq. 7); floats or arrays."""
-    a = abs(s) if isinstance(s, float) else np.abs(s)
-    return s * (p1 + a * (p2 + p3 * a))
 
 
 # --------------------------------------------------------------------------- parameters
@@ -458,7 +453,8 @@ def _monotone_problem(p1: float, p2: float, p3: float) -> str:
     return ""
 
 
-def _solve_odd_cubic(r: float, p1: float, p2: float, p3: float) -> float:
+@kernel
+def _solve_odd_cubic(r, p1, p2, p3):
     """The s with p1 s + p2 sign(s) s^2 + p3 s^3 = r, for a strictly increasing polynomial.
 
     Odd symmetry reduces it to y >= 0 with g(y) = y (p1 + y (p2 + p3 y)) = |r|; Newton steps are
@@ -509,7 +505,7 @@ def static_slide(a1: float, a2: float, a3: float, mass: float,
     is none."""
     target = mass * G * math.sin(theta)
     if not _monotone_problem(a1, a2, a3):
-        return _solve_odd_cubic(-target, a1, a2, a3)
+        return _solve_odd_cubic(-float(target), float(a1), float(a2), float(a3))
     if not target > 0:
         raise ValueError("no static equilibrium: a non-monotone spring needs a downward load")
 
@@ -604,186 +600,6 @@ class TrunkMotion:
         return cls(t=states.t, ax=acc[:, 0], ay=acc[:, 1], theta=np.asarray(states.angle)[:, i],
                    omega=np.asarray(states.omega)[:, i], alpha=np.asarray(states.alpha)[:, i],
                    x=com[:, 0], y=com[:, 1])
-
-
-# --------------------------------------------------------------------------- interpolation
-def _node_fractions(substeps: int) -> np.ndarray:
-    """Fractions of a frame interval where RK4 evaluates the drive: j / (2 n), j = 0..2n."""
-    return np.arange(2 * substeps + 1, dtype=float) / (2 * substeps)
-
-
-def _lagrange_last_interval(tn: np.ndarray, vn: np.ndarray, frac: np.ndarray) -> np.ndarray:
-    """Evaluate the polynomial through nodes (tn[:, j], vn[:, j, :]) on its last interval.
-
-    tn (K, p) node times (p = 2..4), vn (K, p, C) values; evaluated at
-    tau = tn[:, -2] + frac (tn[:, -1] - tn[:, -2]).  Returns (K, M, C).  Times are taken
-    relative to tn[:, -2] so the node tn[:, -1] is hit exactly (weights exactly 0/1)."""
-    rel = tn - tn[:, -2:-1]
-    tau = frac[None, :] * rel[:, -1:]                     # (K, M)
-    p = tn.shape[1]
-    out = np.zeros((tn.shape[0], frac.shape[0], vn.shape[2]))
-    for i in range(p):
-        w = np.ones_like(tau)
-        for j in range(p):
-            if j != i:
-                w = w * ((tau - rel[:, j:j + 1]) / (rel[:, i:i + 1] - rel[:, j:j + 1]))
-        out += w[:, :, None] * vn[:, i, None, :]
-    return out
-
-
-def _drive(model: PackModel, ax, ay, th, om, al):
-    """Right-hand side pieces of eq. (8): r = ax cos th + ay sin th + alpha d_x - w^2 d_y
-    + g sin th (d_y = ``model.d_y_unloaded``), and q = w^2 (the centripetal coefficient of u)."""
-    s, c = np.sin(th), np.cos(th)
-    q = om * om
-    r = ax * c + ay * s + al * model.d_x - q * model.d_y_unloaded + G * s
-    return r, q
-
-
-def _interval_drives(model: PackModel, t: np.ndarray, ch: np.ndarray, frac: np.ndarray,
-                     periodic_period: float | None = None):
-    """Drive (r, q) at the RK4 nodes of every frame interval, causal cubic interpolation.
-
-    t (N,), ch (N, 5) channels.  Non-periodic: intervals k = 1..N-1 (stencil k-3..k, shorter at
-    start-up).  Periodic (cycle of N frames, period T): intervals ending at local frames 1..N
-    (frame N = frame 0 one period later), stencil wrapped.  Returns r, q as (K, M) arrays."""
-    n = t.shape[0]
-    if periodic_period is None:
-        parts = []
-        for k0, k1, p in ((1, min(2, n), 2), (2, min(3, n), 3), (3, n, 4)):
-            if k1 <= k0:
-                continue
-            ks = np.arange(k0, k1)
-            idx = ks[:, None] + np.arange(-p + 1, 1)[None, :]
-            parts.append(_lagrange_last_interval(t[idx], ch[idx], frac))
-        vals = np.concatenate(parts, axis=0)
-    else:
-        T = periodic_period
-        ks = np.arange(1, n + 1)
-        off = np.arange(-3, 1)
-        raw = ks[:, None] + off[None, :]                # local indices, may be <0 or == n
-        wrap = np.floor_divide(raw, n)
-        idx = raw - wrap * n
-        tn = t[idx] + wrap * T
-        vals = _lagrange_last_interval(tn, ch[idx], frac)
-    r, q = _drive(model, vals[..., 0], vals[..., 1], vals[..., 2], vals[..., 3], vals[..., 4])
-    return r, q
-
-
-# --------------------------------------------------------------------------- RK4 kernel
-def _make_acc(model: PackModel):
-    """u'' = G^{-1}(m_p (q u - r) - S(u) - E(u - u_static) - D(u')) as a plain-float function
-    (eq. 8; E the end-stop, zero inside the travel)."""
-    m = model.mass
-    a1, a2, a3, b1, b2, b3 = model.a1, model.a2, model.a3, model.b1, model.b2, model.b3
-    M1, c2, c3 = m + model.c1, model.c2, model.c3
-    ks, tr, us = model.stop_stiffness, model.travel, static_equilibrium(model)
-    if a2 == a3 == b2 == b3 == c2 == c3 == 0.0:
-        inv = 1.0 / M1
-        if ks == 0.0:
-            def acc(u, v, r, q):
-                return (m * (q * u - r) - a1 * u - b1 * v) * inv
-            return acc
-
-        def acc(u, v, r, q):
-            rhs = m * (q * u - r) - a1 * u - b1 * v
-            w = u - us
-            e = (w if w >= 0.0 else -w) - tr
-            if e > 0.0:
-                rhs -= ks * e * e * e if w > 0.0 else -ks * e * e * e
-            return rhs * inv
-        return acc
-    lin_c = c2 == 0.0 and c3 == 0.0
-    convex = c2 >= 0.0 and c3 >= 0.0
-    inv = 1.0 / M1
-
-    def acc(u, v, r, q):
-        au = u if u >= 0.0 else -u
-        av = v if v >= 0.0 else -v
-        rhs = m * (q * u - r) - u * (a1 + au * (a2 + a3 * au)) - v * (b1 + av * (b2 + b3 * av))
-        if ks != 0.0:
-            w = u - us
-            e = (w if w >= 0.0 else -w) - tr
-            if e > 0.0:
-                rhs -= ks * e * e * e if w > 0.0 else -ks * e * e * e
-        if lin_c:
-            return rhs * inv
-        if convex:
-            # g(y) = y (M1 + y (c2 + c3 y)) is convex on y >= 0 and g(y0) >= |rhs| at the linear
-            # guess y0 = |rhs| / M1, so Newton from y0 decreases monotonically to the root.
-            rr = rhs if rhs >= 0.0 else -rhs
-            y = rr * inv
-            for _ in range(60):
-                dy = (y * (M1 + y * (c2 + c3 * y)) - rr) / (M1 + y * (2.0 * c2 + 3.0 * c3 * y))
-                y -= dy
-                if dy <= 1e-15 * y:
-                    break
-            return y if rhs >= 0.0 else -y
-        return _solve_odd_cubic(rhs, M1, c2, c3)
-    return acc
-
-
-def _rk4_intervals(acc, u: float, v: float, R: list, Q: list, H: list, n: int, nint: int,
-                   out_u: list, out_v: list, out_a: list, frame0: int = 0):
-    """Advance (u, u') over ``nint`` frame intervals with ``n`` RK4 sub-steps each.
-
-    R, Q: drive at the 2n+1 nodes of every interval, flattened (interval-major); H: sub-step of
-    every interval.  Appends the state and u'' at the end of each interval to out_*."""
-    m2 = 2 * n + 1
-    for i in range(nint):
-        h = H[i]
-        hh = 0.5 * h
-        h6 = h / 6.0
-        base = i * m2
-        for j in range(n):
-            o = base + 2 * j
-            r0, q0, r1, q1, r2, q2 = R[o], Q[o], R[o + 1], Q[o + 1], R[o + 2], Q[o + 2]
-            k1v = acc(u, v, r0, q0)
-            v2 = v + hh * k1v
-            k2v = acc(u + hh * v, v2, r1, q1)
-            v3 = v + hh * k2v
-            k3v = acc(u + hh * v2, v3, r1, q1)
-            v4 = v + h * k3v
-            k4v = acc(u + h * v3, v4, r2, q2)
-            u = u + h6 * (v + 2.0 * v2 + 2.0 * v3 + v4)
-            v = v + h6 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
-        o = base + m2 - 1
-        a = acc(u, v, R[o], Q[o])
-        if a - a != 0.0 or u - u != 0.0:
-            raise DataError(
-                f"pack integration diverged at frame {frame0 + i + 1} (u = {u}, u'' = {a}); "
-                f"use more substeps (now {n}) or check the trunk motion and the suspension")
-        out_u.append(u)
-        out_v.append(v)
-        out_a.append(a)
-    return u, v
-
-
-# --------------------------------------------------------------------------- outputs
-def _outputs(model: PackModel, ax, ay, th, om, al, u, v, a, x=None, y=None) -> dict:
-    """Per-frame pack outputs from trunk motion and pack state (eqs 4, 5c, 6, 7, 9), vectorised."""
-    m = model.mass
-    s, c = np.sin(th), np.cos(th)
-    q = om * om
-    dy = model.d_y_unloaded + u
-    # (4a, 4b): pack COM acceleration, pack-frame components
-    xpp = ax * s - ay * c - al * dy - q * model.d_x - 2.0 * om * v
-    ypp = ax * c + ay * s + al * model.d_x - q * dy + a
-    F_xp = m * (xpp - G * c)                                              # (6)
-    F_yp = -(_odd_cubic(u, model.a1, model.a2, model.a3) + _odd_cubic(v, model.b1, model.b2, model.b3)
-             + _odd_cubic(a, model.c1, model.c2, model.c3)
-             + end_stop_force(model, u - static_equilibrium(model)))        # (7) + end-stop
-    M_zp = model.inertia * al                                            # (5c)
-    acc = np.stack([xpp * s + ypp * c, -xpp * c + ypp * s], axis=-1)      # global
-    rel = np.stack([model.d_x * s + dy * c, -model.d_x * c + dy * s], axis=-1)
-    fx = -(F_xp * s + F_yp * c)                                           # (9)
-    fy = F_xp * c - F_yp * s
-    mz = rel[..., 0] * fy - rel[..., 1] * fx - M_zp
-    com = None if x is None else rel + np.stack([x, y], axis=-1)
-    flags = ((np.abs(u - static_equilibrium(model)) > model.travel) * FLAG_OUT_OF_TRAVEL
-             + (F_yp < 0) * FLAG_TENSILE).astype(np.int64)
-    return dict(F_xp=F_xp, F_yp=F_yp, M_zp=M_zp, acc=acc, com_rel=rel, com=com,
-                force=np.stack([fx, fy], axis=-1), moment=mz, flags=flags, position=dy)
 
 
 def end_stop_force(model: PackModel, u_rel):
@@ -978,6 +794,307 @@ class TrunkSample:
                    float(states.omega[row, i]), float(states.alpha[row, i]), x, y)
 
 
+# --------------------------------------------------------------------------- compiled kernels
+# The pack's per-frame work, written once as loops over floats and arrays (core/_jit.py: numba
+# when available, plain Python otherwise) and shared by simulate_pack (batch) and
+# PackIntegrator.step (streaming), so both run the same arithmetic on the same numbers.
+#
+# The suspension enters as a flat float array built once from a PackModel (``_kernel_params``);
+# its slots:
+_P_M, _P_A1, _P_A2, _P_A3, _P_B1, _P_B2, _P_B3, _P_C1, _P_C2, _P_C3 = range(10)
+_P_M1 = 10      #: m_p + c1, the linear coefficient of G(u'') (eq. 8's left side)
+_P_INV = 11     #: 1 / (m_p + c1)
+_P_KS = 12      #: end-stop stiffness k_s (N/m^3), 0 = no stop
+_P_TR = 13      #: travel (m)
+_P_US = 14      #: upright static equilibrium u_static (m)
+_P_DX = 15      #: d_x (m)
+_P_DYU = 16     #: d_y of the unloaded spring (m), ``PackModel.d_y_unloaded``
+_P_I = 17       #: pack inertia I_p (kg m^2)
+_P_KIND = 18    #: 0 linear without stop, 1 linear with end-stop, 2 nonlinear terms present
+_P_LINC = 19    #: 1 when c2 = c3 = 0 (G(u'') linear: closed form)
+_P_CONVEX = 20  #: 1 when c2 >= 0 and c3 >= 0 (monotone Newton from the linear guess)
+_NPAR = 21
+#: Slots of one output row (``_output_row``): the state, eq. 6/7/5c forces, eq. 4 acceleration,
+#: the pack COM relative to the trunk COM and global, eq. 9's wrench, position, flags.
+_O_U, _O_V, _O_A, _O_FXP, _O_FYP, _O_MZP, _O_ACCX, _O_ACCY, _O_RELX, _O_RELY, _O_COMX, \
+    _O_COMY, _O_FX, _O_FY, _O_MZ, _O_POS, _O_FLAGS = range(17)
+_NOUT = 17
+
+
+def _kernel_params(model: PackModel) -> np.ndarray:
+    """The model's constants as the flat array the kernels read (slots ``_P_*`` above)."""
+    p = np.zeros(_NPAR)
+    p[:10] = (model.mass, model.a1, model.a2, model.a3, model.b1, model.b2, model.b3,
+              model.c1, model.c2, model.c3)
+    p[_P_M1] = model.mass + model.c1
+    p[_P_INV] = 1.0 / p[_P_M1]
+    p[_P_KS], p[_P_TR] = model.stop_stiffness, model.travel
+    p[_P_US] = static_equilibrium(model)
+    p[_P_DX], p[_P_DYU], p[_P_I] = model.d_x, model.d_y_unloaded, model.inertia
+    linear = model.a2 == model.a3 == model.b2 == model.b3 == model.c2 == model.c3 == 0.0
+    p[_P_KIND] = (0.0 if model.stop_stiffness == 0.0 else 1.0) if linear else 2.0
+    p[_P_LINC] = 1.0 if model.c2 == 0.0 and model.c3 == 0.0 else 0.0
+    p[_P_CONVEX] = 1.0 if model.c2 >= 0.0 and model.c3 >= 0.0 else 0.0
+    return p
+
+
+@kernel
+def _acc(par, u, v, r, q):
+    """u'' = G^{-1}(m_p (q u - r) - S(u) - E(u - u_static) - D(u')) (eq. 8; E the end-stop,
+    zero inside the travel; G(u'') = (m_p + c1) u'' + c2 sign(u'') u''^2 + c3 u''^3)."""
+    m = par[_P_M]
+    kind = par[_P_KIND]
+    if kind == 0.0:
+        return (m * (q * u - r) - par[_P_A1] * u - par[_P_B1] * v) * par[_P_INV]
+    if kind == 1.0:
+        rhs = m * (q * u - r) - par[_P_A1] * u - par[_P_B1] * v
+    else:
+        au = u if u >= 0.0 else -u
+        av = v if v >= 0.0 else -v
+        rhs = (m * (q * u - r) - u * (par[_P_A1] + au * (par[_P_A2] + par[_P_A3] * au))
+               - v * (par[_P_B1] + av * (par[_P_B2] + par[_P_B3] * av)))
+    ks = par[_P_KS]
+    if ks != 0.0:
+        w = u - par[_P_US]
+        e = (w if w >= 0.0 else -w) - par[_P_TR]
+        if e > 0.0:
+            rhs -= ks * e * e * e if w > 0.0 else -ks * e * e * e
+    if kind == 1.0 or par[_P_LINC] == 1.0:
+        return rhs * par[_P_INV]
+    M1, c2, c3 = par[_P_M1], par[_P_C2], par[_P_C3]
+    if par[_P_CONVEX] == 1.0:
+        # g(y) = y (M1 + y (c2 + c3 y)) is convex on y >= 0 and g(y0) >= |rhs| at the linear
+        # guess y0 = |rhs| / M1, so Newton from y0 decreases monotonically to the root.
+        rr = rhs if rhs >= 0.0 else -rhs
+        y = rr * par[_P_INV]
+        for _ in range(60):
+            dy = (y * (M1 + y * (c2 + c3 * y)) - rr) / (M1 + y * (2.0 * c2 + 3.0 * c3 * y))
+            y -= dy
+            if dy <= 1e-15 * y:
+                break
+        return y if rhs >= 0.0 else -y
+    return _solve_odd_cubic(rhs, M1, c2, c3)
+
+
+@kernel
+def _frame_drive(par, ax, ay, th, om, al):
+    """Right-hand side pieces of eq. (8) at one time: r = ax cos th + ay sin th + alpha d_x
+    - w^2 d_y + g sin th (d_y = ``PackModel.d_y_unloaded``), and q = w^2 (the centripetal
+    coefficient of u)."""
+    sn, cs = math.sin(th), math.cos(th)
+    q = om * om
+    return ax * cs + ay * sn + al * par[_P_DX] - q * par[_P_DYU] + G * sn, q
+
+
+@kernel
+def _node_drive(par, t, ch, s, k, tau):
+    """The drive (r, q) at time t[k-1] + tau on the interval [t[k-1], t[k]]: each of the five
+    channels ch[:, 0:5] = (ax, ay, theta, omega, alpha) interpolated by the Lagrange polynomial
+    through rows s..k (the causal stencil, module docstring), times taken relative to t[k-1] so
+    the end node is hit exactly (weights exactly 0 / 1), then ``_frame_drive``."""
+    p = k - s + 1
+    t2 = t[k - 1]
+    ax = ay = th = om = al = 0.0
+    for i in range(p):
+        ri = t[s + i] - t2
+        w = 1.0
+        for j in range(p):
+            if j != i:
+                rj = t[s + j] - t2
+                w = w * ((tau - rj) / (ri - rj))
+        row = s + i
+        ax += w * ch[row, 0]
+        ay += w * ch[row, 1]
+        th += w * ch[row, 2]
+        om += w * ch[row, 3]
+        al += w * ch[row, 4]
+    return _frame_drive(par, ax, ay, th, om, al)
+
+
+@kernel
+def _interval(par, t, ch, k, n, u, v):
+    """Advance (u, u') over the frame interval [t[k-1], t[k]] with ``n`` classical RK4 sub-steps
+    on the causal cubic (stencil rows max(0, k-3)..k; shorter at start-up); the drive is
+    evaluated at the 2n + 1 nodes j / (2n) of the interval.  Returns (u, u', u'') at t[k]."""
+    s = k - 3 if k >= 3 else 0
+    span = t[k] - t[k - 1]
+    h = span / n
+    hh = 0.5 * h
+    h6 = h / 6.0
+    m2 = 2 * n
+    r0, q0 = _node_drive(par, t, ch, s, k, 0.0 * span)
+    for j in range(n):
+        r1, q1 = _node_drive(par, t, ch, s, k, ((2 * j + 1) / m2) * span)
+        r2, q2 = _node_drive(par, t, ch, s, k, ((2 * j + 2) / m2) * span)
+        k1v = _acc(par, u, v, r0, q0)
+        v2 = v + hh * k1v
+        k2v = _acc(par, u + hh * v, v2, r1, q1)
+        v3 = v + hh * k2v
+        k3v = _acc(par, u + hh * v2, v3, r1, q1)
+        v4 = v + h * k3v
+        k4v = _acc(par, u + h * v3, v4, r2, q2)
+        u = u + h6 * (v + 2.0 * v2 + 2.0 * v3 + v4)
+        v = v + h6 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+        r0, q0 = r2, q2
+    return u, v, _acc(par, u, v, r0, q0)
+
+
+@kernel
+def _integrate(par, t, ch, k0, k1, n, u, v, out_u, out_v, out_a, o0):
+    """Intervals ending at rows k0..k1-1 of (t, ch) from the state (u, u') at row k0 - 1; the
+    state and u'' at the end of interval i go to out_*[o0 + i].  Returns -1, or the index i of
+    the first interval whose result is not finite (its values written, the rest not)."""
+    for i in range(k1 - k0):
+        u, v, a = _interval(par, t, ch, k0 + i, n, u, v)
+        out_u[o0 + i] = u
+        out_v[o0 + i] = v
+        out_a[o0 + i] = a
+        if a - a != 0.0 or u - u != 0.0:
+            return i
+    return -1
+
+
+@kernel
+def _frame_acc(par, ch, row, u, v):
+    """u'' at a frame itself (eq. 8 on the frame's own trunk motion): the first frame's."""
+    r, q = _frame_drive(par, ch[row, 0], ch[row, 1], ch[row, 2], ch[row, 3], ch[row, 4])
+    return _acc(par, u, v, r, q)
+
+
+@kernel
+def _output_row(par, ax, ay, th, om, al, u, v, a, x, y, out, o):
+    """Per-frame pack outputs (eqs 4, 5c, 6, 7, 9) into out[o, :] (slots ``_O_*``)."""
+    m = par[_P_M]
+    s, c = math.sin(th), math.cos(th)
+    q = om * om
+    dy = par[_P_DYU] + u
+    d_x = par[_P_DX]
+    xpp = ax * s - ay * c - al * dy - q * d_x - 2.0 * om * v               # (4a)
+    ypp = ax * c + ay * s + al * d_x - q * dy + a                          # (4b)
+    F_xp = m * (xpp - G * c)                                               # (6)
+    au = u if u >= 0.0 else -u
+    av = v if v >= 0.0 else -v
+    aa = a if a >= 0.0 else -a
+    e = 0.0                                                                # end-stop E(u_rel)
+    w = u - par[_P_US]
+    ks = par[_P_KS]
+    ex = (w if w >= 0.0 else -w) - par[_P_TR]
+    if ks != 0.0 and ex > 0.0:
+        e = math.copysign(ks * ex * ex * ex, w)
+    F_yp = -(u * (par[_P_A1] + au * (par[_P_A2] + par[_P_A3] * au))         # (7) + end-stop
+             + v * (par[_P_B1] + av * (par[_P_B2] + par[_P_B3] * av))
+             + a * (par[_P_C1] + aa * (par[_P_C2] + par[_P_C3] * aa)) + e)
+    M_zp = par[_P_I] * al                                                  # (5c)
+    relx = d_x * s + dy * c
+    rely = -d_x * c + dy * s
+    fx = -(F_xp * s + F_yp * c)                                            # (9)
+    fy = F_xp * c - F_yp * s
+    out[o, _O_U] = u
+    out[o, _O_V] = v
+    out[o, _O_A] = a
+    out[o, _O_FXP] = F_xp
+    out[o, _O_FYP] = F_yp
+    out[o, _O_MZP] = M_zp
+    out[o, _O_ACCX] = xpp * s + ypp * c
+    out[o, _O_ACCY] = -xpp * c + ypp * s
+    out[o, _O_RELX] = relx
+    out[o, _O_RELY] = rely
+    out[o, _O_COMX] = relx + x
+    out[o, _O_COMY] = rely + y
+    out[o, _O_FX] = fx
+    out[o, _O_FY] = fy
+    out[o, _O_MZ] = relx * fy - rely * fx - M_zp
+    out[o, _O_POS] = dy
+    out[o, _O_FLAGS] = (1.0 if ex > 0.0 else 0.0) + (2.0 if F_yp < 0.0 else 0.0)
+
+
+@kernel
+def _outputs_rows(par, ch, rows, u, v, a, xy, out):
+    """``_output_row`` for every row: trunk channels ch[rows[i]], pack state u[i], v[i], a[i],
+    trunk COM xy[rows[i]] (zeros when absent)."""
+    for i in range(rows.shape[0]):
+        r = rows[i]
+        _output_row(par, ch[r, 0], ch[r, 1], ch[r, 2], ch[r, 3], ch[r, 4], u[i], v[i], a[i],
+                    xy[r, 0], xy[r, 1], out, i)
+
+
+@kernel
+def _pack_step(par, ht, hch, nh, n, t, ax, ay, th, om, al, x, y, uv, wt, wch, out):
+    """One streaming frame: the history (ht, hch: the last nh <= 4 frames' times and channels)
+    and the state uv = (u, u') advanced to the new frame (t, ax, ..., al), its outputs in
+    out[0, :].  The new frame's interval uses the last <= 3 history rows and the new one
+    (copied to the work buffers wt, wch), the very stencil ``simulate_pack`` uses.  Returns the
+    new history length, or -1 when the integration diverged (nothing changed but ``out``)."""
+    u = uv[0]
+    v = uv[1]
+    if nh == 0:
+        r, q = _frame_drive(par, ax, ay, th, om, al)
+        a = _acc(par, u, v, r, q)
+    else:
+        keep = nh if nh < 3 else 3
+        for i in range(keep):
+            src = nh - keep + i
+            wt[i] = ht[src]
+            for c in range(5):
+                wch[i, c] = hch[src, c]
+        wt[keep] = t
+        wch[keep, 0] = ax
+        wch[keep, 1] = ay
+        wch[keep, 2] = th
+        wch[keep, 3] = om
+        wch[keep, 4] = al
+        u, v, a = _interval(par, wt, wch, keep, n, u, v)
+        if a - a != 0.0 or u - u != 0.0:
+            out[0, _O_U] = u
+            out[0, _O_A] = a
+            return -1
+    if nh == 4:
+        for i in range(3):
+            ht[i] = ht[i + 1]
+            for c in range(5):
+                hch[i, c] = hch[i + 1, c]
+        nh = 3
+    ht[nh] = t
+    hch[nh, 0] = ax
+    hch[nh, 1] = ay
+    hch[nh, 2] = th
+    hch[nh, 3] = om
+    hch[nh, 4] = al
+    uv[0] = u
+    uv[1] = v
+    _output_row(par, ax, ay, th, om, al, u, v, a, x, y, out, 0)
+    return nh + 1
+
+
+def _diverged(frame: int, u: float, a: float, n: int) -> DataError:
+    return DataError(f"pack integration diverged at frame {frame} (u = {u}, u'' = {a}); use more "
+                     f"substeps (now {n}) or check the trunk motion and the suspension")
+
+
+def _run(par, t, ch, k0: int, k1: int, n: int, u: float, v: float, frame_of_row: int = 0):
+    """(u, u', u'') arrays: the state (u, v) at row k0 - 1 and its integration over the intervals
+    ending at rows k0..k1-1 (``_integrate``); DataError naming the frame (row + frame_of_row)
+    where it diverged."""
+    m = k1 - k0 + 1
+    ou, ov, oa = np.empty(m), np.empty(m), np.empty(m)
+    ou[0], ov[0] = u, v
+    oa[0] = _frame_acc(par, ch, k0 - 1, u, v)
+    bad = _integrate(par, t, ch, k0, k1, n, u, v, ou, ov, oa, 1)
+    if bad >= 0:
+        raise _diverged(k0 + bad + frame_of_row, ou[bad + 1], oa[bad + 1], n)
+    return ou, ov, oa
+
+
+def _outputs(par, ch, rows, u, v, a, xy=None) -> dict:
+    """Per-frame pack outputs of ``rows`` (eqs 4, 5c, 6, 7, 9; ``_output_row``) as arrays."""
+    out = np.empty((rows.shape[0], _NOUT))
+    _outputs_rows(par, ch, rows, u, v, a, np.zeros((ch.shape[0], 2)) if xy is None else xy, out)
+    return dict(F_xp=out[:, _O_FXP], F_yp=out[:, _O_FYP], M_zp=out[:, _O_MZP],
+                acc=out[:, _O_ACCX:_O_ACCY + 1], com_rel=out[:, _O_RELX:_O_RELY + 1],
+                com=None if xy is None else out[:, _O_COMX:_O_COMY + 1],
+                force=out[:, _O_FX:_O_FY + 1], moment=out[:, _O_MZ],
+                flags=out[:, _O_FLAGS].astype(np.int64), position=out[:, _O_POS])
+
 class PackIntegrator:
     """Streaming pack dynamics, the pack stage (core/stages.py): one ``step`` per mocap frame
     (eqs 4-9), RK4 with ``substeps`` sub-steps per frame interval on the causal cubic
@@ -987,7 +1104,9 @@ class PackIntegrator:
 
     ``step(TrunkSample)`` (or the older ``step(t, ax, ay, theta, omega, alpha, x, y)``) ->
     PackSample; ``flush()`` -> [] (nothing is held back); ``params`` (PackParams), ``state``
-    (PackState) and ``from_state(params, state)`` as the protocol says.
+    (PackState) and ``from_state(params, state)`` as the protocol says.  The frame's work is
+    one call of the compiled kernel ``_pack_step`` (the interval integration ``simulate_pack``
+    runs, then the outputs), compiled at construction.
 
     A frame with non-finite values or a time not after the previous frame is refused with a
     DataError and counted in ``rejected``; the state and history are left untouched, so the next
@@ -996,14 +1115,27 @@ class PackIntegrator:
 
     def __init__(self, model: PackModel, substeps: int = 4, start: str = "rest") -> None:
         self.params = PackParams(model, substeps, start)
-        self.model = model
         self.substeps = self.params.substeps
         self.start = start
-        self._acc = _make_acc(model)
-        self._frac = _node_fractions(self.substeps)
-        self._frac_l = self._frac.tolist()
-        self.u_static = static_equilibrium(model)
+        self._set_model(model)
         self.reset()
+        self._warm()
+
+    def _set_model(self, model: PackModel) -> None:
+        self.model = model
+        self._par = _kernel_params(model)
+        self.u_static = float(self._par[_P_US])
+        self._wn = math.sqrt(model.a1 / (model.mass + model.c1))
+
+    def _warm(self) -> None:
+        """Compile (or load from numba's cache) the step kernel on dummy buffers of the real
+        dtypes, so that the first live frame does not wait for the compiler."""
+        ht, hch, uv = np.zeros(4), np.zeros((4, 5)), np.zeros(2)
+        out = np.empty((1, _NOUT))
+        nh = 0
+        for k in range(2):
+            nh = _pack_step(self._par, ht, hch, nh, self.substeps, 0.01 * k, 0.0, 0.0,
+                            math.pi / 2, 0.0, 0.0, 0.0, 0.0, uv, self._wt, self._wch, out)
 
     @classmethod
     def from_params(cls, params: PackParams) -> "PackIntegrator":
@@ -1015,9 +1147,15 @@ class PackIntegrator:
         it = cls.from_params(params)
         if not isinstance(state, PackState):
             raise ConfigError(f"PackIntegrator.from_state: expected a PackState, got {state!r}")
-        it._t = list(state.t)
-        it._ch = [tuple(c) for c in state.channels]
-        it._u, it._v = float(state.u), float(state.ud)
+        nh = len(state.t)
+        if nh > 4 or len(state.channels) != nh:
+            raise ConfigError(f"PackIntegrator.from_state: {nh} times and "
+                              f"{len(state.channels)} channel rows, expected the same <= 4")
+        it._nh = nh
+        if nh:
+            it._t[:nh] = state.t
+            it._ch[:nh] = state.channels
+        it._uv[:] = (float(state.u), float(state.ud))
         it.frames, it.rejected = int(state.frames), int(state.rejected)
         it.out_of_travel, it.tensile = int(state.out_of_travel), int(state.tensile)
         return it
@@ -1025,8 +1163,19 @@ class PackIntegrator:
     @property
     def state(self) -> PackState:
         """A snapshot of the stage's state (PackState; ``u, ud = state`` still unpacks)."""
-        return PackState(tuple(self._t), tuple(tuple(c) for c in self._ch), self._u, self._v,
+        nh = self._nh
+        return PackState(tuple(self._t[:nh].tolist()),
+                         tuple(tuple(c) for c in self._ch[:nh].tolist()),
+                         float(self._uv[0]), float(self._uv[1]),
                          self.frames, self.rejected, self.out_of_travel, self.tensile)
+
+    @property
+    def _u(self) -> float:
+        return float(self._uv[0])
+
+    @property
+    def _v(self) -> float:
+        return float(self._uv[1])
 
     def flush(self) -> list:
         """Nothing is held back: every step answers its own frame."""
@@ -1034,10 +1183,12 @@ class PackIntegrator:
 
     def reset(self) -> None:
         """Forget the history and state (next step is a first frame)."""
-        self._t: list[float] = []
-        self._ch: list[tuple[float, ...]] = []
-        self._u = 0.0
-        self._v = 0.0
+        self._t = np.zeros(4)                 # the last <= 4 frames' times (first _nh rows)
+        self._ch = np.zeros((4, 5))           # and their trunk channels (ax, ay, th, w, alpha)
+        self._nh = 0
+        self._uv = np.zeros(2)                # (u, u')
+        self._wt = np.zeros(4)                # the kernel's stencil buffers
+        self._wch = np.zeros((4, 5))
         self.frames = 0
         self.rejected = 0
         self.out_of_travel = 0      # frames with |u_rel| > travel (FLAG_OUT_OF_TRAVEL)
@@ -1045,26 +1196,24 @@ class PackIntegrator:
 
     def swap_model(self, model: PackModel) -> None:
         """Continue with another suspension from the next frame (a run-time parameter change):
-        the state (u, u') and the trunk-motion history carry over, the params, the eq. 8
-        right-hand side and the static equilibrium are the new model's."""
+        the state (u, u') and the trunk-motion history carry over, the params, the kernel's
+        constants (eq. 8) and the static equilibrium are the new model's."""
         if not isinstance(model, PackModel):
             raise ConfigError(f"PackIntegrator.swap_model: expected a PackModel, got {model!r}")
         self.params = PackParams(model, self.substeps, self.start)
-        self.model = model
-        self._acc = _make_acc(model)
-        self.u_static = static_equilibrium(model)
+        self._set_model(model)
 
     def set_state(self, u: float, ud: float) -> None:
         """Replace the current (u, u') after at least one frame (e.g. with the steady cycle's
         state at that frame); the next step integrates from it.  The trunk-motion history is
         kept, so the interpolant stays the causal cubic of the frames."""
-        if not self._t:
+        if not self._nh:
             raise ConfigError("PackIntegrator.set_state: no frame yet; the first frame's state "
                               "comes from ``start``")
         u, ud = float(u), float(ud)
         if not (math.isfinite(u) and math.isfinite(ud)):
             raise DataError(f"PackIntegrator.set_state: non-finite state ({u}, {ud})")
-        self._u, self._v = u, ud
+        self._uv[0], self._uv[1] = u, ud
 
     def step(self, t, ax: float | None = None, ay: float | None = None,
              theta: float | None = None, omega: float | None = None, alpha: float | None = None,
@@ -1074,146 +1223,53 @@ class PackIntegrator:
         if isinstance(t, TrunkSample):
             t, ax, ay, theta, omega, alpha, x, y = (t.t, t.ax, t.ay, t.theta, t.omega, t.alpha,
                                                     t.x, t.y)
-        vals = (t, ax, ay, theta, omega, alpha)
         try:
-            fv = tuple(float(z) for z in vals)
-            fx = None if x is None else (float(x), float(y))
+            fv = (float(t), float(ax), float(ay), float(theta), float(omega), float(alpha))
+            has_xy = x is not None
+            fx = (float(x), float(y)) if has_xy else (0.0, 0.0)
         except (TypeError, ValueError) as e:
             self.rejected += 1
             raise DataError(f"PackIntegrator.step frame {self.frames} (t = {t!r}): non-numeric input: {e}") from None
-        bad = [nm for nm, z in zip(("t",) + _CHANNELS, fv) if not math.isfinite(z)]
-        if fx is not None:
-            bad += [nm for nm, z in zip(("x", "y"), fx) if not math.isfinite(z)]
-        if bad:
+        isf = math.isfinite
+        if not (isf(fv[0]) and isf(fv[1]) and isf(fv[2]) and isf(fv[3]) and isf(fv[4])
+                and isf(fv[5]) and isf(fx[0]) and isf(fx[1])):
+            bad = [nm for nm, z in zip(("t",) + _CHANNELS + ("x", "y"), fv + fx) if not isf(z)]
             self.rejected += 1
             raise DataError(f"PackIntegrator.step frame {self.frames} (t = {t!r}): non-finite "
                             f"{bad}; frame refused (rejected so far: {self.rejected}), state kept")
-        if self._t and not fv[0] > self._t[-1]:
-            self.rejected += 1
-            raise DataError(f"PackIntegrator.step frame {self.frames}: t = {fv[0]} is not after "
-                            f"the previous frame's t = {self._t[-1]}; frame refused")
-        model = self.model
-        if not self._t:
-            self._u, self._v = _initial_state(model, self.start, fv[3])
-            r0, q0 = _drive(model, fv[1], fv[2], fv[3], fv[4], fv[5])
-            a = self._acc(self._u, self._v, float(r0), float(q0))
+        nh = self._nh
+        if nh:
+            last = self._t[nh - 1]
+            if not fv[0] > last:
+                self.rejected += 1
+                raise DataError(f"PackIntegrator.step frame {self.frames}: t = {fv[0]} is not "
+                                f"after the previous frame's t = {float(last)}; frame refused")
+            h = (fv[0] - last) / self.substeps
+            if self._wn * h > 2.0:
+                _check_step_size(self.model, [h], self.substeps)
         else:
-            tn = self._t[-3:] + [fv[0]]
-            H = [(tn[-1] - tn[-2]) / self.substeps]
-            _check_step_size(model, H, self.substeps)
-            R, Q = _interval_drives_1(model, tn, self._ch[-3:] + [fv[1:]], self._frac_l)
-            ou, ov, oa = [], [], []
-            self._u, self._v = _rk4_intervals(self._acc, self._u, self._v, R, Q, H, self.substeps,
-                                              1, ou, ov, oa, frame0=self.frames - 1)
-            a = oa[0]
-        self._t.append(fv[0])
-        self._ch.append(fv[1:])
-        if len(self._t) > 4:
-            del self._t[0], self._ch[0]
-        k = self.frames
-        self.frames += 1
-        o = _outputs_1(model, self.u_static, *fv[1:], self._u, self._v, a, fx)
-        flags = o[-1]
+            self._uv[:] = _initial_state(self.model, self.start, fv[3])
+        out = np.empty((1, _NOUT))
+        nh = _pack_step(self._par, self._t, self._ch, nh, self.substeps, *fv, *fx, self._uv,
+                        self._wt, self._wch, out)
+        if nh < 0:
+            raise _diverged(self.frames, float(out[0, _O_U]), float(out[0, _O_A]), self.substeps)
+        self._nh = nh
+        o = out[0]
+        flags = int(o[_O_FLAGS])
         self.out_of_travel += flags & 1
         self.tensile += (flags & 2) >> 1
-        F_xp, F_yp, M_zp, acc, rel, com, force, mz, position = o[:-1]
-        return PackSample(frame=k, t=fv[0], u=self._u, ud=self._v, udd=a,
-                          u_rel=self._u - self.u_static, F_xp=F_xp, F_yp=F_yp, M_zp=M_zp,
-                          com_rel=np.array(rel), com=None if com is None else np.array(com),
-                          acc=np.array(acc),
-                          wrench=BodyWrench(segment="trunk", force=np.array([force]),
-                                            moment=np.array([mz])),
-                          sag=-self.u_static, position=position, flags=flags)
-
-
-def _interval_drives_1(model: PackModel, tn: list, ch: list, frac: list):
-    """One interval's node drives on plain floats (the streaming step's form): the causal
-    Lagrange polynomial through the last <= 4 frames (tn, ch rows of the 5 channels) evaluated
-    at the RK4 nodes of its last interval, then the drive (r, q) of eq. (8) there; the same
-    operations in the same order as ``_lagrange_last_interval`` and ``_drive``."""
-    p = len(tn)
-    t2 = tn[-2]
-    rel = [x - t2 for x in tn]
-    span = rel[-1]
-    dx, dyu = model.d_x, model.d_y_unloaded
-    R, Q = [], []
-    sin, cos = math.sin, math.cos
-    if p == 4:
-        # the loop below unrolled for four nodes (the steady case), with the node differences
-        # computed once: the same divisions and products in the same order, the same numbers
-        r0, r1, r2, r3 = rel
-        d01, d02, d03 = r0 - r1, r0 - r2, r0 - r3
-        d10, d12, d13 = r1 - r0, r1 - r2, r1 - r3
-        d20, d21, d23 = r2 - r0, r2 - r1, r2 - r3
-        d30, d31, d32 = r3 - r0, r3 - r1, r3 - r2
-        c0, c1, c2, c3 = ch
-        for f in frac:
-            tau = f * span
-            e0, e1, e2, e3 = tau - r0, tau - r1, tau - r2, tau - r3
-            w0 = e1 / d01 * (e2 / d02) * (e3 / d03)
-            w1 = e0 / d10 * (e2 / d12) * (e3 / d13)
-            w2 = e0 / d20 * (e1 / d21) * (e3 / d23)
-            w3 = e0 / d30 * (e1 / d31) * (e2 / d32)
-            ax = 0.0 + w0 * c0[0] + w1 * c1[0] + w2 * c2[0] + w3 * c3[0]
-            ay = 0.0 + w0 * c0[1] + w1 * c1[1] + w2 * c2[1] + w3 * c3[1]
-            th = 0.0 + w0 * c0[2] + w1 * c1[2] + w2 * c2[2] + w3 * c3[2]
-            om = 0.0 + w0 * c0[3] + w1 * c1[3] + w2 * c2[3] + w3 * c3[3]
-            al = 0.0 + w0 * c0[4] + w1 * c1[4] + w2 * c2[4] + w3 * c3[4]
-            sn, cs = sin(th), cos(th)
-            q = om * om
-            R.append(ax * cs + ay * sn + al * dx - q * dyu + G * sn)
-            Q.append(q)
-        return R, Q
-    for f in frac:
-        tau = f * span
-        ws = []
-        for i in range(p):
-            w = 1.0
-            ri = rel[i]
-            for j in range(p):
-                if j != i:
-                    w = w * ((tau - rel[j]) / (ri - rel[j]))
-            ws.append(w)
-        v = [0.0, 0.0, 0.0, 0.0, 0.0]
-        for i in range(p):
-            wi, ci = ws[i], ch[i]
-            v[0] += wi * ci[0]
-            v[1] += wi * ci[1]
-            v[2] += wi * ci[2]
-            v[3] += wi * ci[3]
-            v[4] += wi * ci[4]
-        ax, ay, th, om, al = v
-        sn, cs = sin(th), cos(th)
-        q = om * om
-        R.append(ax * cs + ay * sn + al * dx - q * dyu + G * sn)
-        Q.append(q)
-    return R, Q
-
-
-def _outputs_1(model: PackModel, u_static: float, ax, ay, th, om, al, u, v, a, xy=None):
-    """``_outputs`` for one frame on plain floats (eqs 4, 5c, 6, 7, 9; same order of
-    operations): (F_xp, F_yp, M_zp, acc (x, y), com_rel (x, y), com (x, y) or None,
-    force (x, y), moment, position, flags)."""
-    m = model.mass
-    s, c = math.sin(th), math.cos(th)
-    q = om * om
-    dy = model.d_y_unloaded + u
-    d_x = model.d_x
-    xpp = ax * s - ay * c - al * dy - q * d_x - 2.0 * om * v
-    ypp = ax * c + ay * s + al * d_x - q * dy + a
-    F_xp = m * (xpp - G * c)
-    F_yp = -(_odd_cubic(u, model.a1, model.a2, model.a3) + _odd_cubic(v, model.b1, model.b2, model.b3)
-             + _odd_cubic(a, model.c1, model.c2, model.c3)
-             + end_stop_force(model, u - u_static))
-    M_zp = model.inertia * al
-    acc = (xpp * s + ypp * c, -xpp * c + ypp * s)
-    rel = (d_x * s + dy * c, -d_x * c + dy * s)
-    fx = -(F_xp * s + F_yp * c)
-    fy = F_xp * c - F_yp * s
-    mz = rel[0] * fy - rel[1] * fx - M_zp
-    com = None if xy is None else (rel[0] + xy[0], rel[1] + xy[1])
-    flags = (1 if abs(u - u_static) > model.travel else 0) + (2 if F_yp < 0 else 0)
-    return F_xp, F_yp, M_zp, acc, rel, com, (fx, fy), mz, dy, flags
+        k = self.frames
+        self.frames += 1
+        u = float(o[_O_U])
+        return PackSample(frame=k, t=fv[0], u=u, ud=float(o[_O_V]), udd=float(o[_O_A]),
+                          u_rel=u - self.u_static, F_xp=float(o[_O_FXP]), F_yp=float(o[_O_FYP]),
+                          M_zp=float(o[_O_MZP]), com_rel=o[_O_RELX:_O_RELY + 1],
+                          com=o[_O_COMX:_O_COMY + 1] if has_xy else None,
+                          acc=o[_O_ACCX:_O_ACCY + 1],
+                          wrench=BodyWrench(segment="trunk", force=out[:, _O_FX:_O_FY + 1],
+                                            moment=out[:, _O_MZ]),
+                          sag=-self.u_static, position=float(o[_O_POS]), flags=flags)
 
 
 def _channels(trunk: TrunkMotion) -> np.ndarray:
@@ -1231,7 +1287,8 @@ def simulate_pack(trunk: TrunkMotion, model: PackModel, substeps: int = 4,
     """Pack dynamics over a trial (eqs 4-9): RK4 of eq. (8) on the causal cubic interpolant.
 
     Without ``cycle``: integrates the whole trial from ``start`` (u(0) = u'(0) = 0 by default);
-    identical to looping ``PackIntegrator.step`` over the frames.  With ``cycle = (i0, i1)``:
+    identical to looping ``PackIntegrator.step`` over the frames (the same compiled interval
+    kernel, ``_interval``, on the same stencil rows).  With ``cycle = (i0, i1)``:
     frames i0..i1-1 are one gait cycle and frame i1 the next cycle's first frame (period
     T = t[i1] - t[i0]); the cycle is repeated (periodic wrap: frame i0's motion stands in for
     frame i1's) until the state at the cycle start changes by less than ``tol`` (see
@@ -1255,27 +1312,16 @@ def simulate_pack(trunk: TrunkMotion, model: PackModel, substeps: int = 4,
     if not isinstance(model, PackModel):
         raise ConfigError(f"simulate_pack: model must be a PackModel, got {type(model).__name__}")
     n = _check_substeps(substeps)
-    acc = _make_acc(model)
-    frac = _node_fractions(n)
+    par = _kernel_params(model)
     ch = _channels(trunk)
-    t = trunk.t
-    u_static = static_equilibrium(model)
-    ou: list = []
-    ov: list = []
-    oa: list = []
+    t = np.ascontiguousarray(trunk.t, dtype=float)
+    u_static = float(par[_P_US])
     if cycle is None:
         N = len(trunk)
-        H = (np.diff(t) / n)
-        _check_step_size(model, H, n)
-        R, Q = _interval_drives(model, t, ch, frac)
+        _check_step_size(model, np.diff(t) / n, n)
         u0, v0 = _initial_state(model, start, float(ch[0, 2])) if initial is None else \
             (float(initial[0]), float(initial[1]))
-        r0, q0 = _drive(model, *ch[0])
-        ou.append(u0)
-        ov.append(v0)
-        oa.append(acc(u0, v0, float(r0), float(q0)))
-        _rk4_intervals(acc, u0, v0, R.ravel().tolist(), Q.ravel().tolist(), H.tolist(), n, N - 1,
-                       ou, ov, oa)
+        u_a, v_a, a_a = _run(par, t, ch, 1, N, n, u0, v0)
         rows = np.arange(N)
         lead_jump = None
         converged, cycles, change, tol_out, crit = True, 0, math.nan, math.nan, ""
@@ -1295,21 +1341,23 @@ def simulate_pack(trunk: TrunkMotion, model: PackModel, substeps: int = 4,
         L = i1 - i0
         T = float(t[i1] - t[i0])
         tl = t[i0:i1] - t[i0]
-        chl = ch[i0:i1]
-        H = np.diff(np.append(tl, T)) / n
-        _check_step_size(model, H, n)
-        R, Q = _interval_drives(model, tl, chl, frac, periodic_period=T)
-        Rl, Ql, Hl = R.ravel().tolist(), Q.ravel().tolist(), H.tolist()
-        r0, q0 = _drive(model, *chl[0])
-        r0, q0 = float(r0), float(q0)
-        u, v = _initial_state(model, start, float(chl[0, 2]))
+        _check_step_size(model, np.diff(np.append(tl, T)) / n, n)
+        # the cycle's frames with the periodic wrap written out: rows 0..L+3 are local frames
+        # -3..L (frame j + L = frame j one period T later), so the interval ending at local
+        # frame k (1..L) is row k + 3 with its full four-frame stencil
+        raw = np.arange(-3, L + 1)
+        wrap_n = np.floor_divide(raw, L)
+        idx = raw - wrap_n * L
+        te = tl[idx] + wrap_n * T
+        che = np.ascontiguousarray(ch[i0:i1][idx])
+        u, v = _initial_state(model, start, float(ch[i0, 2]))
         scale = T / (2 * math.pi)
         converged = False
         change = math.nan
         for cycles in range(1, int(max_cycles) + 1):
-            ou, ov, oa = [u], [v], [acc(u, v, r0, q0)]
-            u1, v1 = _rk4_intervals(acc, u, v, Rl, Ql, Hl, n, L, ou, ov, oa, frame0=i0)
-            del ou[-1], ov[-1], oa[-1]          # frame i1 = the next repeat's first frame
+            u_a, v_a, a_a = _run(par, te, che, 4, L + 4, n, u, v, frame_of_row=i0 - 3)
+            u1, v1 = float(u_a[L]), float(v_a[L])
+            u_a, v_a, a_a = u_a[:L], v_a[:L], a_a[:L]   # frame i1 = the next repeat's first
             change = max(abs(u1 - u), abs(v1 - v) * scale)
             u, v = u1, v1
             if change < tol:
@@ -1322,15 +1370,13 @@ def simulate_pack(trunk: TrunkMotion, model: PackModel, substeps: int = 4,
         rows = np.arange(i0, i1)
         lead_jump = None
         if through:
-            ou, ov, oa, lead_jump = _through(model, acc, t, ch, frac, n, i0, i1, (ou, ov, oa),
-                                             (u, v))
+            u_a, v_a, a_a, lead_jump = _through(model, par, t, ch, n, i0, i1, (u_a, v_a, a_a),
+                                                (u, v))
             rows = np.arange(len(trunk))
         tol_out, crit = float(tol), CRITERION
         wrap = {nm: float(ch[i1, j] - ch[i0, j]) for j, nm in enumerate(_CHANNELS)}
-    u_a, v_a, a_a = np.array(ou), np.array(ov), np.array(oa)
-    x = None if trunk.x is None else trunk.x[rows]
-    y = None if trunk.y is None else trunk.y[rows]
-    o = _outputs(model, *(ch[rows].T), u_a, v_a, a_a, x, y)
+    xy = None if trunk.x is None else np.stack([trunk.x, trunk.y], axis=1)
+    o = _outputs(par, ch, rows, u_a, v_a, a_a, xy)
     return PackResult(
         frame=rows, t=t[rows], u=u_a, ud=v_a, udd=a_a, u_rel=u_a - u_static, u_static=u_static,
         F_xp=o["F_xp"], F_yp=o["F_yp"], M_zp=o["M_zp"], com_rel=o["com_rel"], com=o["com"],
@@ -1342,38 +1388,28 @@ def simulate_pack(trunk: TrunkMotion, model: PackModel, substeps: int = 4,
         lead_in_jump=lead_jump)
 
 
-def _through(model, acc, t, ch, frac, n, i0, i1, steady, end_state):
+def _through(model, par, t, ch, n, i0, i1, steady, end_state):
     """Rows 0..N-1 around a steady cycle (``simulate_pack(through=True)``): the lead-in frames
     0..i0-1 integrated forward from the steady cycle's state at frame 0's phase, the steady rows
     i0..i1-1, then forward from ``end_state`` (the steady state at i1) over frames i1..N-1, all on
-    the real frames' causal cubic interpolant.  Returns (u, u', u'') lists and the lead-in's
+    the real frames' causal cubic interpolant.  Returns (u, u', u'') arrays and the lead-in's
     mismatch (du, du') with the steady state at i0."""
     su, sv, sa = steady
     N = t.shape[0]
     L = i1 - i0
-    R, Q = _interval_drives(model, t, ch, frac)        # interval j: frame j -> j + 1
-    H = np.diff(t) / n
-    _check_step_size(model, H, n)
-    fu, fv, fa = [], [], []
+    _check_step_size(model, np.diff(t) / n, n)
+    fu = fv = fa = np.empty(0)
     if i1 <= N - 1:
-        u, v = end_state
-        r1, q1 = _drive(model, *ch[i1])
-        fu, fv, fa = [u], [v], [acc(u, v, float(r1), float(q1))]
-        if i1 < N - 1:
-            _rk4_intervals(acc, u, v, R[i1:].ravel().tolist(), Q[i1:].ravel().tolist(),
-                           H[i1:].tolist(), n, N - 1 - i1, fu, fv, fa, frame0=i1)
-    bu, bv, ba = [], [], []
+        fu, fv, fa = _run(par, t, ch, i1 + 1, N, n, *end_state)
+    bu = bv = ba = np.empty(0)
     jump = (0.0, 0.0)
     if i0 > 0:
         j = (0 - i0) % L                              # steady row at frame 0's phase
-        u, v = su[j], sv[j]
-        r0, q0 = _drive(model, *ch[0])
-        bu, bv, ba = [u], [v], [acc(u, v, float(r0), float(q0))]
-        ue, ve = _rk4_intervals(acc, u, v, R[:i0].ravel().tolist(), Q[:i0].ravel().tolist(),
-                                H[:i0].tolist(), n, i0, bu, bv, ba, frame0=0)
-        jump = (ue - su[0], ve - sv[0])
-        del bu[-1], bv[-1], ba[-1]                    # frame i0 is the steady cycle's
-    return bu + list(su) + fu, bv + list(sv) + fv, ba + list(sa) + fa, jump
+        bu, bv, ba = _run(par, t, ch, 1, i0 + 1, n, float(su[j]), float(sv[j]))
+        jump = (float(bu[-1] - su[0]), float(bv[-1] - sv[0]))
+        bu, bv, ba = bu[:-1], bv[:-1], ba[:-1]        # frame i0 is the steady cycle's
+    return (np.concatenate([bu, su, fu]), np.concatenate([bv, sv, fv]),
+            np.concatenate([ba, sa, fa]), jump)
 
 
 # --------------------------------------------------------------------------- strap forces

@@ -16,84 +16,101 @@ Rules, per segment and frame (each segment is screened on its own):
 The first frame of a segment is accepted as it is (nothing to compare with).
 
 Streaming (``FrameScreen.step``) and batch (``screen_frames``) make the same decisions with the
-same per-segment rule (``_SegmentScreen.accept``); batch first checks a whole segment at once
-under the hypothesis that nothing is rejected and runs the rule frame by frame only for segments
-where that check finds a suspect frame.
+same per-segment rule, one compiled kernel (``_accept`` inside ``_screen_rows``; core/_jit.py)
+that the step runs on one frame and the batch on all frames at once.
 """
 
 from __future__ import annotations
 
-import bisect
 import math
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
+from ._jit import kernel
 from .errors import ConfigError
 from .types import SegmentFrames
 
 REASONS = ("length", "speed", "flip")
 
 
-def _median(values) -> float:
-    s = sorted(values)
-    n = len(s)
-    return s[n // 2] if n % 2 else (s[n // 2 - 1] + s[n // 2]) / 2
+# ---------------------------------------------------------------- the rule, compiled
+# The per-segment rule as one kernel (core/_jit.py) run by both the streaming step and the
+# batch: the state of S segments lives in arrays, segment i's row of each.  Parameters in a flat
+# array (slots below); the recent accepted lengths in a ring (fifo, oldest at head) and the same
+# lengths sorted (for the median).
+_Q_FRAC, _Q_TOLM, _Q_SPEED, _Q_OMEGA, _Q_MINH = range(5)
+_TWO_PI = 2 * math.pi
 
 
-class _SegmentScreen:
-    """The rule for one segment (module docstring); state = its last accepted frame."""
-
-    __slots__ = ("p", "lengths", "last", "rejected", "reasons", "_sorted")
-
-    def __init__(self, params: "ScreenParams"):
-        self.p = params
-        self.lengths: deque = deque(maxlen=params.history)
-        self._sorted: list[float] = []            # the same lengths, sorted (for the median)
-        self.last: tuple | None = None            # (t, px, py, dx, dy, theta)
-        self.rejected = 0
-        self.reasons = dict.fromkeys(REASONS, 0)
-
-    def accept(self, t: float, px: float, py: float, dx: float, dy: float) -> bool:
-        if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(dx)
-                and math.isfinite(dy)):
-            return True                            # unseen stays unseen (not a rejection)
-        p = self.p
-        L = math.hypot(dx - px, dy - py)
-        th = math.atan2(dy - py, dx - px)
-        bad = None
-        srt = self._sorted
-        n = len(srt)
-        if n >= p.min_history:
-            ref = srt[n // 2] if n % 2 else (srt[n // 2 - 1] + srt[n // 2]) / 2   # _median
-            if abs(L - ref) > max(p.length_tol_m, p.length_tol_frac * ref):
-                bad = "length"
-        if bad is None and self.last is not None:
-            t0, px0, py0, dx0, dy0, th0 = self.last
-            dt = t - t0
-            reach = p.max_speed * dt
-            if math.hypot(px - px0, py - py0) > reach or math.hypot(dx - dx0, dy - dy0) > reach:
-                bad = "speed"
-            elif abs((th - th0 + math.pi) % (2 * math.pi) - math.pi) > p.max_omega * dt:
-                bad = "flip"
-        if bad is not None:
-            self.rejected += 1
-            self.reasons[bad] += 1
-            return False
-        lengths = self.lengths
-        if len(lengths) == lengths.maxlen:
-            del srt[bisect.bisect_left(srt, lengths[0])]
-        lengths.append(L)
-        bisect.insort(srt, L)
-        self.last = (t, px, py, dx, dy, th)
+@kernel
+def _accept(par, i, t, px, py, dx, dy, fifo, head, cnt, srt, last, has_last, rej, reasons):
+    """The rule (module docstring) for segment i's frame: True = accepted (state updated), False
+    = rejected (counted in rej[i] and reasons[i, 0..2] = length, speed, flip).  A frame with a
+    non-finite endpoint is unseen: True, nothing changed."""
+    if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(dx)
+            and math.isfinite(dy)):
         return True
+    L = math.hypot(dx - px, dy - py)
+    th = math.atan2(dy - py, dx - px)
+    bad = 0
+    n = cnt[i]
+    if n >= par[_Q_MINH]:
+        m = n // 2
+        ref = srt[i, m] if n % 2 else (srt[i, m - 1] + srt[i, m]) / 2        # median
+        tol = par[_Q_FRAC] * ref
+        if abs(L - ref) > (par[_Q_TOLM] if par[_Q_TOLM] >= tol else tol):
+            bad = 1
+    if bad == 0 and has_last[i]:
+        dt = t - last[i, 0]
+        reach = par[_Q_SPEED] * dt
+        if math.hypot(px - last[i, 1], py - last[i, 2]) > reach or \
+                math.hypot(dx - last[i, 3], dy - last[i, 4]) > reach:
+            bad = 2
+        elif abs((th - last[i, 5] + math.pi) % _TWO_PI - math.pi) > par[_Q_OMEGA] * dt:
+            bad = 3
+    if bad != 0:
+        rej[i] += 1
+        reasons[i, bad - 1] += 1
+        return False
+    h = fifo.shape[1]
+    if n == h:                                  # drop the oldest length from both
+        old = fifo[i, head[i]]
+        j = 0
+        while srt[i, j] < old:                  # bisect_left: the (first) equal value
+            j += 1
+        for q in range(j, n - 1):
+            srt[i, q] = srt[i, q + 1]
+        head[i] = (head[i] + 1) % h
+        n -= 1
+    fifo[i, (head[i] + n) % h] = L
+    j = n
+    while j > 0 and srt[i, j - 1] > L:          # insort (right of equal values)
+        srt[i, j] = srt[i, j - 1]
+        j -= 1
+    srt[i, j] = L
+    cnt[i] = n + 1
+    last[i, 0] = t
+    last[i, 1] = px
+    last[i, 2] = py
+    last[i, 3] = dx
+    last[i, 4] = dy
+    last[i, 5] = th
+    has_last[i] = True
+    return True
 
-    def load_lengths(self, values) -> None:
-        """Replace the recent accepted lengths (state restore, batch bring-up)."""
-        self.lengths.clear()
-        self.lengths.extend(values)
-        self._sorted = sorted(self.lengths)
+
+@kernel
+def _screen_rows(par, t, prox, dist, fifo, head, cnt, srt, last, has_last, rej, reasons):
+    """Screen frames t[k], prox[k], dist[k] (N, S, 2) in order, every segment; rejected
+    segment-frames set to NaN in place.  One row (N = 1) is the streaming step."""
+    S = prox.shape[1]
+    for i in range(S):
+        for k in range(t.shape[0]):
+            if not _accept(par, i, t[k], prox[k, i, 0], prox[k, i, 1], dist[k, i, 0],
+                           dist[k, i, 1], fifo, head, cnt, srt, last, has_last, rej, reasons):
+                prox[k, i, 0] = prox[k, i, 1] = math.nan
+                dist[k, i, 0] = dist[k, i, 1] = math.nan
 
 
 @dataclass(frozen=True)
@@ -151,34 +168,70 @@ class FrameScreen:
     """Streaming screen of S segments, the screening stage (core/stages.py):
     ``step(RawFrame)`` (or the older ``step(t, proximal (S,2), distal (S,2))``) returns
     (proximal, distal) copies with rejected segments NaN; ``flush()`` -> [] (nothing held);
-    ``params`` (ScreenParams), ``state`` (ScreenState), ``from_state(params, state)``."""
+    ``params`` (ScreenParams), ``state`` (ScreenState), ``from_state(params, state)``.
+    The rule runs in the compiled kernel ``_screen_rows`` (compiled at construction)."""
 
     def __init__(self, n_segments: int, *, length_tol_frac: float = 0.15,
                  length_tol_m: float = 0.03, max_speed: float = 12.0, max_omega: float = 40.0,
                  history: int = 31, min_history: int = 5, params: ScreenParams | None = None):
         self.params = params if params is not None else ScreenParams(
             length_tol_frac, length_tol_m, max_speed, max_omega, history, min_history)
-        self.S = int(n_segments)
-        self.segments = [_SegmentScreen(self.params) for _ in range(self.S)]
+        p = self.params
+        self.S = S = int(n_segments)
+        self._par = np.array([p.length_tol_frac, p.length_tol_m, p.max_speed, p.max_omega,
+                              p.min_history], float)
+        self._fifo = np.zeros((S, p.history))         # recent accepted lengths, ring
+        self._head = np.zeros(S, np.int64)           # its oldest entry
+        self._cnt = np.zeros(S, np.int64)            # how many it holds
+        self._srt = np.zeros((S, p.history))         # the same lengths sorted (first _cnt)
+        self._last = np.zeros((S, 6))                # last accepted (t, px, py, dx, dy, theta)
+        self._has_last = np.zeros(S, np.bool_)
+        self._rej = np.zeros(S, np.int64)
+        self._reasons = np.zeros((S, len(REASONS)), np.int64)
+        self._warm()
+
+    def _state_arrays(self) -> tuple:
+        return (self._fifo, self._head, self._cnt, self._srt, self._last, self._has_last,
+                self._rej, self._reasons)
+
+    def _warm(self) -> None:
+        """Compile (or load from numba's cache) the kernel on a dummy screen of one segment."""
+        h = self.params.history
+        _screen_rows(self._par, np.zeros(1), np.zeros((1, 1, 2)), np.ones((1, 1, 2)),
+                     np.zeros((1, h)), np.zeros(1, np.int64), np.zeros(1, np.int64),
+                     np.zeros((1, h)), np.zeros((1, 6)), np.zeros(1, np.bool_),
+                     np.zeros(1, np.int64), np.zeros((1, len(REASONS)), np.int64))
 
     @classmethod
     def from_params(cls, n_segments: int, params: ScreenParams) -> "FrameScreen":
         return cls(n_segments, params=params)
 
+    def _segment_state(self, i: int) -> SegmentScreenState:
+        n, h0, h = int(self._cnt[i]), int(self._head[i]), self.params.history
+        lengths = tuple(float(self._fifo[i, (h0 + j) % h]) for j in range(n))
+        last = tuple(self._last[i].tolist()) if self._has_last[i] else None
+        return SegmentScreenState(lengths, last, int(self._rej[i]),
+                                  tuple(zip(REASONS, self._reasons[i].tolist())))
+
     @property
     def state(self) -> ScreenState:
-        return ScreenState(tuple(SegmentScreenState(tuple(sg.lengths), sg.last, sg.rejected,
-                                                    tuple(sg.reasons.items()))
-                                 for sg in self.segments))
+        return ScreenState(tuple(self._segment_state(i) for i in range(self.S)))
 
     @classmethod
     def from_state(cls, params: ScreenParams, state: ScreenState) -> "FrameScreen":
         scr = cls(len(state.segments), params=params)
-        for sg, st in zip(scr.segments, state.segments):
-            sg.load_lengths(st.lengths)
-            sg.last = st.last
-            sg.rejected = st.rejected
-            sg.reasons = dict(st.reasons)
+        for i, st in enumerate(state.segments):
+            lengths = list(st.lengths)[-params.history:]
+            n = len(lengths)
+            scr._fifo[i, :n] = lengths
+            scr._srt[i, :n] = sorted(lengths)
+            scr._cnt[i] = n
+            if st.last is not None:
+                scr._last[i] = st.last
+                scr._has_last[i] = True
+            scr._rej[i] = st.rejected
+            counts = dict(st.reasons)
+            scr._reasons[i] = [counts.get(r, 0) for r in REASONS]
         return scr
 
     def flush(self) -> list:
@@ -191,88 +244,30 @@ class FrameScreen:
             t, proximal, distal = t.t, t.proximal, t.distal
         p = np.array(proximal, float, copy=True).reshape(self.S, 2)
         d = np.array(distal, float, copy=True).reshape(self.S, 2)
-        pl, dl = p.tolist(), d.tolist()
-        t = float(t)
-        for i, seg in enumerate(self.segments):
-            if not seg.accept(t, pl[i][0], pl[i][1], dl[i][0], dl[i][1]):
-                p[i] = d[i] = np.nan
+        _screen_rows(self._par, np.array([float(t)]), p[None], d[None], *self._state_arrays())
         return p, d
 
     @property
     def rejected(self) -> np.ndarray:
         """(S,) frames rejected per segment."""
-        return np.array([s.rejected for s in self.segments], int)
+        return self._rej.astype(int)
 
     @property
     def reasons(self) -> dict[str, int]:
-        return {r: sum(s.reasons[r] for s in self.segments) for r in REASONS}
+        return {r: int(self._reasons[:, j].sum()) for j, r in enumerate(REASONS)}
 
     @property
     def total_rejected(self) -> int:
-        return int(self.rejected.sum())
-
-
-def _segment_is_clean(t, p, d, params) -> bool:
-    """True if no frame of one segment breaks a rule when nothing before it was rejected (then
-    the frame-by-frame rule accepts every frame, and the segment needs no further work)."""
-    ok = np.isfinite(p).all(axis=1) & np.isfinite(d).all(axis=1)
-    if not ok.all():
-        return False                     # gaps change which frame is "last accepted"
-    n = t.shape[0]
-    v = d - p
-    L = np.hypot(v[:, 0], v[:, 1])
-    th = np.arctan2(v[:, 1], v[:, 0])
-    dt = np.diff(t)
-    reach = params.max_speed * dt
-    if np.any(np.hypot(*np.diff(p, axis=0).T) > reach) or \
-            np.any(np.hypot(*np.diff(d, axis=0).T) > reach):
-        return False
-    turn = np.abs((np.diff(th) + np.pi) % (2 * np.pi) - np.pi)
-    if np.any(turn > params.max_omega * dt):
-        return False
-    h, m = params.history, params.min_history
-    for k in range(m, min(h, n)):        # growing window at the start
-        ref = _median(L[:k].tolist())
-        if abs(L[k] - ref) > max(params.length_tol_m, params.length_tol_frac * ref):
-            return False
-    if n > h:
-        win = np.lib.stride_tricks.sliding_window_view(L[:-1], h)     # windows before k = h..
-        # the median lies between the window's min and max, so a frame within tol_m (or
-        # frac * min) of both passes for sure: the exact median only for the other frames
-        lo, hi = win.min(axis=1), win.max(axis=1)
-        Lk = L[h:]
-        sure = np.maximum(Lk - lo, hi - Lk) <= np.maximum(params.length_tol_m,
-                                                           params.length_tol_frac * lo)
-        if not sure.all():
-            rest = ~sure
-            ref = np.median(win[rest], axis=1)
-            if np.any(np.abs(Lk[rest] - ref) > np.maximum(params.length_tol_m,
-                                                          params.length_tol_frac * ref)):
-                return False
-    return True
+        return int(self._rej.sum())
 
 
 def screen_frames(frames: SegmentFrames, **params) -> tuple[SegmentFrames, FrameScreen]:
-    """Batch form: the same decisions as feeding every frame to one FrameScreen."""
+    """Batch form: the same decisions as feeding every frame to one FrameScreen (the same
+    kernel, ``_screen_rows``, over all frames at once)."""
     scr = FrameScreen(len(frames.names), **params)
-    prox = frames.proximal.copy()
-    dist = frames.distal.copy()
-    t = np.asarray(frames.t, float)
-    tl = t.tolist()
-    for i, seg in enumerate(scr.segments):
-        if _segment_is_clean(t, prox[:, i], dist[:, i], scr.params):
-            seg.rejected = 0
-            # bring the state to the end of the trial, as streaming would have
-            n = len(tl)
-            h = scr.params.history
-            v = dist[:, i] - prox[:, i]
-            seg.load_lengths(np.hypot(v[max(0, n - h):, 0], v[max(0, n - h):, 1]).tolist())
-            seg.last = (tl[-1], *prox[-1, i].tolist(), *dist[-1, i].tolist(),
-                        math.atan2(v[-1, 1], v[-1, 0]))
-            continue
-        pl, dl = prox[:, i].tolist(), dist[:, i].tolist()
-        for k in range(len(tl)):
-            if not seg.accept(tl[k], pl[k][0], pl[k][1], dl[k][0], dl[k][1]):
-                prox[k, i] = dist[k, i] = np.nan
+    prox = np.array(frames.proximal, float, order="C", copy=True)
+    dist = np.array(frames.distal, float, order="C", copy=True)
+    t = np.ascontiguousarray(frames.t, dtype=float)
+    _screen_rows(scr._par, t, prox, dist, *scr._state_arrays())
     return SegmentFrames(t=frames.t, names=frames.names, proximal=prox, distal=dist,
                          floor_y=frames.floor_y), scr

@@ -1,0 +1,158 @@
+"""Compiled kernels (core/_jit.py) against the same source run as plain Python.
+
+Each test computes with the kernels as this process has them (numba-compiled when numba is
+installed) and again in a subprocess with ``LOADCARRIAGE_NO_JIT=1`` (the identity decorator:
+the very functions as Python), and compares.  fastmath is off, so the two differ only by the
+rounding of libm functions (sin, cos, atan2, hypot: a few ulp), hence tolerances of ~1e-12
+relative on floats and exact equality on decisions (flags, rejections).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from loadcarriage_ros.core import _jit
+
+REPO = Path(__file__).resolve().parents[1]
+
+pytestmark = pytest.mark.skipif(not _jit.ENABLED, reason="numba not active: nothing to compare")
+
+
+def _run_plain(code: str, out: Path) -> dict:
+    """Run ``code`` (which defines ``results()`` returning a dict of arrays) as plain Python in
+    a subprocess and return what it saved."""
+    script = textwrap.dedent(code) + textwrap.dedent(f"""
+        import numpy as _np
+        from loadcarriage_ros.core import _jit as _j
+        assert not _j.ENABLED
+        _np.savez({str(out)!r}, **results())
+        """)
+    env = dict(os.environ, LOADCARRIAGE_NO_JIT="1", PYTHONPATH=str(REPO))
+    subprocess.run([sys.executable, "-c", script], check=True, env=env, cwd=REPO, timeout=600)
+    with np.load(out) as z:
+        return {k: z[k] for k in z.files}
+
+
+def _exec(code: str) -> dict:
+    ns: dict = {}
+    exec(textwrap.dedent(code), ns)
+    return ns["results"]()
+
+
+# ---------------------------------------------------------------- pack (core/pack.py)
+PACK_CODE = """
+import math
+import numpy as np
+from loadcarriage_ros.core.pack import PackIntegrator, PackModel, TrunkMotion, simulate_pack
+
+MODELS = {"linear": {}, "stop": dict(stop_stiffness=2e6, travel=0.02),
+          "nonlinear": dict(a2=500.0, a3=1e4, b2=10.0, b3=5.0, c1=0.5, c2=0.3, c3=0.1,
+                            stop_stiffness=1e6, travel=0.03),
+          "c2_negative": dict(c1=1.0, c2=-0.5, c3=0.2)}
+
+def trunk():
+    rng = np.random.default_rng(0)
+    N = 300
+    t = np.cumsum(rng.uniform(0.008, 0.0087, N))
+    ph = 2 * np.pi * t / 1.1
+    return TrunkMotion(t=t, ax=3 * np.sin(ph) + 0.2 * rng.normal(size=N), ay=5 * np.cos(2 * ph),
+                       theta=np.pi / 2 + 0.1 * np.sin(ph), omega=0.5 * np.cos(ph),
+                       alpha=-0.3 * np.sin(ph), x=t, y=1 + 0 * t)
+
+def results():
+    tr = trunk()
+    out = {}
+    for name, kw in MODELS.items():
+        m = PackModel(**kw)
+        for mode, args in (("rest", {}), ("static", dict(start="static")),
+                           ("through", dict(cycle=(20, 150), through=True))):
+            r = simulate_pack(tr, m, **args)
+            out[f"{name}/{mode}"] = np.column_stack([r.u, r.ud, r.udd, r.F_xp, r.F_yp,
+                                                     r.wrench.force, r.wrench.moment, r.com,
+                                                     r.flags])
+        it = PackIntegrator(m, substeps=3)
+        rows = []
+        for k in range(len(tr)):
+            s = it.step(tr.t[k], tr.ax[k], tr.ay[k], tr.theta[k], tr.omega[k], tr.alpha[k],
+                        tr.x[k], tr.y[k])
+            rows.append([s.u, s.ud, s.udd, s.F_yp, *s.wrench.force[0], s.wrench.moment[0],
+                         s.flags])
+        out[f"{name}/stream"] = np.array(rows)
+    return out
+"""
+
+
+def test_pack_kernels_compiled_equal_plain_python(tmp_path):
+    jit = _exec(PACK_CODE)
+    plain = _run_plain(PACK_CODE, tmp_path / "pack.npz")
+    assert set(jit) == set(plain)
+    for key, a in jit.items():
+        b = plain[key]
+        assert a.shape == b.shape, key
+        np.testing.assert_array_equal(a[:, -1], b[:, -1], err_msg=key)          # flags exactly
+        scale = np.abs(b).max(axis=0)
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * scale.max(), err_msg=key)
+    assert np.any(jit["stop/stream"][:, -1] > 0)      # the flags are exercised, not all zero
+
+
+# ---------------------------------------------------------------- screening (core/screening.py)
+SCREEN_CODE = """
+import numpy as np
+from loadcarriage_ros.core.screening import FrameScreen, screen_frames
+from loadcarriage_ros.core.types import SegmentFrames
+
+def frames():
+    rng = np.random.default_rng(1)
+    N, S = 2000, 5
+    t = np.cumsum(rng.uniform(0.008, 0.009, N))
+    ang = np.pi / 2 + 0.3 * np.sin(t)[:, None] + np.arange(S)
+    p = np.stack([0.1 * np.cos(t)[:, None] + np.zeros(S),
+                  1 + 0.05 * np.sin(3 * t)[:, None] + np.zeros(S)], -1)
+    d = p + (0.3 + 0.1 * np.arange(S))[None, :, None] * np.stack([np.cos(ang), np.sin(ang)], -1)
+    d = d + rng.normal(0, 0.004, d.shape)
+    for k in rng.integers(10, N, 60):                 # jumps, swaps, gaps, a shifted run
+        i, kind = rng.integers(S), rng.integers(4)
+        if kind == 0:
+            d[k, i] += 0.2
+        elif kind == 1:
+            p[k, i], d[k, i] = d[k, i].copy(), p[k, i].copy()
+        elif kind == 2:
+            p[k, i] = np.nan
+        else:
+            d[k:k + 5, i] += 0.08
+    return SegmentFrames(t=t, names=("head", "trunk", "pelvis", "thigh_r", "shank_r"),
+                         proximal=p, distal=d, floor_y=0.0)
+
+def results():
+    fr = frames()
+    out, scr = screen_frames(fr)
+    fs = FrameScreen(len(fr.names), max_omega=8.0)
+    rows = [np.concatenate(fs.step(fr.t[k], fr.proximal[k], fr.distal[k]), axis=1)
+            for k in range(len(fr))]
+    st = scr.state.segments
+    return {"batch": np.concatenate([out.proximal, out.distal], axis=2),
+            "stream": np.array(rows),
+            "counts": np.array([[s.rejected] + [c for _, c in s.reasons] for s in st]
+                               + [[fs.total_rejected] + list(fs.reasons.values())]),
+            "lengths": np.array([s.lengths for s in st]),
+            "last": np.array([s.last for s in st])}
+"""
+
+
+def test_screening_kernel_compiled_equals_plain_python(tmp_path):
+    jit = _exec(SCREEN_CODE)
+    plain = _run_plain(SCREEN_CODE, tmp_path / "screen.npz")
+    for key in ("batch", "stream"):                  # the same segment-frames rejected (NaN)
+        np.testing.assert_array_equal(np.isnan(jit[key]), np.isnan(plain[key]), err_msg=key)
+        np.testing.assert_array_equal(jit[key], plain[key], err_msg=key)
+    np.testing.assert_array_equal(jit["counts"], plain["counts"])
+    assert jit["counts"][:, 0].sum() > 0 and jit["counts"][-1, 3] > 0   # rejections, flips too
+    np.testing.assert_allclose(jit["lengths"], plain["lengths"], rtol=1e-15)   # hypot's ulp
+    np.testing.assert_allclose(jit["last"], plain["last"], rtol=1e-15, atol=1e-15)
