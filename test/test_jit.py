@@ -154,5 +154,7 @@ def test_screening_kernel_compiled_equals_plain_python(tmp_path):
         np.testing.assert_array_equal(jit[key], plain[key], err_msg=key)
     np.testing.assert_array_equal(jit["counts"], plain["counts"])
     assert jit["counts"][:, 0].sum() > 0 and jit["counts"][-1, 3] > 0   # rejections, flips too
-    np.testing.assert_allclose(jit["lengths"], plain["lengths"], rtol=1e-15)   # hypot's ulp
-    np.testing.assert_allclose(jit["last"], plain["last"], rtol=1e-15, atol=1e-15)
+    # lengths are sqrt(dx^2 + dy^2): IEEE-exact operations, so the same bits both ways; the
+    # snapshot's theta is Python's atan2 in both
+    np.testing.assert_array_equal(jit["lengths"], plain["lengths"])
+    np.testing.assert_array_equal(jit["last"], plain["last"])

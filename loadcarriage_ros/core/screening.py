@@ -7,7 +7,8 @@ fills them as a gap (up to ``max_gap`` frames) or marks the frames invalid; noth
 and every rejection is counted per segment and per reason.
 
 Rules, per segment and frame (each segment is screened on its own):
-  * length jump: |L - L_ref| > max(length_tol_m, length_tol_frac * L_ref), with L_ref the median
+  * length jump: |L - L_ref| > max(length_tol_m, length_tol_frac * L_ref), with
+    L = sqrt(dx^2 + dy^2) the proximal-to-distal length and L_ref the median
     of the last ``history`` accepted lengths (no length test before ``min_history`` of them);
   * speed jump: an endpoint moved more than ``max_speed`` * (t - t_last) from its last accepted
     position (t_last: that segment's last accepted frame);
@@ -43,59 +44,95 @@ _Q_FRAC, _Q_TOLM, _Q_SPEED, _Q_OMEGA, _Q_MINH = range(5)
 _TWO_PI = 2 * math.pi
 
 
+_SURE = 1e-12        # relative margin of the sure-pass bounds below (far above their rounding)
+
+
 @kernel
 def _accept(par, i, t, px, py, dx, dy, fifo, head, cnt, srt, last, has_last, rej, reasons):
     """The rule (module docstring) for segment i's frame: True = accepted (state updated), False
     = rejected (counted in rej[i] and reasons[i, 0..2] = length, speed, flip).  A frame with a
-    non-finite endpoint is unseen: True, nothing changed."""
+    non-finite endpoint is unseen: True, nothing changed.
+
+    The speed and flip tests first try a cheap sufficient condition for a pass (squared
+    distances against the squared reach; the turn bounded by (pi/2) |sin| when the directions
+    are less than 90 deg apart), each with a margin of 1e-12 relative, and evaluate the rule's
+    own expressions (hypot, the wrapped atan2 difference) only when that is inconclusive: the
+    decisions are the rule's, exactly."""
     if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(dx)
             and math.isfinite(dy)):
         return True
-    L = math.hypot(dx - px, dy - py)
-    th = math.atan2(dy - py, dx - px)
+    vx = dx - px
+    vy = dy - py
+    L = math.sqrt(vx * vx + vy * vy)
     bad = 0
     n = cnt[i]
     if n >= par[_Q_MINH]:
-        m = n // 2
-        ref = srt[i, m] if n % 2 else (srt[i, m - 1] + srt[i, m]) / 2        # median
+        m = n >> 1                      # shifts and compares here, no integer division (slow)
+        ref = srt[i, m] if n & 1 else (srt[i, m - 1] + srt[i, m]) / 2        # median
         tol = par[_Q_FRAC] * ref
         if abs(L - ref) > (par[_Q_TOLM] if par[_Q_TOLM] >= tol else tol):
             bad = 1
     if bad == 0 and has_last[i]:
         dt = t - last[i, 0]
         reach = par[_Q_SPEED] * dt
-        if math.hypot(px - last[i, 1], py - last[i, 2]) > reach or \
-                math.hypot(dx - last[i, 3], dy - last[i, 4]) > reach:
-            bad = 2
-        elif abs((th - last[i, 5] + math.pi) % _TWO_PI - math.pi) > par[_Q_OMEGA] * dt:
-            bad = 3
+        r2 = reach * reach * (1.0 - _SURE)
+        ex, ey = px - last[i, 1], py - last[i, 2]
+        fx, fy = dx - last[i, 3], dy - last[i, 4]
+        if not (ex * ex + ey * ey < r2 and fx * fx + fy * fy < r2):
+            if math.hypot(ex, ey) > reach or math.hypot(fx, fy) > reach:
+                bad = 2
+        if bad == 0:
+            lim = par[_Q_OMEGA] * dt
+            wx, wy = last[i, 3] - last[i, 1], last[i, 4] - last[i, 2]    # last direction
+            dot = wx * vx + wy * vy
+            cross = wx * vy - wy * vx
+            ll = math.sqrt(wx * wx + wy * wy) * L
+            # for a turn phi < 90 deg, phi <= (pi / 2) sin(phi) = (pi / 2) |cross| / (L L0)
+            if not (dot > 0.0 and 0.5 * math.pi * abs(cross) < lim * ll * (1.0 - _SURE)):
+                th = math.atan2(vy, vx)
+                th0 = math.atan2(wy, wx)                 # = the last accepted frame's angle
+                if abs((th - th0 + math.pi) % _TWO_PI - math.pi) > lim:
+                    bad = 3
     if bad != 0:
         rej[i] += 1
         reasons[i, bad - 1] += 1
         return False
     h = fifo.shape[1]
-    if n == h:                                  # drop the oldest length from both
+    if n == h:                      # the oldest length leaves, L enters: one sorted move
         old = fifo[i, head[i]]
-        j = 0
-        while srt[i, j] < old:                  # bisect_left: the (first) equal value
-            j += 1
-        for q in range(j, n - 1):
-            srt[i, q] = srt[i, q + 1]
-        head[i] = (head[i] + 1) % h
-        n -= 1
-    fifo[i, (head[i] + n) % h] = L
-    j = n
-    while j > 0 and srt[i, j - 1] > L:          # insort (right of equal values)
-        srt[i, j] = srt[i, j - 1]
-        j -= 1
-    srt[i, j] = L
-    cnt[i] = n + 1
+        lo, hi = 0, n               # bisect_left: the (first) slot holding ``old``
+        while lo < hi:
+            mid = (lo + hi) >> 1
+            if srt[i, mid] < old:
+                lo = mid + 1
+            else:
+                hi = mid
+        j = lo
+        if L >= old:                # insort right of equal values
+            while j + 1 < n and srt[i, j + 1] <= L:
+                srt[i, j] = srt[i, j + 1]
+                j += 1
+        else:
+            while j > 0 and srt[i, j - 1] > L:
+                srt[i, j] = srt[i, j - 1]
+                j -= 1
+        srt[i, j] = L
+        fifo[i, head[i]] = L
+        head[i] = head[i] + 1 if head[i] + 1 < h else 0
+    else:
+        q = head[i] + n
+        fifo[i, q if q < h else q - h] = L
+        j = n
+        while j > 0 and srt[i, j - 1] > L:      # insort (right of equal values)
+            srt[i, j] = srt[i, j - 1]
+            j -= 1
+        srt[i, j] = L
+        cnt[i] = n + 1
     last[i, 0] = t
     last[i, 1] = px
     last[i, 2] = py
     last[i, 3] = dx
     last[i, 4] = dy
-    last[i, 5] = th
     has_last[i] = True
     return True
 
@@ -105,8 +142,8 @@ def _screen_rows(par, t, prox, dist, fifo, head, cnt, srt, last, has_last, rej, 
     """Screen frames t[k], prox[k], dist[k] (N, S, 2) in order, every segment; rejected
     segment-frames set to NaN in place.  One row (N = 1) is the streaming step."""
     S = prox.shape[1]
-    for i in range(S):
-        for k in range(t.shape[0]):
+    for k in range(t.shape[0]):          # frame by frame: the S segments' state stays in cache
+        for i in range(S):
             if not _accept(par, i, t[k], prox[k, i, 0], prox[k, i, 1], dist[k, i, 0],
                            dist[k, i, 1], fifo, head, cnt, srt, last, has_last, rej, reasons):
                 prox[k, i, 0] = prox[k, i, 1] = math.nan
@@ -184,7 +221,7 @@ class FrameScreen:
         self._head = np.zeros(S, np.int64)           # its oldest entry
         self._cnt = np.zeros(S, np.int64)            # how many it holds
         self._srt = np.zeros((S, p.history))         # the same lengths sorted (first _cnt)
-        self._last = np.zeros((S, 6))                # last accepted (t, px, py, dx, dy, theta)
+        self._last = np.zeros((S, 5))                # last accepted (t, px, py, dx, dy)
         self._has_last = np.zeros(S, np.bool_)
         self._rej = np.zeros(S, np.int64)
         self._reasons = np.zeros((S, len(REASONS)), np.int64)
@@ -199,7 +236,7 @@ class FrameScreen:
         h = self.params.history
         _screen_rows(self._par, np.zeros(1), np.zeros((1, 1, 2)), np.ones((1, 1, 2)),
                      np.zeros((1, h)), np.zeros(1, np.int64), np.zeros(1, np.int64),
-                     np.zeros((1, h)), np.zeros((1, 6)), np.zeros(1, np.bool_),
+                     np.zeros((1, h)), np.zeros((1, 5)), np.zeros(1, np.bool_),
                      np.zeros(1, np.int64), np.zeros((1, len(REASONS)), np.int64))
 
     @classmethod
@@ -209,7 +246,10 @@ class FrameScreen:
     def _segment_state(self, i: int) -> SegmentScreenState:
         n, h0, h = int(self._cnt[i]), int(self._head[i]), self.params.history
         lengths = tuple(float(self._fifo[i, (h0 + j) % h]) for j in range(n))
-        last = tuple(self._last[i].tolist()) if self._has_last[i] else None
+        last = None
+        if self._has_last[i]:
+            t, px, py, dx, dy = self._last[i].tolist()
+            last = (t, px, py, dx, dy, math.atan2(dy - py, dx - px))
         return SegmentScreenState(lengths, last, int(self._rej[i]),
                                   tuple(zip(REASONS, self._reasons[i].tolist())))
 
@@ -227,7 +267,7 @@ class FrameScreen:
             scr._srt[i, :n] = sorted(lengths)
             scr._cnt[i] = n
             if st.last is not None:
-                scr._last[i] = st.last
+                scr._last[i] = st.last[:5]     # its theta follows from the endpoints
                 scr._has_last[i] = True
             scr._rej[i] = st.rejected
             counts = dict(st.reasons)
