@@ -783,15 +783,24 @@ class TrunkSample:
                     with_position: bool = False) -> "TrunkSample":
         """The trunk's motion in one row of filtered kinematics (``TrunkMotion.from_states``
         for one frame)."""
-        if segment not in states.names:
-            raise DataError(f"SegmentStates: no '{segment}' segment (have {list(states.names)})")
+        return cls(*_trunk_row(states, row, segment, with_position))
+
+
+def _trunk_row(states: SegmentStates, row: int, segment: str = "trunk",
+               with_position: bool = False) -> tuple:
+    """(t, ax, ay, theta, omega, alpha, x, y) of one segment in one row of filtered kinematics,
+    plain floats (x = y = None without ``with_position``): ``TrunkSample.from_states``'s fields."""
+    try:
         i = states.names.index(segment)
-        ax, ay = states.com_acc[row, i]
-        x = y = None
-        if with_position:
-            x, y = (float(v) for v in states.com[row, i])
-        return cls(float(states.t[row]), float(ax), float(ay), float(states.angle[row, i]),
-                   float(states.omega[row, i]), float(states.alpha[row, i]), x, y)
+    except ValueError:
+        raise DataError(f"SegmentStates: no '{segment}' segment (have {list(states.names)})") \
+            from None
+    ax, ay = states.com_acc[row, i].tolist()
+    x = y = None
+    if with_position:
+        x, y = states.com[row, i].tolist()
+    return (float(states.t[row]), ax, ay, float(states.angle[row, i]),
+            float(states.omega[row, i]), float(states.alpha[row, i]), x, y)
 
 
 # --------------------------------------------------------------------------- compiled kernels
@@ -1256,20 +1265,20 @@ class PackIntegrator:
             raise _diverged(self.frames, float(out[0, _O_U]), float(out[0, _O_A]), self.substeps)
         self._nh = nh
         o = out[0]
-        flags = int(o[_O_FLAGS])
+        v = o.tolist()
+        flags = int(v[_O_FLAGS])
         self.out_of_travel += flags & 1
         self.tensile += (flags & 2) >> 1
         k = self.frames
         self.frames += 1
-        u = float(o[_O_U])
-        return PackSample(frame=k, t=fv[0], u=u, ud=float(o[_O_V]), udd=float(o[_O_A]),
-                          u_rel=u - self.u_static, F_xp=float(o[_O_FXP]), F_yp=float(o[_O_FYP]),
-                          M_zp=float(o[_O_MZP]), com_rel=o[_O_RELX:_O_RELY + 1],
+        u = v[_O_U]
+        return PackSample(frame=k, t=fv[0], u=u, ud=v[_O_V], udd=v[_O_A],
+                          u_rel=u - self.u_static, F_xp=v[_O_FXP], F_yp=v[_O_FYP],
+                          M_zp=v[_O_MZP], com_rel=o[_O_RELX:_O_RELY + 1],
                           com=o[_O_COMX:_O_COMY + 1] if has_xy else None,
                           acc=o[_O_ACCX:_O_ACCY + 1],
-                          wrench=BodyWrench(segment="trunk", force=out[:, _O_FX:_O_FY + 1],
-                                            moment=out[:, _O_MZ]),
-                          sag=-self.u_static, position=float(o[_O_POS]), flags=flags)
+                          wrench=BodyWrench("trunk", out[:, _O_FX:_O_FY + 1], out[:, _O_MZ]),
+                          sag=-self.u_static, position=v[_O_POS], flags=flags)
 
 
 def _channels(trunk: TrunkMotion) -> np.ndarray:
@@ -1481,23 +1490,24 @@ def _strap_forces_1(g: StrapGeometry, fx: float, fy: float, M: float, th: float)
     Ns = -(M + g.hip_y * Fn) / span
     Nh = (M + g.shoulder_y * Fn) / span
     Ts, Th = (1.0 - beta) * Ft, beta * Ft
-    return StrapForces(
-        normal=np.array([[Ns, Nh]]), tangential=np.array([[Ts, Th]]),
-        force=np.array([[[Ns * s + Ts * c, Ns * -c + Ts * s],
-                         [Nh * s + Th * c, Nh * -c + Th * s]]]),
-        position=np.array([[[g.shoulder_y * c, g.shoulder_y * s],
-                            [g.hip_y * c, g.hip_y * s]]]))
+    v = np.array([Ns, Nh, Ts, Th, Ns * s + Ts * c, Ns * -c + Ts * s, Nh * s + Th * c,
+                  Nh * -c + Th * s, g.shoulder_y * c, g.shoulder_y * s, g.hip_y * c,
+                  g.hip_y * s]).reshape(1, 12)             # one array, the fields views of it
+    return StrapForces(normal=v[:, 0:2], tangential=v[:, 2:4], force=v[:, 4:8].reshape(1, 2, 2),
+                       position=v[:, 8:12].reshape(1, 2, 2))
 
 
 def pack_frame(integrator: "PackIntegrator", states: SegmentStates, row: int = 0,
                with_position: bool = False) -> tuple["PackSample", StrapForces]:
     """The pack stage on one row of filtered kinematics: the trunk's motion
-    (``TrunkSample.from_states``) -> ``integrator.step`` (eqs 4-9) -> ``strap_forces`` of its
-    wrench.  What ``StreamingPipeline`` and the pack node do per frame, in one place;
+    (``TrunkSample.from_states``'s fields) -> ``integrator.step`` (eqs 4-9) -> ``strap_forces``
+    of its wrench (its one-row form).  What ``StreamingPipeline`` and the pack node do per frame, in one place;
     ``with_position`` adds the trunk COM (for the pack COM's global position)."""
-    trunk = TrunkSample.from_states(states, row, with_position=with_position)
-    sample = integrator.step(trunk)
-    return sample, strap_forces(sample.wrench, np.array([trunk.theta]), integrator.model)
+    trunk = _trunk_row(states, row, with_position=with_position)      # TrunkSample's fields
+    sample = integrator.step(*trunk)
+    fx, fy = sample.wrench.force[0].tolist()
+    return sample, _strap_forces_1(integrator.model.straps, fx, fy, float(sample.wrench.moment[0]),
+                                   trunk[3])         # = strap_forces(wrench, [theta], model)
 
 
 __all__ = [
