@@ -1028,6 +1028,17 @@ def _outputs_rows(par, ch, rows, u, v, a, xy, out):
 
 
 @kernel
+def _put_frame(ts, chs, row, t, ax, ay, th, om, al):
+    """Write one frame's time and trunk channels into row ``row`` of (ts, chs)."""
+    ts[row] = t
+    chs[row, 0] = ax
+    chs[row, 1] = ay
+    chs[row, 2] = th
+    chs[row, 3] = om
+    chs[row, 4] = al
+
+
+@kernel
 def _pack_step(par, ht, hch, nh, n, t, ax, ay, th, om, al, x, y, uv, wt, wch, out):
     """One streaming frame: the history (ht, hch: the last nh <= 4 frames' times and channels)
     and the state uv = (u, u') advanced to the new frame (t, ax, ..., al), its outputs in
@@ -1046,12 +1057,7 @@ def _pack_step(par, ht, hch, nh, n, t, ax, ay, th, om, al, x, y, uv, wt, wch, ou
             wt[i] = ht[src]
             for c in range(5):
                 wch[i, c] = hch[src, c]
-        wt[keep] = t
-        wch[keep, 0] = ax
-        wch[keep, 1] = ay
-        wch[keep, 2] = th
-        wch[keep, 3] = om
-        wch[keep, 4] = al
+        _put_frame(wt, wch, keep, t, ax, ay, th, om, al)
         u, v, a = _interval(par, wt, wch, keep, n, u, v)
         if a - a != 0.0 or u - u != 0.0:
             out[0, _O_U] = u
@@ -1063,12 +1069,7 @@ def _pack_step(par, ht, hch, nh, n, t, ax, ay, th, om, al, x, y, uv, wt, wch, ou
             for c in range(5):
                 hch[i, c] = hch[i + 1, c]
         nh = 3
-    ht[nh] = t
-    hch[nh, 0] = ax
-    hch[nh, 1] = ay
-    hch[nh, 2] = th
-    hch[nh, 3] = om
-    hch[nh, 4] = al
+    _put_frame(ht, hch, nh, t, ax, ay, th, om, al)
     uv[0] = u
     uv[1] = v
     _output_row(par, ax, ay, th, om, al, u, v, a, x, y, out, 0)
