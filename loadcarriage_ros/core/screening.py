@@ -133,14 +133,21 @@ def _accept(par, i, t, px, py, dx, dy, fifo, head, cnt, srt, last, has_last, rej
     last[i, 2] = py
     last[i, 3] = dx
     last[i, 4] = dy
-    has_last[i] = True
+    has_last[i] = 1
     return True
 
 
 @kernel
-def _screen_rows(par, t, prox, dist, fifo, head, cnt, srt, last, has_last, rej, reasons):
+def _screen_rows(par, t, prox, dist, fstate, istate):
     """Screen frames t[k], prox[k], dist[k] (N, S, 2) in order, every segment; rejected
-    segment-frames set to NaN in place.  One row (N = 1) is the streaming step."""
+    segment-frames set to NaN in place.  One row (N = 1) is the streaming step.  The state of
+    the S segments is two arrays (few arguments: each costs at the call):
+    fstate (S, 2 h + 5) = [fifo (h) | sorted (h) | last (t, px, py, dx, dy)] and
+    istate (S, 7) = [head, count, has_last, rejected, 3 reasons]."""
+    h = (fstate.shape[1] - 5) >> 1
+    fifo, srt, last = fstate[:, :h], fstate[:, h:2 * h], fstate[:, 2 * h:]
+    head, cnt, has_last, rej = istate[:, 0], istate[:, 1], istate[:, 2], istate[:, 3]
+    reasons = istate[:, 4:]
     S = prox.shape[1]
     for k in range(t.shape[0]):          # frame by frame: the S segments' state stays in cache
         for i in range(S):
@@ -217,27 +224,27 @@ class FrameScreen:
         self.S = S = int(n_segments)
         self._par = np.array([p.length_tol_frac, p.length_tol_m, p.max_speed, p.max_omega,
                               p.min_history], float)
-        self._fifo = np.zeros((S, p.history))         # recent accepted lengths, ring
-        self._head = np.zeros(S, np.int64)           # its oldest entry
-        self._cnt = np.zeros(S, np.int64)            # how many it holds
-        self._srt = np.zeros((S, p.history))         # the same lengths sorted (first _cnt)
-        self._last = np.zeros((S, 5))                # last accepted (t, px, py, dx, dy)
-        self._has_last = np.zeros(S, np.bool_)
-        self._rej = np.zeros(S, np.int64)
-        self._reasons = np.zeros((S, len(REASONS)), np.int64)
+        h = p.history
+        self._fs = np.zeros((S, 2 * h + 5))          # the kernel's state (``_screen_rows``)
+        self._is = np.zeros((S, 4 + len(REASONS)), np.int64)
+        self._fifo = self._fs[:, :h]                 # recent accepted lengths, ring
+        self._srt = self._fs[:, h:2 * h]             # the same lengths sorted (first _cnt)
+        self._last = self._fs[:, 2 * h:]             # last accepted (t, px, py, dx, dy)
+        self._head = self._is[:, 0]                  # the ring's oldest entry
+        self._cnt = self._is[:, 1]                   # how many lengths it holds
+        self._has_last = self._is[:, 2]
+        self._rej = self._is[:, 3]
+        self._reasons = self._is[:, 4:]
+        self._t1 = np.zeros(1)                       # the step's time, as the kernel takes it
         self._warm()
 
     def _state_arrays(self) -> tuple:
-        return (self._fifo, self._head, self._cnt, self._srt, self._last, self._has_last,
-                self._rej, self._reasons)
+        return self._fs, self._is
 
     def _warm(self) -> None:
         """Compile (or load from numba's cache) the kernel on a dummy screen of one segment."""
-        h = self.params.history
         _screen_rows(self._par, np.zeros(1), np.zeros((1, 1, 2)), np.ones((1, 1, 2)),
-                     np.zeros((1, h)), np.zeros(1, np.int64), np.zeros(1, np.int64),
-                     np.zeros((1, h)), np.zeros((1, 5)), np.zeros(1, np.bool_),
-                     np.zeros(1, np.int64), np.zeros((1, len(REASONS)), np.int64))
+                     np.zeros((1, self._fs.shape[1])), np.zeros((1, self._is.shape[1]), np.int64))
 
     @classmethod
     def from_params(cls, n_segments: int, params: ScreenParams) -> "FrameScreen":
@@ -268,7 +275,7 @@ class FrameScreen:
             scr._cnt[i] = n
             if st.last is not None:
                 scr._last[i] = st.last[:5]     # its theta follows from the endpoints
-                scr._has_last[i] = True
+                scr._has_last[i] = 1
             scr._rej[i] = st.rejected
             counts = dict(st.reasons)
             scr._reasons[i] = [counts.get(r, 0) for r in REASONS]
@@ -284,7 +291,8 @@ class FrameScreen:
             t, proximal, distal = t.t, t.proximal, t.distal
         p = np.array(proximal, float, copy=True).reshape(self.S, 2)
         d = np.array(distal, float, copy=True).reshape(self.S, 2)
-        _screen_rows(self._par, np.array([float(t)]), p[None], d[None], *self._state_arrays())
+        self._t1[0] = t
+        _screen_rows(self._par, self._t1, p[None], d[None], self._fs, self._is)
         return p, d
 
     @property
