@@ -114,6 +114,21 @@ def test_pack_is_a_stage_step_by_step_equals_batch(start):
     np.testing.assert_allclose(np.stack([o.com for o in outs]), res.com, rtol=1e-12)
 
 
+@pytest.mark.parametrize("kw", [{}, dict(a2=500.0, a3=1e4, c2=0.3, stop_stiffness=1e6,
+                                         travel=0.03)])
+def test_pack_step_is_the_batch_kernel_to_the_bit(kw):
+    """Step and batch run the same compiled interval and output kernels on the same stencil
+    rows, so they agree exactly, not only to rounding (linear and nonlinear suspension)."""
+    trunk = _trunk()
+    model = PackModel(**kw)
+    outs, _ = run_stage(PackIntegrator(model, 3, "static"), _samples(trunk))
+    res = simulate_pack(trunk, model, substeps=3, start="static")
+    for key in ("u", "ud", "udd", "F_xp", "F_yp", "flags"):
+        np.testing.assert_array_equal([getattr(o, key) for o in outs], getattr(res, key), key)
+    np.testing.assert_array_equal(np.concatenate([o.wrench.force for o in outs]), res.wrench.force)
+    np.testing.assert_array_equal(np.stack([o.com for o in outs]), res.com)
+
+
 @pytest.mark.parametrize("cut", [1, 2, 3, 4, 5, 117])
 def test_pack_state_round_trip(cut):
     samples = _samples(_trunk())
