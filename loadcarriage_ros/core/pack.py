@@ -1179,14 +1179,6 @@ class PackIntegrator:
                          float(self._uv[0]), float(self._uv[1]),
                          self.frames, self.rejected, self.out_of_travel, self.tensile)
 
-    @property
-    def _u(self) -> float:
-        return float(self._uv[0])
-
-    @property
-    def _v(self) -> float:
-        return float(self._uv[1])
-
     def flush(self) -> list:
         """Nothing is held back: every step answers its own frame."""
         return []
