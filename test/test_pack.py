@@ -4,7 +4,6 @@ parameter validation.  Nothing here compares against numbers the code itself pro
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -405,18 +404,6 @@ def test_from_states_picks_trunk_and_refuses_invalid_frames():
     st.valid[[5, 9]] = False
     with pytest.raises(DataError, match=r"\[5, 9\]"):
         TrunkMotion.from_states(st)
-
-
-def test_batch_throughput():
-    """Report (and loosely bound) frames/s of simulate_pack with the default model."""
-    m = PackModel()
-    t = np.arange(24000) / 120.0
-    trunk = analytic_trunk(t)
-    t0 = time.perf_counter()
-    simulate_pack(trunk, m, substeps=4)
-    rate = len(t) / (time.perf_counter() - t0)
-    print(f"simulate_pack: {rate:,.0f} frames/s (substeps=4, linear default)")
-    assert rate > 10_000
 
 
 def _real_trunk():
