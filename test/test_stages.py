@@ -114,6 +114,21 @@ def test_pack_is_a_stage_step_by_step_equals_batch(start):
     np.testing.assert_allclose(np.stack([o.com for o in outs]), res.com, rtol=1e-12)
 
 
+@pytest.mark.parametrize("kw", [{}, dict(a2=500.0, a3=1e4, c2=0.3, stop_stiffness=1e6,
+                                         travel=0.03)])
+def test_pack_step_is_the_batch_kernel_to_the_bit(kw):
+    """Step and batch run the same compiled interval and output kernels on the same stencil
+    rows, so they agree exactly, not only to rounding (linear and nonlinear suspension)."""
+    trunk = _trunk()
+    model = PackModel(**kw)
+    outs, _ = run_stage(PackIntegrator(model, 3, "static"), _samples(trunk))
+    res = simulate_pack(trunk, model, substeps=3, start="static")
+    for key in ("u", "ud", "udd", "F_xp", "F_yp", "flags"):
+        np.testing.assert_array_equal([getattr(o, key) for o in outs], getattr(res, key), key)
+    np.testing.assert_array_equal(np.concatenate([o.wrench.force for o in outs]), res.wrench.force)
+    np.testing.assert_array_equal(np.stack([o.com for o in outs]), res.com)
+
+
 @pytest.mark.parametrize("cut", [1, 2, 3, 4, 5, 117])
 def test_pack_state_round_trip(cut):
     samples = _samples(_trunk())
@@ -242,18 +257,29 @@ def test_strap_forces_one_frame_equals_the_batch_rows():
 
 
 @pytest.mark.parametrize("p", [2, 3, 4])
-def test_pack_float_drive_equals_the_batch_interpolant(p):
-    from loadcarriage_ros.core.pack import (_drive, _interval_drives_1, _lagrange_last_interval,
-                                            _node_fractions)
+def test_pack_kernel_drive_equals_the_lagrange_interpolant(p):
+    """The kernel's drive at the RK4 nodes (``_node_drive``, what batch and streaming both run)
+    equals eq. (8)'s r, q of the Lagrange polynomial through the stencil, here evaluated with
+    numpy as sum_i w_i(tau) c_i on the whole node grid at once."""
+    from loadcarriage_ros.core.pack import G as g, _kernel_params, _node_drive
     rng = np.random.default_rng(p)
     model = PackModel()
     tn = np.cumsum(rng.uniform(0.007, 0.01, p))
     ch = rng.normal(0, 2, (p, 5))
-    frac = _node_fractions(3)
-    r, q = _drive(model, *(_lagrange_last_interval(tn[None, :], ch[None], frac)[0].T))
-    R, Q = _interval_drives_1(model, tn.tolist(), [tuple(c) for c in ch.tolist()], frac.tolist())
-    np.testing.assert_allclose(R, r, rtol=1e-14, atol=1e-13)
-    np.testing.assert_allclose(Q, q, rtol=1e-14, atol=1e-13)
+    rel = tn - tn[-2]
+    tau = np.arange(7) / 6.0 * rel[-1]                  # 3 sub-steps: nodes j / (2 n)
+    w = np.ones((p, tau.size))
+    for i in range(p):
+        for j in range(p):
+            if j != i:
+                w[i] = w[i] * ((tau - rel[j]) / (rel[i] - rel[j]))
+    ax, ay, th, om, al = (w[:, :, None] * ch[:, None, :]).sum(0).T
+    r = ax * np.cos(th) + ay * np.sin(th) + al * model.d_x - om ** 2 * model.d_y_unloaded \
+        + g * np.sin(th)
+    par = _kernel_params(model)
+    RQ = np.array([_node_drive(par, tn, ch, 0, p - 1, x) for x in tau.tolist()])
+    np.testing.assert_allclose(RQ[:, 0], r, rtol=1e-14, atol=1e-13)
+    np.testing.assert_allclose(RQ[:, 1], om ** 2, rtol=1e-14, atol=1e-13)
 
 
 def test_pack_frame_is_trunk_step_straps():
