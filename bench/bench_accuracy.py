@@ -60,22 +60,15 @@ TOL_PP = 1.0
 
 
 def zero_phase_reference(fr, cfg):
-    """The offline result every estimator is judged against: zero-phase (filtfilt) kinematics
-    with the *streaming* contact rule (double supports predicted from earlier ones, as the
-    streaming pipeline does) and the pack started from rest, so that the difference is the
-    kinematics estimator's alone. (With hindsight double supports the difference at a long lag
-    is the first-steps / double-support prediction, the same for every estimator: on the looped
-    cycle at 120 Hz 1.1 % of the ground reactions' range at 300 ms, concentrated in the double
-    supports.) Returns (batch result, signals)."""
-    from dataclasses import replace
-    from loadcarriage_ros.core.gait import contact_state
-    from loadcarriage_ros.core.pipeline import finish_batch, prepare_batch
-    zcfg = cfg.with_lag(None)
-    inp = prepare_batch(fr, zcfg)
-    inp = replace(inp, predict=True, contact=contact_state(inp.events, inp.states.t,
-                                                           predict=True,
-                                                           **zcfg.contact_params))
-    zp = finish_batch(inp, zcfg, pack_cycle=False)
+    """The offline result every estimator is judged against (the project's one definition:
+    ``studies.validation.estimator_loo.zero_phase_reference``: zero-phase kinematics with the
+    *streaming* contact rule and the pack started from rest, so that the difference is the
+    kinematics estimator's alone; with hindsight double supports the difference at a long lag
+    would be the first-steps / double-support prediction, the same for every estimator: on the
+    looped cycle at 120 Hz 1.1 % of the ground reactions' range at 300 ms). Returns
+    (batch result, signals)."""
+    from loadcarriage_ros.studies.validation.estimator_loo import zero_phase_reference as ref
+    zp = ref(fr, cfg)
     return zp, signals_of(zp)
 
 

@@ -5,7 +5,7 @@ runs and emission (kinematics module docstring, steps 1-3); the *filter stage* t
 endpoint coordinates of a run into positions and their derivatives at a fixed lag L behind the
 newest frame. Three estimators, selected by ``kinematics.estimator`` (config/pipeline.yaml):
 
-``butterworth`` (default)
+``butterworth``
     The zero-phase Butterworth of the data so far, the end extended by odd reflection
     (kinematics module docstring, steps 4-5; ``kinematics._Run``). Its infinite-lag limit is the
     paper's offline filter; at a short lag the odd reflection (a point-symmetric continuation of
@@ -24,7 +24,8 @@ newest frame. Three estimators, selected by ``kinematics.estimator`` (config/pip
     joint moments' error falls from 4.42 to 3.96 % (gait2354) and from 5.91 to 4.18 %
     (walking5) of range (bench/bench_accuracy.py, ``butterworth:end_pad_factor=2``).
 
-``kalman``: fixed-lag Kalman/RTS smoother (:class:`KalmanModel`, :class:`KalmanRun`)
+``kalman`` (default, chosen by leaving one trial out: ``loo --estimator``): fixed-lag Kalman/RTS smoother
+    (:class:`KalmanModel`, :class:`KalmanRun`).
     Per coordinate, a chain of ``n = kalman_order`` integrators driven by white noise
     (n = 3: constant acceleration, white jerk; n = 4, the default: constant jerk, white snap) and
     observed in white noise of variance ``r``. State ``s = (x, x', ..., x^(n-1))``,
