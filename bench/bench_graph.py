@@ -86,6 +86,33 @@ def floor_run(mode: str, data: dict, data_path: Path, domain: int, work: Path) -
     return r
 
 
+def floor_variants(data: dict) -> dict[str, dict]:
+    """The one-process floor as the graph runs (SegmentKinematics as bytes), without the TF /
+    markers node, and with every topic published as CDR bytes and received raw."""
+    all_raw = tuple(t for t in F.TOPICS if t != "/clock")
+    out = {"floor (as the graph)": data}
+    if data.get("viz"):
+        out["floor without TF / markers node"] = dict(data, viz=False)
+    out["floor, every topic as CDR bytes"] = dict(data, raw_topics=all_raw)
+    if data.get("viz"):
+        out["floor without TF / markers, CDR bytes"] = dict(data, viz=False, raw_topics=all_raw)
+    return out
+
+
+def floor_breakdown(data: dict, domain: int, work: Path, repeats: int) -> dict:
+    """What the floor is made of: its variants (floor_variants) alternated, one process."""
+    variants = floor_variants(data)
+    runs: dict[str, list] = {k: [] for k in variants}
+    for rep in range(repeats):
+        keys = list(variants) if rep % 2 == 0 else list(reversed(variants))
+        for key in keys:
+            r = floor_run("one process", variants[key], work / "floor.pkl", domain, work)
+            runs[key].append(r)
+            print(f"{key:40s} {r['fps']:7.0f} frames/s", flush=True)
+    return {k: {"fps_median": U.median(r["fps"] for r in rs), "fps": [r["fps"] for r in rs],
+                "complete": all(r["complete"] for r in rs)} for k, rs in runs.items()}
+
+
 def graph_profile(loop: int, out: Path, domain: int) -> list:
     from loadcarriage_ros.ros.graph import GraphSpec, run_in_process
     spec = GraphSpec(output=str(out), bag=str(U.BAG), loop=loop, speed=0.0,
@@ -100,6 +127,9 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--profile-loop", type=int, default=8)
     ap.add_argument("--domain", type=int, default=U.DOMAINS["graph"])
+    ap.add_argument("--breakdown", action="store_true",
+                    help="also run the one-process floor without the TF / markers node and "
+                    "with every topic as CDR bytes (what the floor is made of)")
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="lc_bench_graph_"))
     d_graph, d_floor, d_rerun = args.domain, args.domain + 1, args.domain + 2
@@ -152,6 +182,8 @@ def main(argv=None) -> int:
         doc = {"machine": U.machine(), "loop": args.loop, "repeats": args.repeats,
                "rerun_node": with_rerun, "summary": summary, "ratios": ratios,
                "runs": runs, "warmup": warm}
+        if args.breakdown:
+            doc["floor_breakdown"] = floor_breakdown(data, d_floor, work, args.repeats)
         if summary["graph / one process"]["fps_median"] < 0.5 * summary["floor / one process"][
                 "fps_median"] or summary["graph / one process"]["fps_median"] < 1200:
             doc["profile_one_process"] = {"loop": args.profile_loop, **graph_profile(

@@ -166,21 +166,23 @@ def build(name: str, data: dict, window: int = 48):
     from loadcarriage_ros.ros.common import DATA_QOS
     raw = data["raw"]
     n = data["n"]
+    raw_topics = tuple(data.get("raw_topics", RAW_TOPICS))
 
     def msgs(t):
-        if t in RAW_TOPICS:            # published as the CDR bytes, as the graph does
+        if t in raw_topics:            # published as the CDR bytes, as the graph does
             return list(raw[t])
         return [deserialize_message(b, msg_type(t)) for b in raw[t]]
 
-    stamp_frame = {}                   # stamp (ns) -> frame of the raw topics' messages
-    for t in RAW_TOPICS:
-        for k, b in enumerate(raw[t]):
-            stamp_frame.setdefault(_cdr_key(b), k)
+    stamp_frame = {}                   # stamp (ns) -> frame of the per-frame messages
+    for t in raw_topics:
+        if raw.get(t) and not isinstance(raw[t][0], tuple):
+            for k, b in enumerate(raw[t]):
+                stamp_frame.setdefault(_cdr_key(b), k)
 
     def subscribe(t, cb):
-        """A subscription as the graph's: raw for RAW_TOPICS (the callback gets the frame and
-        stamp read from the bytes, the graph's nodes a view read from them)."""
-        if t not in RAW_TOPICS:
+        """A subscription as the graph's: raw for the raw topics (the callback gets the frame
+        and stamp read from the bytes, the graph's nodes a view read from them)."""
+        if t not in raw_topics:
             return node.create_subscription(msg_type(t), t, cb, DATA_QOS)
 
         def raw_cb(b):
@@ -191,7 +193,8 @@ def build(name: str, data: dict, window: int = 48):
     def placed(t):
         out: dict[int, list] = {}
         for k, b in raw[t]:
-            out.setdefault(k, []).append(deserialize_message(b, msg_type(t)))
+            out.setdefault(k, []).append(b if t in raw_topics
+                                         else deserialize_message(b, msg_type(t)))
         return out
 
     node = Node(f"floor_{name}")
@@ -287,10 +290,9 @@ def build(name: str, data: dict, window: int = 48):
         def on_loads(m):
             for c in cyc.get(m.frame, ()):
                 pub[f"{T}/energetics"].publish(c)
-        node.create_subscription(msg_type(f"{T}/joint_loads"), f"{T}/joint_loads", on_loads,
-                                 DATA_QOS)
+        subscribe(f"{T}/joint_loads", on_loads)
         node.create_subscription(msg_type(f"{T}/gait_events"), f"{T}/gait_events",
-                                 lambda m: None, DATA_QOS)
+                                 lambda m: None, DATA_QOS, raw=f"{T}/gait_events" in raw_topics)
     elif name == "viz":
         # the TF node: joins kinematics, both ground reactions, pack state and straps by stamp,
         # then publishes /tf, the MarkerArray and the two foot wrenches of that frame

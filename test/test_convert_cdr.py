@@ -92,3 +92,101 @@ def test_truncated_bytes_are_refused_not_read_as_a_frame(data):
     b = serialize_message(C.frame_to_msg(frames, 3, 3))
     with pytest.raises(Exception):
         C.kinematics_from_cdr(b[:len(b) // 2])          # rclpy's reader refuses it
+
+
+# ----------------------------------------------------------------------------- flat messages
+@pytest.fixture(scope="module")
+def results():
+    """Per-frame FrameResults of the streaming chain on the bundled trial (pack carried)."""
+    from loadcarriage_ros.core.pack import PackModel  # noqa: F401
+    from loadcarriage_ros.core.pipeline import StreamingPipeline, load_config
+    from loadcarriage_ros.io.bag import read_segment_bag
+    frames = read_segment_bag(BAG)
+    cfg = load_config(body_mass=72.6)
+    cfg = cfg.with_pack(cfg.pack.with_mass(10.0))
+    sp = StreamingPipeline(cfg, frames.names, frames.rate, frames.floor_y)
+    out = []
+    for k in range(len(frames)):
+        out += sp.step(frames.t[k], frames.proximal[k], frames.distal[k])
+    out += sp.flush()
+    return out
+
+
+def _same_fields(a, b, where=""):
+    """Every field of two rclpy messages equal, floats bit for bit (NaN included)."""
+    import array
+    import struct
+    fields = a.get_fields_and_field_types() if hasattr(a, "get_fields_and_field_types") else None
+    if fields is None:
+        if isinstance(a, float):
+            assert struct.pack("<d", a) == struct.pack("<d", b), where
+        elif isinstance(a, (array.array, np.ndarray)):
+            assert np.asarray(a, float).tobytes() == np.asarray(b, float).tobytes(), where
+        else:
+            assert a == b, where
+        return
+    for f in fields:
+        _same_fields(getattr(a, f), getattr(b, f), f"{where}.{f}")
+
+
+def _is_rclpys(ours: bytes, theirs) -> None:
+    """``ours`` is what rclpy serialises ``theirs`` to: the same length, and rclpy reads from
+    it every field of ``theirs`` bit for bit. (Not a byte comparison: rclpy's serialiser
+    leaves the alignment padding unset, so its bytes there are whatever the buffer held;
+    ours are zeros.)"""
+    from rclpy.serialization import deserialize_message, serialize_message
+    assert len(ours) == len(serialize_message(theirs)), type(theirs).__name__
+    _same_fields(deserialize_message(ours, type(theirs)), theirs, type(theirs).__name__)
+
+
+@pytest.mark.parametrize("i", [0, 1, 40, 100, -1])
+def test_flat_writers_are_rclpys_bytes(results, i):
+    """GaitPhase, PackState, WrenchStamped, StrapForces, GroundReaction, JointLoads: our CDR is
+    rclpy's serialize_message of the message the *_to_msgs functions build."""
+    from loadcarriage_ros.ros import convert as C
+    r = results[i]
+    k = 1000 + (i % 7)
+    _is_rclpys(C.contact_to_cdr(r.t, r.contact, k), C.contact_to_msg(r.t, r.contact, k))
+    msgs = C.pack_to_msgs(r.pack, r.straps, k)
+    msgs[1].header.frame_id = "subject/trunk_com"
+    for ours, theirs in zip(C.pack_to_cdr(r.pack, r.straps, k, "subject/trunk_com"), msgs):
+        _is_rclpys(ours, theirs)
+    for ours, theirs in zip(C.id_to_cdr(r.id, r.t, k, r.contact),
+                            C.id_to_msgs(r.id, r.t, k, r.contact)):
+        _is_rclpys(ours, theirs)
+
+
+def test_flat_writers_with_nan_and_odd_strings():
+    """NaN (ds_progress outside double support, a missing pack COM), a negative int8, frame
+    ids of every length mod 8 (the padding after them): still rclpy's bytes."""
+    from types import SimpleNamespace as NS
+    from loadcarriage_ros.core.types import ContactState
+    from loadcarriage_ros.ros import convert as C
+    c = ContactState(stance=np.array([[True, False]]), ds_progress=np.array([np.nan]),
+                     leading=np.array([-1]), ds_duration=np.array([np.nan]))
+    for fid in ("", "a", "ab", "abc", "abcd", "abcde", "abcdef", "abcdefg", "abcdefgh"):
+        m = C.contact_to_msg(12.25, c, 3)
+        m.header.frame_id = fid
+        _is_rclpys(C.contact_to_cdr(12.25, c, 3, frame_id=fid), m)
+    sample = NS(t=1.5, u=0.01, ud=-0.2, udd=3.0, u_rel=0.002, sag=0.008, position=0.1,
+                flags=3, F_xp=1.0, F_yp=-98.0, M_zp=2.5, com=None,
+                wrench=NS(force=np.array([[1.0, -98.0]]), moment=np.array([2.5])))
+    straps = NS(normal=np.array([[10.0, 20.0]]), tangential=np.array([[-30.0, 40.0]]))
+    for fid in ("x", "sagittal_long"):
+        msgs = C.pack_to_msgs(sample, straps, 9)
+        for m in (msgs[0], msgs[2]):
+            m.header.frame_id = fid
+        msgs[1].header.frame_id = fid + "/w"
+        ours = C.pack_to_cdr(sample, straps, 9, fid + "/w", frame_id=fid)
+        for a, b in zip(ours, msgs):
+            _is_rclpys(a, b)
+
+
+def test_cdr_layout_refuses_a_wrong_number_of_values():
+    from loadcarriage_ros.ros.convert import CdrLayout
+    lay = CdrLayout(("stamp", ("str", "f"), "I", "d"))
+    assert len(lay.pack((1, 2, 3, 4.0))) > 0
+    with pytest.raises(ValueError, match="values"):
+        lay.pack((1, 2, 3))
+    with pytest.raises(ValueError, match="unknown item"):
+        CdrLayout(("stamp", "q"))

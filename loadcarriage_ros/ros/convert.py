@@ -483,3 +483,192 @@ def cycle_to_msg(cycle, index: int, joint_names):
     m.negative_work = _darr(cycle.negative)
     m.mee_total = float(cycle.total)
     return m
+
+
+# ----------------------------------------------------------------------------- flat messages as CDR
+# The graph's small per-frame messages (GaitPhase, PackState, WrenchStamped, StrapForces,
+# GroundReaction, JointLoads) have a layout that is fixed for a stream once its strings are
+# (frame_id, foot, joint names): a node compiles it once (``CdrLayout``) and then writes a
+# message with one struct.pack per run of numbers between constant strings, instead of
+# constructing an rclpy message, setting ~12 properties and letting rclpy convert it
+# (test/test_convert_cdr.py checks every writer bit for bit against rclpy's serialize_message).
+_SIZE = {"I": 4, "i": 4, "d": 8, "?": 1, "b": 1, "B": 1}
+
+
+class CdrLayout:
+    """A compiled CDR layout (little endian, XCDR1 as rmw writes it: each primitive aligned to
+    its size from the payload start, which is after the 4-byte encapsulation header).
+
+    ``items``: ``("stamp",)`` (int32 sec, uint32 nanosec), ``("str", text)`` (a constant
+    string), ``("strseq", texts)`` (a constant string[]), ``("f64seq", n)`` (a float64[] of n
+    values), or a struct code of one primitive (``"I"``, ``"i"``, ``"d"``, ``"?"``, ``"b"``,
+    ``"B"``). ``pack(values)`` takes the values of the non-constant items in order (a stamp
+    is two values, an ``f64seq`` n) and returns the message's bytes."""
+
+    __slots__ = ("parts", "counts", "total")
+
+    def __init__(self, items):
+        parts: list = []            # bytes (constant) or struct.Struct (values)
+        counts: list = []
+        const = bytearray(_CDR_LE)
+        fmt = ""
+        nvals = 0
+        off = 0                     # payload offset (bytes after the encapsulation)
+
+        def pad(n: int) -> int:
+            return -off % n
+
+        def flush_fmt():
+            nonlocal fmt, nvals
+            if fmt:
+                parts.append(struct.Struct("<" + fmt))
+                counts.append(nvals)
+                fmt, nvals = "", 0
+
+        def flush_const():
+            nonlocal const
+            if const:
+                parts.append(bytes(const))
+                counts.append(0)
+                const = bytearray()
+
+        def add_const(b: bytes):
+            nonlocal off
+            flush_fmt()
+            const.extend(b)
+            off += len(b)
+
+        def add_var(code: str, n: int = 1):
+            nonlocal fmt, nvals, off
+            p = pad(_SIZE[code])
+            if p:
+                if fmt:
+                    fmt += f"{p}x"
+                    off += p
+                else:
+                    add_const(b"\x00" * p)
+            flush_const()
+            fmt += code * n if n < 4 else f"{n}{code}"
+            nvals += n
+            off += _SIZE[code] * n
+
+        def string(text: str):
+            b = text.encode()
+            add_const(b"\x00" * pad(4) + _U32.pack(len(b) + 1) + b + b"\x00")
+
+        for it in items:
+            kind = it[0] if isinstance(it, tuple) else it
+            if kind == "stamp":
+                add_var("i")
+                add_var("I")
+            elif kind == "str":
+                string(it[1])
+            elif kind == "strseq":
+                add_const(b"\x00" * pad(4) + _U32.pack(len(it[1])))
+                for text in it[1]:
+                    string(text)
+            elif kind == "f64seq":
+                add_const(b"\x00" * pad(4) + _U32.pack(int(it[1])))
+                if it[1]:
+                    add_var("d", int(it[1]))
+            elif kind in _SIZE:
+                add_var(kind)
+            else:
+                raise ValueError(f"CdrLayout: unknown item {it!r}")
+        flush_fmt()
+        flush_const()
+        self.parts, self.counts = tuple(parts), tuple(counts)
+        self.total = sum(counts)
+
+    def pack(self, values) -> bytes:
+        if len(values) != self.total:
+            raise ValueError(f"CdrLayout.pack: {len(values)} values, the layout takes "
+                             f"{self.total}")
+        if len(self.parts) == 2 and not self.counts[0]:      # constants, then one run
+            return self.parts[0] + self.parts[1].pack(*values)
+        out = []
+        i = 0
+        for part, n in zip(self.parts, self.counts):
+            if n:
+                out.append(part.pack(*values[i:i + n]))
+                i += n
+            else:
+                out.append(part)
+        return b"".join(out)
+
+
+def _sec_nsec(t: float) -> tuple[int, int]:
+    return divmod(stamp_ns(t), 1_000_000_000)
+
+
+_layouts: dict = {}
+
+
+def _layout(key, items_fn) -> CdrLayout:
+    hit = _layouts.get(key)
+    if hit is None:
+        if len(_layouts) > 256:                 # bounded (a stream has a few keys)
+            _layouts.pop(next(iter(_layouts)))
+        hit = _layouts[key] = CdrLayout(items_fn())
+    return hit
+
+
+def contact_to_cdr(t: float, contact: ContactState, frame_index: int,
+                   frame_id: str = SAGITTAL_FRAME) -> bytes:
+    """contact_to_msg (GaitPhase) as CDR bytes."""
+    lay = _layout(("GaitPhase", frame_id), lambda: (
+        "stamp", ("str", frame_id), "I", "?", "?", "d", "b", "d"))
+    return lay.pack((*_sec_nsec(t), int(frame_index), bool(contact.stance[0, 0]),
+                     bool(contact.stance[0, 1]), float(contact.ds_progress[0]),
+                     int(contact.leading[0]), float(contact.ds_duration[0])))
+
+
+def pack_to_cdr(sample, straps, frame_index: int, wrench_frame: str = LAB_FRAME,
+                frame_id: str = SAGITTAL_FRAME) -> tuple[bytes, bytes, bytes]:
+    """pack_to_msgs (PackState, WrenchStamped in the REP-103 lab frame with header frame_id
+    ``wrench_frame``, StrapForces) as CDR bytes."""
+    sec, nsec = _sec_nsec(sample.t)
+    k = int(frame_index)
+    com = sample.com if sample.com is not None else (math.nan, math.nan)
+    st = _layout(("PackState", frame_id), lambda: (
+        "stamp", ("str", frame_id), "I", "d", "d", "d", "d", "B", "d", "d", "d", "d", "d", "d",
+        "d")).pack((sec, nsec, k, float(sample.u), float(sample.u_rel), float(sample.sag),
+                    float(sample.position), int(sample.flags), float(sample.ud),
+                    float(sample.udd), float(sample.F_xp), float(sample.F_yp),
+                    float(sample.M_zp), float(com[0]), float(com[1])))
+    fx, fy = (float(v) for v in np.asarray(sample.wrench.force).reshape(2))
+    mz = float(np.asarray(sample.wrench.moment).reshape(-1)[0])
+    w = _layout(("WrenchStamped", wrench_frame), lambda: (
+        "stamp", ("str", wrench_frame), "d", "d", "d", "d", "d", "d")).pack(
+        (sec, nsec, *sagittal_to_lab_vector(fx, fy), *sagittal_to_lab_moment(mz)))
+    (sn, hn), (stg, htg) = straps.normal[0], straps.tangential[0]
+    sf = _layout(("StrapForces", frame_id), lambda: (
+        "stamp", ("str", frame_id), "I", "d", "d", "d", "d", "d", "d", "d")).pack(
+        (sec, nsec, k, float(sn), float(stg), float(hn), float(htg), fx, fy, mz))
+    return st, w, sf
+
+
+def id_to_cdr(res, t: float, frame_index: int, contact: ContactState,
+              frame_id: str = SAGITTAL_FRAME) -> tuple[bytes, bytes, bytes]:
+    """id_to_msgs (GroundReaction right, GroundReaction left, JointLoads) as CDR bytes."""
+    sec, nsec = _sec_nsec(t)
+    k = int(frame_index)
+    out = []
+    dsp = float(contact.ds_progress[0])
+    for f, name in enumerate(FOOT_NAMES):
+        gf, cop = res.ground_force[0, f], res.cop[0, f]
+        out.append(_layout(("GroundReaction", frame_id, name), lambda name=name: (
+            "stamp", ("str", frame_id), "I", ("str", name), "?", "d", "d", "d", "d", "d",
+            "d")).pack((sec, nsec, k, bool(contact.stance[0, f]), float(gf[0]), float(gf[1]),
+                        float(cop[0]), float(cop[1]), float(res.ground_moment[0, f]), dsp)))
+    names = tuple(res.joint_names)
+    J = len(names)
+    jf = res.joint_force[0]
+    lay = _layout(("JointLoads", frame_id, names), lambda: (
+        "stamp", ("str", frame_id), "I", ("strseq", names), ("f64seq", J), ("f64seq", J),
+        ("f64seq", J), ("f64seq", J), "d", "d", "d"))
+    rf = res.residual_force[0]
+    out.append(lay.pack((sec, nsec, k, *jf[:, 0].tolist(), *jf[:, 1].tolist(),
+                         *res.joint_moment[0].tolist(), *res.joint_power[0].tolist(),
+                         float(rf[0]), float(rf[1]), float(res.residual_moment[0]))))
+    return tuple(out)

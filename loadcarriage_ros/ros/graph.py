@@ -71,6 +71,13 @@ class GraphSpec:
     ros_args: list = field(default_factory=list)   # ROS arguments (after ``--ros-args``)
     private: bool | None = None             # own domain; None: a replay without domain/namespace
     discovery_s: float = 1.0                # how long the start-up probe listens, s
+    # live: the highest rate the graph processes; a faster camera stream is decimated by the
+    # smallest integer factor that brings it to or below this (0: never decimate);
+    # see live_decimation and ros/mocap_node.py
+    max_rate_hz: float = 125.0
+    # live: seconds of frames beyond the algorithmic lag that may wait for their joint loads
+    # before the source sheds new frames (counted; 0: never shed); see mocap_node.py
+    max_backlog_s: float = 0.5
 
     def to_json(self) -> str:
         return json.dumps(asdict(self))
@@ -115,10 +122,28 @@ def source_frames(spec: GraphSpec, cfg: PipelineConfig) -> tuple[SegmentFrames |
     if spec.live:
         from ..io.mocap import LiveConfig
         live = LiveConfig.from_yaml(spec.live)
-        return None, {"live": str(spec.live), "rate_hz": live.rate_hz}
+        factor = live_decimation(live.rate_hz, spec.max_rate_hz)
+        return None, {"live": str(spec.live), "stream_rate_hz": live.rate_hz,
+                      "decimate": factor, "rate_hz": live.rate_hz / factor}
     if not spec.bag:
         raise ConfigError("no --bag to replay and no --live config")
     return loop_bag(read_segment_bag(spec.bag), spec, cfg)
+
+
+def live_decimation(stream_rate_hz: float, max_rate_hz: float) -> int:
+    """The integer factor a live stream of ``stream_rate_hz`` (the live config's camera rate,
+    which the frame assembler's grid locks to) is decimated by so that the graph processes at
+    most ``max_rate_hz`` frames per second: the smallest n >= 1 with rate / n <= max_rate_hz
+    (1 when ``max_rate_hz`` <= 0). 1 kHz with the default 125 Hz: 8 (125 Hz processed); 120 or
+    60 Hz: 1 (every frame). Keeping every n-th camera frame is decimation without an
+    anti-alias filter: the kinematics' low-pass (6 Hz by default) is far below the processing
+    rate's Nyquist frequency, and gait spectra have little above it."""
+    import math
+    if not max_rate_hz or max_rate_hz <= 0:
+        return 1
+    if not (math.isfinite(stream_rate_hz) and stream_rate_hz > 0):
+        raise ConfigError(f"live stream rate {stream_rate_hz!r} Hz: expected a positive number")
+    return max(1, math.ceil(stream_rate_hz / float(max_rate_hz) - 1e-9))
 
 
 def loop_bag(frames: SegmentFrames, spec: GraphSpec, cfg: PipelineConfig):
@@ -171,7 +196,10 @@ def _build_node(name: str, spec: GraphSpec, cfg: PipelineConfig, frames: Segment
     if name == "source" and spec.live:
         from ..io.mocap import LiveConfig
         from .mocap_node import MocapSource
-        return MocapSource(LiveConfig.from_yaml(spec.live), **kw)
+        live = LiveConfig.from_yaml(spec.live)
+        factor = live_decimation(live.rate_hz, spec.max_rate_hz)
+        return MocapSource(live, decimate=factor, max_in_flight=live_max_in_flight(
+            cfg, live.rate_hz / factor, spec.max_backlog_s), **kw)
     if name == "source":
         from .source_node import ReplaySource
         return ReplaySource(frames, speed=spec.speed, window=spec.window,
@@ -209,6 +237,20 @@ def _build_node(name: str, spec: GraphSpec, cfg: PipelineConfig, frames: Segment
                          sink=spec.rerun_sink, bind=spec.rerun_bind, port=spec.rerun_port,
                          web_port=spec.rerun_web_port, **kw)
     raise ConfigError(f"unknown node {name!r}; known: {NODE_NAMES}")
+
+
+def live_max_in_flight(cfg: PipelineConfig, rate_hz: float, max_backlog_s: float) -> int | None:
+    """Frames the live source lets wait for their joint loads before it sheds new ones: the
+    frames the analysis holds by design (the kinematics' fixed lag plus the contact tracker's
+    confirmation delay, at the processing rate) plus ``max_backlog_s`` s of frames; None (never
+    shed) when ``max_backlog_s`` <= 0."""
+    import math
+    if not max_backlog_s or max_backlog_s <= 0:
+        return None
+    from ..core.gait import ContactTracker
+    release = int(cfg.lag_frames) + ContactTracker(rate_hz, **cfg.detector_params,
+                                                   **cfg.contact_params).delay_frames
+    return release + max(1, math.ceil(float(max_backlog_s) * rate_hz))
 
 
 def _rate_of(frames: SegmentFrames | None, info: dict | None = None) -> float:

@@ -74,7 +74,7 @@ class InverseDynamicsNode(GraphNode):
         for reason, n in res.counts.items():
             if reason not in ("frames", "rejected") and n:
                 self.notes[f"frames_{reason}"] = self.notes.get(f"frames_{reason}", 0) + int(n)
-        right, left, joints = convert.id_to_msgs(res, float(states.t[0]), frame, contact)
+        right, left, joints = convert.id_to_cdr(res, float(states.t[0]), frame, contact)
         self.send(self.pub_right, right)
         self.send(self.pub_left, left)
         self.send(self.pub_joints, joints)

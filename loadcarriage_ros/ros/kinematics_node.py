@@ -69,7 +69,7 @@ class KinematicsNode(GraphNode):
             self.notes["phase_frame_guessed"] = self.notes.get("phase_frame_guessed", 0) + 1
         for old in [s for s in self._frame_of if s < t - 5.0]:
             del self._frame_of[old]
-        self.send(self.pub_phase, convert.contact_to_msg(t, contact, k))
+        self.send(self.pub_phase, convert.contact_to_cdr(t, contact, k))
 
     def finish(self) -> None:
         if self.stage.kinematics is None:

@@ -28,6 +28,22 @@ Treatment of bad input (counted in the report and on /diagnostics):
     frames means the axes are wrong -> ``trunk_not_up`` frames, WARN once it is the majority of
     at least 30 frames; a trunk with little of its length in the sagittal plane ->
     ``trunk_out_of_plane``.
+Rate (``decimate``, from the graph launcher's ``live_decimation``: the live config's camera rate
+over ``GraphSpec.max_rate_hz``): every ``decimate``-th camera frame is processed, the others are
+counted as ``decimated_frames`` (diagnostics, the node's report, the run summary) and cost
+almost nothing: a mocap4r2 array is judged by the ``frame_number`` read from its CDR bytes
+before it is deserialised (``frame_number % decimate == 0`` is kept; the assembler sees
+``frame_number // decimate`` at the processing rate, so a lost kept frame is still a counted
+skip); PoseStamped bodies are assembled at the camera rate and every ``decimate``-th grid
+index published. Published frames are numbered at the processing rate.
+
+Backlog (``max_in_flight``, from ``live_max_in_flight``): a live source cannot slow the camera
+down, so when the analysis falls behind, queueing would make every later answer later still.
+The source keeps the stamps of the frames it published whose joint loads have not come back
+(``joint_loads``, read raw); when ``max_in_flight`` are outstanding (the algorithmic lag plus
+``GraphSpec.max_backlog_s`` of frames) a new frame is not published but counted as
+``shed_frames`` (a gap the kinematics fills up to max_gap frames, or restarts after), so the
+backlog stays bounded and processing never falls further behind.
 The frame time is the assembler's grid time on the driver's clock; no /clock is published live
 (``/clock`` means simulated time, which a live graph does not have).
 End of stream: Ctrl-C, or ``idle_end_s`` seconds without any pose (tests, scripted sessions).
@@ -36,7 +52,9 @@ End of stream: Ctrl-C, or ``idle_end_s`` seconds without any pose (tests, script
 from __future__ import annotations
 
 import math
+import struct
 import time
+from collections import deque
 
 import numpy as np
 
@@ -46,7 +64,45 @@ from ..io.frame_assembly import FrameAssembler
 from ..io.mocap import LiveConfig, endpoints_from_poses
 from ..io.mocap4r2 import body_name, body_valid, bodies_of, marker_arrays, package_name
 from . import convert
-from .common import T_SEGMENTS, GraphNode
+from .common import T_JOINT_LOADS, T_SEGMENTS, GraphNode
+
+
+_STAMP = struct.Struct("<iI")
+
+
+def numbered_cdr_reader(msg_type):
+    """A function reading ``frame_number`` from the CDR bytes of a message that begins with a
+    std_msgs/Header and then ``frame_number`` (mocap4r2 RigidBodies / Markers: uint64; older
+    packages uint32), without deserialising it; None when the layout is not that (checked
+    once against rclpy's own serialiser, so a different package version falls back to
+    deserialising every message). CDR (little endian, XCDR1 as rmw writes it): 4-byte
+    encapsulation, then stamp (int32, uint32), frame_id (uint32 length incl. NUL, bytes),
+    frame_number aligned to its size from the payload start."""
+    from rclpy.serialization import serialize_message
+    kind = msg_type.get_fields_and_field_types().get("frame_number")
+    fmt = {"uint64": "<Q", "uint32": "<I", "int64": "<q", "int32": "<i"}.get(kind)
+    fields = list(msg_type.get_fields_and_field_types())
+    if fmt is None or fields[:2] != ["header", "frame_number"]:
+        return None
+    size = struct.calcsize(fmt)
+    unpack = struct.Struct(fmt).unpack_from
+
+    def read(data: bytes) -> int:
+        (n,) = struct.unpack_from("<I", data, 12)
+        pos = 12 + n                               # payload offset after frame_id
+        pos = (pos + size - 1) // size * size
+        return unpack(data, 4 + pos)[0]
+    for fid, fn in (("map", 123456789), ("", 7), ("world_frame_x", 2 ** 31 + 5)):
+        m = msg_type()
+        m.header.frame_id = fid
+        m.header.stamp.sec, m.header.stamp.nanosec = 5, 6
+        m.frame_number = fn
+        try:
+            if read(serialize_message(m)) != fn:
+                return None
+        except struct.error:
+            return None
+    return read
 
 
 def sensor_qos(depth: int = 100):
@@ -57,8 +113,14 @@ def sensor_qos(depth: int = 100):
 
 
 class MocapSource(GraphNode):
-    def __init__(self, cfg: LiveConfig, *, max_pending: int = 32, name: str = "source", **kw):
+    def __init__(self, cfg: LiveConfig, *, max_pending: int = 32, name: str = "source",
+                 decimate: int = 1, max_in_flight: int | None = None, **kw):
         super().__init__(name, **kw)
+        if not (isinstance(decimate, int) and decimate >= 1):
+            from ..core.errors import ConfigError
+            raise ConfigError(f"live source: decimate = {decimate!r}, expected an integer >= 1")
+        self.decimate = int(decimate)
+        self.max_in_flight = None if max_in_flight is None else max(1, int(max_in_flight))
         from loadcarriage_ros.msg import SegmentKinematics
         self.cfg = cfg
         self.names = cfg.names
@@ -79,15 +141,25 @@ class MocapSource(GraphNode):
         else:
             self.floor_y = cfg.floor_y
         # a Markers array is one sample of one "body" (the whole frame)
-        self.assembler = FrameAssembler(1 if self.markers else self.S, cfg.rate_hz,
+        # numbered frames (mocap4r2) are decimated before assembly, so the assembler's grid
+        # runs at the processing rate; PoseStamped bodies are assembled at the camera rate
+        self._numbered = cfg.type in ("mocap4r2", "markers")
+        grid_rate = cfg.rate_hz / self.decimate if self._numbered else cfg.rate_hz
+        self.assembler = FrameAssembler(1 if self.markers else self.S, grid_rate,
                                         timeout_s=cfg.frame_timeout_s, max_open=max_pending)
         self._frame = 0
         self._last_pose_wall: float | None = None
         self.done = False
         for key in ("incomplete_frames", "bad_poses", "late_samples", "frames",
                     "frame_id_mismatch", "trunk_not_up", "trunk_out_of_plane",
-                    "axes_checked"):
+                    "axes_checked", "decimated_frames", "shed_frames"):
             self.notes[key] = 0
+        self.notes["decimate"] = self.decimate
+        self.notes["stream_rate_hz"] = float(cfg.rate_hz)
+        self.notes["rate_hz"] = float(cfg.rate_hz) / self.decimate
+        self.notes["max_in_flight"] = self.max_in_flight
+        self._in_flight: deque[int] = deque()      # stamps (ns) published, joint loads pending
+        self.max_seen_in_flight = 0
         self._other_frame_ids: set[str] = set()
         self._warned: set[str] = set()
         self._trunk = self.names.index("trunk")
@@ -100,8 +172,7 @@ class MocapSource(GraphNode):
         if cfg.type == "markers":
             from ..io.mocap4r2 import markers_type
             self.notes["mocap4r2_package"] = package_name()
-            self.create_subscription(markers_type(), cfg.topic, self._on_markers, qos)
-            self.received.setdefault(cfg.topic, 0)
+            self._subscribe_numbered(markers_type(), self._on_markers, qos)
         elif cfg.type == "pose_stamped":
             from geometry_msgs.msg import PoseStamped
             for i, seg in enumerate(cfg.segments):
@@ -113,9 +184,55 @@ class MocapSource(GraphNode):
             self.notes["mocap4r2_package"] = package_name()
             self._body_index = {s.body: i for i, s in enumerate(cfg.segments)}
             self.notes["unknown_bodies"] = 0
-            self.create_subscription(rigid_bodies_type(), cfg.topic, self._on_array, qos)
-            self.received.setdefault(cfg.topic, 0)
+            self._subscribe_numbered(rigid_bodies_type(), self._on_array, qos)
+        if self.max_in_flight is not None:
+            from loadcarriage_ros.msg import JointLoads
+            self.create_subscription(JointLoads, T_JOINT_LOADS, self._on_ack, 10, raw=True)
         self.create_timer(0.01, self._tick)
+
+    # -- decimation before deserialisation (numbered arrays) --------------------------------------
+    def _subscribe_numbered(self, msg_type, handler, qos) -> None:
+        """Subscribe to the array topic; with ``decimate`` > 1 raw, reading the frame number
+        from the CDR (``numbered_cdr_reader``) so a dropped frame is never deserialised."""
+        self.received.setdefault(self.cfg.topic, 0)
+        reader = numbered_cdr_reader(msg_type) if self.decimate > 1 else None
+        if reader is None:
+            def cb(msg):
+                fn = int(msg.frame_number)
+                if fn % self.decimate:
+                    self._decimated(msg)
+                    return
+                handler(msg, fn // self.decimate)
+            self.create_subscription(msg_type, self.cfg.topic, cb, qos)
+            return
+        from rclpy.serialization import deserialize_message
+        self.notes["decimated_before_deserialising"] = True
+
+        def raw_cb(data: bytes):
+            fn = reader(data)
+            if fn % self.decimate:
+                self._decimated(None)
+                return
+            handler(deserialize_message(data, msg_type), fn // self.decimate)
+        self.create_subscription(msg_type, self.cfg.topic, raw_cb, qos, raw=True)
+
+    def _decimated(self, msg) -> None:
+        """A camera frame left out by decimation: counted as received and decimated."""
+        if self.done:
+            return
+        self.received[self.cfg.topic] += 1
+        self._last_pose_wall = time.monotonic()
+        self.notes["decimated_frames"] += 1
+
+    def _on_ack(self, data: bytes) -> None:
+        """Joint loads came back up to this stamp: those frames are no longer in flight."""
+        if len(data) < 12:
+            return
+        sec, nsec = _STAMP.unpack_from(data, 4)
+        upto = sec * 1_000_000_000 + nsec + 2_000     # the core's seconds round to the ns
+        q = self._in_flight
+        while q and q[0] <= upto:
+            q.popleft()
 
     # -- input ------------------------------------------------------------------------------------
     def _check_frame_id(self, frame_id: str) -> None:
@@ -158,7 +275,7 @@ class MocapSource(GraphNode):
             return
         self._publish(self.assembler.add(i, convert.time_key(msg.header.stamp), vals, now))
 
-    def _on_array(self, msg) -> None:
+    def _on_array(self, msg, fn: int) -> None:
         now = self._arrived(self.cfg.topic, msg)
         if now is None:
             return
@@ -173,16 +290,16 @@ class MocapSource(GraphNode):
             if vals is None:
                 self.notes["bad_poses"] += 1
                 continue
-            out += self.assembler.add(i, stamp, vals, now, frame_number=int(msg.frame_number))
+            out += self.assembler.add(i, stamp, vals, now, frame_number=fn)
         self._publish(out)
 
-    def _on_markers(self, msg) -> None:
+    def _on_markers(self, msg, fn: int) -> None:
         now = self._arrived(self.cfg.topic, msg)
         if now is None:
             return
         labels, xyz = marker_arrays(msg)
         self._publish(self.assembler.add(0, convert.time_key(msg.header.stamp), (labels, xyz),
-                                         now, frame_number=int(msg.frame_number)))
+                                         now, frame_number=fn))
 
     # -- output -----------------------------------------------------------------------------------
     def _publish(self, frames) -> None:
@@ -191,13 +308,22 @@ class MocapSource(GraphNode):
         self.notes["late_samples"] = self.assembler.stats["late_samples"]
 
     def _publish_frame(self, f) -> None:
+        index = f.index
+        if not self._numbered and self.decimate > 1:
+            if f.index % self.decimate:            # PoseStamped: decimated after assembly
+                self.notes["decimated_frames"] += 1
+                return
+            index = f.index // self.decimate
+        if self.max_in_flight is not None and len(self._in_flight) >= self.max_in_flight:
+            self.notes["shed_frames"] += 1         # the analysis is behind: bounded backlog
+            return
         t = timebase.core_time_ns(f.t_ns)
         if self.markers is not None:
             labels, xyz = f.samples[0]
             prox, dist = self.markers.segments(t, labels, xyz)
             self.notes["cast_rejected"] = self.markers.stats["cast_rejected"]
             self.notes["occluded_markers"] = self.markers.stats["occluded_markers"]
-            self._send_frame(f, t, prox, dist)
+            self._send_frame(f, index, t, prox, dist)
             return
         pos = np.full((self.S, 3), np.nan)
         quat = np.tile([0.0, 0.0, 0.0, 1.0], (self.S, 1))
@@ -207,12 +333,16 @@ class MocapSource(GraphNode):
             self.notes["incomplete_frames"] += 1
         prox, dist = endpoints_from_poses(self.cfg, pos, quat)
         self._check_axes(f, prox, dist)
-        self._send_frame(f, t, prox, dist)
+        self._send_frame(f, index, t, prox, dist)
 
-    def _send_frame(self, f, t, prox, dist) -> None:
+    def _send_frame(self, f, index, t, prox, dist) -> None:
         frames = SegmentFrames(t=np.array([t]), names=self.names, proximal=prox[None],
                                distal=dist[None], floor_y=self.floor_y)
-        self.send(self.pub, convert.frame_to_cdr(frames, 0, f.index, ns=f.t_ns))
+        self.send(self.pub, convert.frame_to_cdr(frames, 0, index, ns=f.t_ns))
+        if self.max_in_flight is not None:
+            self._in_flight.append(int(f.t_ns))
+            self.max_seen_in_flight = max(self.max_seen_in_flight, len(self._in_flight))
+            self.notes["max_seen_in_flight"] = self.max_seen_in_flight
         self._frame += 1
         self.notes["frames"] = self._frame
 
@@ -271,6 +401,16 @@ class MocapSource(GraphNode):
             self.notes["frame_ids_seen"] = sorted(self._other_frame_ids)
         self.announce_end()
 
+    def diagnostic_status(self):
+        """As every node's, and WARN while frames are shed (the analysis is behind)."""
+        from diagnostic_msgs.msg import DiagnosticStatus
+        st = super().diagnostic_status()
+        shed = self.notes["shed_frames"]
+        if shed and st.level == DiagnosticStatus.OK:
+            st.level = DiagnosticStatus.WARN
+            st.message = f"{shed} frames shed (analysis behind); {st.message}"
+        return st
+
     def publish_diagnostics(self) -> None:
         self.notes["assembly"] = dict(self.assembler.stats)
         super().publish_diagnostics()
@@ -279,6 +419,9 @@ class MocapSource(GraphNode):
         st = self.assembler.stats
         out = {k: self.notes[k] for k in ("frames", "incomplete_frames", "bad_poses",
                                           "late_samples", "frame_id_mismatch", "trunk_not_up")}
+        out.update({"decimate": self.decimate, "decimated frames": self.notes["decimated_frames"],
+                    "shed frames (analysis behind)": self.notes["shed_frames"],
+                    "frames in flight": len(self._in_flight)})
         out.update({"pending": self.assembler.pending,
                     "camera frames skipped": st["skipped_indices"],
                     "grid residual RMS (ms)": round(st["residual_rms_ms"], 3),

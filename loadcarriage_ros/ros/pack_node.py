@@ -127,11 +127,13 @@ class PackNode(GraphNode):
         except LoadCarriageError as exc:       # e.g. no trunk segment (DataError)
             self.reject(f"frame {msg.frame}", exc)
             return
-        state, wrench, strap_msg = convert.pack_to_msgs(sample, straps, msg.frame)
-        wrench.header.frame_id = self.wrench_frame      # REP-103 axes, acting at the trunk COM
-        for pub, out in zip((self.pub_state, self.pub_wrench, self.pub_straps),
-                            (state, wrench, strap_msg)):
-            self.send(pub, out)
+        # as CDR bytes (convert.pack_to_cdr = serialize_message of pack_to_msgs); the wrench in
+        # REP-103 axes, acting at the trunk COM
+        state, wrench, strap_msg = convert.pack_to_cdr(sample, straps, msg.frame,
+                                                       self.wrench_frame)
+        self.send(self.pub_state, state)
+        self.send(self.pub_wrench, wrench)
+        self.send(self.pub_straps, strap_msg)
 
     def status_values(self):
         u, v = self.integrator.state

@@ -119,6 +119,12 @@ def summarize(output: str | Path, run: dict) -> dict:
     s["rejected_frames"] = {name: rep.get("rejected", 0) for name, rep in nodes.items()
                             if rep.get("rejected")}
     s["nodes"] = nodes
+    src = nodes.get("source", {})
+    if "decimate" in src:
+        # live: the camera frames processed, decimated (integer factor) and shed (analysis behind)
+        s["live_source"] = {k: src.get(k) for k in (
+            "stream_rate_hz", "rate_hz", "decimate", "decimated_frames", "shed_frames",
+            "max_in_flight", "max_seen_in_flight", "frames")}
     info = s["run"]
     frames = rec.count(f"{T}/segments")
     if info.get("wall_s"):

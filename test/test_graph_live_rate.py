@@ -1,0 +1,163 @@
+"""Live source at a camera rate above what the graph processes: integer decimation (counted) and a
+bounded backlog (frames shed, counted, when the analysis falls behind): ros/mocap_node.py,
+ros/graph.py ``live_decimation`` / ``live_max_in_flight``."""
+
+from __future__ import annotations
+
+import os
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+BAG = REPO / "bags" / "gait2354_walk1"
+T = "/loadcarriage"
+
+
+def test_live_decimation_factor():
+    from loadcarriage_ros.core.errors import ConfigError
+    from loadcarriage_ros.ros.graph import live_decimation
+    assert live_decimation(1000.0, 125.0) == 8          # 125 Hz processed
+    assert live_decimation(1000.0, 150.0) == 7          # 142.9 Hz <= 150
+    assert live_decimation(250.0, 125.0) == 2
+    assert live_decimation(240.0, 125.0) == 2
+    assert live_decimation(120.0, 125.0) == 1          # every frame, as before
+    assert live_decimation(60.0, 125.0) == 1
+    assert live_decimation(1000.0, 0.0) == 1           # 0: never decimate
+    for rate in (0.0, -5.0, float("nan")):
+        with pytest.raises(ConfigError, match="stream rate"):
+            live_decimation(rate, 125.0)
+
+
+def test_live_max_in_flight_is_the_algorithmic_lag_plus_the_allowed_backlog():
+    sys.path.insert(0, str(REPO / "bench"))
+    from loadcarriage_ros.core.gait import ContactTracker
+    from loadcarriage_ros.core.pipeline import load_config
+    from loadcarriage_ros.ros.graph import live_max_in_flight
+    cfg = load_config(body_mass=72.6)
+    release = cfg.lag_frames + ContactTracker(125.0, **cfg.detector_params,
+                                              **cfg.contact_params).delay_frames
+    assert live_max_in_flight(cfg, 125.0, 0.5) == release + 63
+    assert live_max_in_flight(cfg, 125.0, 0.0) is None
+
+
+def test_frame_number_read_from_the_cdr_bytes_equals_rclpys(ros):
+    from rclpy.serialization import serialize_message
+    from loadcarriage_ros.io.mocap4r2 import make_body, markers_type, rigid_bodies_type, set_bodies
+    from loadcarriage_ros.ros.mocap_node import numbered_cdr_reader
+    Arr = rigid_bodies_type()
+    read = numbered_cdr_reader(Arr)
+    assert read is not None
+    rng = np.random.default_rng(3)
+    for fid in ("", "m", "map", "world", "a_longer_reference_frame"):
+        for fn in (0, 1, 7, 999, 2 ** 32 + 3, int(rng.integers(0, 2 ** 62))):
+            m = Arr()
+            m.header.frame_id = fid
+            m.header.stamp.sec, m.header.stamp.nanosec = 1_700_000_000, 123_456_789
+            m.frame_number = fn
+            set_bodies(m, [make_body(n) for n in ("pelvis", "trunk")])
+            assert read(serialize_message(m)) == fn, (fid, fn)
+    assert numbered_cdr_reader(markers_type()) is not None
+    # a type without a header-then-frame_number layout is not read from its bytes
+    from geometry_msgs.msg import PoseStamped
+    assert numbered_cdr_reader(PoseStamped) is None
+
+
+def _frame(index, t_ns):
+    from loadcarriage_ros.io.frame_assembly import AssembledFrame
+    return AssembledFrame(index=index, t_ns=t_ns, samples={}, complete=False,
+                          stamp_spread_ns=0)
+
+
+def test_live_source_sheds_frames_beyond_max_in_flight_and_counts_them(ros, tmp_path):
+    """No joint loads come back: after ``max_in_flight`` frames the source publishes nothing
+    more but counts each new frame as shed; joint loads of a frame free every frame up to it."""
+    import rclpy
+    from rclpy.context import Context
+    from loadcarriage_ros.core.pipeline import loop_frames  # noqa: F401 (import check)
+    from loadcarriage_ros.io.bag import read_segment_bag
+    from loadcarriage_ros.io.mocap import LiveConfig, config_for_bag
+    from loadcarriage_ros.ros.mocap_node import MocapSource
+    frames = read_segment_bag(BAG)
+    live = tmp_path / "live.yaml"
+    live.write_text(yaml.safe_dump(config_for_bag(frames, rate_hz=1000.0, body_mass=72.6,
+                                                  kind="mocap4r2")))
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "71")))
+    try:
+        node = MocapSource(LiveConfig.from_yaml(live), decimate=8, max_in_flight=5,
+                           context=ctx)
+        assert node.notes["rate_hz"] == 125.0 and node.notes["decimate"] == 8
+        period = 8_000_000                                # 125 Hz, ns
+        for k in range(12):
+            node._publish([_frame(k, 10**12 + k * period)])
+        assert node.published[T + "/segments"] == 5
+        assert node.notes["shed_frames"] == 7
+        assert len(node._in_flight) == 5
+        # joint loads of frame 2 come back (stamp within the core's ns rounding)
+        ack = bytearray(b"\x00\x01\x00\x00") + struct.pack("<iI", *divmod(
+            10**12 + 2 * period - 1, 1_000_000_000))
+        node._on_ack(bytes(ack + b"\x00" * 8))
+        assert len(node._in_flight) == 2                  # frames 3 and 4 still out
+        node._publish([_frame(12, 10**12 + 12 * period)])
+        assert node.published[T + "/segments"] == 6 and node.notes["shed_frames"] == 7
+        st = node.diagnostic_status()
+        assert st.level == st.WARN and "7 frames shed" in st.message
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_live_graph_decimates_a_stream_above_max_rate_and_counts_it(tmp_path, ros):
+    """A 60 Hz mocap4r2 stream with ``max_rate_hz`` 30: every second camera frame is processed
+    (frame numbers consecutive at 30 Hz, stamps 1/30 s apart), the others counted as
+    decimated; every processed frame gets its joint loads; the summary says so."""
+    from loadcarriage_ros.io.bag import read_segment_bag
+    from loadcarriage_ros.io.mocap import config_for_bag
+    from loadcarriage_ros.io.recording import read_recording
+    from loadcarriage_ros.ros.graph import GraphSpec, run_in_process
+    from loadcarriage_ros.ros.summary import summarize
+    frames = read_segment_bag(BAG)
+    domain = int(os.environ.get("ROS_DOMAIN_ID", "71"))
+    live = tmp_path / "live.yaml"
+    live.write_text(yaml.safe_dump(config_for_bag(frames, rate_hz=60.0, body_mass=72.6,
+                                                  idle_end_s=1.5, kind="mocap4r2")))
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+    sim = subprocess.Popen([sys.executable, "-m", "loadcarriage_ros.cli", "mocap-sim", "--bag",
+                            str(BAG), "--config", str(live), "--driver", "mocap4r2", "--speed",
+                            "1", "--start-delay", "4"], env=env, stdout=subprocess.PIPE,
+                           stderr=subprocess.PIPE, text=True)
+    try:
+        spec = GraphSpec(output=str(tmp_path / "out"), live=str(live), pack_mass=10.0,
+                         domain_id=domain, max_rate_hz=30.0, tf=False)
+        res = run_in_process(spec, timeout=120)
+        _out, err = sim.communicate(timeout=60)
+    finally:
+        if sim.poll() is None:
+            sim.kill()
+    assert sim.returncode == 0, err
+    src = res["nodes"]["source"]
+    assert res["info"]["decimate"] == 2 and res["info"]["rate_hz"] == 30.0
+    received = src["received"][f"{T}/rigid_bodies"] if f"{T}/rigid_bodies" in src["received"] \
+        else sum(src["received"].values())
+    assert received > 0.8 * len(frames)
+    published = src["published"][f"{T}/segments"]
+    assert src["decimated_frames"] >= received // 2 - 1
+    assert src["decimated_frames"] + published + src["shed_frames"] <= received
+    assert abs(published - received / 2) <= 3 + src["shed_frames"]
+    rec = read_recording(tmp_path / "out" / "recording")
+    seg_t, seg_k = rec.times(f"{T}/segments"), rec.frames(f"{T}/segments")
+    assert len(seg_t) == published
+    if src["shed_frames"] == 0:
+        assert np.all(np.diff(seg_k) >= 1)
+        assert np.median(np.diff(seg_t)) == pytest.approx(2 / 60.0, rel=0.02)
+    assert rec.count(f"{T}/joint_loads") == rec.count(f"{T}/kinematics")
+    s = summarize(tmp_path / "out", res)
+    assert s["live_source"]["decimate"] == 2
+    assert s["live_source"]["decimated_frames"] == src["decimated_frames"]
+    assert s["live_source"]["stream_rate_hz"] == 60.0
