@@ -66,7 +66,7 @@ def prepare(work: Path, cycles: int, rate: float, overrides: dict | None = None,
 
 def one_run(mode: str, work: Path, live: Path, domain: int, tag: str, start_delay: float,
             with_rerun: bool = False, overrides: dict | None = None, tf: bool = True,
-            probe_args: tuple = (), timeout: float = 300) -> dict:
+            probe_args: tuple = (), timeout: float = 300, spec_kw: dict | None = None) -> dict:
     from loadcarriage_ros.ros.graph import GraphSpec, run_in_process, run_processes
     out = work / f"probe_{tag}.json"
     probe = subprocess.Popen([sys.executable, str(PROBE), str(work / "frames.npz"), str(live),
@@ -77,7 +77,7 @@ def one_run(mode: str, work: Path, live: Path, domain: int, tag: str, start_dela
     try:
         spec = GraphSpec(output=str(work / f"out_{tag}"), live=str(live), pack_mass=U.PACK_MASS,
                          domain_id=domain, rerun=with_rerun, overrides=dict(overrides or {}),
-                         tf=tf)
+                         tf=tf, **dict(spec_kw or {}))
         res = (run_in_process if mode == "one process" else run_processes)(spec,
                                                                           timeout=timeout)
         _o, err = probe.communicate(timeout=max(120, timeout))

@@ -18,8 +18,15 @@ x rate - 1) s per s of stream. Reported: its p50 / p99 / max, its growth (slope 
 line through (publication time, backlog), ms per s of stream, and the median of the last 2 s
 minus that of the first 2 s after the first 2 s), the frames whose joint loads arrived, and
 the throughput the graph reached (frames / time from the first to the last joint loads).
-Held = every frame's joint loads arrived and the backlog's slope below 1 ms per s with a p99
-below 100 ms.
+Held = every processed frame's joint loads arrived and the backlog's slope below 1 ms per s with
+a p99 below 100 ms.
+
+The live source decimates a stream above ``GraphSpec.max_rate_hz`` (default 125 Hz: 1 kHz is
+processed at 125 Hz, every 8th camera frame; ``--max-rate``) and sheds frames (counted) when
+more than the lag plus ``GraphSpec.max_backlog_s`` of frames wait for their joint loads
+(``--max-backlog``): processed frames are the source's published segments (numbered at the
+processing rate: camera frame = number x decimate), the release is lag + confirmation frames at
+the processing rate, and the report gives the camera frames decimated, shed and processed.
 """
 
 from __future__ import annotations
@@ -35,8 +42,9 @@ import _util as U
 import bench_latency as BL
 
 
-def backlog(probe: dict, rate: float, release: int) -> dict:
-    """Backlog (ms) per frame against the publication time of the releasing frame (s)."""
+def backlog(probe: dict, rate: float, release: int, decimate: int = 1) -> dict:
+    """Backlog (ms) per frame against the publication time of the releasing frame (s).
+    ``release``: frames at the processing rate (camera rate / ``decimate``)."""
     pub = np.array([np.nan if w is None else w for w in probe["publish_wall"]])
     n = len(pub)
     # outputs are placed on camera frames by their stamp (the segments' stamp -> frame; the
@@ -50,13 +58,14 @@ def backlog(probe: dict, rate: float, release: int) -> dict:
         j = min(cand, key=lambda j: abs(int(seg_ns[j]) - int(key))) if cand else None
         if j is None or abs(int(seg_ns[j]) - int(key)) > 1000:
             continue
-        k = seg[j][1]
+        k = seg[j][1] * decimate                   # the camera frame
         if not 0 <= k < n:
             continue
         arrived.append(w)
-        if k + release < n:
-            t_rel.append(pub[k + release] - pub[0])
-            ct.append((w - pub[k + release]) * 1e3)
+        kr = k + release * decimate                # the camera frame that releases it
+        if kr < n:
+            t_rel.append(pub[kr] - pub[0])
+            ct.append((w - pub[kr]) * 1e3)
     order = np.argsort(t_rel)
     t_rel, ct = np.asarray(t_rel)[order], np.asarray(ct)[order]
     out = {"frames": n, "joint_loads_received": len(arrived),
@@ -79,12 +88,37 @@ def backlog(probe: dict, rate: float, release: int) -> dict:
                                  for s in range(int(t_rel[-1]))
                                  if ((t_rel >= s) & (t_rel < s + 1)).any()],
     })
-    out["held"] = bool(len(arrived) == n and slope < 1.0 and out["backlog_ms"]["p99"] < 100.0)
-    if len(arrived) < 0.9 * n:
+    out["held"] = bool(len(arrived) >= len(seg) and slope < 1.0
+                       and out["backlog_ms"]["p99"] < 100.0)
+    by_stamp = stamp_backlog(probe, release * decimate / rate)
+    if by_stamp:
+        out["backlog_by_stamp"] = by_stamp
+        out["held"] = bool(len(arrived) >= len(seg) and by_stamp["growth_ms_per_s"] < 1.0
+                           and by_stamp["p99_ms"] < 100.0)
+    if len(arrived) < 0.9 * len(seg):
         # most frames never came through: the slope over the few that did says nothing
         out["growth_ms_per_s"] = None
-        out["growth_note"] = "not computed: fewer than 90 % of the frames' joint loads arrived"
+        out["growth_note"] = ("not computed: fewer than 90 % of the processed frames' joint "
+                              "loads arrived")
     return out
+
+
+def stamp_backlog(probe: dict, release_s: float, clock_offset_s: float | None = None) -> dict:
+    """Backlog measured without frame numbers: arrival of a frame's joint loads (monotonic)
+    minus its stamp (the driver's clock: the simulator's ``now()`` when it published the
+    camera frame, i.e. CLOCK_REALTIME, brought to CLOCK_MONOTONIC by ``clock_offset_s`` =
+    time.time() - time.monotonic() of this machine) minus the algorithmic lag ``release_s``.
+    Independent of how the source numbered the frames (decimated, shed, re-gridded)."""
+    off = (time.time() - time.monotonic()) if clock_offset_s is None else clock_offset_s
+    items = sorted((int(k), float(w)) for k, w in probe["recv"]["joint_loads"].items())
+    if len(items) < 10:
+        return {}
+    st = np.array([k / 1e9 - off for k, _ in items])
+    b = (np.array([w for _, w in items]) - st - release_s) * 1e3
+    t = st - st[0]
+    return {"p50_ms": U.pct(b, 50), "p99_ms": U.pct(b, 99), "max_ms": float(b.max()),
+            "growth_ms_per_s": float(np.polyfit(t, b, 1)[0]) if t[-1] > 1.0 else float("nan"),
+            "release_ms": release_s * 1e3, "frames": len(items)}
 
 
 def main(argv=None) -> int:
@@ -97,33 +131,59 @@ def main(argv=None) -> int:
                     help="comma-separated: 'one process', 'processes' (domain +1)")
     ap.add_argument("--no-tf", action="store_true", help="leave the TF / MarkerArray node out")
     ap.add_argument("--domain", type=int, default=U.DOMAINS["latency"] + 2)
+    ap.add_argument("--max-rate", type=float, default=None,
+                    help="GraphSpec.max_rate_hz (default: the spec's, 125 Hz; 0: no decimation)")
+    ap.add_argument("--max-backlog", type=float, default=None,
+                    help="GraphSpec.max_backlog_s (default: the spec's, 2 s; 0: never shed)")
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="lc_bench_1khz_"))
     t_all = time.monotonic()
     kind = "mocap4r2" if args.driver == "mocap4r2" else "pose_stamped"
     lf, live, cfg = BL.prepare(work, 1, args.rate, kind=kind, seconds=args.seconds)
     from loadcarriage_ros.core.gait import ContactTracker
-    release = cfg.lag_frames + ContactTracker(args.rate, **cfg.detector_params,
+    from loadcarriage_ros.ros.graph import GraphSpec, live_decimation
+    spec_kw = {}
+    if args.max_rate is not None:
+        spec_kw["max_rate_hz"] = args.max_rate
+    if args.max_backlog is not None:
+        spec_kw["max_backlog_s"] = args.max_backlog
+    decimate = live_decimation(args.rate, spec_kw.get("max_rate_hz",
+                                                      GraphSpec(output="").max_rate_hz))
+    release = cfg.lag_frames + ContactTracker(args.rate / decimate, **cfg.detector_params,
                                               **cfg.contact_params).delay_frames
     runs = {}
     for i, mode in enumerate(m.strip() for m in args.modes.split(",") if m.strip()):
         r = BL.one_run(mode, work, live, args.domain + i, f"1khz_{i}",
                        start_delay=6.0 if mode == "one process" else 10.0, tf=not args.no_tf,
                        probe_args=("--driver", args.driver, "--hard-end", 600),
-                       timeout=60.0 + 40.0 * args.seconds)
-        res = backlog(r["probe"], args.rate, release)
-        res["source"] = {k: r["source"].get(k) for k in ("frames", "incomplete_frames",
-                                                          "late_samples", "dropped")}
+                       timeout=60.0 + 40.0 * args.seconds, spec_kw=spec_kw)
+        res = backlog(r["probe"], args.rate, release, decimate)
+        res["source"] = {k: r["source"].get(k) for k in (
+            "frames", "incomplete_frames", "late_samples", "dropped", "received", "decimate",
+            "decimated_frames", "shed_frames", "max_in_flight", "max_seen_in_flight",
+            "assembly", "rate_hz", "stream_rate_hz")}
+        src = res["source"]
+        res["camera_frames"] = {"stream": len(lf), "decimate": decimate,
+                                "decimated": src.get("decimated_frames"),
+                                "shed": src.get("shed_frames"),
+                                "processed": res["segments_published"]}
         runs[mode] = res
         b = res.get("backlog_ms", {})
-        print(f"{mode:12s}: {res['joint_loads_received']}/{res['frames']} joint loads, backlog "
+        bs = res.get("backlog_by_stamp", {})
+        print(f"{mode:12s}: {len(lf)} camera frames, decimated 1/{decimate} "
+              f"({src.get('decimated_frames')}), shed {src.get('shed_frames')}, processed "
+              f"{res['segments_published']}; "
+              f"{res['joint_loads_received']}/{res['segments_published']} joint loads, backlog "
               f"p50 {b.get('p50', np.nan):.1f} p99 {b.get('p99', np.nan):.1f} max "
               f"{b.get('max', np.nan):.1f} ms, growth {res.get('growth_ms_per_s') or np.nan:.1f} "
-              f"ms/s, graph {res.get('graph_fps') or np.nan:.0f} frames/s -> held: "
+              f"ms/s, graph {res.get('graph_fps') or np.nan:.0f} frames/s; by stamp: backlog p50 "
+              f"{bs.get('p50_ms', np.nan):.1f} p99 {bs.get('p99_ms', np.nan):.1f} ms, growth "
+              f"{bs.get('growth_ms_per_s', np.nan):.1f} ms/s -> held: "
               f"{res.get('held')}", flush=True)
     doc = {"machine": U.machine(), "rate_hz": args.rate, "driver": args.driver,
            "seconds": args.seconds, "frames": len(lf), "lag_frames": cfg.lag_frames,
-           "release_frames": release, "tf": not args.no_tf, "runs": runs}
+           "release_frames": release, "decimate": decimate, "spec": spec_kw,
+           "tf": not args.no_tf, "runs": runs}
     return U.finish(args.out, doc, t_all)
 
 

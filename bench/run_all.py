@@ -182,9 +182,13 @@ def table(doc: dict) -> str:
             f"{_f(b['p50'], 1)} / {_f(b['p99'], 1)} ms, "
             + (f"{_f(r['growth_ms_per_s'], 1)} ms/s" if r.get("growth_ms_per_s") is not None
                else "growth n/a (frames lost)"),
-            f"{r['joint_loads_received']:,} of {r['frames']:,} frames' joint loads "
-            f"({r.get('segments_published', 0):,} assembled by the source); graph "
-            f"{_f(r.get('graph_fps') or float('nan'), 0)} frames/s",
+            (f"{r['joint_loads_received']:,} of {r.get('segments_published', 0):,} processed "
+             f"frames' joint loads (camera frames {r['frames']:,}: 1/{cf['decimate']} kept, "
+             f"{cf.get('shed') or 0:,} shed by the source); graph "
+             if (cf := r.get("camera_frames")) else
+             f"{r['joint_loads_received']:,} of {r['frames']:,} frames' joint loads "
+             f"({r.get('segments_published', 0):,} assembled by the source); graph ")
+            + f"{_f(r.get('graph_fps') or float('nan'), 0)} frames/s",
             "", "no growing backlog", bool(r.get("held")))
     me = doc.get("memory", {})
     if "stream" in me:

@@ -43,6 +43,7 @@ def test_live_max_in_flight_is_the_algorithmic_lag_plus_the_allowed_backlog():
     release = cfg.lag_frames + ContactTracker(125.0, **cfg.detector_params,
                                               **cfg.contact_params).delay_frames
     assert live_max_in_flight(cfg, 125.0, 0.5) == release + 63
+    assert live_max_in_flight(cfg, 125.0, 2.0) == release + 250
     assert live_max_in_flight(cfg, 125.0, 0.0) is None
 
 
@@ -161,3 +162,49 @@ def test_live_graph_decimates_a_stream_above_max_rate_and_counts_it(tmp_path, ro
     assert s["live_source"]["decimate"] == 2
     assert s["live_source"]["decimated_frames"] == src["decimated_frames"]
     assert s["live_source"]["stream_rate_hz"] == 60.0
+
+
+def test_rigid_bodies_read_from_the_cdr_bytes_equal_rclpys(ros):
+    """What the live source reads from a RigidBodies array's bytes (names, tracking_valid,
+    poses) is what rclpy deserialises, for bodies with and without markers and names of every
+    length mod 4."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from loadcarriage_ros.io.mocap4r2 import (bodies_of, make_body, marker_type,
+                                              rigid_bodies_type, set_bodies)
+    from loadcarriage_ros.ros.mocap_node import rigid_bodies_cdr_reader
+    Arr = rigid_bodies_type()
+    read = rigid_bodies_cdr_reader(Arr)
+    assert read is not None
+    rng = np.random.default_rng(5)
+    for trial in range(20):
+        m = Arr()
+        m.header.frame_id = "m" * int(rng.integers(0, 9))
+        m.header.stamp.sec, m.header.stamp.nanosec = int(rng.integers(0, 2**31)), 999_999_999
+        m.frame_number = int(rng.integers(0, 2**40))
+        rbs = []
+        for j in range(int(rng.integers(0, 14))):
+            rb = make_body("b" * int(rng.integers(1, 12)) + str(j))
+            rb.tracking_valid = bool(rng.integers(0, 2))
+            p, q = rng.normal(size=3), rng.normal(size=4)
+            rb.pose.position.x, rb.pose.position.y, rb.pose.position.z = map(float, p)
+            (rb.pose.orientation.x, rb.pose.orientation.y, rb.pose.orientation.z,
+             rb.pose.orientation.w) = map(float, q)
+            mk = []
+            for _ in range(int(rng.integers(0, 4))):
+                k = marker_type()()
+                k.name = "x" * int(rng.integers(0, 6))
+                k.position.x, k.occluded, k.residual = float(rng.normal()), True, 0.25
+                mk.append(k)
+            rb.markers = mk
+            rbs.append(rb)
+        set_bodies(m, rbs)
+        data = serialize_message(m)
+        back = deserialize_message(data, Arr)
+        stamp, fid, bodies = read(data)
+        assert stamp == back.header.stamp.sec * 1_000_000_000 + back.header.stamp.nanosec
+        assert fid == back.header.frame_id
+        want = [(rb.name, rb.tracking_valid,
+                 (rb.pose.position.x, rb.pose.position.y, rb.pose.position.z,
+                  rb.pose.orientation.x, rb.pose.orientation.y, rb.pose.orientation.z,
+                  rb.pose.orientation.w)) for rb in bodies_of(back)]
+        assert bodies == want, trial

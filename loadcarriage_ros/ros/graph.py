@@ -77,7 +77,7 @@ class GraphSpec:
     max_rate_hz: float = 125.0
     # live: seconds of frames beyond the algorithmic lag that may wait for their joint loads
     # before the source sheds new frames (counted; 0: never shed); see mocap_node.py
-    max_backlog_s: float = 0.5
+    max_backlog_s: float = 2.0
 
     def to_json(self) -> str:
         return json.dumps(asdict(self))

@@ -105,6 +105,96 @@ def numbered_cdr_reader(msg_type):
     return read
 
 
+def _finite_pose(vals) -> bool:
+    """A usable pose: every value finite and a non-zero quaternion (drivers send zeros, or
+    NaN, for a body they lost)."""
+    return all(math.isfinite(v) for v in vals) and tuple(vals[3:]) != (0, 0, 0, 0)
+
+
+_POSE = struct.Struct("<7d")
+
+
+def rigid_bodies_cdr_reader(msg_type):
+    """A function reading a mocap4r2_interfaces 2.0.0 ``RigidBodies`` from its CDR bytes:
+    (stamp ns, frame_id, [(name, tracking_valid, (px, py, pz, qx, qy, qz, qw)), ...]), the
+    markers skipped; None for another layout (older packages), checked once against rclpy's
+    serialiser with bodies that carry markers. Layout (XCDR1, aligned from the payload
+    start): header, uint64 frame_number, uint32 count, then per RigidBody int32 id, string
+    name, bool tracking_valid, Pose (7 float64), float32 mean_error, Marker[] (int32 id,
+    string name, Point (3 float64), bool occluded, float32 residual)."""
+    from rclpy.serialization import serialize_message
+    from ..io.mocap4r2 import rigid_body_type
+    body = rigid_body_type()
+    if list(msg_type.get_fields_and_field_types()) != ["header", "frame_number",
+                                                         "rigid_bodies"] or \
+            list(body.get_fields_and_field_types()) != ["id", "name", "tracking_valid", "pose",
+                                                         "mean_error", "markers"]:
+        return None
+    u32 = struct.Struct("<I").unpack_from
+
+    def string(data, o):
+        o += -(o - 4) % 4
+        (n,) = u32(data, o)
+        return data[o + 4:o + 3 + n].decode(), o + 4 + n
+
+    def read(data):
+        sec, nsec = _STAMP.unpack_from(data, 4)
+        frame_id, o = string(data, 12)
+        o += -(o - 4) % 8 + 8                          # frame_number (uint64)
+        (count,) = u32(data, o)
+        o += 4
+        bodies = []
+        for _ in range(count):
+            o += -(o - 4) % 4 + 4                      # id
+            name, o = string(data, o)
+            valid = data[o] != 0
+            o += 1
+            o += -(o - 4) % 8
+            pose = _POSE.unpack_from(data, o)
+            o += 56 + 4                                # pose, mean_error (float32, aligned)
+            (nm,) = u32(data, o)
+            o += 4
+            for _ in range(nm):                        # markers: skipped
+                o += -(o - 4) % 4 + 4
+                _, o = string(data, o)
+                o += -(o - 4) % 8 + 24 + 1             # position, occluded
+                o += -(o - 4) % 4 + 4                  # residual
+            bodies.append((name, valid, pose))
+        return sec * 1_000_000_000 + nsec, frame_id, bodies
+
+    from ..io.mocap4r2 import make_body, marker_type, set_bodies
+    m = msg_type()
+    m.header.frame_id, m.frame_number = "map_x", 77
+    m.header.stamp.sec, m.header.stamp.nanosec = 12, 34
+    rbs = []
+    for j, (name, valid) in enumerate((("pelvis", True), ("a_long_body_name", False),
+                                       ("t", True))):
+        rb = make_body(name)
+        rb.tracking_valid = valid
+        rb.pose.position.x, rb.pose.position.y, rb.pose.position.z = 0.5 + j, -1.25, 3.0
+        rb.pose.orientation.x, rb.pose.orientation.w = 0.6, 0.8
+        rb.mean_error = 0.001
+        mk = []
+        for q in range(j + 1):
+            k = marker_type()()
+            k.name, k.position.x, k.occluded, k.residual = "m" * (q + 1), 1.0 + q, q == 1, 0.5
+            mk.append(k)
+        rb.markers = mk
+        rbs.append(rb)
+    set_bodies(m, rbs)
+    try:
+        stamp, fid, got = read(serialize_message(m))
+    except (struct.error, IndexError, UnicodeDecodeError):
+        return None
+    want = [(rb.name, rb.tracking_valid, (rb.pose.position.x, rb.pose.position.y,
+                                          rb.pose.position.z, rb.pose.orientation.x,
+                                          rb.pose.orientation.y, rb.pose.orientation.z,
+                                          rb.pose.orientation.w)) for rb in rbs]
+    if (stamp, fid, got) != (12_000_000_034, "map_x", want):
+        return None
+    return read
+
+
 def sensor_qos(depth: int = 100):
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
@@ -192,10 +282,15 @@ class MocapSource(GraphNode):
 
     # -- decimation before deserialisation (numbered arrays) --------------------------------------
     def _subscribe_numbered(self, msg_type, handler, qos) -> None:
-        """Subscribe to the array topic; with ``decimate`` > 1 raw, reading the frame number
-        from the CDR (``numbered_cdr_reader``) so a dropped frame is never deserialised."""
+        """Subscribe to the array topic raw when its layout is known: the frame number is read
+        from the CDR (``numbered_cdr_reader``), so a decimated frame is never deserialised, and
+        a RigidBodies array is read from its bytes (``rigid_bodies_cdr_reader``); otherwise
+        (another package version) as messages, decimated after deserialising."""
         self.received.setdefault(self.cfg.topic, 0)
-        reader = numbered_cdr_reader(msg_type) if self.decimate > 1 else None
+        # raw where the bytes save work: decimation (a dropped frame is never deserialised)
+        # and RigidBodies (read from its CDR); a Markers array at full rate as before
+        raw = self.decimate > 1 or handler == self._on_array
+        reader = numbered_cdr_reader(msg_type) if raw else None
         if reader is None:
             def cb(msg):
                 fn = int(msg.frame_number)
@@ -206,14 +301,22 @@ class MocapSource(GraphNode):
             self.create_subscription(msg_type, self.cfg.topic, cb, qos)
             return
         from rclpy.serialization import deserialize_message
-        self.notes["decimated_before_deserialising"] = True
+        if self.decimate > 1:
+            self.notes["decimated_before_deserialising"] = True
+        read_bodies = rigid_bodies_cdr_reader(msg_type) if handler == self._on_array else None
+        if read_bodies is not None:
+            self._read_bodies = read_bodies
+            self.notes["read_from_cdr"] = True
 
         def raw_cb(data: bytes):
             fn = reader(data)
             if fn % self.decimate:
                 self._decimated(None)
                 return
-            handler(deserialize_message(data, msg_type), fn // self.decimate)
+            if read_bodies is not None:
+                self._on_array_cdr(data, fn // self.decimate)
+            else:
+                handler(deserialize_message(data, msg_type), fn // self.decimate)
         self.create_subscription(msg_type, self.cfg.topic, raw_cb, qos, raw=True)
 
     def _decimated(self, msg) -> None:
@@ -250,9 +353,7 @@ class MocapSource(GraphNode):
     def _values(pose):
         p, o = pose.position, pose.orientation
         vals = (p.x, p.y, p.z, o.x, o.y, o.z, o.w)
-        if not all(math.isfinite(v) for v in vals) or (o.x, o.y, o.z, o.w) == (0, 0, 0, 0):
-            return None
-        return vals
+        return vals if _finite_pose(vals) else None
 
     def _arrived(self, topic: str, msg) -> float | None:
         """Count a message of ``topic`` and check its frame_id; its arrival time (monotonic),
@@ -279,15 +380,30 @@ class MocapSource(GraphNode):
         now = self._arrived(self.cfg.topic, msg)
         if now is None:
             return
-        stamp = convert.time_key(msg.header.stamp)
+        bodies = [(body_name(rb), body_valid(rb), self._values(rb.pose)) for rb in bodies_of(msg)]
+        self._array_bodies(convert.time_key(msg.header.stamp), fn, bodies, now)
+
+    def _on_array_cdr(self, data: bytes, fn: int) -> None:
+        """A RigidBodies array read from its CDR (``rigid_bodies_from_cdr``): the same as
+        ``_on_array`` on the deserialised message, without building ~60 message objects."""
+        stamp, frame_id, bodies = self._read_bodies(data)
+        if self.done:
+            return
+        self.received[self.cfg.topic] += 1
+        now = time.monotonic()
+        self._last_pose_wall = now
+        self._check_frame_id(frame_id)
+        self._array_bodies(stamp, fn, [(n, v, p if _finite_pose(p) else None)
+                                       for n, v, p in bodies], now)
+
+    def _array_bodies(self, stamp: int, fn: int, bodies, now: float) -> None:
         out = []
-        for rb in bodies_of(msg):
-            i = self._body_index.get(body_name(rb))
+        for name, valid, vals in bodies:
+            i = self._body_index.get(name)
             if i is None:
                 self.notes["unknown_bodies"] += 1
                 continue
-            vals = self._values(rb.pose) if body_valid(rb) else None
-            if vals is None:
+            if not valid or vals is None:
                 self.notes["bad_poses"] += 1
                 continue
             out += self.assembler.add(i, stamp, vals, now, frame_number=fn)
