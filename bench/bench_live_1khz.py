@@ -18,12 +18,18 @@ x rate - 1) s per s of stream. Reported: its p50 / p99 / max, its growth (slope 
 line through (publication time, backlog), ms per s of stream, and the median of the last 2 s
 minus that of the first 2 s after the first 2 s), the frames whose joint loads arrived, and
 the throughput the graph reached (frames / time from the first to the last joint loads).
-Held = every processed frame's joint loads arrived and the backlog's slope below 1 ms per s with
-a p99 below 100 ms.
+The probe's backlog places outputs on camera frames by the source's frame numbers and the
+simulator's publication times; when the simulator itself runs slower than real time (it shares
+the 2 cores) the source's time grid and numbering drift from the camera frames, so the verdict
+uses the live source's own measure instead: ``answer_latency`` (ros/mocap_node.py), the time
+from publishing a frame to its joint loads coming back. Held = that latency flat (growth below
+1 ms per s) with a p99 below the algorithmic lag + 100 ms, every processed frame answered, and
+fewer than 1 % of the kept camera frames shed.
 
 The live source decimates a stream above ``GraphSpec.max_rate_hz`` (default 125 Hz: 1 kHz is
-processed at 125 Hz, every 8th camera frame; ``--max-rate``) and sheds frames (counted) when
-more than the lag plus ``GraphSpec.max_backlog_s`` of frames wait for their joint loads
+processed at 125 Hz, every 8th camera frame; ``--max-rate``) and sheds frames (counted) while
+its oldest frame has waited for its joint loads longer than the lag plus
+``GraphSpec.max_backlog_s``
 (``--max-backlog``): processed frames are the source's published segments (numbered at the
 processing rate: camera frame = number x decimate), the release is lag + confirmation frames at
 the processing rate, and the report gives the camera frames decimated, shed and processed.
@@ -90,35 +96,12 @@ def backlog(probe: dict, rate: float, release: int, decimate: int = 1) -> dict:
     })
     out["held"] = bool(len(arrived) >= len(seg) and slope < 1.0
                        and out["backlog_ms"]["p99"] < 100.0)
-    by_stamp = stamp_backlog(probe, release * decimate / rate)
-    if by_stamp:
-        out["backlog_by_stamp"] = by_stamp
-        out["held"] = bool(len(arrived) >= len(seg) and by_stamp["growth_ms_per_s"] < 1.0
-                           and by_stamp["p99_ms"] < 100.0)
     if len(arrived) < 0.9 * len(seg):
         # most frames never came through: the slope over the few that did says nothing
         out["growth_ms_per_s"] = None
         out["growth_note"] = ("not computed: fewer than 90 % of the processed frames' joint "
                               "loads arrived")
     return out
-
-
-def stamp_backlog(probe: dict, release_s: float, clock_offset_s: float | None = None) -> dict:
-    """Backlog measured without frame numbers: arrival of a frame's joint loads (monotonic)
-    minus its stamp (the driver's clock: the simulator's ``now()`` when it published the
-    camera frame, i.e. CLOCK_REALTIME, brought to CLOCK_MONOTONIC by ``clock_offset_s`` =
-    time.time() - time.monotonic() of this machine) minus the algorithmic lag ``release_s``.
-    Independent of how the source numbered the frames (decimated, shed, re-gridded)."""
-    off = (time.time() - time.monotonic()) if clock_offset_s is None else clock_offset_s
-    items = sorted((int(k), float(w)) for k, w in probe["recv"]["joint_loads"].items())
-    if len(items) < 10:
-        return {}
-    st = np.array([k / 1e9 - off for k, _ in items])
-    b = (np.array([w for _, w in items]) - st - release_s) * 1e3
-    t = st - st[0]
-    return {"p50_ms": U.pct(b, 50), "p99_ms": U.pct(b, 99), "max_ms": float(b.max()),
-            "growth_ms_per_s": float(np.polyfit(t, b, 1)[0]) if t[-1] > 1.0 else float("nan"),
-            "release_ms": release_s * 1e3, "frames": len(items)}
 
 
 def main(argv=None) -> int:
@@ -160,25 +143,39 @@ def main(argv=None) -> int:
         res = backlog(r["probe"], args.rate, release, decimate)
         res["source"] = {k: r["source"].get(k) for k in (
             "frames", "incomplete_frames", "late_samples", "dropped", "received", "decimate",
-            "decimated_frames", "shed_frames", "max_in_flight", "max_seen_in_flight",
+            "decimated_frames", "shed_frames", "max_wait_s", "max_seen_in_flight",
             "assembly", "rate_hz", "stream_rate_hz")}
         src = res["source"]
+        res["answer_latency"] = r["source"].get("answer_latency")
+        al = res["answer_latency"] or {}
+        rel_ms = release * decimate / args.rate * 1e3     # the algorithmic lag, ms
+        shed = src.get("shed_frames") or 0
+        processed = res["segments_published"]
+        # held: the source's answer latency (publication -> joint loads back) flat (growth < 1
+        # ms per s) with a p99 within the algorithmic lag + 100 ms, every processed frame
+        # answered, and fewer than 1 % of the kept camera frames shed
+        res["held"] = bool(al and al.get("growth_ms_per_s") is not None
+                           and al["growth_ms_per_s"] < 1.0 and al["p99_ms"] < rel_ms + 100.0
+                           and res["joint_loads_received"] >= processed
+                           and shed < 0.01 * (processed + shed))
+        res["held_rule"] = ("source answer latency growth < 1 ms/s, p99 < algorithmic lag "
+                            f"({rel_ms:.0f} ms) + 100 ms, every processed frame answered, "
+                            "< 1 % of kept frames shed")
         res["camera_frames"] = {"stream": len(lf), "decimate": decimate,
                                 "decimated": src.get("decimated_frames"),
                                 "shed": src.get("shed_frames"),
                                 "processed": res["segments_published"]}
         runs[mode] = res
         b = res.get("backlog_ms", {})
-        bs = res.get("backlog_by_stamp", {})
         print(f"{mode:12s}: {len(lf)} camera frames, decimated 1/{decimate} "
               f"({src.get('decimated_frames')}), shed {src.get('shed_frames')}, processed "
               f"{res['segments_published']}; "
               f"{res['joint_loads_received']}/{res['segments_published']} joint loads, backlog "
               f"p50 {b.get('p50', np.nan):.1f} p99 {b.get('p99', np.nan):.1f} max "
               f"{b.get('max', np.nan):.1f} ms, growth {res.get('growth_ms_per_s') or np.nan:.1f} "
-              f"ms/s, graph {res.get('graph_fps') or np.nan:.0f} frames/s; by stamp: backlog p50 "
-              f"{bs.get('p50_ms', np.nan):.1f} p99 {bs.get('p99_ms', np.nan):.1f} ms, growth "
-              f"{bs.get('growth_ms_per_s', np.nan):.1f} ms/s -> held: "
+              f"ms/s, graph {res.get('graph_fps') or np.nan:.0f} frames/s; answer latency at the source "
+              f"p50 {al.get('p50_ms', np.nan):.1f} p99 {al.get('p99_ms', np.nan):.1f} ms, "
+              f"growth {al.get('growth_ms_per_s') or np.nan:.1f} ms/s -> held: "
               f"{res.get('held')}", flush=True)
     doc = {"machine": U.machine(), "rate_hz": args.rate, "driver": args.driver,
            "seconds": args.seconds, "frames": len(lf), "lag_frames": cfg.lag_frames,

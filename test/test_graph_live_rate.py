@@ -1,6 +1,6 @@
 """Live source at a camera rate above what the graph processes: integer decimation (counted) and a
 bounded backlog (frames shed, counted, when the analysis falls behind): ros/mocap_node.py,
-ros/graph.py ``live_decimation`` / ``live_max_in_flight``."""
+ros/graph.py ``live_decimation`` / ``live_max_wait``."""
 
 from __future__ import annotations
 
@@ -34,17 +34,16 @@ def test_live_decimation_factor():
             live_decimation(rate, 125.0)
 
 
-def test_live_max_in_flight_is_the_algorithmic_lag_plus_the_allowed_backlog():
-    sys.path.insert(0, str(REPO / "bench"))
+def test_live_max_wait_is_the_algorithmic_lag_plus_the_allowed_backlog():
     from loadcarriage_ros.core.gait import ContactTracker
     from loadcarriage_ros.core.pipeline import load_config
-    from loadcarriage_ros.ros.graph import live_max_in_flight
+    from loadcarriage_ros.ros.graph import live_max_wait
     cfg = load_config(body_mass=72.6)
     release = cfg.lag_frames + ContactTracker(125.0, **cfg.detector_params,
                                               **cfg.contact_params).delay_frames
-    assert live_max_in_flight(cfg, 125.0, 0.5) == release + 63
-    assert live_max_in_flight(cfg, 125.0, 2.0) == release + 250
-    assert live_max_in_flight(cfg, 125.0, 0.0) is None
+    assert live_max_wait(cfg, 125.0, 0.5) == pytest.approx(release / 125.0 + 0.5)
+    assert live_max_wait(cfg, 125.0, 2.0) == pytest.approx(release / 125.0 + 2.0)
+    assert live_max_wait(cfg, 125.0, 0.0) is None
 
 
 def test_frame_number_read_from_the_cdr_bytes_equals_rclpys(ros):
@@ -75,28 +74,38 @@ def _frame(index, t_ns):
                           stamp_spread_ns=0)
 
 
-def test_live_source_sheds_frames_beyond_max_in_flight_and_counts_them(ros, tmp_path):
-    """No joint loads come back: after ``max_in_flight`` frames the source publishes nothing
-    more but counts each new frame as shed; joint loads of a frame free every frame up to it."""
+def test_live_source_sheds_frames_while_its_oldest_waits_too_long_and_counts_them(
+        ros, tmp_path, monkeypatch):
+    """No joint loads come back: once the oldest published frame has waited longer than
+    ``max_wait_s`` the source publishes nothing more but counts each new frame as shed; joint
+    loads of a frame free every frame up to it and publishing resumes. (A clock the test
+    moves: 8 ms a frame.)"""
     import rclpy
     from rclpy.context import Context
-    from loadcarriage_ros.core.pipeline import loop_frames  # noqa: F401 (import check)
     from loadcarriage_ros.io.bag import read_segment_bag
     from loadcarriage_ros.io.mocap import LiveConfig, config_for_bag
+    from loadcarriage_ros.ros import mocap_node
     from loadcarriage_ros.ros.mocap_node import MocapSource
     frames = read_segment_bag(BAG)
     live = tmp_path / "live.yaml"
     live.write_text(yaml.safe_dump(config_for_bag(frames, rate_hz=1000.0, body_mass=72.6,
                                                   kind="mocap4r2")))
+    clock = {"t": 100.0}
     ctx = Context()
     rclpy.init(context=ctx, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "71")))
     try:
-        node = MocapSource(LiveConfig.from_yaml(live), decimate=8, max_in_flight=5,
+        node = MocapSource(LiveConfig.from_yaml(live), decimate=8, max_wait_s=0.035,
                            context=ctx)
+        monkeypatch.setattr(mocap_node.time, "monotonic", lambda: clock["t"])
         assert node.notes["rate_hz"] == 125.0 and node.notes["decimate"] == 8
         period = 8_000_000                                # 125 Hz, ns
-        for k in range(12):
+
+        def frame(k):
+            clock["t"] = 100.0 + k * 0.008
             node._publish([_frame(k, 10**12 + k * period)])
+        for k in range(12):
+            frame(k)
+        # frames 0..4 published (frame 4 at 32 ms <= 35 ms after frame 0), 5..11 shed
         assert node.published[T + "/segments"] == 5
         assert node.notes["shed_frames"] == 7
         assert len(node._in_flight) == 5
@@ -105,10 +114,15 @@ def test_live_source_sheds_frames_beyond_max_in_flight_and_counts_them(ros, tmp_
             10**12 + 2 * period - 1, 1_000_000_000))
         node._on_ack(bytes(ack + b"\x00" * 8))
         assert len(node._in_flight) == 2                  # frames 3 and 4 still out
-        node._publish([_frame(12, 10**12 + 12 * period)])
-        assert node.published[T + "/segments"] == 6 and node.notes["shed_frames"] == 7
+        assert node._answer[-1][1] == pytest.approx(11 * 0.008 - 2 * 0.008)
+        frame(12)                                         # frame 3 waited 72 ms: still shed
+        assert node.notes["shed_frames"] == 8
+        node._on_ack(bytes(bytearray(b"\x00\x01\x00\x00") + struct.pack(
+            "<iI", *divmod(10**12 + 4 * period, 1_000_000_000)) + b"\x00" * 8))
+        frame(13)                                         # nothing in flight: published
+        assert node.published[T + "/segments"] == 6 and node.notes["shed_frames"] == 8
         st = node.diagnostic_status()
-        assert st.level == st.WARN and "7 frames shed" in st.message
+        assert st.level == st.WARN and "8 frames shed" in st.message
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)

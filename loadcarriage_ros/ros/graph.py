@@ -75,8 +75,8 @@ class GraphSpec:
     # smallest integer factor that brings it to or below this (0: never decimate);
     # see live_decimation and ros/mocap_node.py
     max_rate_hz: float = 125.0
-    # live: seconds of frames beyond the algorithmic lag that may wait for their joint loads
-    # before the source sheds new frames (counted; 0: never shed); see mocap_node.py
+    # live: seconds beyond the algorithmic lag the oldest frame may wait for its joint loads
+    # before the source sheds new frames (counted; 0: never shed); see live_max_wait
     max_backlog_s: float = 2.0
 
     def to_json(self) -> str:
@@ -198,7 +198,7 @@ def _build_node(name: str, spec: GraphSpec, cfg: PipelineConfig, frames: Segment
         from .mocap_node import MocapSource
         live = LiveConfig.from_yaml(spec.live)
         factor = live_decimation(live.rate_hz, spec.max_rate_hz)
-        return MocapSource(live, decimate=factor, max_in_flight=live_max_in_flight(
+        return MocapSource(live, decimate=factor, max_wait_s=live_max_wait(
             cfg, live.rate_hz / factor, spec.max_backlog_s), **kw)
     if name == "source":
         from .source_node import ReplaySource
@@ -239,18 +239,19 @@ def _build_node(name: str, spec: GraphSpec, cfg: PipelineConfig, frames: Segment
     raise ConfigError(f"unknown node {name!r}; known: {NODE_NAMES}")
 
 
-def live_max_in_flight(cfg: PipelineConfig, rate_hz: float, max_backlog_s: float) -> int | None:
-    """Frames the live source lets wait for their joint loads before it sheds new ones: the
-    frames the analysis holds by design (the kinematics' fixed lag plus the contact tracker's
-    confirmation delay, at the processing rate) plus ``max_backlog_s`` s of frames; None (never
-    shed) when ``max_backlog_s`` <= 0."""
-    import math
+def live_max_wait(cfg: PipelineConfig, rate_hz: float, max_backlog_s: float) -> float | None:
+    """How long the live source lets its oldest published frame wait for its joint loads
+    before it sheds new frames: the time the analysis holds a frame by design (the
+    kinematics' fixed lag plus the contact tracker's confirmation delay, frames at the
+    processing rate ``rate_hz``) plus ``max_backlog_s``; None (never shed) when
+    ``max_backlog_s`` <= 0. A bound in time, not in frames: a graph that processes only a
+    few frames a second would otherwise hold many seconds of them."""
     if not max_backlog_s or max_backlog_s <= 0:
         return None
     from ..core.gait import ContactTracker
     release = int(cfg.lag_frames) + ContactTracker(rate_hz, **cfg.detector_params,
                                                    **cfg.contact_params).delay_frames
-    return release + max(1, math.ceil(float(max_backlog_s) * rate_hz))
+    return release / float(rate_hz) + float(max_backlog_s)
 
 
 def _rate_of(frames: SegmentFrames | None, info: dict | None = None) -> float:

@@ -37,13 +37,15 @@ before it is deserialised (``frame_number % decimate == 0`` is kept; the assembl
 skip); PoseStamped bodies are assembled at the camera rate and every ``decimate``-th grid
 index published. Published frames are numbered at the processing rate.
 
-Backlog (``max_in_flight``, from ``live_max_in_flight``): a live source cannot slow the camera
-down, so when the analysis falls behind, queueing would make every later answer later still.
-The source keeps the stamps of the frames it published whose joint loads have not come back
-(``joint_loads``, read raw); when ``max_in_flight`` are outstanding (the algorithmic lag plus
-``GraphSpec.max_backlog_s`` of frames) a new frame is not published but counted as
-``shed_frames`` (a gap the kinematics fills up to max_gap frames, or restarts after), so the
-backlog stays bounded and processing never falls further behind.
+Backlog (``max_wait_s``, from the launcher's ``live_max_wait``): a live source cannot slow the
+camera down, so when the analysis falls behind, queueing would make every later answer later
+still. The source keeps the stamps and publication times of the frames whose joint loads have
+not come back (``joint_loads``, read raw); while the oldest of them has waited longer than
+``max_wait_s`` (the algorithmic lag plus ``GraphSpec.max_backlog_s``, default 2 s) a new frame
+is not published but counted as ``shed_frames`` (diagnostics WARN; a gap the kinematics fills
+up to max_gap frames, or restarts after), so the backlog stays bounded and processing never
+falls further behind. ``answer_latency`` in the report: publication -> joint loads back, p50 /
+p99 / max and its growth per second of stream.
 The frame time is the assembler's grid time on the driver's clock; no /clock is published live
 (``/clock`` means simulated time, which a live graph does not have).
 End of stream: Ctrl-C, or ``idle_end_s`` seconds without any pose (tests, scripted sessions).
@@ -195,6 +197,19 @@ def rigid_bodies_cdr_reader(msg_type):
     return read
 
 
+def answer_latency_stats(samples) -> dict:
+    """p50 / p99 / max (ms) of the latencies (publication of a frame -> its joint loads back
+    at the source) and their growth (slope of a straight line through (publication time,
+    latency), ms per s of stream): a graph that keeps up holds it flat, one that falls behind
+    makes it grow until frames are shed."""
+    t = np.array([a for a, _ in samples]) - samples[0][0]
+    lat = np.array([b for _, b in samples]) * 1e3
+    return {"n": int(lat.size), "p50_ms": float(np.percentile(lat, 50)),
+            "p99_ms": float(np.percentile(lat, 99)), "max_ms": float(lat.max()),
+            "growth_ms_per_s": float(np.polyfit(t, lat, 1)[0]) if t[-1] > 1.0 else None,
+            "span_s": float(t[-1])}
+
+
 def sensor_qos(depth: int = 100):
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
@@ -204,13 +219,13 @@ def sensor_qos(depth: int = 100):
 
 class MocapSource(GraphNode):
     def __init__(self, cfg: LiveConfig, *, max_pending: int = 32, name: str = "source",
-                 decimate: int = 1, max_in_flight: int | None = None, **kw):
+                 decimate: int = 1, max_wait_s: float | None = None, **kw):
         super().__init__(name, **kw)
         if not (isinstance(decimate, int) and decimate >= 1):
             from ..core.errors import ConfigError
             raise ConfigError(f"live source: decimate = {decimate!r}, expected an integer >= 1")
         self.decimate = int(decimate)
-        self.max_in_flight = None if max_in_flight is None else max(1, int(max_in_flight))
+        self.max_wait_s = None if max_wait_s is None else float(max_wait_s)
         from loadcarriage_ros.msg import SegmentKinematics
         self.cfg = cfg
         self.names = cfg.names
@@ -247,8 +262,10 @@ class MocapSource(GraphNode):
         self.notes["decimate"] = self.decimate
         self.notes["stream_rate_hz"] = float(cfg.rate_hz)
         self.notes["rate_hz"] = float(cfg.rate_hz) / self.decimate
-        self.notes["max_in_flight"] = self.max_in_flight
+        self.notes["max_wait_s"] = self.max_wait_s
         self._in_flight: deque[int] = deque()      # stamps (ns) published, joint loads pending
+        self._pub_wall: deque[float] = deque()     # their publication times (monotonic)
+        self._answer: deque = deque(maxlen=200_000)   # (published, latency s) per answer
         self.max_seen_in_flight = 0
         self._other_frame_ids: set[str] = set()
         self._warned: set[str] = set()
@@ -275,7 +292,7 @@ class MocapSource(GraphNode):
             self._body_index = {s.body: i for i, s in enumerate(cfg.segments)}
             self.notes["unknown_bodies"] = 0
             self._subscribe_numbered(rigid_bodies_type(), self._on_array, qos)
-        if self.max_in_flight is not None:
+        if self.max_wait_s is not None:
             from loadcarriage_ros.msg import JointLoads
             self.create_subscription(JointLoads, T_JOINT_LOADS, self._on_ack, 10, raw=True)
         self.create_timer(0.01, self._tick)
@@ -333,9 +350,16 @@ class MocapSource(GraphNode):
             return
         sec, nsec = _STAMP.unpack_from(data, 4)
         upto = sec * 1_000_000_000 + nsec + 2_000     # the core's seconds round to the ns
-        q = self._in_flight
+        q, pub = self._in_flight, self._pub_wall
+        t_pub = None
         while q and q[0] <= upto:
             q.popleft()
+            t_pub = pub.popleft()
+        if t_pub is not None:
+            # the answer's latency: publication of the frame -> its joint loads back here
+            # (the algorithmic lag, the analysis and its transport)
+            now = time.monotonic()
+            self._answer.append((t_pub, now - t_pub))
 
     # -- input ------------------------------------------------------------------------------------
     def _check_frame_id(self, frame_id: str) -> None:
@@ -430,7 +454,8 @@ class MocapSource(GraphNode):
                 self.notes["decimated_frames"] += 1
                 return
             index = f.index // self.decimate
-        if self.max_in_flight is not None and len(self._in_flight) >= self.max_in_flight:
+        if self.max_wait_s is not None and self._pub_wall and \
+                time.monotonic() - self._pub_wall[0] > self.max_wait_s:
             self.notes["shed_frames"] += 1         # the analysis is behind: bounded backlog
             return
         t = timebase.core_time_ns(f.t_ns)
@@ -455,8 +480,9 @@ class MocapSource(GraphNode):
         frames = SegmentFrames(t=np.array([t]), names=self.names, proximal=prox[None],
                                distal=dist[None], floor_y=self.floor_y)
         self.send(self.pub, convert.frame_to_cdr(frames, 0, index, ns=f.t_ns))
-        if self.max_in_flight is not None:
+        if self.max_wait_s is not None:
             self._in_flight.append(int(f.t_ns))
+            self._pub_wall.append(time.monotonic())
             self.max_seen_in_flight = max(self.max_seen_in_flight, len(self._in_flight))
             self.notes["max_seen_in_flight"] = self.max_seen_in_flight
         self._frame += 1
@@ -515,6 +541,8 @@ class MocapSource(GraphNode):
             self.notes["bodies_never_seen"] = [f"{n} ({src})" for n, src in never]
         if self._other_frame_ids:
             self.notes["frame_ids_seen"] = sorted(self._other_frame_ids)
+        if len(self._answer) >= 10:
+            self.notes["answer_latency"] = answer_latency_stats(self._answer)
         self.announce_end()
 
     def diagnostic_status(self):
