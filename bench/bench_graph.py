@@ -8,7 +8,12 @@ energetics, MCAP recorder; the Rerun node as a third variant when ros/rerun_node
 replays the bundled trial's first gait cycle looped ``--loop`` times as fast as it goes
 (speed 0), in one process and with ``--processes`` (one process per node). Next to it, in the
 same run and alternating with it, the transport floor (floor_chain.py): the same hops, topics,
-message types and sizes, executor and QoS with pass-through nodes.
+message types and sizes, executor and QoS with pass-through nodes, publishing as bytes what the
+graph publishes as bytes (the per-frame messages: SegmentKinematics, GaitPhase, pack and
+inverse-dynamics outputs) and as rclpy messages the rest (gait events, energetics, /clock,
+the TF node's TFMessage, MarkerArray and foot wrenches). Then what the floor is made of
+(``floor_breakdown``): the one-process floor without the TF / markers node, and with every
+topic published as CDR bytes.
 
 Throughput = frames / streaming time, the streaming time running from the source's first
 /segments publish to the inverse-dynamics node's last /joint_loads publish (timing_shim.py wraps
@@ -93,9 +98,12 @@ def floor_variants(data: dict) -> dict[str, dict]:
     out = {"floor (as the graph)": data}
     if data.get("viz"):
         out["floor without TF / markers node"] = dict(data, viz=False)
-    out["floor, every topic as CDR bytes"] = dict(data, raw_topics=all_raw)
+    raw = {"pub_raw_topics": all_raw, "sub_raw_topics": all_raw}
+    out["floor, every topic as CDR bytes"] = dict(data, **raw)
     if data.get("viz"):
-        out["floor without TF / markers, CDR bytes"] = dict(data, viz=False, raw_topics=all_raw)
+        out["floor without TF / markers, CDR bytes"] = dict(data, viz=False, **raw)
+    # what the floor was before the graph published its small messages as bytes
+    out["floor, only SegmentKinematics as bytes"] = dict(data, pub_raw_topics=F.RAW_TOPICS)
     return out
 
 
@@ -127,9 +135,9 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--profile-loop", type=int, default=8)
     ap.add_argument("--domain", type=int, default=U.DOMAINS["graph"])
-    ap.add_argument("--breakdown", action="store_true",
-                    help="also run the one-process floor without the TF / markers node and "
-                    "with every topic as CDR bytes (what the floor is made of)")
+    ap.add_argument("--no-breakdown", dest="breakdown", action="store_false",
+                    help="leave out the one-process floor's variants (without the TF / "
+                    "markers node, every topic as CDR bytes: what the floor is made of)")
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="lc_bench_graph_"))
     d_graph, d_floor, d_rerun = args.domain, args.domain + 1, args.domain + 2

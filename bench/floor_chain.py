@@ -14,8 +14,9 @@ process each, like the graph):
     recorder: raw (CDR) subscriptions to every data topic, counting
 
 Every message is one the real graph published (the raw CDR of a graph recording, deserialized
-once before the run; the SegmentKinematics topics, which the graph's nodes write and read as
-CDR bytes, published as those bytes and received raw), so sizes are identical; each node publishes frame k's messages when its
+once before the run; what the graph's nodes publish as CDR bytes, PUB_RAW_TOPICS, published as
+those bytes, and the SegmentKinematics topics, which they also read as bytes, received raw),
+so sizes are identical; each node publishes frame k's messages when its
 inputs of frame k have arrived. Same executor (ros.executor.make_executor, spun with a timeout),
 same QoS (ros.common.DATA_QOS), the same source flow control as ros/source_node.py (a 1 ms timer,
 at most ``window`` frames in flight against the joint-loads acknowledgement, 64 frames per
@@ -136,9 +137,15 @@ def _key(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
-#: topics the graph's nodes publish and receive as CDR bytes (SegmentKinematics: ros/common.py
-#: GraphNode.input reads it raw, ros/convert.py writes and reads its CDR)
+#: topics the graph's nodes receive as CDR bytes (SegmentKinematics: ros/common.py
+#: GraphNode.input reads it raw, ros/convert.py reads its CDR)
 RAW_TOPICS = (f"{T}/segments", f"{T}/kinematics")
+#: topics the graph's nodes publish as CDR bytes (ros/convert.py: kinematics_cdr and the flat
+#: writers contact_to_cdr, pack_to_cdr, id_to_cdr); their subscribers other than the recorder
+#: take them as rclpy messages
+PUB_RAW_TOPICS = RAW_TOPICS + (f"{T}/gait_phase", f"{T}/pack/state", f"{T}/pack/wrench",
+                               f"{T}/pack/straps", f"{T}/ground/right", f"{T}/ground/left",
+                               f"{T}/joint_loads")
 
 
 def _cdr_key(b: bytes) -> int:
@@ -166,7 +173,8 @@ def build(name: str, data: dict, window: int = 48):
     from loadcarriage_ros.ros.common import DATA_QOS
     raw = data["raw"]
     n = data["n"]
-    raw_topics = tuple(data.get("raw_topics", RAW_TOPICS))
+    raw_topics = tuple(data.get("pub_raw_topics", PUB_RAW_TOPICS))    # published as bytes
+    sub_raw = tuple(data.get("sub_raw_topics", RAW_TOPICS))           # received as bytes
 
     def msgs(t):
         if t in raw_topics:            # published as the CDR bytes, as the graph does
@@ -174,7 +182,7 @@ def build(name: str, data: dict, window: int = 48):
         return [deserialize_message(b, msg_type(t)) for b in raw[t]]
 
     stamp_frame = {}                   # stamp (ns) -> frame of the per-frame messages
-    for t in raw_topics:
+    for t in sub_raw:
         if raw.get(t) and not isinstance(raw[t][0], tuple):
             for k, b in enumerate(raw[t]):
                 stamp_frame.setdefault(_cdr_key(b), k)
@@ -182,7 +190,7 @@ def build(name: str, data: dict, window: int = 48):
     def subscribe(t, cb):
         """A subscription as the graph's: raw for the raw topics (the callback gets the frame
         and stamp read from the bytes, the graph's nodes a view read from them)."""
-        if t not in raw_topics:
+        if t not in sub_raw:
             return node.create_subscription(msg_type(t), t, cb, DATA_QOS)
 
         def raw_cb(b):
@@ -292,7 +300,7 @@ def build(name: str, data: dict, window: int = 48):
                 pub[f"{T}/energetics"].publish(c)
         subscribe(f"{T}/joint_loads", on_loads)
         node.create_subscription(msg_type(f"{T}/gait_events"), f"{T}/gait_events",
-                                 lambda m: None, DATA_QOS, raw=f"{T}/gait_events" in raw_topics)
+                                 lambda m: None, DATA_QOS, raw=f"{T}/gait_events" in sub_raw)
     elif name == "viz":
         # the TF node: joins kinematics, both ground reactions, pack state and straps by stamp,
         # then publishes /tf, the MarkerArray and the two foot wrenches of that frame

@@ -153,6 +153,14 @@ def table(doc: dict) -> str:
         elif "rerun_node" in g:
             row("Graph replay + Rerun node", "not measured", "ros/rerun_node.py absent", "", "",
                 None)
+        fb = g.get("floor_breakdown", {})
+        ref = fb.get("floor (as the graph)", {}).get("fps_median")
+        for key, v in fb.items():
+            if key != "floor (as the graph)" and ref:
+                row(f"Transport floor, one process: {key[len('floor'):].lstrip(' ,')}",
+                    _f(v["fps_median"], 0, " frames/s"),
+                    f"floor as the graph runs it {_f(ref, 0, ' frames/s')}",
+                    _f(v["fps_median"] / ref * 100, 0, " %"), "", None)
     lt = doc.get("latency", {})
     if "summary" in lt:
         for mode, m in lt["summary"].items():
