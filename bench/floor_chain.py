@@ -141,11 +141,12 @@ def _key(stamp) -> int:
 #: GraphNode.input reads it raw, ros/convert.py reads its CDR)
 RAW_TOPICS = (f"{T}/segments", f"{T}/kinematics")
 #: topics the graph's nodes publish as CDR bytes (ros/convert.py: kinematics_cdr and the flat
-#: writers contact_to_cdr, pack_to_cdr, id_to_cdr); their subscribers other than the recorder
-#: take them as rclpy messages
+#: writers contact_to_cdr, pack_to_cdr, id_to_cdr, tf_message_cdr, wrench_stamped_cdr); their
+#: subscribers other than the recorder take them as rclpy messages
 PUB_RAW_TOPICS = RAW_TOPICS + (f"{T}/gait_phase", f"{T}/pack/state", f"{T}/pack/wrench",
                                f"{T}/pack/straps", f"{T}/ground/right", f"{T}/ground/left",
-                               f"{T}/joint_loads")
+                               f"{T}/joint_loads", "/tf", f"{T}/ground/right/wrench",
+                               f"{T}/ground/left/wrench")
 
 
 def _cdr_key(b: bytes) -> int:
@@ -153,6 +154,11 @@ def _cdr_key(b: bytes) -> int:
     import struct
     sec, nsec = struct.unpack_from("<iI", b, 4)
     return sec * 1_000_000_000 + nsec
+
+
+def _stamp_of(m) -> int:
+    """The header stamp (ns) of a message or of its CDR bytes."""
+    return _cdr_key(m) if isinstance(m, (bytes, bytearray)) else _key(m.header.stamp)
 
 
 class _Stamped:
@@ -272,7 +278,7 @@ def build(name: str, data: dict, window: int = 48):
     elif name == "inverse_dynamics":
         gr, gl, jl = msgs(f"{T}/ground/right"), msgs(f"{T}/ground/left"), \
             msgs(f"{T}/joint_loads")
-        frame_of = {_key(m.header.stamp): k for k, m in enumerate(jl)}
+        frame_of = {_stamp_of(m): k for k, m in enumerate(jl)}
         for t in (f"{T}/ground/right", f"{T}/ground/left", f"{T}/joint_loads"):
             out(t)
         parts: dict[int, set] = {}
@@ -306,7 +312,7 @@ def build(name: str, data: dict, window: int = 48):
         # then publishes /tf, the MarkerArray and the two foot wrenches of that frame
         tf, mk = msgs("/tf"), msgs(f"{T}/markers")
         wr_r, wr_l = msgs(f"{T}/ground/right/wrench"), msgs(f"{T}/ground/left/wrench")
-        frame_of = {_key(m.header.stamp): k for k, m in enumerate(msgs(f"{T}/joint_loads"))}
+        frame_of = {_stamp_of(m): k for k, m in enumerate(msgs(f"{T}/joint_loads"))}
         for t in VIZ_TOPICS:
             out(t)
         vparts: dict[int, set] = {}

@@ -120,6 +120,10 @@ def _same_fields(a, b, where=""):
     if fields is None:
         if isinstance(a, float):
             assert struct.pack("<d", a) == struct.pack("<d", b), where
+        elif isinstance(a, (list, tuple)) and a and hasattr(a[0], "get_fields_and_field_types"):
+            assert len(a) == len(b), where
+            for i, (x, y) in enumerate(zip(a, b)):
+                _same_fields(x, y, f"{where}[{i}]")
         elif isinstance(a, (array.array, np.ndarray)):
             assert np.asarray(a, float).tobytes() == np.asarray(b, float).tobytes(), where
         else:
@@ -190,3 +194,32 @@ def test_cdr_layout_refuses_a_wrong_number_of_values():
         lay.pack((1, 2, 3))
     with pytest.raises(ValueError, match="unknown item"):
         CdrLayout(("stamp", "q"))
+
+
+def test_tf_message_and_wrench_writers_are_rclpys():
+    """/tf (TFMessage of TransformStamped) and the foot wrenches as the TF node writes them."""
+    from geometry_msgs.msg import TransformStamped, WrenchStamped
+    from tf2_msgs.msg import TFMessage
+    from loadcarriage_ros.ros import convert as C
+    rng = np.random.default_rng(11)
+    sec, nsec = 1_700_000_123, 456_789
+    for n in (0, 1, 5, 16):
+        rows = [("lab" if j % 3 else "world_long", f"loadcarriage/seg{j}" + "x" * (j % 5),
+                 *map(float, rng.normal(size=7))) for j in range(n)]
+        if n:
+            rows[0] = rows[0][:2] + (float("nan"),) + rows[0][3:]
+        msg = TFMessage()
+        for parent, child, *v in rows:
+            t = TransformStamped()
+            t.header.stamp.sec, t.header.stamp.nanosec = sec, nsec
+            t.header.frame_id, t.child_frame_id = parent, child
+            tr, r = t.transform.translation, t.transform.rotation
+            tr.x, tr.y, tr.z, r.x, r.y, r.z, r.w = v
+            msg.transforms.append(t)
+        _is_rclpys(C.tf_message_cdr(sec, nsec, rows), msg)
+    w = WrenchStamped()
+    w.header.stamp.sec, w.header.stamp.nanosec = sec, nsec
+    w.header.frame_id = "loadcarriage/cop_right"
+    w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = 12.5, -0.0, 700.25
+    _is_rclpys(C.wrench_stamped_cdr(sec, nsec, "loadcarriage/cop_right", (12.5, -0.0, 700.25),
+                                    (0.0, 0.0, 0.0)), w)

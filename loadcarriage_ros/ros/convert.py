@@ -501,7 +501,8 @@ class CdrLayout:
 
     ``items``: ``("stamp",)`` (int32 sec, uint32 nanosec), ``("str", text)`` (a constant
     string), ``("strseq", texts)`` (a constant string[]), ``("f64seq", n)`` (a float64[] of n
-    values), or a struct code of one primitive (``"I"``, ``"i"``, ``"d"``, ``"?"``, ``"b"``,
+    values), ``("count", n)`` (the constant length of a sequence of messages whose items
+    follow), or a struct code of one primitive (``"I"``, ``"i"``, ``"d"``, ``"?"``, ``"b"``,
     ``"B"``). ``pack(values)`` takes the values of the non-constant items in order (a stamp
     is two values, an ``f64seq`` n) and returns the message's bytes."""
 
@@ -567,6 +568,8 @@ class CdrLayout:
                 add_const(b"\x00" * pad(4) + _U32.pack(len(it[1])))
                 for text in it[1]:
                     string(text)
+            elif kind == "count":                        # a constant sequence length
+                add_const(b"\x00" * pad(4) + _U32.pack(int(it[1])))
             elif kind == "f64seq":
                 add_const(b"\x00" * pad(4) + _U32.pack(int(it[1])))
                 if it[1]:
@@ -638,9 +641,8 @@ def pack_to_cdr(sample, straps, frame_index: int, wrench_frame: str = LAB_FRAME,
                     float(sample.M_zp), float(com[0]), float(com[1])))
     fx, fy = (float(v) for v in np.asarray(sample.wrench.force).reshape(2))
     mz = float(np.asarray(sample.wrench.moment).reshape(-1)[0])
-    w = _layout(("WrenchStamped", wrench_frame), lambda: (
-        "stamp", ("str", wrench_frame), "d", "d", "d", "d", "d", "d")).pack(
-        (sec, nsec, *sagittal_to_lab_vector(fx, fy), *sagittal_to_lab_moment(mz)))
+    w = wrench_stamped_cdr(sec, nsec, wrench_frame, sagittal_to_lab_vector(fx, fy),
+                           sagittal_to_lab_moment(mz))
     (sn, hn), (stg, htg) = straps.normal[0], straps.tangential[0]
     sf = _layout(("StrapForces", frame_id), lambda: (
         "stamp", ("str", frame_id), "I", "d", "d", "d", "d", "d", "d", "d")).pack(
@@ -672,3 +674,27 @@ def id_to_cdr(res, t: float, frame_index: int, contact: ContactState,
                          *res.joint_moment[0].tolist(), *res.joint_power[0].tolist(),
                          float(rf[0]), float(rf[1]), float(res.residual_moment[0]))))
     return tuple(out)
+
+
+def wrench_stamped_cdr(sec: int, nsec: int, frame_id: str, force, torque) -> bytes:
+    """A geometry_msgs/WrenchStamped as CDR bytes (force, torque: 3 floats each, lab axes)."""
+    return _layout(("WrenchStamped", frame_id), lambda: (
+        "stamp", ("str", frame_id), "d", "d", "d", "d", "d", "d")).pack(
+        (sec, nsec, *force, *torque))
+
+
+def tf_message_cdr(sec: int, nsec: int, transforms) -> bytes:
+    """A tf2_msgs/TFMessage as CDR bytes: ``transforms`` a sequence of (parent, child, x, y,
+    z, qx, qy, qz, qw), every TransformStamped stamped (sec, nsec). The layout is compiled
+    once per list of (parent, child) (a stream has one or a few)."""
+    frames = tuple((p, c) for p, c, *_ in transforms)
+
+    def items():
+        out = [("count", len(frames))]
+        for parent, child in frames:
+            out += ["stamp", ("str", parent), ("str", child)] + ["d"] * 7
+        return out
+    values = []
+    for _p, _c, *v in transforms:
+        values += (sec, nsec, *v)
+    return _layout(("TFMessage", frames), items).pack(values)

@@ -150,8 +150,10 @@ class TfNode(GraphNode):
         self.notes["tf_messages"] = self.tf_messages
 
     # -- output ------------------------------------------------------------------------------
-    # The messages of a frame are built from objects kept between frames (one TransformStamped
-    # per child frame, one Marker per (ns, id) and action, the points of the stick figure):
+    # /tf and the foot wrenches are written as CDR bytes (convert.tf_message_cdr,
+    # wrench_stamped_cdr; test_convert_cdr checks them against rclpy). The markers are built
+    # from objects kept between frames (one Marker per (ns, id) and action, the points of the
+    # stick figure):
     # rclpy serialises a message when it is published, so re-filling the same objects gives the
     # same bytes as building new ones, without constructing ~60 message objects a frame (the
     # constructors were most of this node's time, docs/benchmarks.md).
@@ -184,7 +186,12 @@ class TfNode(GraphNode):
         if not self._static_sent:
             self._send_static(stamp)
         p = self.prefix
-        tfs = []
+        tfs = []           # (parent, child, x, y, z, qx, qy, qz, qw): /tf as CDR bytes
+        lab = self.lab_frame
+
+        def tf(child, x, y, z, q=(0.0, 0.0, 0.0, 1.0)):
+            tfs.append((lab, child, float(x), float(y), float(z), float(q[0]), float(q[1]),
+                        float(q[2]), float(q[3])))
         lines = []
         names = list(kin.names)
         prox_x, prox_y, dist_x, dist_y = kin.proximal_x, kin.proximal_y, kin.distal_x, kin.distal_y
@@ -198,61 +205,50 @@ class TfNode(GraphNode):
             child = seg_frames.get(name)
             if child is None:
                 child = seg_frames[name] = f"{p}/{name}"
-            tfs.append(self._transform(stamp, child, px, 0.0, py,
-                                       sagittal_angle_to_lab_rotation(theta)))
+            tf(child, px, 0.0, py, sagittal_angle_to_lab_rotation(theta))
             lines += [(px, py), (dx, dy)]
         markers = [self._stick(stamp, lines)]
         trunk = names.index("trunk") if "trunk" in names else None
         if trunk is not None and _finite(kin.com_x[trunk], kin.com_y[trunk]):
-            tfs.append(self._transform(stamp, f"{p}/trunk_com", kin.com_x[trunk], 0.0,
-                                       kin.com_y[trunk]))
+            tf(f"{p}/trunk_com", kin.com_x[trunk], 0.0, kin.com_y[trunk])
         if self.with_pack and "state" in parts and trunk is not None:
             st, sf = parts["state"], parts["straps"]
             theta = math.atan2(dist_y[trunk] - prox_y[trunk], dist_x[trunk] - prox_x[trunk])
             if _finite(st.pack_com_x, st.pack_com_y, theta):
                 q = sagittal_angle_to_lab_rotation(theta)
-                tfs.append(self._transform(stamp, f"{p}/pack", st.pack_com_x, 0.0,
-                                           st.pack_com_y, q))
+                tf(f"{p}/pack", st.pack_com_x, 0.0, st.pack_com_y, q)
                 markers.append(self._pack_marker(stamp, st.pack_com_x, st.pack_com_y, q))
             markers += self._strap_markers(stamp, kin, trunk, theta, sf)
         for k, foot in enumerate(("right", "left")):
             g = parts[foot]
             ok = _finite(g.cop_x, g.cop_y, g.force_x, g.force_y) and g.in_contact
             if _finite(g.cop_x, g.cop_y):
-                tfs.append(self._transform(stamp, f"{p}/cop_{foot}", g.cop_x, 0.0, g.cop_y))
+                tf(f"{p}/cop_{foot}", g.cop_x, 0.0, g.cop_y)
             markers.append(self._arrow(stamp, "ground_reaction", k, (g.cop_x, g.cop_y),
                                        (g.force_x, g.force_y), ok, (0.1, 0.8, 0.2)))
             self.send(self.pub_wrench[foot], self._foot_wrench(g, foot))
-        msg = self._frame_msgs()
-        msg[0].transforms = tfs
-        self.pub_tf.publish(msg[0])
+        self.pub_tf.publish(convert.tf_message_cdr(stamp.sec, stamp.nanosec, tfs))
         self.tf_messages += 1
-        msg[1].markers = markers
-        self.send(self.pub_markers, msg[1])
+        msg = self._marker_array()
+        msg.markers = markers
+        self.send(self.pub_markers, msg)
 
-    def _frame_msgs(self):
-        """The TFMessage and MarkerArray re-filled every frame."""
-        msgs = self.__dict__.get("_frame_msg_pair")
-        if msgs is None:
-            from tf2_msgs.msg import TFMessage
+    def _marker_array(self):
+        """The MarkerArray re-filled every frame."""
+        msg = self.__dict__.get("_marker_array_msg")
+        if msg is None:
             from visualization_msgs.msg import MarkerArray
-            msgs = self._frame_msg_pair = (TFMessage(), MarkerArray())
-        return msgs
+            msg = self._marker_array_msg = MarkerArray()
+        return msg
 
     def _foot_wrench(self, g, foot: str):
         """The foot's ground reaction in the frame where it acts (<p>/cop_<foot>, lab axes):
         force (Fx, 0, Fy) REP-103; no torque about the CoP in the sagittal model (the moment
         about the ankle is GroundReaction.moment_ankle)."""
-        cache = self.__dict__.setdefault("_wrench_cache", {})
-        w = cache.get(foot)
-        if w is None:
-            from geometry_msgs.msg import WrenchStamped
-            w = cache[foot] = WrenchStamped()
-            w.header.frame_id = f"{self.prefix}/cop_{foot}"
-        w.header.stamp = g.header.stamp
         fx, fy = (g.force_x, g.force_y) if g.in_contact else (0.0, 0.0)
-        w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = convert.sagittal_to_lab_vector(fx, fy)
-        return w
+        return convert.wrench_stamped_cdr(g.header.stamp.sec, g.header.stamp.nanosec,
+                                          f"{self.prefix}/cop_{foot}",
+                                          convert.sagittal_to_lab_vector(fx, fy), (0.0, 0.0, 0.0))
 
     # -- markers -----------------------------------------------------------------------------
     def _marker(self, stamp, ns: str, mid: int, mtype: int, color, action: int = 0):
