@@ -83,6 +83,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--timeout", type=float, default=None, help="stop after this many seconds")
     p.add_argument("--window", type=int, default=48,
                    help="replay: frames in flight before the source waits for their joint loads")
+    p.add_argument("--max-rate", type=float, default=125.0, metavar="HZ",
+                   help="live: the highest rate processed; a faster camera stream is "
+                        "decimated by the smallest integer factor that reaches it, the dropped "
+                        "frames counted (default 125: 1 kHz -> every 8th frame; 0: never)")
+    p.add_argument("--max-backlog", type=float, default=2.0, metavar="S",
+                   help="live: seconds beyond the algorithmic lag a frame may wait for its "
+                        "joint loads before the source sheds new frames, counted (default 2; "
+                        "0: never shed)")
     p.add_argument("--end-timeout", type=float, default=10.0,
                    help="seconds without progress after an upstream's end before a node counts "
                         "the missing messages and finishes (default 10)")
@@ -138,6 +146,9 @@ def run(args: argparse.Namespace) -> int:
                               "TCP port 1..65535")
     if args.speed < 0:
         raise ConfigError(f"--speed {args.speed}: expected 0 (as fast as possible) or > 0")
+    if args.max_rate < 0 or args.max_backlog < 0:
+        raise ConfigError(f"--max-rate {args.max_rate}, --max-backlog {args.max_backlog}: "
+                          "expected >= 0 (0: off)")
     if args.live and args.loop != 1:
         raise ConfigError("--loop replays a bag; it does not apply to --live")
     args.output = _output_folder(args)
@@ -152,7 +163,8 @@ def run(args: argparse.Namespace) -> int:
                      window=args.window, end_timeout=args.end_timeout, domain_id=args.domain_id,
                      ros_args=_ros_args(args), tf=not args.no_tf,
                      rerun_bind=args.rerun_bind, rerun_port=args.rerun_port,
-                     rerun_web_port=args.rerun_web_port)
+                     rerun_web_port=args.rerun_web_port, max_rate_hz=args.max_rate,
+                     max_backlog_s=args.max_backlog)
     result = (run_processes if args.processes else run_in_process)(spec, timeout=args.timeout)
     try:
         s = summarize(args.output, result)
