@@ -143,7 +143,7 @@ def main(argv=None) -> int:
         res = backlog(r["probe"], args.rate, release, decimate)
         res["source"] = {k: r["source"].get(k) for k in (
             "frames", "incomplete_frames", "late_samples", "dropped", "received", "decimate",
-            "decimated_frames", "shed_frames", "max_wait_s", "max_seen_in_flight",
+            "decimated_frames", "shed_frames", "max_backlog_s", "release_frames", "max_seen_in_flight",
             "assembly", "rate_hz", "stream_rate_hz")}
         src = res["source"]
         res["answer_latency"] = r["source"].get("answer_latency")

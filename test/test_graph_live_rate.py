@@ -1,6 +1,6 @@
 """Live source at a camera rate above what the graph processes: integer decimation (counted) and a
 bounded backlog (frames shed, counted, when the analysis falls behind): ros/mocap_node.py,
-ros/graph.py ``live_decimation`` / ``live_max_wait``."""
+ros/graph.py ``live_decimation`` / ``live_release_frames``."""
 
 from __future__ import annotations
 
@@ -34,16 +34,14 @@ def test_live_decimation_factor():
             live_decimation(rate, 125.0)
 
 
-def test_live_max_wait_is_the_algorithmic_lag_plus_the_allowed_backlog():
+def test_live_release_frames_are_the_lag_plus_the_confirmation_delay():
     from loadcarriage_ros.core.gait import ContactTracker
     from loadcarriage_ros.core.pipeline import load_config
-    from loadcarriage_ros.ros.graph import live_max_wait
+    from loadcarriage_ros.ros.graph import live_release_frames
     cfg = load_config(body_mass=72.6)
-    release = cfg.lag_frames + ContactTracker(125.0, **cfg.detector_params,
-                                              **cfg.contact_params).delay_frames
-    assert live_max_wait(cfg, 125.0, 0.5) == pytest.approx(release / 125.0 + 0.5)
-    assert live_max_wait(cfg, 125.0, 2.0) == pytest.approx(release / 125.0 + 2.0)
-    assert live_max_wait(cfg, 125.0, 0.0) is None
+    for rate in (60.0, 125.0):
+        assert live_release_frames(cfg, rate) == cfg.lag_frames + ContactTracker(
+            rate, **cfg.detector_params, **cfg.contact_params).delay_frames
 
 
 def test_frame_number_read_from_the_cdr_bytes_equals_rclpys(ros):
@@ -74,12 +72,14 @@ def _frame(index, t_ns):
                           stamp_spread_ns=0)
 
 
-def test_live_source_sheds_frames_while_its_oldest_waits_too_long_and_counts_them(
+def test_live_source_sheds_frames_while_the_backlog_exceeds_max_backlog_and_counts_them(
         ros, tmp_path, monkeypatch):
-    """No joint loads come back: once the oldest published frame has waited longer than
-    ``max_wait_s`` the source publishes nothing more but counts each new frame as shed; joint
-    loads of a frame free every frame up to it and publishing resumes. (A clock the test
-    moves: 8 ms a frame.)"""
+    """No joint loads come back: frame 0 can be answered once its ``release_frames`` (3 here)
+    successors are out; once frame 3 has been out longer than ``max_backlog_s`` the source
+    publishes nothing more but counts each new frame as shed; joint loads of a frame free
+    every frame up to it and publishing resumes. The release frames are never shed (frame 0
+    would stay unanswerable: the deadlock a plain age limit on the oldest frame makes).
+    (A clock the test moves: 8 ms a frame.)"""
     import rclpy
     from rclpy.context import Context
     from loadcarriage_ros.io.bag import read_segment_bag
@@ -94,8 +94,8 @@ def test_live_source_sheds_frames_while_its_oldest_waits_too_long_and_counts_the
     ctx = Context()
     rclpy.init(context=ctx, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "71")))
     try:
-        node = MocapSource(LiveConfig.from_yaml(live), decimate=8, max_wait_s=0.035,
-                           context=ctx)
+        node = MocapSource(LiveConfig.from_yaml(live), decimate=8, max_backlog_s=0.035,
+                           release_frames=3, context=ctx)
         monkeypatch.setattr(mocap_node.time, "monotonic", lambda: clock["t"])
         assert node.notes["rate_hz"] == 125.0 and node.notes["decimate"] == 8
         period = 8_000_000                                # 125 Hz, ns
@@ -103,26 +103,26 @@ def test_live_source_sheds_frames_while_its_oldest_waits_too_long_and_counts_the
         def frame(k):
             clock["t"] = 100.0 + k * 0.008
             node._publish([_frame(k, 10**12 + k * period)])
-        for k in range(12):
+
+        def ack(k, off=0):
+            node._on_ack(bytes(bytearray(b"\x00\x01\x00\x00") + struct.pack(
+                "<iI", *divmod(10**12 + k * period + off, 1_000_000_000)) + b"\x00" * 8))
+        for k in range(14):
             frame(k)
-        # frames 0..4 published (frame 4 at 32 ms <= 35 ms after frame 0), 5..11 shed
-        assert node.published[T + "/segments"] == 5
+        # frame 3 (published at 24 ms) releases frame 0; 35 ms later (at 59 ms, frame 8) the
+        # backlog is over the limit: frames 0..7 published, 8..13 shed
+        assert node.published[T + "/segments"] == 8
+        assert node.notes["shed_frames"] == 6
+        ack(2, -1)                             # joint loads of frame 2 (core ns rounding)
+        assert len(node._in_flight) == 5                  # frames 3..7 still out
+        assert node._answer[-1][1] == pytest.approx(13 * 0.008 - 2 * 0.008)
+        frame(14)                 # frame 6 (releases 3) out 64 ms: still shed
         assert node.notes["shed_frames"] == 7
-        assert len(node._in_flight) == 5
-        # joint loads of frame 2 come back (stamp within the core's ns rounding)
-        ack = bytearray(b"\x00\x01\x00\x00") + struct.pack("<iI", *divmod(
-            10**12 + 2 * period - 1, 1_000_000_000))
-        node._on_ack(bytes(ack + b"\x00" * 8))
-        assert len(node._in_flight) == 2                  # frames 3 and 4 still out
-        assert node._answer[-1][1] == pytest.approx(11 * 0.008 - 2 * 0.008)
-        frame(12)                                         # frame 3 waited 72 ms: still shed
-        assert node.notes["shed_frames"] == 8
-        node._on_ack(bytes(bytearray(b"\x00\x01\x00\x00") + struct.pack(
-            "<iI", *divmod(10**12 + 4 * period, 1_000_000_000)) + b"\x00" * 8))
-        frame(13)                                         # nothing in flight: published
-        assert node.published[T + "/segments"] == 6 and node.notes["shed_frames"] == 8
+        ack(4)
+        frame(15)                 # frames 5..7 out: fewer than release + 1, published
+        assert node.published[T + "/segments"] == 9 and node.notes["shed_frames"] == 7
         st = node.diagnostic_status()
-        assert st.level == st.WARN and "8 frames shed" in st.message
+        assert st.level == st.WARN and "7 frames shed" in st.message
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)

@@ -75,8 +75,8 @@ class GraphSpec:
     # smallest integer factor that brings it to or below this (0: never decimate);
     # see live_decimation and ros/mocap_node.py
     max_rate_hz: float = 125.0
-    # live: seconds beyond the algorithmic lag the oldest frame may wait for its joint loads
-    # before the source sheds new frames (counted; 0: never shed); see live_max_wait
+    # live: seconds an unanswered frame may wait for its joint loads once the frame that
+    # releases it is out, before the source sheds new frames (counted; 0: never shed)
     max_backlog_s: float = 2.0
 
     def to_json(self) -> str:
@@ -198,8 +198,10 @@ def _build_node(name: str, spec: GraphSpec, cfg: PipelineConfig, frames: Segment
         from .mocap_node import MocapSource
         live = LiveConfig.from_yaml(spec.live)
         factor = live_decimation(live.rate_hz, spec.max_rate_hz)
-        return MocapSource(live, decimate=factor, max_wait_s=live_max_wait(
-            cfg, live.rate_hz / factor, spec.max_backlog_s), **kw)
+        shed = spec.max_backlog_s and spec.max_backlog_s > 0
+        return MocapSource(live, decimate=factor,
+                           max_backlog_s=float(spec.max_backlog_s) if shed else None,
+                           release_frames=live_release_frames(cfg, live.rate_hz / factor), **kw)
     if name == "source":
         from .source_node import ReplaySource
         return ReplaySource(frames, speed=spec.speed, window=spec.window,
@@ -239,19 +241,13 @@ def _build_node(name: str, spec: GraphSpec, cfg: PipelineConfig, frames: Segment
     raise ConfigError(f"unknown node {name!r}; known: {NODE_NAMES}")
 
 
-def live_max_wait(cfg: PipelineConfig, rate_hz: float, max_backlog_s: float) -> float | None:
-    """How long the live source lets its oldest published frame wait for its joint loads
-    before it sheds new frames: the time the analysis holds a frame by design (the
-    kinematics' fixed lag plus the contact tracker's confirmation delay, frames at the
-    processing rate ``rate_hz``) plus ``max_backlog_s``; None (never shed) when
-    ``max_backlog_s`` <= 0. A bound in time, not in frames: a graph that processes only a
-    few frames a second would otherwise hold many seconds of them."""
-    if not max_backlog_s or max_backlog_s <= 0:
-        return None
+def live_release_frames(cfg: PipelineConfig, rate_hz: float) -> int:
+    """Frames after frame k the analysis needs before it answers frame k (its joint loads):
+    the kinematics' fixed lag plus the contact tracker's confirmation delay, at the
+    processing rate ``rate_hz``."""
     from ..core.gait import ContactTracker
-    release = int(cfg.lag_frames) + ContactTracker(rate_hz, **cfg.detector_params,
-                                                   **cfg.contact_params).delay_frames
-    return release / float(rate_hz) + float(max_backlog_s)
+    return int(cfg.lag_frames) + ContactTracker(rate_hz, **cfg.detector_params,
+                                                **cfg.contact_params).delay_frames
 
 
 def _rate_of(frames: SegmentFrames | None, info: dict | None = None) -> float:

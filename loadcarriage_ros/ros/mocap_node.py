@@ -37,15 +37,18 @@ before it is deserialised (``frame_number % decimate == 0`` is kept; the assembl
 skip); PoseStamped bodies are assembled at the camera rate and every ``decimate``-th grid
 index published. Published frames are numbered at the processing rate.
 
-Backlog (``max_wait_s``, from the launcher's ``live_max_wait``): a live source cannot slow the
-camera down, so when the analysis falls behind, queueing would make every later answer later
-still. The source keeps the stamps and publication times of the frames whose joint loads have
-not come back (``joint_loads``, read raw); while the oldest of them has waited longer than
-``max_wait_s`` (the algorithmic lag plus ``GraphSpec.max_backlog_s``, default 2 s) a new frame
-is not published but counted as ``shed_frames`` (diagnostics WARN; a gap the kinematics fills
-up to max_gap frames, or restarts after), so the backlog stays bounded and processing never
-falls further behind. ``answer_latency`` in the report: publication -> joint loads back, p50 /
-p99 / max and its growth per second of stream.
+Backlog (``max_backlog_s``, ``release_frames`` from the launcher's ``live_release_frames``): a
+live source cannot slow the camera down, so when the analysis falls behind, queueing would
+make every later answer later still. The source keeps the stamps and publication times of the
+frames whose joint loads have not come back (``joint_loads``, read raw). Frame k can be
+answered only once the ``release_frames`` frames after it are out (the fixed lag and the gait
+confirmation), so its backlog runs from the publication of frame k + ``release_frames``: while
+that exceeds ``max_backlog_s`` (default 2 s) a new frame is not published but counted as
+``shed_frames`` (diagnostics WARN; a gap the kinematics fills up to max_gap frames, or restarts
+after). The release frames themselves are never shed (shedding them would leave frame k
+unanswerable), so the backlog stays bounded and processing never falls further behind.
+``answer_latency`` in the report: publication -> joint loads back, p50 / p99 / max and its
+growth per second of stream.
 The frame time is the assembler's grid time on the driver's clock; no /clock is published live
 (``/clock`` means simulated time, which a live graph does not have).
 End of stream: Ctrl-C, or ``idle_end_s`` seconds without any pose (tests, scripted sessions).
@@ -219,13 +222,15 @@ def sensor_qos(depth: int = 100):
 
 class MocapSource(GraphNode):
     def __init__(self, cfg: LiveConfig, *, max_pending: int = 32, name: str = "source",
-                 decimate: int = 1, max_wait_s: float | None = None, **kw):
+                 decimate: int = 1, max_backlog_s: float | None = None,
+                 release_frames: int = 0, **kw):
         super().__init__(name, **kw)
         if not (isinstance(decimate, int) and decimate >= 1):
             from ..core.errors import ConfigError
             raise ConfigError(f"live source: decimate = {decimate!r}, expected an integer >= 1")
         self.decimate = int(decimate)
-        self.max_wait_s = None if max_wait_s is None else float(max_wait_s)
+        self.max_backlog_s = None if max_backlog_s is None else float(max_backlog_s)
+        self.release_frames = max(0, int(release_frames))
         from loadcarriage_ros.msg import SegmentKinematics
         self.cfg = cfg
         self.names = cfg.names
@@ -262,7 +267,8 @@ class MocapSource(GraphNode):
         self.notes["decimate"] = self.decimate
         self.notes["stream_rate_hz"] = float(cfg.rate_hz)
         self.notes["rate_hz"] = float(cfg.rate_hz) / self.decimate
-        self.notes["max_wait_s"] = self.max_wait_s
+        self.notes["max_backlog_s"] = self.max_backlog_s
+        self.notes["release_frames"] = self.release_frames
         self._in_flight: deque[int] = deque()      # stamps (ns) published, joint loads pending
         self._pub_wall: deque[float] = deque()     # their publication times (monotonic)
         self._answer: deque = deque(maxlen=200_000)   # (published, latency s) per answer
@@ -292,7 +298,7 @@ class MocapSource(GraphNode):
             self._body_index = {s.body: i for i, s in enumerate(cfg.segments)}
             self.notes["unknown_bodies"] = 0
             self._subscribe_numbered(rigid_bodies_type(), self._on_array, qos)
-        if self.max_wait_s is not None:
+        if self.max_backlog_s is not None:
             from loadcarriage_ros.msg import JointLoads
             self.create_subscription(JointLoads, T_JOINT_LOADS, self._on_ack, 10, raw=True)
         self.create_timer(0.01, self._tick)
@@ -454,8 +460,8 @@ class MocapSource(GraphNode):
                 self.notes["decimated_frames"] += 1
                 return
             index = f.index // self.decimate
-        if self.max_wait_s is not None and self._pub_wall and \
-                time.monotonic() - self._pub_wall[0] > self.max_wait_s:
+        if self.max_backlog_s is not None and len(self._pub_wall) > self.release_frames and \
+                time.monotonic() - self._pub_wall[self.release_frames] > self.max_backlog_s:
             self.notes["shed_frames"] += 1         # the analysis is behind: bounded backlog
             return
         t = timebase.core_time_ns(f.t_ns)
@@ -480,7 +486,7 @@ class MocapSource(GraphNode):
         frames = SegmentFrames(t=np.array([t]), names=self.names, proximal=prox[None],
                                distal=dist[None], floor_y=self.floor_y)
         self.send(self.pub, convert.frame_to_cdr(frames, 0, index, ns=f.t_ns))
-        if self.max_wait_s is not None:
+        if self.max_backlog_s is not None:
             self._in_flight.append(int(f.t_ns))
             self._pub_wall.append(time.monotonic())
             self.max_seen_in_flight = max(self.max_seen_in_flight, len(self._in_flight))

@@ -124,7 +124,7 @@ def summarize(output: str | Path, run: dict) -> dict:
         # live: the camera frames processed, decimated (integer factor) and shed (analysis behind)
         s["live_source"] = {k: src.get(k) for k in (
             "stream_rate_hz", "rate_hz", "decimate", "decimated_frames", "shed_frames",
-            "max_wait_s", "max_seen_in_flight", "answer_latency", "frames")}
+            "max_backlog_s", "release_frames", "max_seen_in_flight", "answer_latency", "frames")}
     info = s["run"]
     frames = rec.count(f"{T}/segments")
     if info.get("wall_s"):
