@@ -95,7 +95,7 @@ def test_live_source_sheds_frames_while_the_backlog_exceeds_max_backlog_and_coun
     rclpy.init(context=ctx, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "71")))
     try:
         node = MocapSource(LiveConfig.from_yaml(live), decimate=8, max_backlog_s=0.035,
-                           release_frames=3, context=ctx)
+                           release_frames=3, max_shed_run=20, context=ctx)
         monkeypatch.setattr(mocap_node.time, "monotonic", lambda: clock["t"])
         assert node.notes["rate_hz"] == 125.0 and node.notes["decimate"] == 8
         period = 8_000_000                                # 125 Hz, ns
@@ -123,6 +123,15 @@ def test_live_source_sheds_frames_while_the_backlog_exceeds_max_backlog_and_coun
         assert node.published[T + "/segments"] == 9 and node.notes["shed_frames"] == 7
         st = node.diagnostic_status()
         assert st.level == st.WARN and "7 frames shed" in st.message
+        # at most max_shed_run frames in a row are shed, then one goes out (a gap the
+        # kinematics fills, so it keeps answering)
+        node.max_shed_run = 4
+        for k in range(16, 26):
+            frame(k)
+        # out: 5, 6, 7, 15 (frame 15, at 120 ms, releases frame 5); 16-19 published (within
+        # 35 ms of 120 ms), 20-23 shed (4 in a row), 24 published, 25 shed
+        assert node.notes["shed_frames"] == 7 + 5
+        assert node.published[T + "/segments"] == 9 + 5
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)

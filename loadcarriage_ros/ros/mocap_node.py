@@ -46,7 +46,12 @@ confirmation), so its backlog runs from the publication of frame k + ``release_f
 that exceeds ``max_backlog_s`` (default 2 s) a new frame is not published but counted as
 ``shed_frames`` (diagnostics WARN; a gap the kinematics fills up to max_gap frames, or restarts
 after). The release frames themselves are never shed (shedding them would leave frame k
-unanswerable), so the backlog stays bounded and processing never falls further behind.
+unanswerable), and at most ``max_shed_run`` frames in a row are shed (the launcher: the
+kinematics' max_gap - 1), then one is published: a shorter gap is filled by the kinematics,
+which so keeps answering (longer gaps restart its filter, which then answers nothing until
+its lag is full again: shedding everything would never let it catch up). While behind, the
+graph so sees every ``max_shed_run + 1``-th frame; the backlog stays bounded and processing
+never falls further behind as long as it can take that rate.
 ``answer_latency`` in the report: publication -> joint loads back, p50 / p99 / max and its
 growth per second of stream.
 The frame time is the assembler's grid time on the driver's clock; no /clock is published live
@@ -223,7 +228,7 @@ def sensor_qos(depth: int = 100):
 class MocapSource(GraphNode):
     def __init__(self, cfg: LiveConfig, *, max_pending: int = 32, name: str = "source",
                  decimate: int = 1, max_backlog_s: float | None = None,
-                 release_frames: int = 0, **kw):
+                 release_frames: int = 0, max_shed_run: int = 14, **kw):
         super().__init__(name, **kw)
         if not (isinstance(decimate, int) and decimate >= 1):
             from ..core.errors import ConfigError
@@ -231,6 +236,8 @@ class MocapSource(GraphNode):
         self.decimate = int(decimate)
         self.max_backlog_s = None if max_backlog_s is None else float(max_backlog_s)
         self.release_frames = max(0, int(release_frames))
+        self.max_shed_run = max(1, int(max_shed_run))
+        self._shed_run = 0
         from loadcarriage_ros.msg import SegmentKinematics
         self.cfg = cfg
         self.names = cfg.names
@@ -461,9 +468,12 @@ class MocapSource(GraphNode):
                 return
             index = f.index // self.decimate
         if self.max_backlog_s is not None and len(self._pub_wall) > self.release_frames and \
-                time.monotonic() - self._pub_wall[self.release_frames] > self.max_backlog_s:
+                time.monotonic() - self._pub_wall[self.release_frames] > self.max_backlog_s \
+                and self._shed_run < self.max_shed_run:
             self.notes["shed_frames"] += 1         # the analysis is behind: bounded backlog
+            self._shed_run += 1
             return
+        self._shed_run = 0
         t = timebase.core_time_ns(f.t_ns)
         if self.markers is not None:
             labels, xyz = f.samples[0]
