@@ -10,8 +10,8 @@ replays the bundled trial's first gait cycle looped ``--loop`` times as fast as 
 same run and alternating with it, the transport floor (floor_chain.py): the same hops, topics,
 message types and sizes, executor and QoS with pass-through nodes, publishing as bytes what the
 graph publishes as bytes (the per-frame messages: SegmentKinematics, GaitPhase, pack and
-inverse-dynamics outputs, /tf and the foot wrenches) and as rclpy messages the rest (gait
-events, energetics, /clock, the TF node's MarkerArray). Then what the floor is made of
+inverse-dynamics outputs, /tf, the MarkerArray and the foot wrenches) and as rclpy messages
+the rest (gait events, energetics, /clock). Then what the floor is made of
 (``floor_breakdown``): the one-process floor without the TF / markers node, and with every
 topic published as CDR bytes.
 

@@ -141,12 +141,13 @@ def _key(stamp) -> int:
 #: GraphNode.input reads it raw, ros/convert.py reads its CDR)
 RAW_TOPICS = (f"{T}/segments", f"{T}/kinematics")
 #: topics the graph's nodes publish as CDR bytes (ros/convert.py: kinematics_cdr and the flat
-#: writers contact_to_cdr, pack_to_cdr, id_to_cdr, tf_message_cdr, wrench_stamped_cdr); their
+#: writers contact_to_cdr, pack_to_cdr, id_to_cdr, tf_message_cdr, wrench_stamped_cdr,
+#: marker_array_cdr); their
 #: subscribers other than the recorder take them as rclpy messages
 PUB_RAW_TOPICS = RAW_TOPICS + (f"{T}/gait_phase", f"{T}/pack/state", f"{T}/pack/wrench",
                                f"{T}/pack/straps", f"{T}/ground/right", f"{T}/ground/left",
-                               f"{T}/joint_loads", "/tf", f"{T}/ground/right/wrench",
-                               f"{T}/ground/left/wrench")
+                               f"{T}/joint_loads", "/tf", f"{T}/markers",
+                               f"{T}/ground/right/wrench", f"{T}/ground/left/wrench")
 
 
 def _cdr_key(b: bytes) -> int:

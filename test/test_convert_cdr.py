@@ -135,12 +135,15 @@ def _same_fields(a, b, where=""):
 
 def _is_rclpys(ours: bytes, theirs) -> None:
     """``ours`` is what rclpy serialises ``theirs`` to: the same length, and rclpy reads from
-    it every field of ``theirs`` bit for bit. (Not a byte comparison: rclpy's serialiser
+    it every field it reads from its own serialisation of ``theirs``, bit for bit. (Not a byte comparison: rclpy's serialiser
     leaves the alignment padding unset, so its bytes there are whatever the buffer held;
     ours are zeros.)"""
     from rclpy.serialization import deserialize_message, serialize_message
-    assert len(ours) == len(serialize_message(theirs)), type(theirs).__name__
-    _same_fields(deserialize_message(ours, type(theirs)), theirs, type(theirs).__name__)
+    ref = serialize_message(theirs)
+    assert len(ours) == len(ref), type(theirs).__name__
+    # against what rclpy reads back from its own bytes (float32 fields are rounded there)
+    _same_fields(deserialize_message(ours, type(theirs)),
+                 deserialize_message(ref, type(theirs)), type(theirs).__name__)
 
 
 @pytest.mark.parametrize("i", [0, 1, 40, 100, -1])
@@ -223,3 +226,31 @@ def test_tf_message_and_wrench_writers_are_rclpys():
     w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = 12.5, -0.0, 700.25
     _is_rclpys(C.wrench_stamped_cdr(sec, nsec, "loadcarriage/cop_right", (12.5, -0.0, 700.25),
                                     (0.0, 0.0, 0.0)), w)
+
+
+def test_marker_array_writer_is_rclpys():
+    """The TF node's MarkerArray (LINE_LIST with points, CUBE with a pose, ARROWs, a DELETE
+    without points) written from the Markers' fields: what rclpy serialises; a Marker with
+    per-point colors is left to rclpy (None)."""
+    from geometry_msgs.msg import Point
+    from std_msgs.msg import ColorRGBA
+    from visualization_msgs.msg import Marker, MarkerArray
+    from loadcarriage_ros.ros import convert as C
+    ms = []
+    for j, (mtype, action, npts) in enumerate(((Marker.LINE_LIST, 0, 26), (Marker.CUBE, 0, 0),
+                                               (Marker.ARROW, 0, 2), (Marker.ARROW, 2, 0))):
+        m = Marker()
+        m.header.frame_id, m.ns, m.id, m.type, m.action = "lab", f"lc/ns{'x' * j}", j, mtype, \
+            action
+        m.header.stamp.sec, m.header.stamp.nanosec = 1_700_000_000, 999
+        m.pose.position.x, m.pose.position.z = 0.25 * j, float("nan") if j == 1 else 1.0
+        m.pose.orientation.y, m.pose.orientation.w = 0.6, 0.8
+        m.scale.x, m.scale.y, m.scale.z = 0.02, 0.04, 0.06
+        m.color.r, m.color.g, m.color.b, m.color.a = 0.1, 0.8, 0.2, 0.7
+        m.lifetime.sec, m.frame_locked = 2, j == 2
+        m.points = [Point(x=0.1 * i, y=0.0, z=-float(i)) for i in range(npts)]
+        ms.append(m)
+    for n in (0, 1, 4):
+        _is_rclpys(C.marker_array_cdr(ms[:n]), MarkerArray(markers=ms[:n]))
+    ms[2].colors = [ColorRGBA(r=1.0), ColorRGBA(g=1.0)]
+    assert C.marker_array_cdr(ms) is None

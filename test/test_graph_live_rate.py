@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import os
 import struct
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -142,29 +140,11 @@ def test_live_graph_decimates_a_stream_above_max_rate_and_counts_it(tmp_path, ro
     (frame numbers consecutive at 30 Hz, stamps 1/30 s apart), the others counted as
     decimated; every processed frame gets its joint loads; the summary says so."""
     from loadcarriage_ros.io.bag import read_segment_bag
-    from loadcarriage_ros.io.mocap import config_for_bag
-    from loadcarriage_ros.io.recording import read_recording
-    from loadcarriage_ros.ros.graph import GraphSpec, run_in_process
     from loadcarriage_ros.ros.summary import summarize
+    from test_live import _live_run          # the driver simulator + live graph of test_live
     frames = read_segment_bag(BAG)
-    domain = int(os.environ.get("ROS_DOMAIN_ID", "71"))
-    live = tmp_path / "live.yaml"
-    live.write_text(yaml.safe_dump(config_for_bag(frames, rate_hz=60.0, body_mass=72.6,
-                                                  idle_end_s=1.5, kind="mocap4r2")))
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
-    sim = subprocess.Popen([sys.executable, "-m", "loadcarriage_ros.cli", "mocap-sim", "--bag",
-                            str(BAG), "--config", str(live), "--driver", "mocap4r2", "--speed",
-                            "1", "--start-delay", "4"], env=env, stdout=subprocess.PIPE,
-                           stderr=subprocess.PIPE, text=True)
-    try:
-        spec = GraphSpec(output=str(tmp_path / "out"), live=str(live), pack_mass=10.0,
-                         domain_id=domain, max_rate_hz=30.0, tf=False)
-        res = run_in_process(spec, timeout=120)
-        _out, err = sim.communicate(timeout=60)
-    finally:
-        if sim.poll() is None:
-            sim.kill()
-    assert sim.returncode == 0, err
+    res, rec, _batch, _out = _live_run(tmp_path, frames, driver="mocap4r2", kind="mocap4r2",
+                                       spec_kw={"max_rate_hz": 30.0, "tf": False})
     src = res["nodes"]["source"]
     assert res["info"]["decimate"] == 2 and res["info"]["rate_hz"] == 30.0
     received = src["received"][f"{T}/rigid_bodies"] if f"{T}/rigid_bodies" in src["received"] \
@@ -174,7 +154,6 @@ def test_live_graph_decimates_a_stream_above_max_rate_and_counts_it(tmp_path, ro
     assert src["decimated_frames"] >= received // 2 - 1
     assert src["decimated_frames"] + published + src["shed_frames"] <= received
     assert abs(published - received / 2) <= 3 + src["shed_frames"]
-    rec = read_recording(tmp_path / "out" / "recording")
     seg_t, seg_k = rec.times(f"{T}/segments"), rec.frames(f"{T}/segments")
     assert len(seg_t) == published
     if src["shed_frames"] == 0:
@@ -231,3 +210,21 @@ def test_rigid_bodies_read_from_the_cdr_bytes_equal_rclpys(ros):
                   rb.pose.orientation.x, rb.pose.orientation.y, rb.pose.orientation.z,
                   rb.pose.orientation.w)) for rb in bodies_of(back)]
         assert bodies == want, trial
+
+
+def test_a_truncated_array_is_an_error_the_source_counts(ros):
+    """Bytes cut short raise one of the errors the live source's raw callback counts as
+    ``unreadable_messages`` (rejected), never a wrong pose."""
+    from rclpy.serialization import serialize_message
+    from loadcarriage_ros.io.mocap4r2 import make_body, rigid_bodies_type, set_bodies
+    from loadcarriage_ros.ros.mocap_node import rigid_bodies_cdr_reader
+    Arr = rigid_bodies_type()
+    read = rigid_bodies_cdr_reader(Arr)
+    m = Arr()
+    m.header.frame_id, m.frame_number = "map", 3
+    set_bodies(m, [make_body("pelvis"), make_body("trunk")])
+    data = serialize_message(m)
+    assert [b[0] for b in read(data)[2]] == ["pelvis", "trunk"]
+    for cut in (10, 20, len(data) // 2, len(data) - 9):
+        with pytest.raises((struct.error, IndexError, UnicodeDecodeError)):
+            read(data[:cut])

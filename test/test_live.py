@@ -62,7 +62,7 @@ def test_live_config_refuses_bad_entries(frames):
 
 
 def _live_run(tmp_path, frames, *, driver="vrpn", kind="pose_stamped", faults=None,
-              name="out", sim_args=()):
+              name="out", sim_args=(), spec_kw=None):
     """A driver simulator in a separate process publishes the bag in real time; the live graph
     (this process, real DDS) assembles it. Returns (graph result, recording, batch, doc, sim out)."""
     from loadcarriage_ros.core.pipeline import run_batch
@@ -82,7 +82,7 @@ def _live_run(tmp_path, frames, *, driver="vrpn", kind="pose_stamped", faults=No
                            text=True)
     try:
         spec = GraphSpec(output=str(tmp_path / name), live=str(live), pack_mass=10.0,
-                         domain_id=domain)
+                         domain_id=domain, **dict(spec_kw or {}))
         res = run_in_process(spec, timeout=120)
         out, err = sim.communicate(timeout=60)
     finally:

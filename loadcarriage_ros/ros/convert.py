@@ -492,7 +492,7 @@ def cycle_to_msg(cycle, index: int, joint_names):
 # message with one struct.pack per run of numbers between constant strings, instead of
 # constructing an rclpy message, setting ~12 properties and letting rclpy convert it
 # (test/test_convert_cdr.py checks every writer bit for bit against rclpy's serialize_message).
-_SIZE = {"I": 4, "i": 4, "d": 8, "?": 1, "b": 1, "B": 1}
+_SIZE = {"I": 4, "i": 4, "d": 8, "f": 4, "?": 1, "b": 1, "B": 1}
 
 
 class CdrLayout:
@@ -698,3 +698,49 @@ def tf_message_cdr(sec: int, nsec: int, transforms) -> bytes:
     for _p, _c, *v in transforms:
         values += (sec, nsec, *v)
     return _layout(("TFMessage", frames), items).pack(values)
+
+
+def _marker_items(k):
+    """CdrLayout items of one visualization_msgs/Marker (Jazzy) from its constant part ``k``
+    (frame_id, ns, number of points, texture_resource, texture frame_id and format, text,
+    mesh_resource, mesh filename); colors, uv_coordinates and the texture and mesh data
+    empty."""
+    frame_id, ns, npts, tex_res, tex_fid, tex_fmt, text, mesh_res, mesh_fn = k
+    out = ["stamp", ("str", frame_id), ("str", ns), "i", "i", "i"] + ["d"] * 10 + ["f"] * 4 + [
+        "i", "I", "?", ("count", npts)] + ["d"] * (3 * npts) + [
+        ("count", 0), ("str", tex_res), "stamp", ("str", tex_fid), ("str", tex_fmt),
+        ("count", 0), ("count", 0), ("str", text), ("str", mesh_res), ("str", mesh_fn),
+        ("count", 0), "?"]
+    return out
+
+
+def marker_array_cdr(markers) -> bytes | None:
+    """A visualization_msgs/MarkerArray of filled Marker messages as CDR bytes, read from
+    their fields (the TF node re-fills kept Markers each frame); None when a marker uses
+    what this writer leaves out (per-point colors, uv coordinates, texture or mesh data), so
+    the caller publishes the message instead."""
+    keys, values = [], []
+    for m in markers:
+        if m.colors or m.uv_coordinates or m.texture.data or m.mesh_file.data:
+            return None
+        tex = m.texture
+        pts = m.points
+        keys.append((m.header.frame_id, m.ns, len(pts), m.texture_resource, tex.header.frame_id,
+                     tex.format, m.text, m.mesh_resource, m.mesh_file.filename))
+        st, p, o, sc, c, lt = (m.header.stamp, m.pose.position, m.pose.orientation, m.scale,
+                               m.color, m.lifetime)
+        values += (st.sec, st.nanosec, m.id, m.type, m.action, p.x, p.y, p.z, o.x, o.y, o.z,
+                   o.w, sc.x, sc.y, sc.z, c.r, c.g, c.b, c.a, lt.sec, lt.nanosec,
+                   m.frame_locked)
+        for q in pts:
+            values += (q.x, q.y, q.z)
+        values += (tex.header.stamp.sec, tex.header.stamp.nanosec,
+                   m.mesh_use_embedded_materials)
+    key = tuple(keys)
+
+    def items():
+        out = [("count", len(key))]
+        for k in key:
+            out += _marker_items(k)
+        return out
+    return _layout(("MarkerArray", key), items).pack(values)

@@ -339,14 +339,19 @@ class MocapSource(GraphNode):
             self.notes["read_from_cdr"] = True
 
         def raw_cb(data: bytes):
-            fn = reader(data)
-            if fn % self.decimate:
-                self._decimated(None)
-                return
-            if read_bodies is not None:
-                self._on_array_cdr(data, fn // self.decimate)
-            else:
-                handler(deserialize_message(data, msg_type), fn // self.decimate)
+            try:
+                fn = reader(data)
+                if fn % self.decimate:
+                    self._decimated(None)
+                    return
+                if read_bodies is not None:
+                    self._on_array_cdr(data, fn // self.decimate)
+                else:
+                    handler(deserialize_message(data, msg_type), fn // self.decimate)
+            except (struct.error, IndexError, UnicodeDecodeError) as exc:
+                # bytes that are not this layout (a truncated or foreign message): counted
+                self.notes["unreadable_messages"] = self.notes.get("unreadable_messages", 0) + 1
+                self.reject(f"{self.cfg.topic}: unreadable message", exc)
         self.create_subscription(msg_type, self.cfg.topic, raw_cb, qos, raw=True)
 
     def _decimated(self, msg) -> None:

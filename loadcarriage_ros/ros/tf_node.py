@@ -153,7 +153,7 @@ class TfNode(GraphNode):
     # /tf and the foot wrenches are written as CDR bytes (convert.tf_message_cdr,
     # wrench_stamped_cdr; test_convert_cdr checks them against rclpy). The markers are built
     # from objects kept between frames (one Marker per (ns, id) and action, the points of the
-    # stick figure):
+    # stick figure) and written as bytes from their fields (convert.marker_array_cdr):
     # rclpy serialises a message when it is published, so re-filling the same objects gives the
     # same bytes as building new ones, without constructing ~60 message objects a frame (the
     # constructors were most of this node's time, docs/benchmarks.md).
@@ -229,9 +229,11 @@ class TfNode(GraphNode):
             self.send(self.pub_wrench[foot], self._foot_wrench(g, foot))
         self.pub_tf.publish(convert.tf_message_cdr(stamp.sec, stamp.nanosec, tfs))
         self.tf_messages += 1
-        msg = self._marker_array()
-        msg.markers = markers
-        self.send(self.pub_markers, msg)
+        data = convert.marker_array_cdr(markers)      # None: a field the writer leaves out
+        if data is None:
+            data = self._marker_array()
+            data.markers = markers
+        self.send(self.pub_markers, data)
 
     def _marker_array(self):
         """The MarkerArray re-filled every frame."""
