@@ -92,3 +92,165 @@ def test_truncated_bytes_are_refused_not_read_as_a_frame(data):
     b = serialize_message(C.frame_to_msg(frames, 3, 3))
     with pytest.raises(Exception):
         C.kinematics_from_cdr(b[:len(b) // 2])          # rclpy's reader refuses it
+
+
+# ----------------------------------------------------------------------------- flat messages
+@pytest.fixture(scope="module")
+def results():
+    """Per-frame FrameResults of the streaming chain on the bundled trial (pack carried)."""
+    from loadcarriage_ros.core.pack import PackModel  # noqa: F401
+    from loadcarriage_ros.core.pipeline import StreamingPipeline, load_config
+    from loadcarriage_ros.io.bag import read_segment_bag
+    frames = read_segment_bag(BAG)
+    cfg = load_config(body_mass=72.6)
+    cfg = cfg.with_pack(cfg.pack.with_mass(10.0))
+    sp = StreamingPipeline(cfg, frames.names, frames.rate, frames.floor_y)
+    out = []
+    for k in range(len(frames)):
+        out += sp.step(frames.t[k], frames.proximal[k], frames.distal[k])
+    out += sp.flush()
+    return out
+
+
+def _same_fields(a, b, where=""):
+    """Every field of two rclpy messages equal, floats bit for bit (NaN included)."""
+    import array
+    import struct
+    fields = a.get_fields_and_field_types() if hasattr(a, "get_fields_and_field_types") else None
+    if fields is None:
+        if isinstance(a, float):
+            assert struct.pack("<d", a) == struct.pack("<d", b), where
+        elif isinstance(a, (list, tuple)) and a and hasattr(a[0], "get_fields_and_field_types"):
+            assert len(a) == len(b), where
+            for i, (x, y) in enumerate(zip(a, b)):
+                _same_fields(x, y, f"{where}[{i}]")
+        elif isinstance(a, (array.array, np.ndarray)):
+            assert np.asarray(a, float).tobytes() == np.asarray(b, float).tobytes(), where
+        else:
+            assert a == b, where
+        return
+    for f in fields:
+        _same_fields(getattr(a, f), getattr(b, f), f"{where}.{f}")
+
+
+def _is_rclpys(ours: bytes, theirs) -> None:
+    """``ours`` is what rclpy serialises ``theirs`` to: the same length, and rclpy reads from
+    it every field it reads from its own serialisation of ``theirs``, bit for bit. (Not a byte comparison: rclpy's serialiser
+    leaves the alignment padding unset, so its bytes there are whatever the buffer held;
+    ours are zeros.)"""
+    from rclpy.serialization import deserialize_message, serialize_message
+    ref = serialize_message(theirs)
+    assert len(ours) == len(ref), type(theirs).__name__
+    # against what rclpy reads back from its own bytes (float32 fields are rounded there)
+    _same_fields(deserialize_message(ours, type(theirs)),
+                 deserialize_message(ref, type(theirs)), type(theirs).__name__)
+
+
+@pytest.mark.parametrize("i", [0, 1, 40, 100, -1])
+def test_flat_writers_are_rclpys_bytes(results, i):
+    """GaitPhase, PackState, WrenchStamped, StrapForces, GroundReaction, JointLoads: our CDR is
+    rclpy's serialize_message of the message the *_to_msgs functions build."""
+    from loadcarriage_ros.ros import convert as C
+    r = results[i]
+    k = 1000 + (i % 7)
+    _is_rclpys(C.contact_to_cdr(r.t, r.contact, k), C.contact_to_msg(r.t, r.contact, k))
+    msgs = C.pack_to_msgs(r.pack, r.straps, k)
+    msgs[1].header.frame_id = "subject/trunk_com"
+    for ours, theirs in zip(C.pack_to_cdr(r.pack, r.straps, k, "subject/trunk_com"), msgs):
+        _is_rclpys(ours, theirs)
+    for ours, theirs in zip(C.id_to_cdr(r.id, r.t, k, r.contact),
+                            C.id_to_msgs(r.id, r.t, k, r.contact)):
+        _is_rclpys(ours, theirs)
+
+
+def test_flat_writers_with_nan_and_odd_strings():
+    """NaN (ds_progress outside double support, a missing pack COM), a negative int8, frame
+    ids of every length mod 8 (the padding after them): still rclpy's bytes."""
+    from types import SimpleNamespace as NS
+    from loadcarriage_ros.core.types import ContactState
+    from loadcarriage_ros.ros import convert as C
+    c = ContactState(stance=np.array([[True, False]]), ds_progress=np.array([np.nan]),
+                     leading=np.array([-1]), ds_duration=np.array([np.nan]))
+    for fid in ("", "a", "ab", "abc", "abcd", "abcde", "abcdef", "abcdefg", "abcdefgh"):
+        m = C.contact_to_msg(12.25, c, 3)
+        m.header.frame_id = fid
+        _is_rclpys(C.contact_to_cdr(12.25, c, 3, frame_id=fid), m)
+    sample = NS(t=1.5, u=0.01, ud=-0.2, udd=3.0, u_rel=0.002, sag=0.008, position=0.1,
+                flags=3, F_xp=1.0, F_yp=-98.0, M_zp=2.5, com=None,
+                wrench=NS(force=np.array([[1.0, -98.0]]), moment=np.array([2.5])))
+    straps = NS(normal=np.array([[10.0, 20.0]]), tangential=np.array([[-30.0, 40.0]]))
+    for fid in ("x", "sagittal_long"):
+        msgs = C.pack_to_msgs(sample, straps, 9)
+        for m in (msgs[0], msgs[2]):
+            m.header.frame_id = fid
+        msgs[1].header.frame_id = fid + "/w"
+        ours = C.pack_to_cdr(sample, straps, 9, fid + "/w", frame_id=fid)
+        for a, b in zip(ours, msgs):
+            _is_rclpys(a, b)
+
+
+def test_cdr_layout_refuses_a_wrong_number_of_values():
+    from loadcarriage_ros.ros.convert import CdrLayout
+    lay = CdrLayout(("stamp", ("str", "f"), "I", "d"))
+    assert len(lay.pack((1, 2, 3, 4.0))) > 0
+    with pytest.raises(ValueError, match="values"):
+        lay.pack((1, 2, 3))
+    with pytest.raises(ValueError, match="unknown item"):
+        CdrLayout(("stamp", "q"))
+
+
+def test_tf_message_and_wrench_writers_are_rclpys():
+    """/tf (TFMessage of TransformStamped) and the foot wrenches as the TF node writes them."""
+    from geometry_msgs.msg import TransformStamped, WrenchStamped
+    from tf2_msgs.msg import TFMessage
+    from loadcarriage_ros.ros import convert as C
+    rng = np.random.default_rng(11)
+    sec, nsec = 1_700_000_123, 456_789
+    for n in (0, 1, 5, 16):
+        rows = [("lab" if j % 3 else "world_long", f"loadcarriage/seg{j}" + "x" * (j % 5),
+                 *map(float, rng.normal(size=7))) for j in range(n)]
+        if n:
+            rows[0] = rows[0][:2] + (float("nan"),) + rows[0][3:]
+        msg = TFMessage()
+        for parent, child, *v in rows:
+            t = TransformStamped()
+            t.header.stamp.sec, t.header.stamp.nanosec = sec, nsec
+            t.header.frame_id, t.child_frame_id = parent, child
+            tr, r = t.transform.translation, t.transform.rotation
+            tr.x, tr.y, tr.z, r.x, r.y, r.z, r.w = v
+            msg.transforms.append(t)
+        _is_rclpys(C.tf_message_cdr(sec, nsec, rows), msg)
+    w = WrenchStamped()
+    w.header.stamp.sec, w.header.stamp.nanosec = sec, nsec
+    w.header.frame_id = "loadcarriage/cop_right"
+    w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = 12.5, -0.0, 700.25
+    _is_rclpys(C.wrench_stamped_cdr(sec, nsec, "loadcarriage/cop_right", (12.5, -0.0, 700.25),
+                                    (0.0, 0.0, 0.0)), w)
+
+
+def test_marker_array_writer_is_rclpys():
+    """The TF node's MarkerArray (LINE_LIST with points, CUBE with a pose, ARROWs, a DELETE
+    without points) written from the Markers' fields: what rclpy serialises; a Marker with
+    per-point colors is left to rclpy (None)."""
+    from geometry_msgs.msg import Point
+    from std_msgs.msg import ColorRGBA
+    from visualization_msgs.msg import Marker, MarkerArray
+    from loadcarriage_ros.ros import convert as C
+    ms = []
+    for j, (mtype, action, npts) in enumerate(((Marker.LINE_LIST, 0, 26), (Marker.CUBE, 0, 0),
+                                               (Marker.ARROW, 0, 2), (Marker.ARROW, 2, 0))):
+        m = Marker()
+        m.header.frame_id, m.ns, m.id, m.type, m.action = "lab", f"lc/ns{'x' * j}", j, mtype, \
+            action
+        m.header.stamp.sec, m.header.stamp.nanosec = 1_700_000_000, 999
+        m.pose.position.x, m.pose.position.z = 0.25 * j, float("nan") if j == 1 else 1.0
+        m.pose.orientation.y, m.pose.orientation.w = 0.6, 0.8
+        m.scale.x, m.scale.y, m.scale.z = 0.02, 0.04, 0.06
+        m.color.r, m.color.g, m.color.b, m.color.a = 0.1, 0.8, 0.2, 0.7
+        m.lifetime.sec, m.frame_locked = 2, j == 2
+        m.points = [Point(x=0.1 * i, y=0.0, z=-float(i)) for i in range(npts)]
+        ms.append(m)
+    for n in (0, 1, 4):
+        _is_rclpys(C.marker_array_cdr(ms[:n]), MarkerArray(markers=ms[:n]))
+    ms[2].colors = [ColorRGBA(r=1.0), ColorRGBA(g=1.0)]
+    assert C.marker_array_cdr(ms) is None
