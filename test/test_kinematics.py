@@ -450,10 +450,17 @@ def test_batch_fixed_lag_is_bit_identical_to_stepping(L, estimator, factor, monk
     angles unwrapped over several full turns included; L = 400 > the trial takes the stepping
     path (nothing for the map to do). With ``end_pad_factor = 2`` the same: the map is built
     for the 2P-sample reflection and both sides take it (the stream's one-call LagMap step and
-    the batch's sliding windows, counted). The Kalman (the default estimator) steps its own
-    class in the batch: equal to the stream too, its compiled one-call step counted."""
-    used = {"stream": 0, "batch": 0}
+    the batch's sliding windows, counted). The Kalman (the default estimator): the stream's
+    compiled one-call step, and the batch's one compiled loop of the same per-frame kernel
+    (``KalmanRun.emit_rows``) over all but its first and last frames, both counted."""
+    from loadcarriage_ros.core import estimators as E
+    used = {"stream": 0, "batch": 0, "rows": 0}
     step_fast, batch_fast = K.FixedLagKinematics._lag_step_fast, K._fixed_lag_batch
+    emit_rows = E.KalmanRun.emit_rows
+
+    def count_rows(self, X, *a):
+        used["rows"] += X.shape[0]
+        return emit_rows(self, X, *a)
 
     def count_step(self, *a):
         used["stream"] += 1
@@ -465,6 +472,7 @@ def test_batch_fixed_lag_is_bit_identical_to_stepping(L, estimator, factor, monk
         return out
     monkeypatch.setattr(K.FixedLagKinematics, "_lag_step_fast", count_step)
     monkeypatch.setattr(K, "_fixed_lag_batch", count_batch)
+    monkeypatch.setattr(E.KalmanRun, "emit_rows", count_rows)
     ep = {"end_pad_factor": factor}
     fr = _frames(rate=120.0, n=360, noise=1e-3)
     t = fr.t
@@ -484,7 +492,9 @@ def test_batch_fixed_lag_is_bit_identical_to_stepping(L, estimator, factor, monk
     assert rep.stats == kin.stats
     if 0 < L < 400 and estimator == "butterworth":    # both sides ran the map for most frames
         assert used["batch"] == 1 and used["stream"] > len(t) - 2 * factor * 39 - L, used
-    elif 0 < L < 400:           # the Kalman's one-call step, here in the stream and the batch
-        assert used["batch"] == 0 and used["stream"] > 2 * (len(t) - L - 5), used
+    elif 0 < L < 400:           # the stream's one-call step, the batch's loop of its kernel
+        n_fast = len(t) - L - 5
+        assert used["batch"] == 1 and used["rows"] > n_fast, used
+        assert n_fast < used["stream"] <= len(t) - L, used       # the batch steps one frame
     d = np.diff(batch.angle[batch.valid, 2])
     assert np.abs(d).max() < 0.5 and batch.angle[batch.valid, 2].max() > 4 * np.pi

@@ -296,6 +296,8 @@ def kalman_model(rate_hz: float, cutoff_hz: float, order: int, noise_m: float) -
     run.derivatives(1, 2)
     run.last_raw, run.turns = np.zeros(1), np.zeros(1)
     run.step_emit(x, 1, f2, None, np.empty(13))
+    _kalman_emit_rows(x[None], model.F, model.K, run.xf, run.xp, run.n, model.G, model.steady,
+                      1, f2, run.last_raw, run.turns, np.empty((1, 13)))
     return model
 
 
@@ -354,6 +356,14 @@ class KalmanRun:
         _kalman_emit(z, m.F, k, self.xf, self.xp, self.n, m.G, m.steady, lag, f2, self.last_raw,
                      self.turns, out)
         self.n += 1
+
+    def emit_rows(self, X: np.ndarray, lag: int, f2: np.ndarray, out: np.ndarray) -> None:
+        """``step_emit`` of each row of X (R, C) in turn, in one compiled loop
+        (:func:`_kalman_emit_rows`), rows of out (R, 13 S); the batch fixed lag's path."""
+        m = self.model
+        _kalman_emit_rows(X, m.F, m.K, self.xf, self.xp, self.n, m.G, m.steady, lag, f2,
+                          self.last_raw, self.turns, out)
+        self.n += X.shape[0]
 
     def derivatives(self, j0: int, j1: int):
         m = self.model
@@ -434,6 +444,18 @@ def _kalman_emit(z, F, k, xf, xp, i, G, steady, lag, f2, last_raw, turns, out):
     _kalman_smooth(xf, xp, i, i - lag, i - lag, G, steady, pva)
     _pva_row(pva[0, 0], pva[0, 1], pva[0, 2], f2, out)
     _unwrap_row(out, last_raw, turns)
+
+
+@kernel
+def _kalman_emit_rows(X, F, K, xf, xp, i0, G, steady, lag, f2, last_raw, turns, out):
+    """:func:`_kalman_emit` of run samples i0 .. i0 + R - 1 (X (R, C), one measured frame a
+    row; filter gain ``K[min(i, steady)]`` as ``KalmanModel.gains``) into out (R, 13 S): the
+    batch fixed lag's loop over the frames the stream takes its one-call step for, the same
+    kernel per frame, so the same numbers to the bit."""
+    for r in range(X.shape[0]):
+        i = i0 + r
+        _kalman_emit(X[r], F, K[min(i, steady)], xf, xp, i, G, steady, lag, f2, last_raw,
+                     turns, out[r])
 
 
 # ----------------------------------------------------------------------------- long end pad

@@ -1150,18 +1150,27 @@ class FixedLagKinematics:
                             f"FixedLagKinematics.step(t={t:.6g})")
         x = np.concatenate((prox.reshape(-1), dist.reshape(-1)))
         run = self._run
-        if (m == 1 and self._quiet and run is not None and run._fast and self.lag > 0
-                and self._next_resolve == self._k + 1 and self._next_emit == self._k + 1 - self.lag
-                and run.fast_ready(self.lag) and math.isfinite(x.sum())):
-            rec = self._frames.get(self._next_emit)
-            if rec is not None and rec["t"] is not None:
-                return self._lag_step_fast(t, x, run, rec)
+        if m == 1 and math.isfinite(x.sum()) and (rec := self._fast_record()) is not None:
+            return self._lag_step_fast(t, x, run, rec)
         self._t_last = t
         for i in range(m - 1):
             self.stats["dropped_frames"] += 1
             self._arrive(np.full(self.C, np.nan), None)
         self._arrive(x, t)
         return self._emit_due(self._k - self.lag)
+
+    def _fast_record(self):
+        """The record of the frame due at the lag when the next measured frame, arriving one
+        grid step after the newest, takes ``_lag_step_fast`` (no gap open, the run's one-call
+        step ready, nothing pending); None otherwise."""
+        run = self._run
+        if (self._quiet and run is not None and run._fast and self.lag > 0
+                and self._next_resolve == self._k + 1 and self._next_emit == self._k + 1 - self.lag
+                and run.fast_ready(self.lag)):
+            rec = self._frames.get(self._next_emit)
+            if rec is not None and rec["t"] is not None:
+                return rec
+        return None
 
     def _lag_step_fast(self, t: float, x: np.ndarray, run: "_Run", rec_j: dict) -> SegmentStates:
         """``step`` of a measured frame in a long run with nothing pending (the usual frame):
@@ -1532,9 +1541,9 @@ def segment_states(frames: SegmentFrames, com_fraction, cutoff_hz: float = _KP.c
                         f"never seen in {n} frames; drop them from SegmentFrames.names")
     gidx, xg = _frames_to_grid(frames, rate, int(max_gap), time_tol)
     fast = None
-    if lag is not None and estimator == "butterworth":
+    if lag is not None and estimator in ("butterworth", "kalman"):
         fast = _fixed_lag_batch(frames, f, rate, cutoff_hz, order, lag, max_gap, p, min_run,
-                                time_tol, xg, estimator_params)
+                                time_tol, xg, estimator_params, estimator)
     if fast is not None:
         states, gaps, stats = fast
     elif lag is not None:
@@ -1571,9 +1580,10 @@ def segment_states(frames: SegmentFrames, com_fraction, cutoff_hz: float = _KP.c
 
 
 def _fixed_lag_batch(frames, f, rate, cutoff_hz, order, lag, max_gap, padlen, min_run,
-                     time_tol, xg, estimator_params=None):
-    """``FixedLagKinematics`` (Butterworth) over a whole trial without stepping frame by frame,
-    the same numbers to the bit; None when the trial does not qualify (then the caller steps).
+                     time_tol, xg, estimator_params=None, estimator="butterworth"):
+    """``FixedLagKinematics`` (Butterworth, or the Kalman: :func:`_kalman_lag_batch`) over a
+    whole trial without stepping frame by frame, the same numbers to the bit; None when the
+    trial does not qualify (then the caller steps).
 
     Qualifies: every coordinate measured in every frame and no dropped frame (one run over the
     whole trial, newest resolved frame = newest frame). Frames emitted before the stream's
@@ -1590,8 +1600,10 @@ def _fixed_lag_batch(frames, f, rate, cutoff_hz, order, lag, max_gap, padlen, mi
         return None
     kin = FixedLagKinematics(f, rate, cutoff_hz, order, lag_frames=L, max_gap=max_gap,
                              names=frames.names, floor_y=frames.floor_y, padlen=padlen,
-                             min_run=min_run, time_tol=time_tol, estimator="butterworth",
+                             min_run=min_run, time_tol=time_tol, estimator=estimator,
                              estimator_params=estimator_params)
+    if estimator == "kalman":
+        return _kalman_lag_batch(kin, frames, xg)
     P = kin.padlen
     factor = int(kin.estimator_params.get("end_pad_factor", 1))
     lm = LagMap(kin.b, kin.a, P, L, factor * P)
@@ -1644,6 +1656,70 @@ def _fixed_lag_batch(frames, f, rate, cutoff_hz, order, lag, max_gap, padlen, mi
     stats["emitted"] += n - j_fast
     gaps = list(kin.gaps)
     return states, gaps, stats
+
+
+def _kalman_lag_batch(kin: FixedLagKinematics, frames: SegmentFrames, xg: np.ndarray):
+    """The Kalman ``FixedLagKinematics`` kin (new) over a gap-free trial (frames = grid rows
+    xg (n, C)), the stream's numbers to the bit: the frames before its one-call step applies
+    and the last frame through ``kin.step``, the frames between in one compiled loop of the
+    stream's per-frame kernel (``KalmanRun.emit_rows``: ``estimators._kalman_emit`` per frame),
+    the stream's bookkeeping of those frames (``_lag_step_fast``'s) set once after it, then
+    ``flush`` for the last L frames."""
+    n = xg.shape[0]
+    L, S = kin.lag, kin.S
+    t, prox, dist = frames.t, frames.proximal, frames.distal
+    parts = []
+    i = 0
+    while i < n and kin._fast_record() is None:     # the stream's first frames: its own code
+        out = kin.step(t[i], prox[i], dist[i])
+        if out is not None:
+            parts.append(out)
+        i += 1
+    i_f, k = i, n - 2                 # frames i_f .. n-2 through the loop (k: its newest)
+    R = k + 1 - i_f
+    if R >= 1:
+        run = kin._run
+        j0 = i_f - L                  # emitted by the loop: frames j0 .. k - L
+        filled = np.zeros(R, int)
+        for j in range(j0, min(i_f, k - L + 1)):      # records from before the loop
+            rec = kin._frames[j]
+            filled[j - j0] = rec.get("filled", int((rec["status"] == 1).sum()))
+        rows = np.empty((R, 13 * S))
+        run.emit_rows(np.ascontiguousarray(xg[i_f:k + 1]), L, kin._f2, rows)
+        # what _lag_step_fast leaves after frame k
+        stats = kin.stats
+        stats["frames"] += R
+        stats["emitted"] += R
+        stats["filled_coords"] += int(filled.sum())
+        kin._t_last = float(t[k])
+        kin._k = k
+        kin._prev_meas = kin._last_idx == k - 1 if R == 1 else np.ones(kin.C, bool)
+        kin._prev_val = kin._last_val if R == 1 else xg[k - 1].copy()
+        kin._last_val = xg[k].copy()
+        kin._last_idx[:] = k
+        kin._next_resolve = k + 1
+        kin._next_emit = k - L + 1
+        run.last_angle = rows[-1, 10 * S:11 * S]
+        cut = min(min(kin._next_emit, kin._next_resolve) - 2, k - kin.max_gap - 3)
+        for j in range(max(i_f, cut), k + 1):
+            kin._frames[j] = {"t": float(t[j]), "x": xg[j].copy(),
+                              "status": np.zeros(kin.C, np.int8), "clean": True, "filled": 0,
+                              "valid_in": True, "run": run}
+        kin._forget_records()
+        v5 = rows[:, :10 * S].reshape(R, 5, S, 2)
+        v3 = rows[:, 10 * S:].reshape(R, 3, S)
+        parts.append(SegmentStates(np.array(t[j0:k - L + 1], float), kin.names, v5[:, 0],
+                                   v5[:, 1], v5[:, 2], v5[:, 3], v5[:, 4], v3[:, 0], v3[:, 1],
+                                   v3[:, 2], np.ones(R, bool), filled, kin.floor_y))
+        i = k + 1
+    for i in range(i, n):
+        out = kin.step(t[i], prox[i], dist[i])
+        if out is not None:
+            parts.append(out)
+    out = kin.flush()
+    if out is not None:
+        parts.append(out)
+    return _concat(parts, frames), list(kin.gaps), dict(kin.stats)
 
 
 def _edge_mask(valid: np.ndarray, width: int) -> np.ndarray:
