@@ -162,3 +162,33 @@ def test_cycle_pairs_equal_consecutive_bounds():
     np.testing.assert_array_equal(pairs.total, seq.total)
     with pytest.raises(DataError, match="end > start"):
         mee_per_cycle(t, P, [(b[1], b[0])])
+
+
+def test_batch_cumulative_integrals_equal_the_array_formula():
+    """``mee_per_cycle``'s cumulative integrals come from one compiled loop of the streaming
+    sample kernel (``energetics._mee_rows``): equal, to the last bit, to the array form of the
+    same trapezoid (|P|, max(P, 0), min(P, 0) with NaN -> 0; increments 0.5 (g0 + g1) dt, 0 on
+    an interval touching a NaN; cumulative sums) on uneven samples with NaNs."""
+    from loadcarriage_ros.core.energetics import _mee_rows
+    rng = np.random.default_rng(11)
+    N, J = 700, 4
+    t = np.cumsum(0.008 + 0.002 * rng.random(N))
+    P = 40 * rng.standard_normal((N, J))
+    P[rng.random((N, J)) < 0.02] = np.nan
+    P[5, 2] = np.inf
+    bad = ~np.isfinite(P)
+    q = np.where(bad, 0.0, P)
+    g = np.stack([np.abs(q), np.maximum(q, 0.0), np.minimum(q, 0.0)], axis=-1)
+    bad_i = bad[:-1] | bad[1:]
+    inc = np.where(bad_i[..., None], 0.0, 0.5 * (g[:-1] + g[1:]) * (t[1:] - t[:-1])[:, None, None])
+    C_ref = np.concatenate([np.zeros((1, J, 3)), np.cumsum(inc, axis=0)])
+    K_ref = np.concatenate([np.zeros((1, J), np.int64), np.cumsum(bad_i, axis=0)])
+    G, B = np.empty((N, J, 3)), np.empty((N, J), np.bool_)
+    C, K = np.full((N, J, 3), -7.0), np.full((N, J), -7, np.int64)
+    _mee_rows(t, P, G.reshape(N, 3 * J), B, C.reshape(N, 3 * J), K)
+    assert np.array_equal(G, g) and np.array_equal(B, bad)
+    assert np.array_equal(C, C_ref) and np.array_equal(K, K_ref)
+    res = mee_per_cycle(t, P, t[[3, 150, 333, 600]] + 0.001)
+    assert len(res) == 3 and np.isnan(res.mee).all() and (res.nan_intervals > 0).all()
+    res = mee_per_cycle(t, P, t[[3, 150, 333, 600]] + 0.001, nan="skip")
+    assert len(res) == 3 and np.isfinite(res.mee).all() and res.skipped == int(bad.any(1).sum())

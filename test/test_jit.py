@@ -333,3 +333,51 @@ def test_streaming_kernels_compiled_at_construction(estimator, params):
         acc.put(t[k], np.sin(np.arange(3) + k / 9.0))
     kin.flush()
     assert [len(f.signatures) for f in kernels] == before
+
+
+def test_kalman_emit_rows_batch_kernel_compiled_equals_python():
+    """``estimators._kalman_emit_rows`` (the batch fixed lag's loop of the stream's per-frame
+    Kalman kernel) compiled vs its plain-Python source on the same run: ring buffers, angle
+    state and every emitted row agree to 1e-12 of their scale (libm atan2 rounding)."""
+    _needs_numba()
+    from loadcarriage_ros.core import estimators as E
+    model = E.kalman_model(120.0, 6.0, 4, 0.0015)
+    rng = np.random.default_rng(3)
+    t = np.arange(200) / 120.0
+    X = np.c_[np.sin(t), np.cos(2 * t), 0.3 * t, 1.0 + np.sin(3 * t) ** 2]
+    X = np.ascontiguousarray(X + 1e-3 * rng.standard_normal(X.shape))
+    f2 = np.array([0.4, 0.4])
+    got = []
+    for fn in (E._kalman_emit_rows, E._kalman_emit_rows.py_func):
+        run = E.KalmanRun(0, model, 40)
+        for x in X[:20]:
+            run.append(x)
+        run.last_raw, run.turns = np.zeros(1), np.zeros(1)
+        out = np.full((len(X) - 20, 13), -7.0)
+        fn(X[20:], model.F, model.K, run.xf, run.xp, 20, model.G, model.steady, 12, f2,
+           run.last_raw, run.turns, out)
+        got.append((out, run.xf, run.xp, run.last_raw, run.turns))
+    assert not np.any(got[0][0] == -7.0)
+    for a, b in zip(*got):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * max(1.0, float(np.abs(b).max())))
+
+
+def test_mee_rows_batch_kernel_compiled_equals_python():
+    """``energetics._mee_rows`` (the batch MEE's loop of the streaming sample kernel) compiled
+    vs its plain-Python source: the same transformed samples, flags, integrals and counts
+    (sums and products only: to the last bit)."""
+    _needs_numba()
+    from loadcarriage_ros.core.energetics import _mee_rows
+    rng = np.random.default_rng(5)
+    N, J = 300, 3
+    t = np.cumsum(0.008 + 0.002 * rng.random(N))
+    P = 30 * rng.standard_normal((N, J))
+    P[rng.random((N, J)) < 0.03] = np.nan
+    outs = []
+    for fn in (_mee_rows, _mee_rows.py_func):
+        o = (np.empty((N, 3 * J)), np.empty((N, J), np.bool_), np.empty((N, 3 * J)),
+             np.empty((N, J), np.int64))
+        fn(t, P, *o)
+        outs.append(o)
+    for a, b in zip(*outs):
+        assert np.array_equal(a, b)

@@ -35,9 +35,9 @@ from .errors import ConfigError, DataError
 @kernel
 def _mee_sample(p, dt, g0, b0, c0, k0, has_prev, g, bad, C, K):
     """One power sample p (J,) of the streaming MEE: g (3 J) = |P|, max(P, 0), min(P, 0) per
-    joint with NaN -> 0 and bad (J,) its NaN flags (``_transform``); with a previous sample
+    joint with NaN -> 0 and bad (J,) its NaN flags; with a previous sample
     (g0, b0, its cumulative integrals c0 (3 J) and NaN counts k0 (J,)) dt seconds before, the
-    trapezoid increments ``0.5 (g0 + g) dt`` (``_increment``; 0 on an interval touching a NaN)
+    trapezoid increments ``0.5 (g0 + g) dt`` (0 on an interval touching a NaN)
     added to c0 into C, and k0 + the NaN interval flags into K; without one C = 0, K = 0."""
     J = p.shape[0]
     for j in range(J):
@@ -104,15 +104,16 @@ class MeeResult:
                         self.negative[i], float(self.total[i]), self.nan_intervals[i])
 
 
-def _transform(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(..., J) power -> (..., J, 3) [|P|, max(P,0), min(P,0)] with NaN -> 0, and the NaN mask."""
-    bad = ~np.isfinite(p)
-    q = np.where(bad, 0.0, p)
-    return np.stack([np.abs(q), np.maximum(q, 0.0), np.minimum(q, 0.0)], axis=-1), bad
-
-
-def _increment(t0, g0, t1, g1):
-    return 0.5 * (g0 + g1) * (t1 - t0)
+@kernel
+def _mee_rows(t, P, G, bad, C, K):
+    """:func:`_mee_sample` over the samples t (N,), P (N, J) in order (the batch's loop of the
+    streaming sample kernel, so the same numbers): G (N, 3 J) the transformed samples, bad
+    (N, J) their NaN flags, C (N, 3 J) the cumulative trapezoid integrals from t[0] and K (N, J)
+    the cumulative NaN interval counts, each row the state after its sample."""
+    for r in range(t.shape[0]):
+        q = r - 1 if r > 0 else 0
+        _mee_sample(P[r], t[r] - t[q], G[q], bad[q], C[q], K[q], r > 0, G[r], bad[r], C[r],
+                    K[r])
 
 
 def _partial(t0, g0, t1, g1, tau):
@@ -172,13 +173,10 @@ def mee_per_cycle(t, power, cycle_bounds, joint_names=None, nan: str = "propagat
         skipped = int(np.count_nonzero(~keep))
         t, P = t[keep], P[keep]
     N = t.shape[0]
-    Gs, bad_s = _transform(P)
-    if N >= 2:
-        inc = _increment(t[:-1, None, None], Gs[:-1], t[1:, None, None], Gs[1:])
-        bad_i = bad_s[:-1] | bad_s[1:]
-        inc = np.where(bad_i[..., None], 0.0, inc)
-        C = np.concatenate([np.zeros((1, J, 3)), np.cumsum(inc, axis=0)])
-        K = np.concatenate([np.zeros((1, J), int), np.cumsum(bad_i, axis=0)])
+    Gs, bad_s = np.empty((N, J, 3)), np.empty((N, J), np.bool_)
+    C, K = np.empty((N, J, 3)), np.empty((N, J), np.int64)
+    _mee_rows(np.ascontiguousarray(t), np.ascontiguousarray(P), Gs.reshape(N, 3 * J), bad_s,
+              C.reshape(N, 3 * J), K)
     at = {}
 
     def value(tau):
@@ -271,6 +269,8 @@ def _warm_kernels() -> bool:
     g, c = np.zeros(3), np.zeros(3)
     bad, k = np.zeros(1, np.bool_), np.zeros(1, np.int64)
     _mee_sample(np.ones(1), 0.01, g, bad, c, k, True, g.copy(), bad.copy(), c.copy(), k.copy())
+    _mee_rows(np.arange(2.0), np.ones((2, 1)), np.zeros((2, 3)), np.zeros((2, 1), np.bool_),
+              np.zeros((2, 3)), np.zeros((2, 1), np.int64))
     return True
 
 
