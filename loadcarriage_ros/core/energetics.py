@@ -177,36 +177,39 @@ def mee_per_cycle(t, power, cycle_bounds, joint_names=None, nan: str = "propagat
     C, K = np.empty((N, J, 3)), np.empty((N, J), np.int64)
     _mee_rows(np.ascontiguousarray(t), np.ascontiguousarray(P), Gs.reshape(N, 3 * J), bad_s,
               C.reshape(N, 3 * J), K)
-    at = {}
-
-    def value(tau):
-        k = int(np.searchsorted(t, tau, side="right")) - 1
-        k = min(max(k, 0), N - 2)
-        part = _partial(t[k], Gs[k], t[k + 1], Gs[k + 1], tau)
-        bi = bad_s[k] | bad_s[k + 1]
-        part = np.where(bi[:, None], 0.0, part)
-        return C[k] + part, K[k] + (bi & (tau > t[k]))
-
-    cycles = []
-    dropped = 0
     if pairs is None:
         pairs = np.stack([b[:-1], b[1:]], axis=1) if b.size > 1 else np.zeros((0, 2))
-    for a, e in pairs:
-        if N < 2 or a < t[0] or e > t[-1]:
-            dropped += 1
-            continue
-        if a not in at:
-            at[a] = value(a)
-        at[e] = value(e)
-        cycles.append(_cycle(a, e, *at[a], *at[e], nan))
-    C_ = len(cycles)
-
-    def stack(attr, shape):
-        return np.array([getattr(c, attr) for c in cycles]) if C_ else np.zeros(shape)
+    pairs = np.asarray(pairs, float).reshape(-1, 2)
+    if N >= 2:
+        keep = (pairs[:, 0] >= t[0]) & (pairs[:, 1] <= t[-1])
+    else:
+        keep = np.zeros(len(pairs), bool)
+    dropped = int(np.count_nonzero(~keep))
+    pairs = pairs[keep]
+    C_ = len(pairs)
+    if not C_:
+        z = np.zeros((0, J))
+        return MeeResult(tuple(joint_names) if joint_names is not None else None, np.zeros(0),
+                         np.zeros(0), z, z.copy(), z.copy(), np.zeros(0), z.copy(), dropped,
+                         skipped)
+    # the cumulative integrals and NaN counts at every bound (both ends of every cycle at once:
+    # the same elementwise operations as the stream's ``close_cycle``, so the same numbers)
+    tau = pairs.reshape(-1)
+    k = np.clip(np.searchsorted(t, tau, side="right") - 1, 0, N - 2)
+    part = _partial(t[k][:, None, None], Gs[k], t[k + 1][:, None, None], Gs[k + 1],
+                    tau[:, None, None])
+    bi = bad_s[k] | bad_s[k + 1]
+    part = np.where(bi[..., None], 0.0, part)
+    cv = (C[k] + part).reshape(C_, 2, J, 3)
+    kv = (K[k] + (bi & (tau > t[k])[:, None])).reshape(C_, 2, J)
+    v = cv[:, 1] - cv[:, 0]                     # _cycle's rule, every cycle
+    nk = kv[:, 1] - kv[:, 0]
+    if nan == "propagate":
+        v = np.where((nk > 0)[..., None], np.nan, v)
+    total = np.array([float(v[i, :, 0].sum()) for i in range(C_)])   # _cycle's sum, per cycle
     return MeeResult(tuple(joint_names) if joint_names is not None else None,
-                     stack("start", (0,)), stack("end", (0,)), stack("mee", (0, J)),
-                     stack("positive", (0, J)), stack("negative", (0, J)), stack("total", (0,)),
-                     stack("nan_intervals", (0, J)), dropped, skipped)
+                     pairs[:, 0].copy(), pairs[:, 1].copy(), v[..., 0].copy(), v[..., 1].copy(),
+                     v[..., 2].copy(), total, nk, dropped, skipped)
 
 
 @dataclass(frozen=True)
