@@ -35,9 +35,9 @@ from .errors import ConfigError, DataError
 @kernel
 def _mee_sample(p, dt, g0, b0, c0, k0, has_prev, g, bad, C, K):
     """One power sample p (J,) of the streaming MEE: g (3 J) = |P|, max(P, 0), min(P, 0) per
-    joint with NaN -> 0 and bad (J,) its NaN flags (``_transform``); with a previous sample
+    joint with NaN -> 0 and bad (J,) its NaN flags; with a previous sample
     (g0, b0, its cumulative integrals c0 (3 J) and NaN counts k0 (J,)) dt seconds before, the
-    trapezoid increments ``0.5 (g0 + g) dt`` (``_increment``; 0 on an interval touching a NaN)
+    trapezoid increments ``0.5 (g0 + g) dt`` (0 on an interval touching a NaN)
     added to c0 into C, and k0 + the NaN interval flags into K; without one C = 0, K = 0."""
     J = p.shape[0]
     for j in range(J):
@@ -104,15 +104,16 @@ class MeeResult:
                         self.negative[i], float(self.total[i]), self.nan_intervals[i])
 
 
-def _transform(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(..., J) power -> (..., J, 3) [|P|, max(P,0), min(P,0)] with NaN -> 0, and the NaN mask."""
-    bad = ~np.isfinite(p)
-    q = np.where(bad, 0.0, p)
-    return np.stack([np.abs(q), np.maximum(q, 0.0), np.minimum(q, 0.0)], axis=-1), bad
-
-
-def _increment(t0, g0, t1, g1):
-    return 0.5 * (g0 + g1) * (t1 - t0)
+@kernel
+def _mee_rows(t, P, G, bad, C, K):
+    """:func:`_mee_sample` over the samples t (N,), P (N, J) in order (the batch's loop of the
+    streaming sample kernel, so the same numbers): G (N, 3 J) the transformed samples, bad
+    (N, J) their NaN flags, C (N, 3 J) the cumulative trapezoid integrals from t[0] and K (N, J)
+    the cumulative NaN interval counts, each row the state after its sample."""
+    for r in range(t.shape[0]):
+        q = r - 1 if r > 0 else 0
+        _mee_sample(P[r], t[r] - t[q], G[q], bad[q], C[q], K[q], r > 0, G[r], bad[r], C[r],
+                    K[r])
 
 
 def _partial(t0, g0, t1, g1, tau):
@@ -172,43 +173,43 @@ def mee_per_cycle(t, power, cycle_bounds, joint_names=None, nan: str = "propagat
         skipped = int(np.count_nonzero(~keep))
         t, P = t[keep], P[keep]
     N = t.shape[0]
-    Gs, bad_s = _transform(P)
-    if N >= 2:
-        inc = _increment(t[:-1, None, None], Gs[:-1], t[1:, None, None], Gs[1:])
-        bad_i = bad_s[:-1] | bad_s[1:]
-        inc = np.where(bad_i[..., None], 0.0, inc)
-        C = np.concatenate([np.zeros((1, J, 3)), np.cumsum(inc, axis=0)])
-        K = np.concatenate([np.zeros((1, J), int), np.cumsum(bad_i, axis=0)])
-    at = {}
-
-    def value(tau):
-        k = int(np.searchsorted(t, tau, side="right")) - 1
-        k = min(max(k, 0), N - 2)
-        part = _partial(t[k], Gs[k], t[k + 1], Gs[k + 1], tau)
-        bi = bad_s[k] | bad_s[k + 1]
-        part = np.where(bi[:, None], 0.0, part)
-        return C[k] + part, K[k] + (bi & (tau > t[k]))
-
-    cycles = []
-    dropped = 0
+    Gs, bad_s = np.empty((N, J, 3)), np.empty((N, J), np.bool_)
+    C, K = np.empty((N, J, 3)), np.empty((N, J), np.int64)
+    _mee_rows(np.ascontiguousarray(t), np.ascontiguousarray(P), Gs.reshape(N, 3 * J), bad_s,
+              C.reshape(N, 3 * J), K)
     if pairs is None:
         pairs = np.stack([b[:-1], b[1:]], axis=1) if b.size > 1 else np.zeros((0, 2))
-    for a, e in pairs:
-        if N < 2 or a < t[0] or e > t[-1]:
-            dropped += 1
-            continue
-        if a not in at:
-            at[a] = value(a)
-        at[e] = value(e)
-        cycles.append(_cycle(a, e, *at[a], *at[e], nan))
-    C_ = len(cycles)
-
-    def stack(attr, shape):
-        return np.array([getattr(c, attr) for c in cycles]) if C_ else np.zeros(shape)
+    pairs = np.asarray(pairs, float).reshape(-1, 2)
+    if N >= 2:
+        keep = (pairs[:, 0] >= t[0]) & (pairs[:, 1] <= t[-1])
+    else:
+        keep = np.zeros(len(pairs), bool)
+    dropped = int(np.count_nonzero(~keep))
+    pairs = pairs[keep]
+    C_ = len(pairs)
+    if not C_:
+        z = np.zeros((0, J))
+        return MeeResult(tuple(joint_names) if joint_names is not None else None, np.zeros(0),
+                         np.zeros(0), z, z.copy(), z.copy(), np.zeros(0), z.copy(), dropped,
+                         skipped)
+    # the cumulative integrals and NaN counts at every bound (both ends of every cycle at once:
+    # the same elementwise operations as the stream's ``close_cycle``, so the same numbers)
+    tau = pairs.reshape(-1)
+    k = np.clip(np.searchsorted(t, tau, side="right") - 1, 0, N - 2)
+    part = _partial(t[k][:, None, None], Gs[k], t[k + 1][:, None, None], Gs[k + 1],
+                    tau[:, None, None])
+    bi = bad_s[k] | bad_s[k + 1]
+    part = np.where(bi[..., None], 0.0, part)
+    cv = (C[k] + part).reshape(C_, 2, J, 3)
+    kv = (K[k] + (bi & (tau > t[k])[:, None])).reshape(C_, 2, J)
+    v = cv[:, 1] - cv[:, 0]                     # _cycle's rule, every cycle
+    nk = kv[:, 1] - kv[:, 0]
+    if nan == "propagate":
+        v = np.where((nk > 0)[..., None], np.nan, v)
+    total = np.array([float(v[i, :, 0].sum()) for i in range(C_)])   # _cycle's sum, per cycle
     return MeeResult(tuple(joint_names) if joint_names is not None else None,
-                     stack("start", (0,)), stack("end", (0,)), stack("mee", (0, J)),
-                     stack("positive", (0, J)), stack("negative", (0, J)), stack("total", (0,)),
-                     stack("nan_intervals", (0, J)), dropped, skipped)
+                     pairs[:, 0].copy(), pairs[:, 1].copy(), v[..., 0].copy(), v[..., 1].copy(),
+                     v[..., 2].copy(), total, nk, dropped, skipped)
 
 
 @dataclass(frozen=True)
@@ -271,6 +272,8 @@ def _warm_kernels() -> bool:
     g, c = np.zeros(3), np.zeros(3)
     bad, k = np.zeros(1, np.bool_), np.zeros(1, np.int64)
     _mee_sample(np.ones(1), 0.01, g, bad, c, k, True, g.copy(), bad.copy(), c.copy(), k.copy())
+    _mee_rows(np.arange(2.0), np.ones((2, 1)), np.zeros((2, 3)), np.zeros((2, 1), np.bool_),
+              np.zeros((2, 3)), np.zeros((2, 1), np.int64))
     return True
 
 
