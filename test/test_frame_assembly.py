@@ -145,3 +145,83 @@ def test_a_driver_paused_between_two_bodies_of_a_frame_gives_one_frame():
     assert truth == list(range(3000)) and [f.index for f in out] == truth
     assert fa.stats["merged_splits"] > 0
     assert fa.stats["incomplete"] == int(sch.missing.any(axis=1).sum())
+
+
+# -- the grid fit: compiled kernels over a contiguous window == the numpy batch fit they replace --
+
+def _grid_batch(k, t, period, slope_fit, max_drift):
+    """The batch fit FrameAssembler._grid computed before the kernels (np.percentile over
+    arrays built from the window every call), kept here as the reference."""
+    k = np.asarray(k, float)
+    t = np.asarray(t, float)
+    k0, t0 = k[-1], t[-1]
+    b = period
+    if len(k) >= slope_fit:
+        h = len(k) // 2
+        for _ in range(2):
+            r = (t - t0) - b * (k - k0)
+            q1, q2 = np.percentile(r[:h], 10), np.percentile(r[h:], 10)
+            dk = float(np.mean(k[h:]) - np.mean(k[:h]))
+            if dk > 0:
+                b += float(q2 - q1) / dk
+        b = min(max(b, period * (1 - max_drift)), period * (1 + max_drift))
+    a = t0 + float(np.percentile((t - t0) - b * (k - k0), 10)) - b * k0
+    return a, b
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 59, 60, 299, 300, 301, 600])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_grid_kernel_equals_the_numpy_batch_fit_bit_for_bit(n, seed):
+    """Same arithmetic in the same order and numpy's 'linear' percentile rule: equal, not close
+    (the grid times are rounded to ns and the indices floor()ed, so any difference could
+    change a decision)."""
+    from loadcarriage_ros.io.frame_assembly import _delay_spread, _grid_fit
+    rng = np.random.default_rng(seed)
+    period = 1e9 / 125.0 * (1 + 0.002 * seed)
+    k = np.cumsum(rng.integers(1, 3, n)).astype(float) + 10_000.0    # skipped indices too
+    late = np.where(rng.random(n) < 0.1, rng.uniform(0, 2e7, n), rng.uniform(0, 1e6, n))
+    t = np.round(EPOCH * 1e9 + k * period + late)
+    for slope_fit in (1, 60, 300):
+        for drift in (0.005, 1e-5):              # 1e-5: the clamp is hit
+            a, b, _c = _grid_fit(k, t, 8e6, slope_fit, 8e6 * (1 - drift), 8e6 * (1 + drift))
+            if n >= 2 or slope_fit > 1:          # (the batch fit fails on one point, slope on)
+                assert (a, b) == _grid_batch(k, t, 8e6, slope_fit, drift)
+            r = t - (a + b * k)
+            assert _delay_spread(k, t, a, b) == float(np.percentile(r, 90) - np.percentile(r, 10))
+
+
+def test_fit_window_holds_the_last_entries_in_order_across_its_shifts():
+    from loadcarriage_ros.io.frame_assembly import _FitWindow
+    from collections import deque
+    w, ref = _FitWindow(7), deque(maxlen=7)
+    for i in range(40):
+        w.append(i, 10.0 * i + 0.5)
+        ref.append((i, 10.0 * i + 0.5))
+        k, t = w.arrays()
+        assert list(zip(k, t)) == list(ref) and len(w) == len(ref)
+        if i == 20:
+            w.clear()
+            ref.clear()
+            assert not w and w.arrays()[0].size == 0
+
+
+def test_median_of_integer_stamps_is_numpys():
+    from loadcarriage_ros.io.frame_assembly import _median_of_ints
+    rng = np.random.default_rng(3)
+    for n in range(1, 16):
+        v = [int(x) for x in rng.integers(1_765_000_000_000_000_000, 1_765_000_000_100_000_000, n)]
+        assert _median_of_ints(v) == float(np.median(v))
+
+
+def test_the_grid_is_computed_once_per_frame_placed():
+    """Cached per window version: the fit runs once per frame placed on the grid, however many
+    times the placement asks for it."""
+    import loadcarriage_ros.io.frame_assembly as FA
+    calls = []
+    orig = FA._grid_fit
+    try:
+        FA._grid_fit = lambda *a: calls.append(1) or orig(*a)
+        out, fa, _ = _play(400, 120.0, update_freq=250.0, numbered="counter")
+    finally:
+        FA._grid_fit = orig
+    assert len(out) == 400 and len(calls) <= fa.stats["frames"]

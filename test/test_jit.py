@@ -333,3 +333,19 @@ def test_streaming_kernels_compiled_at_construction(estimator, params):
         acc.put(t[k], np.sin(np.arange(3) + k / 9.0))
     kin.flush()
     assert [len(f.signatures) for f in kernels] == before
+
+
+def test_frame_grid_kernels_compiled_equal_python():
+    """io/frame_assembly's grid fit and delay spread, compiled vs their own source as Python
+    (sorting and IEEE arithmetic only, no libm: equal)."""
+    from loadcarriage_ros.io import frame_assembly as FA
+    rng = np.random.default_rng(5)
+    for n in (2, 61, 300, 600):
+        k = np.cumsum(rng.integers(1, 3, n)).astype(float)
+        t = np.round(1.765e18 + k * 8e6 + rng.uniform(0, 3e6, n))
+        for sf in (60, 300):
+            got = FA._grid_fit(k, t, 8e6, sf, 8e6 * 0.995, 8e6 * 1.005)
+            py = FA._grid_fit.py_func(k, t, 8e6, sf, 8e6 * 0.995, 8e6 * 1.005)
+            assert tuple(got) == tuple(py)
+            a, b = got[0], got[1]
+            assert FA._delay_spread(k, t, a, b) == FA._delay_spread.py_func(k, t, a, b)

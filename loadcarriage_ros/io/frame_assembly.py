@@ -62,10 +62,149 @@ the next frame did not confirm), merged splits, stray samples, and ``frame_numbe
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from ..core._jit import kernel
+
+
+# -- the grid fit as compiled kernels (core/_jit.kernel) ---------------------------------------
+# The fit is the one FrameAssembler._grid documents, computed over the fit window held in a
+# contiguous buffer (no list -> array conversion per frame) in compiled loops; each percentile is
+# numpy's default ('linear', Hyndman & Fan method 7: virtual index (n - 1) q, numpy's _lerp), so
+# the grid is bit for bit np.percentile's (test_frame_assembly compares them). The grid is
+# recomputed once per frame placed on it (the window changes only then), not once per use.
+
+@kernel
+def _pct_linear(x: np.ndarray, q: float) -> float:
+    """np.percentile(x, 100 q) (method 'linear') of a float64 array without NaN: index
+    v = (n - 1) q between the sorted values i = floor(v) and i + 1, weight g = v - i, and
+    numpy's _lerp (a + (b - a) g, or b - (b - a)(1 - g) when g >= 0.5). The two order
+    statistics by selection (a partition of a copy at i, then the least value above it): O(n)."""
+    n = x.size
+    v = (n - 1) * q
+    if v >= n - 1:
+        return np.max(x)
+    i = int(math.floor(v))
+    g = v - i
+    s = np.partition(x, i)
+    lo, hi = s[i], np.min(s[i + 1:])
+    d = hi - lo
+    if g >= 0.5:
+        return hi - d * (1.0 - g)
+    return lo + d * g
+
+
+@kernel
+def _grid_fit(k: np.ndarray, t: np.ndarray, period: float, slope_fit: int, lo: float,
+              hi: float):
+    """(a, b, clamped) of the grid t = a + b k over the window (k, t): the lower-envelope slope
+    (two passes of the 10th percentiles of the residuals of the older and the newer half,
+    ``len >= slope_fit``, clamped to [lo, hi]) and offset (10th percentile); see
+    FrameAssembler._grid. Means of k are exact (integer grid indices)."""
+    n = k.size
+    k0, t0 = k[n - 1], t[n - 1]
+    b = period
+    clamped = 0
+    r = np.empty(n)
+    if n >= slope_fit and n >= 2:
+        h = n // 2
+        s1 = 0.0
+        for j in range(h):
+            s1 += k[j]
+        s2 = 0.0
+        for j in range(h, n):
+            s2 += k[j]
+        dk = s2 / (n - h) - s1 / h
+        for _ in range(2):
+            for j in range(n):
+                r[j] = (t[j] - t0) - b * (k[j] - k0)
+            q1 = _pct_linear(r[:h], 0.1)
+            q2 = _pct_linear(r[h:], 0.1)
+            if dk > 0:
+                b += (q2 - q1) / dk
+        if not (lo <= b <= hi):
+            clamped = 1
+        b = min(max(b, lo), hi)
+    for j in range(n):
+        r[j] = (t[j] - t0) - b * (k[j] - k0)
+    a = t0 + _pct_linear(r, 0.1) - b * k0
+    return a, b, clamped
+
+
+@kernel
+def _delay_spread(k: np.ndarray, t: np.ndarray, a: float, b: float) -> float:
+    """90th minus 10th percentile of the residuals t - (a + b k) (FrameAssembler._time_can_count)."""
+    n = k.size
+    r = np.empty(n)
+    for j in range(n):
+        r[j] = t[j] - (a + b * k[j])
+    return _pct_linear(r, 0.9) - _pct_linear(r, 0.1)
+
+
+def _median_of_ints(v) -> float:
+    """np.median of a list of integers (stamps, ns) without building an array: the middle
+    value, or the mean of the two middle ones as numpy takes it (each as float64, summed, / 2)."""
+    s = sorted(v)
+    n = len(s)
+    m = n // 2
+    if n % 2:
+        return float(s[m])
+    return (float(s[m - 1]) + float(s[m])) / 2.0
+
+
+_compiled = False
+
+
+def _compile_grid_kernels() -> None:
+    """Compile the grid kernels once per process (at the first assembler's construction, not at
+    its first live frame; numba's on-disk cache makes later processes load them)."""
+    global _compiled
+    if not _compiled:
+        k = np.arange(4.0)
+        _grid_fit(k, k * 10.0, 10.0, 2, 9.0, 11.0)
+        _delay_spread(k, k * 10.0, 0.0, 10.0)
+        _compiled = True
+
+
+class _FitWindow:
+    """The last ``cap`` (grid index, median stamp) pairs as two contiguous float64 views: a
+    buffer of twice the window, the newest at the end, shifted back once per ``cap`` appends
+    (O(1) amortised, no per-frame copy)."""
+
+    def __init__(self, cap: int):
+        self.cap = max(1, int(cap))
+        self._k = np.empty(2 * self.cap)
+        self._t = np.empty(2 * self.cap)
+        self._end = 0
+        self.n = 0
+        self.version = 0
+
+    def append(self, k: float, t: float) -> None:
+        if self._end == self._k.size:
+            s = self._end - self.n
+            self._k[:self.n] = self._k[s:self._end]
+            self._t[:self.n] = self._t[s:self._end]
+            self._end = self.n
+        self._k[self._end] = k
+        self._t[self._end] = t
+        self._end += 1
+        self.n = min(self.n + 1, self.cap)
+        self.version += 1
+
+    def clear(self) -> None:
+        self._end = self.n = 0
+        self.version += 1
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __bool__(self) -> bool:
+        return self.n > 0
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._k[self._end - self.n:self._end], self._t[self._end - self.n:self._end]
 
 
 @dataclass
@@ -123,7 +262,9 @@ class FrameAssembler:
         self._uq: list[tuple[_Open, float]] = []   # frames without numbers held likewise
         self._open: list[_Open] = []
         self.per_body = [0] * self.S            # samples received of each body
-        self._fit: deque[tuple[int, float]] = deque(maxlen=int(fit_window))
+        self._fit = _FitWindow(fit_window)
+        _compile_grid_kernels()
+        self._grid_at: tuple[int, tuple[float, float]] | None = None   # (window version, grid)
         self._last_index: int | None = None
         self._last_stamp: float | None = None      # median stamp of the last released frame
         self._last_fn: int | None = None
@@ -293,27 +434,15 @@ class FrameAssembler:
         driver's loop period), and a the lower envelope (10th percentile) of t - b k."""
         if not self._fit:
             return None
-        k = np.array([p[0] for p in self._fit], float)
-        t = np.array([p[1] for p in self._fit], float)
-        k0, t0 = k[-1], t[-1]                   # about the newest point (conditioning)
-        b = self.period_ns
-        if len(k) >= self.slope_fit:
-            # slope of the lower envelope: 10th percentiles of the residuals of the older and
-            # the newer half of the window (late deliveries do not tilt it, as they would a
-            # least-squares line)
-            h = len(k) // 2
-            for _ in range(2):
-                r = (t - t0) - b * (k - k0)
-                q1, q2 = np.percentile(r[:h], 10), np.percentile(r[h:], 10)
-                dk = float(np.mean(k[h:]) - np.mean(k[:h]))
-                if dk > 0:
-                    b += float(q2 - q1) / dk
-            lo, hi = self.period_ns * (1 - self.max_drift), self.period_ns * (1 + self.max_drift)
-            if not lo <= b <= hi:
-                self.stats["rate_clamped"] += 1
-            b = min(max(b, lo), hi)
-        a = t0 + float(np.percentile((t - t0) - b * (k - k0), 10)) - b * k0
-        return a, b
+        if self._grid_at is not None and self._grid_at[0] == self._fit.version:
+            return self._grid_at[1]
+        k, t = self._fit.arrays()
+        lo, hi = self.period_ns * (1 - self.max_drift), self.period_ns * (1 + self.max_drift)
+        a, b, clamped = _grid_fit(k, t, self.period_ns, self.slope_fit, lo, hi)
+        if clamped:
+            self.stats["rate_clamped"] += 1     # once per grid update (per frame placed)
+        self._grid_at = (self._fit.version, (float(a), float(b)))
+        return self._grid_at[1]
 
     def _upper(self, med: float) -> int:
         """The latest grid index a frame stamped ``med`` can have (its delay is >= 0, its jitter
@@ -328,7 +457,7 @@ class FrameAssembler:
         delivered late says the same."""
         if not o.stamps:
             return []
-        med = float(np.median(list(o.stamps.values())))
+        med = _median_of_ints(o.stamps.values())
         st = self.stats
         out: list[AssembledFrame] = []
         if self._last_index is None:
@@ -352,7 +481,7 @@ class FrameAssembler:
         if med - self._last_stamp > self.relock_ns:
             st["relocks"] += 1
             self._fit.clear()
-            self._fit.append((self._last_index, self._last_stamp))
+            self._fit.append(self._last_index, self._last_stamp)
             out.append(self._emit(o, med, self._last_index + max(1, int(round(
                 (med - self._last_stamp) / self.period_ns)))))
             return out
@@ -416,7 +545,7 @@ class FrameAssembler:
         st = self.stats
         if self._last_index is not None and index > self._last_index + 1:
             st["skipped_indices"] += index - self._last_index - 1
-        self._fit.append((index, med))
+        self._fit.append(index, med)
         a, b = self._grid()
         t_ns = a + b * index
         res = med - t_ns
@@ -459,10 +588,8 @@ class FrameAssembler:
         if len(self._fit) < self.min_fit:
             return False
         a, b = self._grid()
-        k = np.array([p[0] for p in self._fit], float)
-        t = np.array([p[1] for p in self._fit], float)
-        r = t - (a + b * k)
-        ok = float(np.percentile(r, 90) - np.percentile(r, 10)) < 0.5 * b
+        k, t = self._fit.arrays()
+        ok = float(_delay_spread(k, t, a, b)) < 0.5 * b
         if not ok:
             self.stats["time_cannot_count"] += 1
         return ok
