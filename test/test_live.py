@@ -321,3 +321,37 @@ def test_calibrate_from_a_live_static_capture_equals_the_file_calibration(tmp_pa
         d_ref = np.linalg.norm(c.ref_landmark - c.ref_cluster.mean(axis=0))
         d_got = np.linalg.norm(g.ref_landmark - g.ref_cluster.mean(axis=0))
         assert abs(d_got - d_ref) < 1e-3, (name, d_got, d_ref)
+
+
+def test_simulator_array_bytes_are_rclpys_serialisation_of_the_driver_message(frames, ros):
+    """mocap4r2 simulator: the RigidBodies bytes written into a template (ArrayWriter) are the
+    message the driver publishes (deserialised field for field, rclpy's length), for every
+    body and a subset (a camera frame with bodies missing), stamps across a second boundary,
+    large counts; and what the live source reads from them is those poses."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from loadcarriage_ros.ros.mocap_node import rigid_bodies_cdr_reader
+    from loadcarriage_ros.io.mocap4r2 import rigid_bodies_type
+    from loadcarriage_ros.ros.mocap_sim import ArrayWriter
+    cfg = LiveConfig.from_dict(config_for_bag(frames, rate_hz=1000, body_mass=72.6,
+                                              kind="mocap4r2"))
+    w = ArrayWriter(rigid_bodies_type(), "map", [s.body for s in cfg.segments])
+    S = len(cfg.segments)
+    rng = np.random.default_rng(4)
+    for n, bodies in enumerate([list(range(S)), [0, 2, 5, S - 1], list(range(S)), [3]] * 3):
+        pos, q = poses_from_frames(frames, 10 * n, cfg)
+        pos = pos + rng.normal(0, 1e-3, pos.shape)
+        stamp = 1_765_000_000_999_999_000 + n * 1_000_000 + int(rng.integers(0, 999))
+        fn = 2 ** 40 + n
+        data = w(bodies, stamp, fn, pos, q)
+        assert isinstance(data, bytes)
+        want = w.message(bodies, stamp, fn, pos, q)
+        assert deserialize_message(data, rigid_bodies_type()) == want
+        # the same length and every byte but CDR's alignment padding (uninitialised by rclpy)
+        ref = serialize_message(want)
+        assert len(ref) == len(data)
+        assert deserialize_message(ref, rigid_bodies_type()) == want
+        st, fid, got = rigid_bodies_cdr_reader(rigid_bodies_type())(data)
+        assert (st, fid) == (stamp, "map")
+        assert got == [(cfg.segments[i].body, True, tuple(map(float, (*pos[i], *q[i]))))
+                       for i in bodies]
+    assert w.fallbacks == 0 and len(w._templates) == 3

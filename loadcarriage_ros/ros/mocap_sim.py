@@ -28,6 +28,7 @@ dropped camera frame leaves no gap in it. Message package: ``io/mocap4r2.py``.
 
 from __future__ import annotations
 
+import struct
 import time
 
 import numpy as np
@@ -53,6 +54,86 @@ NATNET_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
 #: the frame_id each driver stamps by default (vrpn_mocap frame_id, natnet_ros2 global_frame,
 #: mocap4r2_optitrack_driver reference_frame)
 DEFAULT_FRAME_ID = {"vrpn": "world", "natnet": "world", "mocap4r2": "map"}
+
+_SENTINEL_NS = 1_234_567_890_987_654_321     # stamp / frame number values found in a template
+_SENTINEL_FN = 0x0FEDCBA987654321
+
+
+class ArrayWriter:
+    """RigidBodies arrays as CDR bytes for ``Publisher.publish`` (rclpy publishes bytes raw),
+    without building the message objects per frame: one template per set of bodies,
+    serialised by rclpy once, then the stamp, frame number and poses written into a copy at
+    their offsets (found in the template by sentinel values). A template whose written bytes
+    do not deserialise to the same message (checked on its first frame; the bytes themselves
+    are not compared: rclpy leaves CDR's alignment padding uninitialised) is dropped and that
+    body set published as messages (test_live.py checks the bytes against the messages). The simulator in Python otherwise spends ~0.3 ms of CPU
+    per 13-body array (1 kHz: a third of a core the 2-core machine then lacks for the graph,
+    where the real driver is C++)."""
+
+    def __init__(self, msg_type, frame_id: str, names: list[str]):
+        self.Arr, self.frame_id, self.names = msg_type, frame_id, list(names)
+        self._templates: dict[tuple, tuple | None] = {}
+        self.fallbacks = 0
+
+    def message(self, bodies, stamp_ns: int, fn: int, pos, quat):
+        """The message the driver publishes (the reference the bytes are checked against)."""
+        from builtin_interfaces.msg import Time
+        msg = self.Arr()
+        msg.header.frame_id = self.frame_id
+        msg.header.stamp = Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
+        msg.frame_number = fn
+        rbs = []
+        for i in bodies:
+            rb = make_body(self.names[i])
+            MocapSimulator._fill(rb.pose, pos[i], quat[i])
+            rbs.append(rb)
+        set_bodies(msg, rbs)
+        return msg
+
+    def _template(self, bodies: tuple):
+        from rclpy.serialization import serialize_message
+        S = len(self.names)
+        pos = np.array([[1e7 + 17.0 * i + 0.125, 2e7 + i, 3e7 + i] for i in range(S)])
+        quat = np.array([[4e7 + i, 5e7 + i, 6e7 + i, 7e7 + i] for i in range(S)])
+        try:
+            data = serialize_message(self.message(bodies, _SENTINEL_NS, _SENTINEL_FN, pos, quat))
+        except (AssertionError, ValueError, TypeError, OverflowError):
+            return None          # e.g. a uint32 frame_number (older packages): messages
+        stamp = struct.pack("<iI", *divmod(_SENTINEL_NS, 1_000_000_000))
+        fn_b = struct.pack("<Q", _SENTINEL_FN)
+        offs = [data.find(struct.pack("<d", pos[i, 0])) for i in bodies]
+        if data.count(stamp) != 1 or data.count(fn_b) != 1 or min(offs, default=0) < 0:
+            return None
+        return bytearray(data), data.find(stamp), data.find(fn_b), offs
+
+    def __call__(self, bodies, stamp_ns: int, fn: int, pos, quat):
+        """Bytes (or, for a body set whose template failed its check, the message)."""
+        key = tuple(bodies)
+        if key not in self._templates:
+            self._templates[key] = self._template(key)
+            fresh = True
+        else:
+            fresh = False
+        tpl = self._templates[key]
+        if tpl is None:
+            self.fallbacks += 1
+            return self.message(bodies, stamp_ns, fn, pos, quat)
+        buf, o_st, o_fn, offs = tpl
+        out = bytearray(buf)
+        struct.pack_into("<iI", out, o_st, *divmod(int(stamp_ns), 1_000_000_000))
+        struct.pack_into("<Q", out, o_fn, int(fn))
+        for i, o in zip(bodies, offs):
+            struct.pack_into("<7d", out, o, *(float(v) for v in pos[i]),
+                             *(float(v) for v in quat[i]))
+        data = bytes(out)
+        if fresh:
+            from rclpy.serialization import deserialize_message
+            if deserialize_message(data, self.Arr) != self.message(bodies, stamp_ns, fn, pos,
+                                                                    quat):
+                self._templates[key] = None
+                self.fallbacks += 1
+                return self.message(bodies, stamp_ns, fn, pos, quat)
+        return data
 
 def _stream_time(sim) -> float | None:
     """Seconds of the recording a simulator should have played by now (wall time since its
@@ -86,6 +167,7 @@ class MocapSimulator(Node):
             from ..io.mocap4r2 import rigid_bodies_type
             self._Arr = rigid_bodies_type()
             self.pub_array = self.create_publisher(self._Arr, cfg.topic, NATNET_QOS)
+            self._writer = ArrayWriter(self._Arr, self.frame_id, [s.body for s in cfg.segments])
         else:
             from geometry_msgs.msg import PoseStamped
             self._Pose = PoseStamped
@@ -121,17 +203,9 @@ class MocapSimulator(Node):
             pos, q = poses_from_frames(self.frames, k, self.cfg)
             self.publish_wall[k] = time.monotonic()
             if self.driver == "mocap4r2":
-                msg = self._Arr()
-                msg.header.frame_id = self.frame_id
-                msg.header.stamp = self._stamp(0.0)
-                msg.frame_number = self.frames_sent      # the driver's count, as upstream
-                rbs = []
-                for i in bodies:
-                    rb = make_body(self.cfg.segments[i].body)
-                    self._fill(rb.pose, pos[i], q[i])
-                    rbs.append(rb)
-                set_bodies(msg, rbs)
-                self.pub_array.publish(msg)
+                # stamp now(), frame_number the driver's count (as upstream), as CDR bytes
+                self.pub_array.publish(self._writer(bodies, self.get_clock().now().nanoseconds,
+                                                    self.frames_sent, pos, q))
                 self.published += 1
             else:
                 # one clock reading per frame plus the modelled per-body offsets: the driver's
