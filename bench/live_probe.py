@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import struct
 import time
 
 import numpy as np
@@ -130,7 +131,11 @@ def main() -> int:
 
     def publish_first(msg):
         first_pose.append(time.monotonic())
-        first_stamp.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+        if isinstance(msg, bytes):      # the array simulator publishes CDR bytes (ArrayWriter)
+            sec, nsec = struct.unpack_from("<iI", msg, 4)
+        else:
+            sec, nsec = msg.header.stamp.sec, msg.header.stamp.nanosec
+        first_stamp.append(sec * 1_000_000_000 + nsec)
         orig_publish(msg)
     pub0.publish = publish_first
     late = {"ticks": 0, "late": 0}
