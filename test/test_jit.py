@@ -349,3 +349,19 @@ def test_frame_grid_kernels_compiled_equal_python():
             assert tuple(got) == tuple(py)
             a, b = got[0], got[1]
             assert FA._delay_spread(k, t, a, b) == FA._delay_spread.py_func(k, t, a, b)
+
+
+def test_frame_grid_kernels_compiled_at_assembler_construction():
+    """The live source builds its FrameAssembler at start-up: the grid kernels are compiled
+    then (float64 arrays, the live signature), not at the first live frame."""
+    code = textwrap.dedent("""
+        from loadcarriage_ros.io import frame_assembly as FA
+        before = len(FA._grid_fit.signatures) + len(FA._delay_spread.signatures)
+        FA.FrameAssembler(13, 125.0)
+        print(before, len(FA._grid_fit.signatures), len(FA._delay_spread.signatures),
+              len(FA._pct_linear.signatures))
+        """)
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    out = subprocess.run([sys.executable, "-c", code], check=True, env=env, cwd=REPO,
+                         capture_output=True, text=True, timeout=300).stdout.split()
+    assert out[0] == "0" and all(int(v) >= 1 for v in out[1:])
