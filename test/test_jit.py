@@ -353,13 +353,13 @@ def test_frame_grid_kernels_compiled_equal_python():
 
 def test_frame_grid_kernels_compiled_at_assembler_construction():
     """The live source builds its FrameAssembler at start-up: the grid kernels are compiled
-    then (float64 arrays, the live signature), not at the first live frame."""
+    then (float64 arrays, the live signature), not at the first live frame (the percentile
+    helper they call is compiled into them)."""
     code = textwrap.dedent("""
         from loadcarriage_ros.io import frame_assembly as FA
         before = len(FA._grid_fit.signatures) + len(FA._delay_spread.signatures)
         FA.FrameAssembler(13, 125.0)
-        print(before, len(FA._grid_fit.signatures), len(FA._delay_spread.signatures),
-              len(FA._pct_linear.signatures))
+        print(before, len(FA._grid_fit.signatures), len(FA._delay_spread.signatures))
         """)
     env = dict(os.environ, PYTHONPATH=str(REPO))
     out = subprocess.run([sys.executable, "-c", code], check=True, env=env, cwd=REPO,
