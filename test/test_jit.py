@@ -381,3 +381,35 @@ def test_mee_rows_batch_kernel_compiled_equals_python():
         outs.append(o)
     for a, b in zip(*outs):
         assert np.array_equal(a, b)
+
+
+def test_frame_grid_kernels_compiled_equal_python():
+    """io/frame_assembly's grid fit and delay spread, compiled vs their own source as Python
+    (sorting and IEEE arithmetic only, no libm: equal)."""
+    from loadcarriage_ros.io import frame_assembly as FA
+    rng = np.random.default_rng(5)
+    for n in (2, 61, 300, 600):
+        k = np.cumsum(rng.integers(1, 3, n)).astype(float)
+        t = np.round(1.765e18 + k * 8e6 + rng.uniform(0, 3e6, n))
+        for sf in (60, 300):
+            got = FA._grid_fit(k, t, 8e6, sf, 8e6 * 0.995, 8e6 * 1.005)
+            py = FA._grid_fit.py_func(k, t, 8e6, sf, 8e6 * 0.995, 8e6 * 1.005)
+            assert tuple(got) == tuple(py)
+            a, b = got[0], got[1]
+            assert FA._delay_spread(k, t, a, b) == FA._delay_spread.py_func(k, t, a, b)
+
+
+def test_frame_grid_kernels_compiled_at_assembler_construction():
+    """The live source builds its FrameAssembler at start-up: the grid kernels are compiled
+    then (float64 arrays, the live signature), not at the first live frame (the percentile
+    helper they call is compiled into them)."""
+    code = textwrap.dedent("""
+        from loadcarriage_ros.io import frame_assembly as FA
+        before = len(FA._grid_fit.signatures) + len(FA._delay_spread.signatures)
+        FA.FrameAssembler(13, 125.0)
+        print(before, len(FA._grid_fit.signatures), len(FA._delay_spread.signatures))
+        """)
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    out = subprocess.run([sys.executable, "-c", code], check=True, env=env, cwd=REPO,
+                         capture_output=True, text=True, timeout=300).stdout.split()
+    assert out[0] == "0" and all(int(v) >= 1 for v in out[1:])
