@@ -413,3 +413,43 @@ def test_frame_grid_kernels_compiled_at_assembler_construction():
     out = subprocess.run([sys.executable, "-c", code], check=True, env=env, cwd=REPO,
                          capture_output=True, text=True, timeout=300).stdout.split()
     assert out[0] == "0" and all(int(v) >= 1 for v in out[1:])
+
+
+def test_streaming_pipeline_adds_no_kernel_signature_on_the_bundled_trial():
+    """Every compiled kernel of the core and io (found by walking the package, not listed by
+    hand) that the whole StreamingPipeline uses on the bundled trial, looped through several
+    gait cycles (starts of runs, first heel strikes, first closed cycles), was compiled or
+    loaded from numba's cache when the pipeline was built: the stream adds no signature. A
+    kernel first loaded mid-stream stalls that frame for milliseconds (bench/latency_tail.py
+    found such stalls at the first gait events of a live stream)."""
+    _needs_numba()
+    import importlib
+    import pkgutil
+
+    from numba.core.registry import CPUDispatcher
+
+    import loadcarriage_ros
+    from loadcarriage_ros.core.pipeline import StreamingPipeline, load_config, loop_frames
+    from loadcarriage_ros.io.bag import read_segment_bag
+    from loadcarriage_ros.io.segments import resample_frames
+
+    mods = [importlib.import_module(m.name) for m in pkgutil.walk_packages(
+        loadcarriage_ros.__path__, "loadcarriage_ros.")
+        if m.name.split(".")[1] in ("core", "io")]
+    kernels = {f"{mod.__name__}.{k}": v for mod in mods for k, v in vars(mod).items()
+               if isinstance(v, CPUDispatcher)}
+    assert len(kernels) > 10
+    fr = resample_frames(read_segment_bag(REPO / "bags" / "gait2354_walk1"), 120.0)
+    for kin in ({"estimator": "butterworth", "lag_frames": 6, "end_pad_factor": 2},
+                {"estimator": "kalman"}):
+        cfg = load_config(body_mass=72.6, overrides={"kinematics": kin,
+                                                     "gait": {"predict_frames": 1}})
+        lf = loop_frames(fr, 0, len(fr) - 1, 3)
+        sp = StreamingPipeline(cfg, lf.names, 120.0, lf.floor_y)
+        before = {k: len(v.signatures) for k, v in kernels.items()}
+        for k in range(len(lf)):
+            sp.step(lf.t[k], lf.proximal[k], lf.distal[k])
+        sp.flush()
+        gained = {k: (before[k], len(v.signatures)) for k, v in kernels.items()
+                  if len(v.signatures) != before[k]}
+        assert not gained, f"{kin}: kernels first compiled or loaded mid-stream: {gained}"

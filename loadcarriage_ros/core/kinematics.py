@@ -702,6 +702,9 @@ def _warm_kernels() -> bool:
     _derive_span(np.zeros((6, C)), f2, w, np.zeros((2, 13)))
     _pva_rows(np.arange(1.0, C + 1)[None], np.ones((1, C)), np.ones((1, C)), f2,
               np.zeros((1, 13)))
+    # the two a run calls from Python in its first frames (before its ring is set up)
+    _df2t(b, a, z, x, y)
+    _lag_window(yr, 0, xr, 0, my, mx, np.zeros((5, C)))
     return True
 
 
