@@ -160,11 +160,6 @@ def test_screening_kernel_compiled_equals_plain_python(tmp_path):
     np.testing.assert_array_equal(jit["last"], plain["last"])
 
 
-def _needs_numba():
-    if not _jit.ENABLED:
-        pytest.skip("numba not compiling (absent or LOADCARRIAGE_NO_JIT=1): nothing to compare")
-
-
 # ---------------------------------------------------------------- inverse dynamics (_id_frame)
 @pytest.mark.parametrize("seed", range(3))
 @pytest.mark.parametrize("opts", [dict(), dict(cop_rule="moment"),
@@ -173,7 +168,6 @@ def test_id_frame_kernel_compiled_equals_python(seed, opts):
     """``inverse_dynamics._id_frame`` compiled vs its plain-Python source, frame by frame on
     random states with rejected, even-split and clipped frames and a pack wrench: the whole
     data buffer (memory, counts, outputs) agrees, NaNs in the same places."""
-    _needs_numba()
     from test_id_model import _random_case
 
     from loadcarriage_ros.core.inverse_dynamics import IDModel, _id_frame
@@ -202,7 +196,6 @@ def test_id_frame_kernel_compiled_equals_python(seed, opts):
 def test_id_rows_batch_kernel_compiled_equals_python():
     """``inverse_dynamics._id_rows`` (the batch form: ``_id_frame`` over the rows, records
     scattered field by field) compiled vs its plain-Python source on the same rows."""
-    _needs_numba()
     from test_id_model import _random_case
 
     from loadcarriage_ros.core.inverse_dynamics import IDModel, _f8, _id_rows
@@ -315,7 +308,6 @@ def test_streaming_kernels_compiled_at_construction(estimator, params):
     """Building the kinematics stage (and the MEE accumulator) compiles, or loads from numba's
     cache, every kernel its frames use, for the argument types a live frame passes: streaming
     frames and the flush add no signature (a first live frame never waits for a compile)."""
-    _needs_numba()
     from loadcarriage_ros.core import energetics as EN
     from loadcarriage_ros.core import estimators as E
     from loadcarriage_ros.core import kinematics as K
@@ -339,7 +331,6 @@ def test_kalman_emit_rows_batch_kernel_compiled_equals_python():
     """``estimators._kalman_emit_rows`` (the batch fixed lag's loop of the stream's per-frame
     Kalman kernel) compiled vs its plain-Python source on the same run: ring buffers, angle
     state and every emitted row agree to 1e-12 of their scale (libm atan2 rounding)."""
-    _needs_numba()
     from loadcarriage_ros.core import estimators as E
     model = E.kalman_model(120.0, 6.0, 4, 0.0015)
     rng = np.random.default_rng(3)
@@ -366,7 +357,6 @@ def test_mee_rows_batch_kernel_compiled_equals_python():
     """``energetics._mee_rows`` (the batch MEE's loop of the streaming sample kernel) compiled
     vs its plain-Python source: the same transformed samples, flags, integrals and counts
     (sums and products only: to the last bit)."""
-    _needs_numba()
     from loadcarriage_ros.core.energetics import _mee_rows
     rng = np.random.default_rng(5)
     N, J = 300, 3
@@ -422,7 +412,6 @@ def test_streaming_pipeline_adds_no_kernel_signature_on_the_bundled_trial():
     loaded from numba's cache when the pipeline was built: the stream adds no signature. A
     kernel first loaded mid-stream stalls that frame for milliseconds (bench/latency_tail.py
     found such stalls at the first gait events of a live stream)."""
-    _needs_numba()
     import importlib
     import pkgutil
 

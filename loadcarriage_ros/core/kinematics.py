@@ -768,15 +768,6 @@ def _empty_states(t, names, s, floor_y) -> SegmentStates:
 
 
 # ----------------------------------------------------------------------------- streaming
-def _df2t_step(b: np.ndarray, a: np.ndarray, z: np.ndarray, x: np.ndarray):
-    """One sample of ``lfilter(b, a, x[None], axis=0, zi=z)`` (:func:`_df2t` on copies).
-    Returns (y, new state)."""
-    zn = np.array(z, float, order="C")
-    y = np.empty(x.shape[0])
-    _df2t(b, a, zn, x, y)
-    return y, zn
-
-
 def _forward_state(b: np.ndarray, a: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """The DF2T state after the last sample from the last ``order`` inputs x and outputs y
     (rows, oldest first): z_i = sum_k (b_{i+1+k} x[-1-k] - a_{i+1+k} y[-1-k])."""
