@@ -442,3 +442,78 @@ def test_streaming_pipeline_adds_no_kernel_signature_on_the_bundled_trial():
         gained = {k: (before[k], len(v.signatures)) for k, v in kernels.items()
                   if len(v.signatures) != before[k]}
         assert not gained, f"{kin}: kernels first compiled or loaded mid-stream: {gained}"
+
+
+# ------------------------------------------- the streaming gap stage (core/kinematics.py)
+GAP_CODE = """
+import numpy as np
+from loadcarriage_ros.core import kinematics as K
+
+def stream():
+    rng = np.random.default_rng(5)
+    n = 600
+    t = np.arange(n) / 120.0
+    w = 2 * np.pi * 1.1
+    prox = np.stack([np.c_[0.1 * np.sin(w * t + i), 1.0 - 0.3 * i + 0.02 * np.cos(2 * w * t)]
+                     for i in range(3)], axis=1)
+    dist = prox + np.stack([0.4 * np.c_[np.cos(w * t + i), np.sin(w * t + i)]
+                            for i in range(3)], axis=1)
+    prox[:7, 2, 1] = np.nan
+    for _ in range(30):
+        k0, h = int(rng.integers(10, 560)), int(rng.integers(1, 16))
+        (prox if rng.random() < 0.5 else dist)[k0:k0 + h, rng.integers(0, 3),
+                                                rng.integers(0, 2)] = np.nan
+    dist[250:280, 1, 0] = np.nan
+    keep = [k for k in range(n) if k % 23 != 5 and k not in (300, 301, 302)]
+    return t, prox, dist, keep
+
+def results():
+    t, prox, dist, keep = stream()
+    out = {}
+    for name, est, ep in (("bw2", "butterworth", {"end_pad_factor": 2}), ("kal", "kalman", {})):
+        kin = K.FixedLagKinematics(np.array([0.5, 0.43, 0.44]), 120.0, lag_frames=6,
+                                   names=("a", "b", "c"), estimator=est, estimator_params=ep)
+        parts = [kin.step(t[k], prox[k], dist[k]) for k in keep] + [kin.flush()]
+        parts = [p for p in parts if p is not None]
+        for key in ("com", "com_vel", "angle", "alpha", "filled"):
+            out[name + "_" + key] = np.concatenate([getattr(p, key) for p in parts])
+        out[name + "_gaps"] = np.array([[g.first, g.last] for g in kin.gaps])
+        out[name + "_dropped"] = np.array(kin.stats["dropped_frames"])
+    rng = np.random.default_rng(1)
+    out["hermite"] = np.concatenate([K._hermite(*rng.normal(size=4), h) for h in range(1, 20)])
+    return out
+"""
+
+
+def test_gap_stage_kernels_compiled_equal_plain_python(tmp_path):
+    """The streaming gap stage (``_arrive_coords``, ``_hermite_into``) on a stream with dropped
+    camera frames, short, long and leading gaps: the same outputs compiled and as plain Python
+    (the filter kernels after it to ~1e-12; the gap fill itself has no libm call: exact)."""
+    jit = _exec(GAP_CODE)
+    py = _run_plain(GAP_CODE, tmp_path / "gap_py.npz")
+    assert jit.keys() == py.keys() and int(jit["kal_dropped"]) > 20
+    np.testing.assert_array_equal(py["hermite"], jit["hermite"])
+    for key, v in jit.items():
+        scale = max(1.0, float(np.nanmax(np.abs(v)))) if v.size else 1.0
+        np.testing.assert_allclose(py[key], v, rtol=0, atol=1e-12 * scale, err_msg=key)
+        assert np.array_equal(np.isnan(py[key]), np.isnan(v)), key
+
+
+def test_gap_stage_kernels_compiled_at_construction():
+    """Building the kinematics stage compiles (or loads) the gap stage's kernels: a stream with
+    dropped frames and gaps adds no signature to them (a first dropped camera frame live does not
+    wait for numba)."""
+    from loadcarriage_ros.core import kinematics as K
+    ns: dict = {}
+    exec(textwrap.dedent(GAP_CODE), ns)
+    t, prox, dist, keep = ns["stream"]()
+    kin = K.FixedLagKinematics(np.array([0.5, 0.43, 0.44]), 120.0, lag_frames=6,
+                               names=("a", "b", "c"), estimator="kalman")
+    kernels = (K._arrive_coords, K._hermite_into)
+    before = [len(f.signatures) for f in kernels]
+    assert all(before)
+    for k in keep:
+        kin.step(t[k], prox[k], dist[k])
+    kin.flush()
+    assert kin.stats["dropped_frames"] > 20 and kin.stats["filled_coords"] > 100
+    assert [len(f.signatures) for f in kernels] == before

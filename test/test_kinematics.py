@@ -498,3 +498,110 @@ def test_batch_fixed_lag_is_bit_identical_to_stepping(L, estimator, factor, monk
         assert n_fast < used["stream"] <= len(t) - L, used       # the batch steps one frame
     d = np.diff(batch.angle[batch.valid, 2])
     assert np.abs(d).max() < 0.5 and batch.angle[batch.valid, 2].max() > 4 * np.pi
+
+
+class _PerCoordinateGapStage(K.FixedLagKinematics):
+    """The streaming gap stage as it was before the compiled kernel (``_arrive`` ->
+    ``_arrive_coord`` per coordinate -> ``_resolve_gap``; a copy of the code replaced in
+    session 5, with the shared ``_hermite``), to check ``_arrive_gaps`` against it."""
+
+    def _arrive_gaps(self, x, t, k):
+        meas = np.isfinite(x)
+        self._frames[k] = {"t": t, "x": x.copy(), "status": np.where(meas, 0, 3).astype(np.int8)}
+        for c in range(self.C):
+            self._arrive_coord(c, k, x[c], meas[c])
+
+    def _arrive_coord(self, c, k, v, measured):
+        if self._closing[c] >= 0:
+            self._resolve_gap(c, self._closing[c], v if measured else None)
+        if measured:
+            if self._long[c]:
+                self._record_long(c)
+            if self._gap_start[c] >= 0:
+                self._closing[c] = k
+            self._prev_meas[c] = self._last_idx[c] == k - 1
+            self._prev_val[c] = self._last_val[c]
+            self._last_val[c] = v
+            self._last_idx[c] = k
+            return
+        if self._long[c]:
+            self._frames[k]["status"][c] = 2
+            return
+        if self._last_idx[c] < 0:
+            self._long[c] = True
+            self._long_start[c] = k
+            self._long_kind[c] = "leading"
+            self._frames[k]["status"][c] = 2
+            return
+        if self._gap_start[c] < 0:
+            self._gap_start[c] = k
+            p0 = self._last_val[c]
+            self._m0[c] = (p0 - self._prev_val[c]) if self._prev_meas[c] else np.nan
+        length = k - self._gap_start[c] + 1
+        if length > self.max_gap:
+            g = self._gap_start[c]
+            self._gap_start[c] = -1
+            self._long[c] = True
+            self._long_start[c] = g
+            self._long_kind[c] = "long"
+            for i in range(g, k + 1):
+                if i in self._frames:
+                    self._frames[i]["status"][c] = 2
+
+
+@pytest.mark.parametrize("estimator,params,L", [("butterworth", {}, 12),
+                                                ("butterworth", {"end_pad_factor": 2}, 6),
+                                                ("kalman", {}, 12), ("kalman", {}, 3)])
+def test_compiled_gap_stage_equals_the_per_coordinate_code(estimator, params, L):
+    """``_arrive_gaps`` (one compiled call for every coordinate) gives the per-coordinate code it
+    replaced the same stream to the bit: dropped camera frames (1, 2, 5 in a row), single
+    coordinates missing for 1-15 frames, a gap longer than max_gap, a coordinate missing from
+    the start (leading) and one missing at the end (trailing), gaps overlapping other gaps and
+    closing on a missing sample; the unfilled gaps and the counters too."""
+    rng = np.random.default_rng(3)
+    fr = _frames(rate=120.0, n=700, noise=1e-3)
+    prox, dist = fr.proximal.copy(), fr.distal.copy()
+    prox[:9, 1, 0] = np.nan                          # leading
+    for _ in range(40):                              # short single-coordinate gaps
+        k0, h = int(rng.integers(20, 650)), int(rng.integers(1, 16))
+        arr = prox if rng.random() < 0.5 else dist
+        arr[k0:k0 + h, rng.integers(0, 3), rng.integers(0, 2)] = np.nan
+    dist[300:330, 2, 1] = np.nan                     # long (> max_gap 15)
+    dist[690:, 0, 0] = np.nan                        # trailing
+    drop = set(range(100, 101)) | set(range(200, 202)) | set(range(400, 405)) | \
+        set(int(k) for k in rng.integers(30, 690, 15))
+    keep = [k for k in range(len(fr)) if k not in drop]
+
+    def run(cls):
+        kin = cls(CF, 120.0, lag_frames=L, names=NAMES, estimator=estimator,
+                  estimator_params=params)
+        parts = [kin.step(fr.t[k], prox[k], dist[k]) for k in keep] + [kin.flush()]
+        return [p for p in parts if p is not None], kin
+
+    new, kn = run(K.FixedLagKinematics)
+    old, ko = run(_PerCoordinateGapStage)
+    assert kn.stats == ko.stats and kn.stats["dropped_frames"] > 20
+    assert [str(g) for g in kn.gaps] == [str(g) for g in ko.gaps]
+    assert {g.kind for g in kn.gaps} >= {"leading", "long", "trailing"}
+    assert kn.stats["filled_coords"] > 50
+    for key in _fields(new[0]) + ("t", "valid", "filled"):
+        a = np.concatenate([getattr(p, key) for p in new])
+        b = np.concatenate([getattr(p, key) for p in old])
+        assert np.array_equal(a, b, equal_nan=True), key
+
+
+def test_hermite_equals_the_numpy_basis_it_replaced():
+    """``_hermite`` (the compiled basis with s^2, s^3 as products) against the numpy expression
+    it replaced (``s ** 3``, which numpy may evaluate with a SIMD pow): to 1e-15 of the values'
+    scale, over every gap length up to 40 and random end values and slopes."""
+    rng = np.random.default_rng(0)
+    for h in range(1, 41):
+        for _ in range(20):
+            p0, p1, m0, m1 = rng.normal(size=4)
+            s = np.arange(1, h) / h
+            ref = ((2 * s ** 3 - 3 * s ** 2 + 1) * p0 + (s ** 3 - 2 * s ** 2 + s) * h * m0
+                   + (-2 * s ** 3 + 3 * s ** 2) * p1 + (s ** 3 - s ** 2) * h * m1)
+            got = K._hermite(p0, p1, m0, m1, h)
+            assert got.shape == ref.shape
+            scale = 1.0 + abs(p0) + abs(p1) + h * (abs(m0) + abs(m1))
+            np.testing.assert_allclose(got, ref, rtol=0, atol=1e-15 * scale)

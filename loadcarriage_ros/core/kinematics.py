@@ -303,14 +303,102 @@ def _coord_label(c: int, names: tuple[str, ...]):
     return names[seg], _ENDPOINTS[ep], _AXES[ax]
 
 
+@kernel
+def _hermite_into(p0, p1, m0, m1, h, out):
+    """Cubic Hermite values at 1..h-1 frames after p0 into ``out[:h - 1]`` (p1 is h frames after
+    p0; slopes m0, m1 per frame): the basis h00 = 2s^3 - 3s^2 + 1, h10 = s^3 - 2s^2 + s,
+    h01 = -2s^3 + 3s^2, h11 = s^3 - s^2 at s = i / h (module docstring, step 2). s^2 and s^3
+    as products, so the compiled kernel and plain Python give the same bits (numpy's ``s ** 3``
+    may take a SIMD pow that differs from libm's by an ulp)."""
+    for i in range(1, h):
+        s = i / h
+        s2 = s * s
+        s3 = s2 * s
+        h00 = 2.0 * s3 - 3.0 * s2 + 1.0
+        h10 = s3 - 2.0 * s2 + s
+        h01 = -2.0 * s3 + 3.0 * s2
+        h11 = s3 - s2
+        out[i - 1] = h00 * p0 + h10 * h * m0 + h01 * p1 + h11 * h * m1
+
+
 def _hermite(p0: float, p1: float, m0: float, m1: float, h: int) -> np.ndarray:
-    """Cubic Hermite values at 1..h-1 frames after p0 (p1 is h frames after p0; slopes per frame)."""
-    s = np.arange(1, h) / h
-    h00 = 2 * s ** 3 - 3 * s ** 2 + 1
-    h10 = s ** 3 - 2 * s ** 2 + s
-    h01 = -2 * s ** 3 + 3 * s ** 2
-    h11 = s ** 3 - s ** 2
-    return h00 * p0 + h10 * h * m0 + h01 * p1 + h11 * h * m1
+    """Cubic Hermite values at 1..h-1 frames after p0 (p1 is h frames after p0; slopes per frame):
+    :func:`_hermite_into`, the rule the batch (:func:`fill_gaps`) and the stream share."""
+    out = np.empty(max(int(h) - 1, 0))
+    _hermite_into(float(p0), float(p1), float(m0), float(m1), int(h), out)
+    return out
+
+
+@kernel
+def _arrive_coords(X, ST, lo, k, meas, closing, gap_start, long_, long_start, new_long, ended,
+                   last_val, last_idx, prev_meas, prev_val, m0, max_gap, fill):
+    """The gap stage of frame k for every coordinate (module docstring, step 2), in place.
+
+    X (n, C) values and ST (n, C) status codes (0 measured, 1 filled, 2 bad, 3 pending) of grid
+    frames lo..k (row n - 1 = frame k, NaN where not measured; lo at or before the frame before
+    every open gap); the per-coordinate gap state (``FixedLagKinematics``' arrays of the same
+    names, without the underscore). Per coordinate, in this order: an open gap whose closing
+    sample came last frame is filled by :func:`_hermite_into` (its right slope from this
+    sample, or the secant when this one is missing too); a measured sample ends a long gap
+    (``ended[c]`` = its first frame, else -1), arms the closing of an open gap and becomes the
+    last value; a missing one extends a long gap (bad), starts a leading gap (``new_long[c]`` =
+    1) or a short one (its left slope from the two samples before, if both measured), and a
+    short gap longer than ``max_gap`` becomes long (``new_long[c]`` = 2, all its frames bad).
+    ``fill``: scratch of at least ``max_gap`` values."""
+    n, C = X.shape
+    r = n - 1
+    for c in range(C):
+        new_long[c] = 0
+        ended[c] = -1
+        v = X[r, c]
+        measured = meas[c]
+        if closing[c] >= 0:                 # an open gap waits for this sample's slope
+            e = closing[c]
+            g = gap_start[c]
+            p0 = X[g - 1 - lo, c]
+            p1 = X[e - lo, c]
+            h = e - (g - 1)
+            sec = (p1 - p0) / h
+            a = m0[c] if math.isfinite(m0[c]) else sec
+            b = (v - p1) if measured else sec
+            _hermite_into(p0, p1, a, b, h, fill)
+            for i in range(g, e):
+                X[i - lo, c] = fill[i - g]
+                ST[i - lo, c] = 1
+            gap_start[c] = -1
+            closing[c] = -1
+        if measured:
+            if long_[c]:
+                ended[c] = long_start[c]
+                long_[c] = False
+                long_start[c] = -1
+            if gap_start[c] >= 0:
+                closing[c] = k              # fill when the next frame arrives
+            prev_meas[c] = last_idx[c] == k - 1
+            prev_val[c] = last_val[c]
+            last_val[c] = v
+            last_idx[c] = k
+            continue
+        if long_[c]:
+            ST[r, c] = 2
+            continue
+        if last_idx[c] < 0:                 # never seen since the start: leading gap
+            long_[c] = True
+            long_start[c] = k
+            new_long[c] = 1
+            ST[r, c] = 2
+            continue
+        if gap_start[c] < 0:                # a new gap; left slope if x[g-2] was measured
+            gap_start[c] = k
+            m0[c] = (last_val[c] - prev_val[c]) if prev_meas[c] else np.nan
+        if k - gap_start[c] + 1 > max_gap:  # too long: every frame of it is bad
+            g = gap_start[c]
+            gap_start[c] = -1
+            long_[c] = True
+            long_start[c] = g
+            new_long[c] = 2
+            for i in range(g, k + 1):
+                ST[i - lo, c] = 2
 
 
 def fill_gaps(x: np.ndarray, max_gap: int = 15):
@@ -705,6 +793,13 @@ def _warm_kernels() -> bool:
     # the two a run calls from Python in its first frames (before its ring is set up)
     _df2t(b, a, z, x, y)
     _lag_window(yr, 0, xr, 0, my, mx, np.zeros((5, C)))
+    # the gap stage (FixedLagKinematics._arrive_gaps; _hermite for the batch's fill_gaps too)
+    i64 = np.zeros(C, np.int64)
+    _arrive_coords(np.zeros((2, C)), np.zeros((2, C), np.int8), 0, 1, np.ones(C, bool),
+                   i64 - 1, i64 - 1, np.zeros(C, bool), i64 - 1, np.zeros(C, np.int8), i64.copy(),
+                   np.zeros(C), i64.copy(), np.zeros(C, bool), np.zeros(C), np.zeros(C), 15,
+                   np.zeros(15))
+    _hermite(0.0, 1.0, 0.0, 0.0, 3)
     return True
 
 
@@ -1082,6 +1177,7 @@ class FixedLagKinematics:
         self._long_start = np.full(c, -1)
         self._closing = np.full(c, -1)         # first measured frame after an open gap
         self._m0 = np.full(c, np.nan)          # left slope for the open gap
+        self._fill = np.empty(max(self.max_gap, 1))    # _arrive_coords' scratch
         self._long_kind: dict[int, str] = {}
         # filter stage
         self._run: _Run | None = None
@@ -1237,51 +1333,44 @@ class FixedLagKinematics:
             self._last_val = x.copy()            # mutated per coordinate by later gaps
             self._last_idx[:] = k
         else:
-            meas = np.isfinite(x)
-            rec = {"t": t, "x": x.copy(), "status": np.where(meas, 0, 3).astype(np.int8)}
-            self._frames[k] = rec
-            for c in range(self.C):
-                self._arrive_coord(c, k, x[c], meas[c])
+            self._arrive_gaps(x, t, k)
             self._quiet = self._no_gap_open()
         self._advance_resolved()
 
-    def _arrive_coord(self, c: int, k: int, v: float, measured: bool) -> None:
-        if self._closing[c] >= 0:               # an open gap waits for this sample's slope
-            self._resolve_gap(c, self._closing[c], v if measured else None)
-        if measured:
-            if self._long[c]:
-                self._record_long(c)
-            if self._gap_start[c] >= 0:
-                self._closing[c] = k            # fill when the next frame arrives
-            self._prev_meas[c] = self._last_idx[c] == k - 1
-            self._prev_val[c] = self._last_val[c]
-            self._last_val[c] = v
-            self._last_idx[c] = k
-            return
-        # not measured
-        if self._long[c]:
-            self._frames[k]["status"][c] = 2
-            return
-        if self._last_idx[c] < 0:               # never seen since the start: leading gap
-            self._long[c] = True
-            self._long_start[c] = k
-            self._long_kind[c] = "leading"
-            self._frames[k]["status"][c] = 2
-            return
-        if self._gap_start[c] < 0:              # a new gap; left slope if x[g-2] was measured
-            self._gap_start[c] = k
-            p0 = self._last_val[c]
-            self._m0[c] = (p0 - self._prev_val[c]) if self._prev_meas[c] else np.nan
-        length = k - self._gap_start[c] + 1
-        if length > self.max_gap:               # too long: every frame of it is bad
-            g = self._gap_start[c]
-            self._gap_start[c] = -1
-            self._long[c] = True
-            self._long_start[c] = g
-            self._long_kind[c] = "long"
-            for i in range(g, k + 1):
-                if i in self._frames:
-                    self._frames[i]["status"][c] = 2
+    def _arrive_gaps(self, x: np.ndarray, t, k: int) -> None:
+        """Frame k with a coordinate missing or a gap open: the gap stage of every coordinate in
+        one compiled call (:func:`_arrive_coords`) on the records of frames lo..k gathered into
+        arrays (lo: the frame before the oldest open gap), written back to the records in a gap;
+        then the long gaps it ended (``gaps``, ``stats['long_gaps']``) and began (their kind)."""
+        meas = np.isfinite(x)
+        gs = self._gap_start
+        lo = k
+        if gs.max() >= 0:
+            lo = min(k, int(gs[gs >= 0].min()) - 1)
+        frames = self._frames
+        recs = [frames[j] for j in range(lo, k)]
+        C = self.C
+        X = np.empty((k - lo + 1, C))
+        ST = np.empty((k - lo + 1, C), np.int8)
+        for i, r in enumerate(recs):
+            X[i] = r["x"]
+            ST[i] = r["status"]
+        X[-1] = x
+        ST[-1] = np.where(meas, 0, 3)
+        new_long = np.empty(C, np.int8)
+        ended = np.empty(C, np.int64)
+        _arrive_coords(X, ST, lo, k, meas, self._closing, gs, self._long, self._long_start,
+                       new_long, ended, self._last_val, self._last_idx, self._prev_meas,
+                       self._prev_val, self._m0, self.max_gap, self._fill)
+        for i, r in enumerate(recs):
+            if not r.get("clean"):          # (a clean record is in no gap: never changed)
+                r["x"][:] = X[i]
+                r["status"][:] = ST[i]
+        frames[k] = {"t": t, "x": X[-1].copy(), "status": ST[-1].copy()}
+        for c in np.flatnonzero(ended >= 0):    # measured again after a long gap
+            self._add_gap(int(c), int(ended[c]), k - 1, self._long_kind.get(int(c), "long"))
+        for c in np.flatnonzero(new_long):
+            self._long_kind[int(c)] = "leading" if new_long[c] == 1 else "long"
 
     def _record_long(self, c: int, at_end: bool = False) -> None:
         first = int(self._long_start[c])
