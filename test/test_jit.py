@@ -517,3 +517,28 @@ def test_gap_stage_kernels_compiled_at_construction():
     kin.flush()
     assert kin.stats["dropped_frames"] > 20 and kin.stats["filled_coords"] > 100
     assert [len(f.signatures) for f in kernels] == before
+
+
+def test_endpoints_kernel_compiled_equals_python():
+    """io/mocap._rotate_project (a live frame's endpoints from its bodies' poses) compiled and
+    as plain Python (``py_func``): equal to the last bit (products, sums, one sqrt: no libm
+    function whose rounding numba and CPython could take differently); warm_kernels compiles
+    the live source's signature."""
+    from loadcarriage_ros.io import mocap as M
+    M.warm_kernels()
+    n_sig = len(M._rotate_project.signatures)
+    assert n_sig >= 1
+    rng = np.random.default_rng(2)
+    pos, q = rng.normal(size=(13, 3)), rng.normal(size=(13, 4))
+    q[3] = 0.0
+    pos[5, 1] = np.nan
+    lp, ld = rng.normal(size=(13, 3)), rng.normal(size=(13, 3))
+    fwd, up = np.array([0.0, -1.0, 0.0]), np.array([0.0, 0.0, 1.0])
+    outs = []
+    for fn in (M._rotate_project, M._rotate_project.py_func):
+        p, d = np.empty((13, 2)), np.empty((13, 2))
+        fn(pos, q, lp, ld, fwd, up, p, d)
+        outs.append((p, d))
+    for a, b in zip(*outs):
+        np.testing.assert_array_equal(a, b)
+    assert len(M._rotate_project.signatures) == n_sig

@@ -355,3 +355,36 @@ def test_simulator_array_bytes_are_rclpys_serialisation_of_the_driver_message(fr
         assert got == [(cfg.segments[i].body, True, tuple(map(float, (*pos[i], *q[i]))))
                        for i in bodies]
     assert w.fallbacks == 0 and len(w._templates) == 3
+
+
+def test_endpoints_kernel_equals_quaternion_rotation_and_projection(frames):
+    """endpoints_from_poses (the compiled _rotate_project) against the numpy reference it
+    replaced (quat_rotate of the local endpoints, + position, @ [forward, up]): random bodies
+    with non-unit quaternions, to 1e-12 m; a NaN pose and a zero quaternion give NaN endpoints
+    for that body only; wrong shapes are refused."""
+    from loadcarriage_ros.core.errors import DataError
+    from loadcarriage_ros.io.mocap import endpoint_geometry, quat_rotate
+    for forward, up in (("+x", "+z"), ("-y", "+z"), ("+z", "-x")):
+        doc = config_for_bag(frames, rate_hz=60, body_mass=72.6)
+        doc["lab"] = {"forward": forward, "up": up}
+        cfg = LiveConfig.from_dict(doc)
+        S = len(cfg.segments)
+        rng = np.random.default_rng(4)
+        loc_p = np.stack([s.proximal for s in cfg.segments])
+        loc_d = np.stack([s.distal for s in cfg.segments])
+        proj = np.stack([cfg.forward, cfg.up], axis=1)
+        for _ in range(50):
+            pos = rng.normal(size=(S, 3))
+            q = rng.normal(size=(S, 4)) * rng.uniform(0.5, 2.0)
+            p, d = endpoints_from_poses(cfg, pos, q, endpoint_geometry(cfg))
+            np.testing.assert_allclose(p, (pos + quat_rotate(q, loc_p)) @ proj, atol=1e-12)
+            np.testing.assert_allclose(d, (pos + quat_rotate(q, loc_d)) @ proj, atol=1e-12)
+        pos[2] = np.nan
+        q[4] = 0.0
+        p, d = endpoints_from_poses(cfg, pos, q)
+        bad = np.zeros(S, bool)
+        bad[[2, 4]] = True
+        assert np.isnan(p[bad]).all() and np.isnan(d[bad]).all()
+        assert np.isfinite(p[~bad]).all() and np.isfinite(d[~bad]).all()
+        with pytest.raises(DataError, match="positions"):
+            endpoints_from_poses(cfg, pos[:-1], q)

@@ -45,7 +45,8 @@ from typing import Mapping
 import numpy as np
 import yaml
 
-from ..core.errors import ConfigError
+from ..core._jit import kernel
+from ..core.errors import ConfigError, DataError
 from ..core.types import SEGMENTS, SegmentFrames
 
 _TOP_KEYS = {"type", "topic", "frame_id", "rate_hz", "body_mass", "floor_y", "lab",
@@ -305,18 +306,69 @@ def _quat_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- endpoints
-def endpoints_from_poses(cfg: LiveConfig, positions: np.ndarray, quats: np.ndarray):
+def endpoint_geometry(cfg: LiveConfig) -> tuple:
+    """(local proximal (S, 3), local distal (S, 3), forward (3,), up (3,)) of a config, as the
+    contiguous float arrays :func:`endpoints_from_poses` takes (a live source builds them once)."""
+    return (np.ascontiguousarray(np.stack([s.proximal for s in cfg.segments]), float),
+            np.ascontiguousarray(np.stack([s.distal for s in cfg.segments]), float),
+            np.ascontiguousarray(cfg.forward, float), np.ascontiguousarray(cfg.up, float))
+
+
+@kernel
+def _rotate_project(pos, quat, loc_p, loc_d, fwd, up, prox, dist):
+    """Per body i: the unit quaternion q = quat[i] / |quat[i]| (x, y, z, w; a zero one gives
+    NaN) rotates the local endpoints v (loc_p[i], loc_d[i]) as v + 2 w (u x v) + u x (2 u x v)
+    (u the vector part: the expansion of q v q*), adds pos[i], and projects the lab point on
+    forward and up into prox[i], dist[i] (2,). What :func:`quat_rotate` and the projection do
+    for one frame's bodies, without the temporary arrays."""
+    for i in range(pos.shape[0]):
+        qx, qy, qz, qw = quat[i, 0], quat[i, 1], quat[i, 2], quat[i, 3]
+        n = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+        if n == 0.0:
+            n = math.nan
+        ux, uy, uz, w = qx / n, qy / n, qz / n, qw / n
+        for e in range(2):
+            loc = loc_p if e == 0 else loc_d
+            out = prox if e == 0 else dist
+            vx, vy, vz = loc[i, 0], loc[i, 1], loc[i, 2]
+            tx = 2.0 * (uy * vz - uz * vy)
+            ty = 2.0 * (uz * vx - ux * vz)
+            tz = 2.0 * (ux * vy - uy * vx)
+            px = pos[i, 0] + (vx + w * tx + (uy * tz - uz * ty))
+            py = pos[i, 1] + (vy + w * ty + (uz * tx - ux * tz))
+            pz = pos[i, 2] + (vz + w * tz + (ux * ty - uy * tx))
+            out[i, 0] = px * fwd[0] + py * fwd[1] + pz * fwd[2]
+            out[i, 1] = px * up[0] + py * up[1] + pz * up[2]
+
+
+def endpoints_from_poses(cfg: LiveConfig, positions: np.ndarray, quats: np.ndarray,
+                         geometry: tuple | None = None):
     """Sagittal (proximal (S, 2), distal (S, 2)) of one frame from the S bodies' poses.
 
     positions (S, 3), quats (S, 4) as (x, y, z, w), in the order of ``cfg.segments``; a body with
-    non-finite pose gives NaN endpoints.
+    non-finite pose (or a zero quaternion) gives NaN endpoints. The rotation and projection are
+    the compiled :func:`_rotate_project` (equal to :func:`quat_rotate` and ``@ [forward, up]``
+    to rounding: test_live); ``geometry``: :func:`endpoint_geometry` of ``cfg``, built here when
+    not given.
     """
-    loc_p = np.stack([s.proximal for s in cfg.segments])
-    loc_d = np.stack([s.distal for s in cfg.segments])
-    p3 = positions + quat_rotate(quats, loc_p)
-    d3 = positions + quat_rotate(quats, loc_d)
-    proj = np.stack([cfg.forward, cfg.up], axis=1)          # (3, 2)
-    return p3 @ proj, d3 @ proj
+    loc_p, loc_d, fwd, up = endpoint_geometry(cfg) if geometry is None else geometry
+    pos = np.ascontiguousarray(positions, float)
+    q = np.ascontiguousarray(quats, float)
+    if pos.shape != loc_p.shape or q.shape != (loc_p.shape[0], 4):
+        raise DataError(f"endpoints_from_poses: positions {pos.shape}, quats {q.shape}, "
+                         f"expected ({loc_p.shape[0]}, 3) and ({loc_p.shape[0]}, 4)")
+    prox = np.empty((loc_p.shape[0], 2))
+    dist = np.empty((loc_p.shape[0], 2))
+    _rotate_project(pos, q, loc_p, loc_d, fwd, up, prox, dist)
+    return prox, dist
+
+
+def warm_kernels() -> None:
+    """Compile (or load from numba's cache) :func:`_rotate_project` for the live source's
+    argument types, so its first frame does not wait for numba."""
+    z3, z2 = np.zeros((1, 3)), np.zeros((1, 2))
+    _rotate_project(z3, np.array([[0.0, 0.0, 0.0, 1.0]]), z3, z3, np.zeros(3), np.zeros(3),
+                    z2, z2.copy())
 
 
 def segment_lengths(frames: SegmentFrames) -> np.ndarray:

@@ -71,7 +71,7 @@ import numpy as np
 from ..core.types import SegmentFrames
 from ..io import timebase
 from ..io.frame_assembly import FrameAssembler
-from ..io.mocap import LiveConfig, endpoints_from_poses
+from ..io.mocap import LiveConfig, endpoint_geometry, endpoints_from_poses, warm_kernels
 from ..io.mocap4r2 import body_name, body_valid, bodies_of, marker_arrays, package_name
 from . import convert
 from .common import T_JOINT_LOADS, T_SEGMENTS, GraphNode
@@ -288,6 +288,10 @@ class MocapSource(GraphNode):
             np.asarray(cfg.segments[self._trunk].distal, float)
             - np.asarray(cfg.segments[self._trunk].proximal, float))) \
             if self._trunk < len(cfg.segments) else 0.0
+        # the bodies' local endpoints and the lab axes, once; the endpoints kernel compiled
+        # (or loaded from numba's cache) now, not at the first frame
+        self._geometry = endpoint_geometry(cfg) if not self.markers else None
+        warm_kernels()
         qos = sensor_qos()
         if cfg.type == "markers":
             from ..io.mocap4r2 import markers_type
@@ -493,7 +497,7 @@ class MocapSource(GraphNode):
             pos[i], quat[i] = vals[:3], vals[3:]
         if not f.complete:
             self.notes["incomplete_frames"] += 1
-        prox, dist = endpoints_from_poses(self.cfg, pos, quat)
+        prox, dist = endpoints_from_poses(self.cfg, pos, quat, self._geometry)
         self._check_axes(f, prox, dist)
         self._send_frame(f, index, t, prox, dist)
 
