@@ -202,7 +202,8 @@ def _build_node(name: str, spec: GraphSpec, cfg: PipelineConfig, frames: Segment
         return MocapSource(live, decimate=factor,
                            max_backlog_s=float(spec.max_backlog_s) if shed else None,
                            release_frames=live_release_frames(cfg, live.rate_hz / factor),
-                           max_shed_run=max(1, int(cfg.max_gap) - 1), **kw)
+                           max_shed_run=max(1, int(cfg.max_gap) - 1), pipeline=cfg,
+                           **kw)
     if name == "source":
         from .source_node import ReplaySource
         return ReplaySource(frames, speed=spec.speed, window=spec.window,

@@ -225,10 +225,32 @@ def sensor_qos(depth: int = 100):
                       durability=DurabilityPolicy.VOLATILE)
 
 
+def warm_stages(pipeline, names, rate_hz: float, floor_y: float) -> float | None:
+    """Build the streaming analysis stages of ``pipeline`` (a PipelineConfig) once, as
+    core.pipeline.StreamingPipeline, and drop them; returns the seconds it took (None for a
+    zero-phase config, which has no stream).
+
+    Every stage compiles, or loads from numba's cache, the kernels it steps with when it is
+    constructed (test_jit: a whole stream adds no signature), but the graph's analysis nodes
+    construct their stages at their first message (the segment names and floor come with it):
+    in a live graph that is the stream's first frame, and loading ~20 kernels there (~0.25 s
+    on the 2-core bench machine) stalled the first outputs, which then queued behind it
+    (bench/latency_tail.py: the first 9-27 outputs 50-110 ms over the lag). Building the same
+    stages here, when the live source is built and before any camera frame, loads them into
+    this process: the nodes of a one-process graph find them loaded. (Nodes in their own
+    processes load them in theirs.)"""
+    if getattr(pipeline, "lag_frames", None) is None:
+        return None
+    from ..core.pipeline import StreamingPipeline
+    t0 = time.monotonic()
+    StreamingPipeline(pipeline, names, float(rate_hz), float(floor_y))
+    return time.monotonic() - t0
+
+
 class MocapSource(GraphNode):
     def __init__(self, cfg: LiveConfig, *, max_pending: int = 32, name: str = "source",
                  decimate: int = 1, max_backlog_s: float | None = None,
-                 release_frames: int = 0, max_shed_run: int = 14, **kw):
+                 release_frames: int = 0, max_shed_run: int = 14, pipeline=None, **kw):
         super().__init__(name, **kw)
         if not (isinstance(decimate, int) and decimate >= 1):
             from ..core.errors import ConfigError
@@ -292,6 +314,9 @@ class MocapSource(GraphNode):
         # (or loaded from numba's cache) now, not at the first frame
         self._geometry = endpoint_geometry(cfg) if not self.markers else None
         warm_kernels()
+        # the analysis stages of this process (one-process graph), warmed before the stream
+        self.notes["warm_stages_s"] = None if pipeline is None else warm_stages(
+            pipeline, self.names, cfg.rate_hz / self.decimate, self.floor_y)
         qos = sensor_qos()
         if cfg.type == "markers":
             from ..io.mocap4r2 import markers_type
