@@ -23,6 +23,7 @@ from __future__ import annotations
 import json
 import math
 import time
+import itertools
 from collections import defaultdict
 
 from rclpy.node import Node
@@ -44,6 +45,9 @@ DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,
 CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+_DIAG_NODES = itertools.count()     # nodes built in this process (diagnostics phases)
 
 
 class GraphNode(Node):
@@ -108,8 +112,28 @@ class GraphNode(Node):
         self._stalled = False
         self.foreign: dict[str, list[str]] = {}   # input topic -> foreign publishers seen
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.create_timer(period, self.publish_diagnostics)
+        # the nodes of one process publish their status at staggered phases of the period (the
+        # k-th node built in the process at k x 0.618 periods, modulo the period): built within
+        # milliseconds of each other, their 1 Hz timers fired in one executor turn, ~1-2 ms each,
+        # a 6-10 ms burst a second on the graph's thread that the frames arriving then waited
+        # behind (bench/latency_tail.py: part of the live latency's p99)
+        self._diag_period = period
+        phase = (next(_DIAG_NODES) * 0.6180339887) % 1.0 * period
+        if phase > 0.01 * period:
+            self._diag_start = self.create_timer(phase, self._start_diagnostics)
+        else:
+            self.create_timer(period, self.publish_diagnostics)
         self.create_timer(0.1, self._check_end)
+
+    def _start_diagnostics(self) -> None:
+        """The one-shot timer at a node's diagnostics phase: publish, then every period."""
+        start, self._diag_start = self._diag_start, None
+        if start is None:             # (a second firing before the cancel took effect)
+            return
+        start.cancel()
+        self.destroy_timer(start)
+        self.create_timer(self._diag_period, self.publish_diagnostics)
+        self.publish_diagnostics()
 
     # -- ROS parameters -------------------------------------------------------------------------
     def param(self, name: str, default, description: str, *, lo: float | None = None,
