@@ -116,6 +116,9 @@ def main(argv=None) -> int:
     ap.add_argument("--domain", type=int, default=U.DOMAINS["latency"] + 2)
     ap.add_argument("--max-rate", type=float, default=None,
                     help="GraphSpec.max_rate_hz (default: the spec's, 125 Hz; 0: no decimation)")
+    ap.add_argument("--callbacks", action="store_true",
+                    help="time every callback of the one-process graph (latency_tail.py's "
+                         "table: CPU per processed frame)")
     ap.add_argument("--max-backlog", type=float, default=None,
                     help="GraphSpec.max_backlog_s (default: the spec's, 2 s; 0: never shed)")
     args = ap.parse_args(argv)
@@ -134,6 +137,10 @@ def main(argv=None) -> int:
                                                       GraphSpec(output="").max_rate_hz))
     release = cfg.lag_frames + ContactTracker(args.rate / decimate, **cfg.detector_params,
                                               **cfg.contact_params).delay_frames
+    rec = None
+    if args.callbacks:
+        import latency_tail
+        rec = latency_tail.time_callbacks()
     runs = {}
     for i, mode in enumerate(m.strip() for m in args.modes.split(",") if m.strip()):
         r = BL.one_run(mode, work, live, args.domain + i, f"1khz_{i}",
@@ -166,6 +173,10 @@ def main(argv=None) -> int:
                                 "shed": src.get("shed_frames"),
                                 "processed": res["segments_published"]}
         runs[mode] = res
+        if rec is not None:
+            import latency_tail
+            print(latency_tail.callback_table(rec, max(1, int(processed))), flush=True)
+            rec.clear()
         b = res.get("backlog_ms", {})
         print(f"{mode:12s}: {len(lf)} camera frames, decimated 1/{decimate} "
               f"({src.get('decimated_frames')}), shed {src.get('shed_frames')}, processed "

@@ -74,9 +74,15 @@ def callback_table(rec: list, frames: int) -> str:
                      f"{w.max():6.2f}    {cpu / frames * 1e6:9.0f}")
     lines.insert(1, f"(per frame: over the {frames} frames the source published)")
     lines.append(f"all callbacks: {total / frames * 1e6:.0f} us CPU per published frame")
-    big = sorted(((c, n) for n, _t, _w, c in rec if c > 0.004), reverse=True)
-    lines.append(f"callbacks above 4 ms CPU: {len(big)}: "
-                 + ", ".join(f"{n} {c * 1e3:.1f}" for c, n in big[:12]))
+    calls: collections.Counter = collections.Counter()
+    big = []
+    for n, _t, _w, c in rec:
+        calls[n] += 1
+        if c > 0.004:
+            big.append((c, n, calls[n]))
+    big.sort(reverse=True)
+    lines.append(f"callbacks above 4 ms CPU: {len(big)} (ms, its call number): "
+                 + ", ".join(f"{n} {c * 1e3:.1f} (#{i})" for c, n, i in big[:12]))
     return "\n".join(lines)
 
 

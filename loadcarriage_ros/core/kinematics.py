@@ -1187,6 +1187,10 @@ class FixedLagKinematics:
         self._w = _stencils(self.dt)                   # the 5-point stencils (5, 2)
         self._quiet = True                             # no gap open (see _no_gap_open)
         self._new_run = self._run_factory()
+        # the gap stage's and the derivatives' kernels, whatever the estimator (the LagMap
+        # warms them for the Butterworth; the Kalman's run did not, so its first emission and
+        # its first dropped frame loaded them mid-stream: test_live_startup)
+        _warm_kernels()
 
     def _run_factory(self):
         """The filter stage of a new run, by estimator (core/estimators.py)."""
