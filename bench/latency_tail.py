@@ -13,7 +13,8 @@ Prints p50 / p99 of compute + transport to the joint loads, the 15 worst outputs
 ``--callbacks``: also time every subscription and timer callback of the graph (wrapped where
 the nodes create them, rclpy.node.Node.create_subscription / create_timer): per callback, the
 calls, wall p50 / p99 / max and CPU (this thread's, ``time.thread_time``) per stream frame, and
-the callbacks above 4 ms of CPU. CPU is what the graph's own work costs whatever else runs on
+the callbacks above 4 ms of CPU; the garbage collector's passes are listed the same way (they
+run inside whichever callback allocated last, whose time includes them). CPU is what the graph's own work costs whatever else runs on
 the machine; wall includes waiting for the cores (another process running).
 """
 
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import gc
 import tempfile
 import time
 from pathlib import Path
@@ -56,6 +58,16 @@ def time_callbacks() -> list:
         return tim(self, period, wrap(cb, f"{self.get_name()}: timer {name}"), *a, **k)
 
     RN.Node.create_subscription, RN.Node.create_timer = create_subscription, create_timer
+    start: dict = {}
+
+    def on_gc(phase, info):              # the collector's passes, as pseudo-callbacks
+        if phase == "start":
+            start["t"] = (time.perf_counter(), time.thread_time())
+        elif "t" in start:
+            t0, c0 = start.pop("t")
+            rec.append((f"(gc generation {info['generation']})", t0, time.perf_counter() - t0,
+                        time.thread_time() - c0))
+    gc.callbacks.append(on_gc)
     return rec
 
 
@@ -81,6 +93,12 @@ def callback_table(rec: list, frames: int) -> str:
         if c > 0.004:
             big.append((c, n, calls[n]))
     big.sort(reverse=True)
+    t_first = min((t for n, t, _w, _c in rec if n.startswith("source: /")), default=None)
+    if t_first is not None:              # the collector's passes during the stream only
+        gcs = [(t - t_first, c) for n, t, _w, c in rec if n.startswith("(gc generation 2")
+               and t >= t_first]
+        lines.append(f"full collections during the stream: {len(gcs)}"
+                     + "".join(f", at {t:.1f} s {c * 1e3:.1f} ms CPU" for t, c in gcs))
     lines.append(f"callbacks above 4 ms CPU: {len(big)} (ms, its call number): "
                  + ", ".join(f"{n} {c * 1e3:.1f} (#{i})" for c, n, i in big[:12]))
     return "\n".join(lines)

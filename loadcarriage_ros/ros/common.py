@@ -20,10 +20,11 @@ input stream is counted as dropped as it happens.
 
 from __future__ import annotations
 
+import inspect
+import itertools
 import json
 import math
 import time
-import itertools
 from collections import defaultdict
 
 from rclpy.node import Node
@@ -68,6 +69,12 @@ class GraphNode(Node):
                  role: str | None = None, **kwargs):
         super().__init__(name, namespace=namespace, **kwargs)
         self.role = role or name
+        # rclpy's logger finds its caller with inspect.getframeinfo, whose first call in a
+        # process maps every loaded module to its file (inspect.getmodule: a realpath of each of
+        # ~1 600 modules): 50-600 ms of CPU inside the first callback that logged a warning
+        # mid-stream (found with cProfile around the energetics node's callback of a live
+        # run). Done here, at construction, the first log call finds the map built.
+        inspect.getframeinfo(inspect.currentframe())
         self.hardware_id = "none"     # diagnostic_updater: "none" for a device-less task
         self._param_specs: dict[str, dict] = {}
         self._runtime_handlers: dict[str, object] = {}

@@ -202,8 +202,7 @@ def _build_node(name: str, spec: GraphSpec, cfg: PipelineConfig, frames: Segment
         return MocapSource(live, decimate=factor,
                            max_backlog_s=float(spec.max_backlog_s) if shed else None,
                            release_frames=live_release_frames(cfg, live.rate_hz / factor),
-                           max_shed_run=max(1, int(cfg.max_gap) - 1), pipeline=cfg,
-                           **kw)
+                           max_shed_run=max(1, int(cfg.max_gap) - 1), **kw)
     if name == "source":
         from .source_node import ReplaySource
         return ReplaySource(frames, speed=spec.speed, window=spec.window,
@@ -299,7 +298,9 @@ def run_in_process(spec: GraphSpec, *, timeout: float | None = None) -> dict:
         # downstream first, so every subscription exists before the source starts publishing
         try:
             for name in reversed(node_names(cfg, spec)):
-                nodes[name] = build_node(name, spec, cfg, frames, rate)
+                # a live source warms the stages of this process's nodes (mocap_node.warm_stages)
+                warm = {"pipeline": cfg} if name == "source" and spec.live else {}
+                nodes[name] = build_node(name, spec, cfg, frames, rate, **warm)
                 executor.add_node(nodes[name])
         except BaseException:
             # the graph never started (e.g. a bad ROS parameter): leave no empty recording
