@@ -442,3 +442,55 @@ def test_streaming_pipeline_adds_no_kernel_signature_on_the_bundled_trial():
         gained = {k: (before[k], len(v.signatures)) for k, v in kernels.items()
                   if len(v.signatures) != before[k]}
         assert not gained, f"{kin}: kernels first compiled or loaded mid-stream: {gained}"
+
+
+def test_zero_phase_batch_kernels_compiled_equal_python():
+    """The zero-phase batch's kernels (kinematics._zero_phase_runs and its parts
+    _filtfilt_run, _df2t_rows, _mod_2pi, and _centre_row through _derive_span) compiled vs
+    their plain-Python source on a grid with several runs and rows between them: the same
+    outputs (1e-12 of scale: libm atan2 rounding), NaN and valid rows exactly."""
+    from loadcarriage_ros.core import kinematics as K
+    rng = np.random.default_rng(8)
+    n, S = 400, 3
+    t = np.arange(n) / 120.0
+    th = 7.0 * t[:, None] + np.arange(S)[None]
+    prox = np.c_[np.repeat(t[:, None], S, 1), np.ones((n, S))].reshape(n, 2, S)
+    prox = prox.transpose(0, 2, 1).reshape(n, 2 * S)
+    dist = prox + 0.3 * np.stack([np.cos(th), np.sin(th)], -1).reshape(n, 2 * S)
+    x = np.ascontiguousarray(np.c_[prox, dist] + 1e-3 * rng.standard_normal((n, 4 * S)))
+    b, a = K.butter_coefficients(120.0, 6.0, 4)
+    zi = K.lfilter_zi(b, a)
+    f2 = np.repeat([0.4, 0.5, 0.45], 2)
+    w = K._stencils(1 / 120.0)
+    r0s, r1s = np.array([3, 60, 200], np.int64), np.array([50, 64, 390], np.int64)
+    outs = []
+    for fn in (K._zero_phase_runs, K._zero_phase_runs.py_func):
+        o = [np.full(n, True)] + [np.full((n, 2 * S), -7.0) for _ in range(5)] + [
+            np.full((n, S), -7.0) for _ in range(3)]
+        fn(x, r0s, r1s, 39, b, a, zi, f2, w, *o)
+        outs.append(o)
+    assert not np.any(outs[0][1] == -7.0) and outs[0][0].sum() == 47 + 4 + 190
+    for u, v in zip(*outs):
+        np.testing.assert_array_equal(np.isnan(u), np.isnan(v))
+        scale = max(1.0, float(np.nanmax(np.abs(v))))
+        np.testing.assert_allclose(u, v, rtol=0, atol=1e-12 * scale)
+    ys = []
+    for fn in (K._filtfilt_run, K._filtfilt_run.py_func):
+        y = np.empty((n + 80, 4 * S))
+        assert fn(x, 10, 300, 39, b, a, zi, y) == 39
+        ys.append(y[:290 + 78])
+    np.testing.assert_allclose(ys[0], ys[1], rtol=0, atol=1e-12 * np.abs(ys[1]).max())
+    for fn in (K._df2t_rows, K._df2t_rows.py_func):
+        z, y = np.outer(zi, x[0]), np.empty(4 * S)
+        for row in x[:50]:
+            fn(b, a, z, row, y)
+        ys.append(np.r_[y, z.ravel()])
+    assert np.array_equal(ys[2], ys[3])
+    for u in (0.5, -0.5, 7.0, -0.0, 1e5):
+        assert K._mod_2pi(u) == K._mod_2pi.py_func(u)
+    spans = []
+    for fn in (K._derive_span, K._derive_span.py_func):
+        out = np.empty((n - 4, 13 * S))
+        fn(x, f2, w, out)
+        spans.append(out)
+    np.testing.assert_allclose(spans[0], spans[1], rtol=0, atol=1e-12 * np.abs(spans[1]).max())

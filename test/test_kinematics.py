@@ -498,3 +498,97 @@ def test_batch_fixed_lag_is_bit_identical_to_stepping(L, estimator, factor, monk
         assert n_fast < used["stream"] <= len(t) - L, used       # the batch steps one frame
     d = np.diff(batch.angle[batch.valid, 2])
     assert np.abs(d).max() < 0.5 and batch.angle[batch.valid, 2].max() > 4 * np.pi
+
+
+def _zero_phase_reference(fr: SegmentFrames, rate: float, padlen: int, max_gap: int,
+                          min_run: int) -> dict:
+    """The zero-phase batch as the previous code computed it, run by run: fill_gaps, then per
+    run zero_phase_filter (scipy's lfilter both ways), the 5-point derivatives (_derive) and
+    numpy.unwrap of the raw angles, written into NaN-filled outputs."""
+    gidx, xg = K._frames_to_grid(fr, rate, max_gap, 0.2)
+    b, a = K.butter_coefficients(rate, 6.0, 4)
+    filled, was_filled, bad, _ = K.fill_gaps(xg, max_gap)
+    ng, s = xg.shape[0], len(fr.names)
+    out = {k: np.full((ng, s, 2), np.nan) for k in ("proximal", "distal", "com", "com_vel",
+                                                       "com_acc")}
+    out.update({k: np.full((ng, s), np.nan) for k in ("angle", "omega", "alpha")})
+    out["valid"] = np.zeros(ng, bool)
+    out["filled"] = was_filled.sum(axis=1)
+    d = np.diff(np.concatenate([[0], (~bad.any(axis=1)).astype(np.int8), [0]]))
+    for r0, r1 in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)):
+        if r1 - r0 < min_run:
+            continue
+        y = K.zero_phase_filter(filled[r0:r1], b, a, padlen, keep_pad=True)
+        pp = min(padlen, r1 - r0 - 1)
+        vals = K._derive(y[pp - 2:pp + (r1 - r0) + 2], CF, 1.0 / rate)
+        for k, v in zip(("proximal", "distal", "com", "com_vel", "com_acc", "angle", "omega",
+                         "alpha"), vals):
+            out[k][r0:r1] = np.unwrap(v, axis=0) if k == "angle" else v
+        out["valid"][r0:r1] = True
+    return {k: v[gidx] for k, v in out.items()}
+
+
+@pytest.mark.parametrize("padlen,max_gap,min_run", [(None, 15, 3), (60, 3, 5), (2, 15, 3)])
+def test_zero_phase_batch_is_filter_derive_unwrap_to_the_bit(padlen, max_gap, min_run):
+    """The zero-phase batch's one compiled pass (_zero_phase_runs: in-place odd padding, the
+    forward-backward DF2T, derivatives, unwrap, NaN outside the runs) gives exactly the numbers
+    of zero_phase_filter + _derive + numpy.unwrap run by run, on a trial with a spinning
+    segment (angles through +-pi), filled, long, leading and trailing gaps, runs shorter than
+    min_run and dropped frames."""
+    rate, n = 100.0, 900
+    t = np.arange(n) / rate
+    rng = np.random.default_rng(11)
+    prox = np.zeros((n, 3, 2))
+    prox[..., 0] = t[:, None]
+    prox[..., 1] = 1.0
+    th = 9.0 * t[:, None] + np.array([0.0, 1.0, 2.0])[None]   # 9 rad/s: many wraps
+    dist = prox + 0.3 * np.stack([np.cos(th), np.sin(th)], -1)
+    prox += 1e-3 * rng.standard_normal(prox.shape)
+    dist += 1e-3 * rng.standard_normal(dist.shape)
+    prox[100:105, 1, 0] = np.nan            # short: filled
+    dist[300:340, 2, 1] = np.nan            # long
+    prox[600:602, 0] = np.nan
+    dist[700] = np.nan
+    prox[0:3, 2, 1] = np.nan                # leading
+    prox[-2:, 1] = np.nan                   # trailing
+    dist[500:517, 0, 0] = np.nan            # long, then runs of 1 and 2 frames
+    dist[518, 0, 0] = dist[521:523, 0, 0] = np.nan
+    keep = np.ones(n, bool)
+    keep[[50, 51, 400, 800, 801, 802]] = False
+    for rows in (np.ones(n, bool), keep):
+        fr = SegmentFrames(t=t[rows], names=NAMES, proximal=prox[rows], distal=dist[rows])
+        st = K.segment_states(fr, CF, rate_hz=rate, padlen=padlen, max_gap=max_gap,
+                              min_run=min_run)
+        p = max(2, padlen if padlen is not None else K.edge_frames(rate))
+        ref = _zero_phase_reference(fr, rate, p, max_gap, min_run)
+        assert 0 < int(ref["valid"].sum()) < len(fr)
+        assert np.ptp(ref["angle"][ref["valid"]], axis=0).min() > 4 * np.pi
+        for k, v in ref.items():
+            np.testing.assert_array_equal(getattr(st, k), v, err_msg=k)
+    with pytest.raises(ConfigError, match="min_run"):
+        K.segment_states(fr, CF, rate_hz=rate, min_run=2)
+
+
+def test_batch_filter_kernels_equal_the_stream_and_scipy_operations():
+    """_df2t_rows (the batch's DF2T, loops interchanged) is _df2t to the bit; _filtfilt_run is
+    zero_phase_filter(keep_pad=True) to the bit on runs longer and shorter than the pad;
+    _mod_2pi is Python's float modulo up to the sign of a zero."""
+    rng = np.random.default_rng(4)
+    b, a = K.butter_coefficients(120.0, 6.0, 4)
+    zi = K.lfilter_zi(b, a)
+    x = np.cumsum(rng.standard_normal((300, 6)), axis=0)
+    z1, z2 = np.outer(zi, x[0]), np.outer(zi, x[0])
+    y1, y2 = np.empty(6), np.empty(6)
+    for row in x:
+        K._df2t(b, a, z1, row, y1)
+        K._df2t_rows(b, a, z2, row, y2)
+        assert np.array_equal(y1, y2) and np.array_equal(z1, z2)
+    for r0, r1, p in ((0, 300, 39), (10, 40, 39), (5, 8, 39), (0, 300, 2)):
+        ref = K.zero_phase_filter(x[r0:r1], b, a, p, keep_pad=True)
+        y = np.full((ref.shape[0] + 3, 6), -7.0)
+        assert K._filtfilt_run(x, r0, r1, p, b, a, zi, y) == min(p, r1 - r0 - 1)
+        assert np.array_equal(y[:ref.shape[0]], ref) and np.all(y[ref.shape[0]:] == -7.0)
+    for u in (0.0, -0.0, 1e-300, 3.0, 2 * np.pi, np.nextafter(2 * np.pi, 0), 7.0, -1e-9, -4.0,
+              1e6, -1e6, np.inf, np.nan):
+        got, want = K._mod_2pi(u), u % (2 * np.pi)
+        assert (np.isnan(got) and np.isnan(want)) or got == want, u

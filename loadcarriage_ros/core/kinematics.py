@@ -532,6 +532,36 @@ def _com_angles(y, f2, com, ang):
 
 
 @kernel
+def _mod_2pi(u):
+    """``u % (2 pi)`` (Python's float modulo: fmod, then the divisor's sign), returning u itself
+    when 0 <= u < 2 pi, where fmod is exact and returns u (a -0.0 stays -0.0 where ``%`` gives
+    +0.0; every caller subtracts pi next, which makes both -pi): the same numbers without the
+    fmod call in the common case."""
+    if u >= 0.0 and u < 2.0 * math.pi:
+        return u
+    return u % (2.0 * math.pi)
+
+
+@kernel
+def _df2t_rows(b, a, z, x, y):
+    """:func:`_df2t` with the loops the other way round (per state slot, all coordinates:
+    vectorisable across coordinates), the same operations on each coordinate in the same
+    order, so the same numbers; x and y (C,) distinct arrays."""
+    nz = z.shape[0]
+    C = x.shape[0]
+    b0 = b[0]
+    for c in range(C):
+        y[c] = z[0, c] + b0 * x[c]
+    for i in range(nz - 1):
+        bi, ai = b[i + 1], a[i + 1]
+        for c in range(C):
+            z[i, c] = (z[i + 1, c] + x[c] * bi) - y[c] * ai
+    bn, an = b[nz], a[nz]
+    for c in range(C):
+        z[nz - 1, c] = x[c] * bn - y[c] * an
+
+
+@kernel
 def _centre_row(y, com, ang, m, w, out):
     """Kinematics at row m + 2 from rows m .. m + 4 of y, com, ang (:func:`_com_angles`) into
     out (13 S,): proximal, distal, COM, COM velocity, COM acceleration (2 S each, x/y per
@@ -540,22 +570,22 @@ def _centre_row(y, com, ang, m, w, out):
     s2 = com.shape[1]
     S = ang.shape[1]
     for c in range(s2):
-        v = 0.0
-        acc = 0.0
-        for k in range(5):
-            v += com[m + k, c] * w[k, 0]
-            acc += com[m + k, c] * w[k, 1]
         out[c] = y[m + 2, c]
         out[s2 + c] = y[m + 2, s2 + c]
         out[2 * s2 + c] = com[m + 2, c]
-        out[3 * s2 + c] = v
-        out[4 * s2 + c] = acc
+        out[3 * s2 + c] = 0.0
+        out[4 * s2 + c] = 0.0
+    for k in range(5):              # the sums over k in order, each coordinate on its own
+        w0, w1 = w[k, 0], w[k, 1]
+        for c in range(s2):
+            out[3 * s2 + c] += com[m + k, c] * w0
+            out[4 * s2 + c] += com[m + k, c] * w1
     for i in range(S):
         centre = ang[m + 2, i]
         om = 0.0
         al = 0.0
         for k in range(5):
-            aw = centre + ((ang[m + k, i] - centre + math.pi) % (2.0 * math.pi) - math.pi)
+            aw = centre + (_mod_2pi(ang[m + k, i] - centre + math.pi) - math.pi)
             om += aw * w[k, 0]
             al += aw * w[k, 1]
         out[10 * S + i] = centre
@@ -585,6 +615,121 @@ def _derive_span(y, f2, w, out):
     _com_angles(y, f2, com, ang)
     for m in range(n - 4):
         _centre_row(y, com, ang, m, w, out[m])
+
+
+@kernel
+def _filtfilt_run(x, r0, r1, p, b, a, zi, y):
+    """:func:`zero_phase_filter` of rows r0..r1-1 of x (n, C) with ``keep_pad`` into
+    y[:m] (m = r1 - r0 + 2 P, P = min(p, r1 - r0 - 1) >= 1): the odd reflections
+    (2 x_0 - x_k, 2 x_last - x_k) read in place of a padded copy, the forward DF2T pass
+    (:func:`_df2t_rows`, scipy's lfilter per sample in its order) from ``zi * first`` and the backward
+    pass from ``zi * last forward output`` written back over the forward output, so the numbers
+    are the function's to the bit. Returns P."""
+    C = x.shape[1]
+    nr = r1 - r0
+    pp = min(p, nr - 1)
+    m = nr + 2 * pp
+    nz = zi.shape[0]
+    z = np.empty((nz, C))
+    xe = np.empty(C)
+    yv = np.empty(C)
+    for c in range(C):
+        e0 = 2.0 * x[r0, c] - x[r0 + pp, c]
+        for i in range(nz):
+            z[i, c] = zi[i] * e0
+    for j in range(m):
+        if j < pp:                               # start pad: 2 x_0 - x[pp - j]
+            for c in range(C):
+                xe[c] = 2.0 * x[r0, c] - x[r0 + pp - j, c]
+            _df2t_rows(b, a, z, xe, y[j])
+        elif j < pp + nr:
+            _df2t_rows(b, a, z, x[r0 + j - pp], y[j])
+        else:                                    # end pad: 2 x_last - x[last - 1 - k]
+            k = j - pp - nr
+            for c in range(C):
+                xe[c] = 2.0 * x[r1 - 1, c] - x[r1 - 2 - k, c]
+            _df2t_rows(b, a, z, xe, y[j])
+    for c in range(C):
+        e0 = y[m - 1, c]
+        for i in range(nz):
+            z[i, c] = zi[i] * e0
+    for j in range(m - 1, -1, -1):
+        _df2t_rows(b, a, z, y[j], yv)
+        for c in range(C):
+            y[j, c] = yv[c]
+    return pp
+
+
+@kernel
+def _zero_phase_runs(x, r0s, r1s, p, b, a, zi, f2, w, valid, prox, dist, com_p, com_v,
+                     com_a, angle, omega, alpha):
+    """The zero-phase kinematics of a whole grid x (n, C) in one pass: for each run
+    r0s[q]..r1s[q]-1 (ascending, disjoint, >= 3 frames) :func:`_filtfilt_run`, then per frame
+    :func:`_derive_span`'s operations (:func:`_com_angles`, :func:`_centre_row`) written
+    straight into the outputs prox, dist, com_p, com_v, com_a (n, 2 S) and angle, omega, alpha
+    (n, S), the angles unwrapped along the run with ``numpy.unwrap``'s operations (period
+    2 pi: the difference wrapped by ``mod(dd + pi, 2 pi) - pi``, +pi kept for a +pi jump, no
+    correction below pi, corrections summed in order); every row outside the runs NaN and
+    ``valid`` False, inside True. The numbers of ``zero_phase_filter`` + ``_derive`` +
+    ``numpy.unwrap`` per run, to the bit, without their intermediate arrays."""
+    n, C = x.shape
+    s2 = C // 2
+    S = C // 4
+    pi = math.pi
+    mmax = 0
+    for q in range(r0s.shape[0]):
+        nr = r1s[q] - r0s[q]
+        mmax = max(mmax, nr + 2 * min(p, nr - 1))
+    y = np.empty((mmax, C))
+    com = np.empty((mmax, s2))
+    ang = np.empty((mmax, S))
+    row = np.empty(13 * S)
+    last = np.empty(S)
+    cum = np.empty(S)
+    nxt = 0
+    for q in range(r0s.shape[0] + 1):
+        r0 = r0s[q] if q < r0s.shape[0] else n
+        for r in range(nxt, r0):                 # rows outside the runs: NaN, invalid
+            valid[r] = False
+            for c in range(s2):
+                prox[r, c] = dist[r, c] = com_p[r, c] = com_v[r, c] = com_a[r, c] = math.nan
+            for i in range(S):
+                angle[r, i] = omega[r, i] = alpha[r, i] = math.nan
+        if q == r0s.shape[0]:
+            break
+        r1 = r1s[q]
+        nr = r1 - r0
+        pp = _filtfilt_run(x, r0, r1, p, b, a, zi, y)
+        win = y[pp - 2:pp + nr + 2]
+        _com_angles(win, f2, com, ang)
+        for k in range(nr):
+            _centre_row(win, com, ang, k, w, row)
+            r = r0 + k
+            valid[r] = True
+            for c in range(s2):
+                prox[r, c] = row[c]
+                dist[r, c] = row[s2 + c]
+                com_p[r, c] = row[2 * s2 + c]
+                com_v[r, c] = row[3 * s2 + c]
+                com_a[r, c] = row[4 * s2 + c]
+            for i in range(S):
+                raw = row[10 * S + i]
+                if k == 0:
+                    angle[r, i] = raw
+                else:
+                    dd = raw - last[i]
+                    ddmod = _mod_2pi(dd + pi) - pi
+                    if ddmod == -pi and dd > 0.0:
+                        ddmod = pi
+                    ph = ddmod - dd
+                    if abs(dd) < pi:
+                        ph = 0.0
+                    cum[i] = ph if k == 1 else cum[i] + ph
+                    angle[r, i] = raw + cum[i]
+                last[i] = raw
+                omega[r, i] = row[11 * S + i]
+                alpha[r, i] = row[12 * S + i]
+        nxt = r1
 
 
 @kernel
@@ -1491,7 +1636,8 @@ def _frames_to_grid(frames: SegmentFrames, rate_hz: float, max_gap: int, time_to
     gidx = np.cumsum(steps) - 1
     ng = int(gidx[-1]) + 1 if n else 0
     s = len(frames.names)
-    x = np.full((ng, 4 * s), np.nan)
+    # no frame dropped: every grid row is written below (no NaN fill first)
+    x = np.empty((ng, 4 * s)) if ng == n else np.full((ng, 4 * s), np.nan)
     x[gidx, :2 * s] = frames.proximal.reshape(n, -1)
     x[gidx, 2 * s:] = frames.distal.reshape(n, -1)
     return gidx, x
@@ -1517,6 +1663,9 @@ def segment_states(frames: SegmentFrames, com_fraction, cutoff_hz: float = _KP.c
     """
     if not isinstance(frames, SegmentFrames):
         raise DataError(f"segment_states: expected SegmentFrames, got {type(frames).__name__}")
+    if not (isinstance(min_run, (int, np.integer)) and min_run >= 3):
+        # the 5-point stencil needs 2 filtered samples either side of a run's frames
+        raise ConfigError(f"segment_states: min_run={min_run!r}, expected an integer >= 3")
     n, s = len(frames), len(frames.names)
     f = _check_com_fraction(com_fraction, s)
     if n < 2:
@@ -1742,33 +1891,43 @@ def _concat(parts, frames: SegmentFrames | None) -> SegmentStates:
 
 
 def _zero_phase_states(frames, f, rate, cutoff_hz, order, max_gap, padlen, min_run, gidx, xg):
+    """The zero-phase batch (module docstring, steps 2-5) over the grid xg: gaps filled
+    (:func:`fill_gaps`; a grid with no missing value is its own filled grid), then every run of
+    at least ``min_run`` frames through one compiled pass (:func:`_zero_phase_runs`: the
+    forward-backward Butterworth, the 5-point derivatives and the unwrapped angles written into
+    the output arrays, NaN outside the runs)."""
     names = frames.names
     s = len(names)
     dt = 1.0 / rate
     b, a = butter_coefficients(rate, cutoff_hz, order)
-    filled, was_filled, bad, raw_gaps = fill_gaps(xg, max_gap)
-    gaps = []
-    for c, g0, g1, kind in raw_gaps:
-        seg, ep, ax = _coord_label(c, names)
-        gaps.append(Gap(seg, ep, ax, g0, g1, kind))
     ng = xg.shape[0]
-    valid_in = ~bad.any(axis=1)
-    out = _empty_states(np.full(ng, np.nan), names, s, frames.floor_y)
-    out.filled = was_filled.sum(axis=1).astype(int)
+    gaps = []
+    if np.isfinite(xg).all():       # nothing to fill (fill_gaps would return a copy of xg)
+        filled, n_filled, valid_in = xg, np.zeros(ng, int), np.ones(ng, bool)
+    else:
+        filled, was_filled, bad, raw_gaps = fill_gaps(xg, max_gap)
+        for c, g0, g1, kind in raw_gaps:
+            seg, ep, ax = _coord_label(c, names)
+            gaps.append(Gap(seg, ep, ax, g0, g1, kind))
+        valid_in = ~bad.any(axis=1)
+        n_filled = was_filled.sum(axis=1).astype(int)
     d = np.diff(np.concatenate([[0], valid_in.astype(np.int8), [0]]))
-    for r0, r1 in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)):
-        if r1 - r0 < min_run:      # too short to filter: stays invalid (stats "short_run")
-            continue
-        y = zero_phase_filter(filled[r0:r1], b, a, padlen, keep_pad=True)
-        pp = min(padlen, r1 - r0 - 1)
-        win = y[pp - 2:pp + (r1 - r0) + 2]
-        prox, dist, com, cv, ca, ang, om, al = _derive(win, f, dt)
-        sl = slice(r0, r1)
-        out.proximal[sl], out.distal[sl], out.com[sl] = prox, dist, com
-        out.com_vel[sl], out.com_acc[sl] = cv, ca
-        out.angle[sl] = np.unwrap(ang, axis=0)
-        out.omega[sl], out.alpha[sl] = om, al
-        out.valid[sl] = True
+    r0s, r1s = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    keep = r1s - r0s >= min_run     # shorter runs are too short to filter: stay invalid
+    out = SegmentStates(t=np.full(ng, np.nan), names=names, proximal=np.empty((ng, s, 2)),
+                        distal=np.empty((ng, s, 2)), com=np.empty((ng, s, 2)),
+                        com_vel=np.empty((ng, s, 2)), com_acc=np.empty((ng, s, 2)),
+                        angle=np.empty((ng, s)), omega=np.empty((ng, s)),
+                        alpha=np.empty((ng, s)), valid=np.empty(ng, bool), filled=n_filled,
+                        floor_y=frames.floor_y)
+    if a[0] != 1.0:                 # lfilter's normalisation (butter gives a[0] = 1)
+        b, a = b / a[0], a / a[0]
+    _zero_phase_runs(np.ascontiguousarray(filled, dtype=float), r0s[keep].astype(np.int64),
+                     r1s[keep].astype(np.int64), int(padlen), b, a, lfilter_zi(b, a),
+                     np.repeat(np.asarray(f, float), 2), _stencils(dt), out.valid,
+                     *(v.reshape(ng, -1) for v in (out.proximal, out.distal, out.com,
+                                                    out.com_vel, out.com_acc)),
+                     out.angle, out.omega, out.alpha)
     # rows of the real frames (all of them when no frame was dropped: no copy)
     st = out if ng == len(frames) else out.take(gidx)
     st.t = frames.t.copy()
