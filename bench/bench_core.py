@@ -4,10 +4,12 @@ streaming pipeline's per-frame cost.
 
     .venv/bin/python bench/bench_core.py [--out bench/_parts/core.json] [--batch-frames 100000]
 
-1. Batch throughput: ``run_batch`` (gap fill + Butterworth + derivatives, gait events, pack RK4,
-   inverse dynamics, MEE) on the bundled trial's first gait cycle looped to >= --batch-frames
-   frames, zero-phase and fixed-lag (config default lag), frames per second. Targets (issue 17):
-   >= 100 000 zero-phase, >= 50 000 fixed-lag.
+1. Batch throughput: ``run_batch`` (screening, gap fill + Butterworth + derivatives, gait events,
+   pack RK4, inverse dynamics, MEE) on the bundled trial's first gait cycle looped to
+   >= --batch-frames frames, zero-phase and fixed-lag (config default lag), frames per second,
+   median of --batch-repeats alternated runs after one untimed warm-up run of each flavour on
+   --batch-warmup-frames frames (the process's first call loads the kernels from numba's
+   cache). Targets (issue 17): >= 100 000 zero-phase, >= 50 000 fixed-lag.
 2. Inverse dynamics alone per frame, next to Pinocchio's RNEA on the same 13-segment planar
    model (planar floating base at the pelvis + 12 revolute joints, masses / COMs / inertias of
    the same BodyModel, the trial's geometry, our ground forces and the pack wrench as external
@@ -33,11 +35,24 @@ import _util as U
 
 
 # ----------------------------------------------------------------------------- batch
-def batch_throughput(frames, cfg, n_frames: int, repeats: int) -> dict:
+def batch_throughput(frames, cfg, n_frames: int, repeats: int, warmup_frames: int = 2000
+                     ) -> dict:
+    """frames/s of ``run_batch`` on the trial looped to >= n_frames, zero-phase and fixed lag
+    alternated ``repeats`` times (median reported). Before the timed runs each flavour runs
+    once, untimed, on the trial looped to ``warmup_frames`` (0: no warm-up): that first call in
+    a process loads the compiled kernels from numba's cache and does the lazy imports (tens to
+    hundreds of ms, once per process, not per frame); its time is reported as ``warmup_s``."""
     from loadcarriage_ros.core.pipeline import run_batch
     lf = U.looped(frames, cfg, n_frames)
     out = {"frames": len(lf), "lag_frames_fixed": cfg.lag_frames, "rate_hz": frames.rate,
-           "zero_phase_fps": [], "fixed_lag_fps": []}
+           "zero_phase_fps": [], "fixed_lag_fps": [], "warmup_frames": 0, "warmup_s": {}}
+    if warmup_frames > 0:
+        wf = U.looped(frames, cfg, warmup_frames)
+        out["warmup_frames"] = len(wf)
+        for key, lag in (("zero_phase", None), ("fixed_lag", cfg.lag_frames)):
+            t0 = time.perf_counter()
+            run_batch(wf, cfg.with_lag(lag))
+            out["warmup_s"][key] = time.perf_counter() - t0
     for _ in range(repeats):       # alternate the two flavours
         for key, lag in (("zero_phase_fps", None), ("fixed_lag_fps", cfg.lag_frames)):
             gc.collect()
@@ -424,7 +439,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=str(U.REPO / "bench" / "_parts" / "core.json"))
     ap.add_argument("--batch-frames", type=int, default=100_000)
-    ap.add_argument("--batch-repeats", type=int, default=1)
+    ap.add_argument("--batch-repeats", type=int, default=3)
+    ap.add_argument("--batch-warmup-frames", type=int, default=2000,
+                    help="untimed first run_batch of each flavour on this many frames (kernels "
+                         "loaded from numba's cache, lazy imports); 0 = time the cold first call")
     ap.add_argument("--id-frames", type=int, default=7_400)
     ap.add_argument("--stream-frames", type=int, default=6_000)
     ap.add_argument("--repeats", type=int, default=5)
@@ -477,7 +495,8 @@ def main(argv=None) -> int:
             f"{k} {v['p50_us']:.0f} / {v['p99_us']:.0f}"
             for k, v in doc["streaming"]["kinematics_estimators"].items()), flush=True)
     if "batch" in parts:
-        doc["batch"] = batch_throughput(frames, cfg, args.batch_frames, args.batch_repeats)
+        doc["batch"] = batch_throughput(frames, cfg, args.batch_frames, args.batch_repeats,
+                                        args.batch_warmup_frames)
         print(f"batch: zero-phase {doc['batch']['zero_phase_fps_median']:.0f} frames/s, fixed "
               f"lag {doc['batch']['fixed_lag_fps_median']:.0f} frames/s", flush=True)
         if not args.no_profile and (doc["batch"]["zero_phase_fps_median"] < 100_000

@@ -2,6 +2,7 @@
 """The core benchmarks of this tree side by side with another git revision's package.
 
     .venv/bin/python bench/compare_ref.py [--ref main] [--rounds 2] [--only streaming,batch]
+        [--batch-repeats 3] [--batch-warmup-frames 2000]
 
 The reference revision's ``loadcarriage_ros`` and ``config`` are extracted (``git archive``)
 into a temporary folder; ``bench/bench_core.py`` of this tree (the same measurements, the same
@@ -59,6 +60,10 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--only", default="streaming,batch")
     ap.add_argument("--batch-frames", type=int, default=100_000)
+    ap.add_argument("--batch-repeats", type=int, default=3)
+    ap.add_argument("--batch-warmup-frames", type=int, default=2000,
+                    help="bench_core's untimed warm-up run per flavour (0: time the cold first "
+                         "call, as bench_core did before session 5)")
     ap.add_argument("--out", default=str(REPO / "bench" / "_parts" / "core_vs_ref.json"))
     args = ap.parse_args(argv)
     head = subprocess.run(["git", "-C", str(REPO), "rev-parse", "HEAD"], check=True,
@@ -78,7 +83,10 @@ def main(argv=None) -> int:
                 print(f"round {r + 1}/{args.rounds}: {side}", flush=True)
                 subprocess.run([sys.executable, str(REPO / "bench" / "bench_core.py"),
                                 "--only", args.only, "--no-profile", "--out", str(out),
-                                "--batch-frames", str(args.batch_frames)], check=True, env=env)
+                                "--batch-frames", str(args.batch_frames),
+                                "--batch-repeats", str(args.batch_repeats),
+                                "--batch-warmup-frames", str(args.batch_warmup_frames)],
+                               check=True, env=env)
                 runs[side].append(_flat(json.loads(out.read_text())))
     keys = list(dict.fromkeys(k for side in runs.values() for d in side for k in d))
     table = {}
