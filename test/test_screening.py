@@ -98,3 +98,76 @@ def test_batch_screen_makes_the_streaming_decisions_on_random_walks():
         assert np.array_equal(np.isnan(sp), np.isnan(out.proximal[k]))
         assert np.array_equal(sd[~np.isnan(sd)], out.distal[k][~np.isnan(sd)])
     assert np.array_equal(stream.rejected, scr.rejected) and scr.rejected[1:].min() > 0
+
+
+def _reference_screen(t, p, d, par):
+    """The module docstring's rule written plainly (lists, statistics of the kept lengths,
+    hypot and the wrapped atan2 difference, no shortcuts): per segment the rejected frames and
+    the kept lengths, oldest first."""
+    import math
+    from collections import deque
+    n, s = p.shape[:2]
+    rejected = np.zeros((n, s), bool)
+    kept = [deque(maxlen=par.history) for _ in range(s)]
+    last = [None] * s
+    for k in range(n):
+        for i in range(s):
+            (px, py), (dx, dy) = p[k, i], d[k, i]
+            if not np.isfinite([px, py, dx, dy]).all():
+                continue
+            vx, vy = dx - px, dy - py
+            L = math.sqrt(vx * vx + vy * vy)
+            bad = False
+            if len(kept[i]) >= par.min_history:
+                srt = sorted(kept[i])
+                m = len(srt) // 2
+                ref = srt[m] if len(srt) % 2 else (srt[m - 1] + srt[m]) / 2
+                bad = abs(L - ref) > max(par.length_tol_m, par.length_tol_frac * ref)
+            if not bad and last[i] is not None:
+                t0, qx, qy, ex, ey = last[i]
+                reach = par.max_speed * (t[k] - t0)
+                bad = math.hypot(px - qx, py - qy) > reach or math.hypot(dx - ex, dy - ey) > reach
+                if not bad:
+                    turn = math.atan2(vy, vx) - math.atan2(ey - qy, ex - qx)
+                    bad = abs((turn + math.pi) % (2 * math.pi) - math.pi) > \
+                        par.max_omega * (t[k] - t0)
+            if bad:
+                rejected[k, i] = True
+                continue
+            kept[i].append(L)
+            last[i] = (t[k], px, py, dx, dy)
+    return rejected, [list(q) for q in kept]
+
+
+@pytest.mark.parametrize("history,min_history", [(31, 5), (7, 3), (4, 4), (1, 1)])
+def test_screen_kernel_makes_the_rules_decisions(history, min_history):
+    """The compiled screen (_screen_rows / _accept: the sorted ring of lengths updated by
+    counting) against the rule written plainly, on random walks with jumps, swaps, length
+    changes, gaps and lengths rounded to 1 mm (many equal lengths: ties in the sorted ring):
+    the same rejected segment-frames, the same kept lengths, and the kernel's sorted copy is
+    the kept lengths sorted."""
+    rng = np.random.default_rng(history)
+    n, s = 1500, 5
+    t = np.cumsum(rng.uniform(0.007, 0.009, n))
+    p = np.cumsum(rng.normal(0, 0.01, (n, s, 2)), axis=0)
+    ang = np.cumsum(rng.normal(0, 0.05, (n, s)), axis=0)
+    length = np.round(0.4 + 0.02 * rng.standard_normal((n, s)), 3)
+    length[:, 4] = 0.4                                   # one segment of constant length
+    d = p + length[..., None] * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
+    hit = rng.random((n, s)) < 0.03
+    d[hit] += rng.normal(0, 0.3, (int(hit.sum()), 2))    # jumps
+    sw = rng.random((n, s)) < 0.01
+    p[sw], d[sw] = d[sw].copy(), p[sw].copy()            # swaps
+    p[rng.random((n, s)) < 0.02] = np.nan                # unseen
+    fr = SegmentFrames(t=t, names=("head", "trunk", "pelvis", "foot_r", "foot_l"), proximal=p,
+                       distal=d)
+    out, scr = screen_frames(fr, history=history, min_history=min_history)
+    ref_rej, ref_kept = _reference_screen(t, p, d, scr.params)
+    got_rej = np.isnan(out.proximal[..., 0]) & ~np.isnan(p[..., 0])
+    assert ref_rej.sum() > 50
+    np.testing.assert_array_equal(got_rej, ref_rej)
+    state = scr.state
+    for i in range(s):
+        assert list(state.segments[i].lengths) == ref_kept[i]
+        kept = len(ref_kept[i])
+        assert list(scr._srt[i, :kept]) == sorted(ref_kept[i])

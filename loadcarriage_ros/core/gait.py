@@ -668,12 +668,15 @@ def _contact_many(rule: "_ContactRule", t: np.ndarray) -> ContactState:
     if rows.size:
         ld = ld[rows]
         t_hs = last_hs[rows, ld]
-        d = np.empty(rows.size)
-        cache: dict = {}
-        for i, key in enumerate(zip(ld.tolist(), t_hs.tolist())):
-            if key not in cache:
-                cache[key] = rule.duration(*key)
-            d[i] = cache[key]
+        # one duration per run of frames with the same (leading foot, heel strike): the rows
+        # are in time order, so a heel strike's frames are consecutive (rule.duration is a pure
+        # function of the pair: no per-frame Python)
+        new = np.ones(rows.size, bool)
+        new[1:] = (ld[1:] != ld[:-1]) | (t_hs[1:] != t_hs[:-1])
+        first = np.flatnonzero(new)
+        d = np.array([rule.duration(a, b) for a, b in zip(ld[first].tolist(),
+                                                          t_hs[first].tolist())],
+                     float)[np.cumsum(new) - 1]
         lead[rows], dur[rows] = ld, d
         prog[rows] = np.minimum(np.maximum((t[rows] - t_hs) / d, 0.0), 1.0)
     rest = np.flatnonzero(ds & ~known)

@@ -1676,8 +1676,11 @@ def segment_states(frames: SegmentFrames, com_fraction, cutoff_hz: float = _KP.c
         raise ConfigError(f"segment_states: max_gap={max_gap!r}, expected an integer >= 0")
     ef = edge_frames(rate, cutoff_hz, order)
     p = max(2, int(padlen) if padlen is not None else ef)
-    seen = (np.isfinite(frames.proximal).any(axis=(0, 2))
-            & np.isfinite(frames.distal).any(axis=(0, 2)))
+    if np.isfinite(frames.proximal).all() and np.isfinite(frames.distal).all():
+        seen = np.ones(s, bool)       # (the reduction over frames below is slow: 30-50 ms)
+    else:
+        seen = (np.isfinite(frames.proximal).any(axis=(0, 2))
+                & np.isfinite(frames.distal).any(axis=(0, 2)))
     all_nan = np.flatnonzero(~seen).tolist()
     if all_nan:
         raise DataError(f"segment_states: segment(s) {sorted({frames.names[i] for i in all_nan})} "

@@ -48,10 +48,13 @@ _SURE = 1e-12        # relative margin of the sure-pass bounds below (far above 
 
 
 @kernel
-def _accept(par, i, t, px, py, dx, dy, fifo, head, cnt, srt, last, has_last, rej, reasons):
-    """The rule (module docstring) for segment i's frame: True = accepted (state updated), False
-    = rejected (counted in rej[i] and reasons[i, 0..2] = length, speed, flip).  A frame with a
-    non-finite endpoint is unseen: True, nothing changed.
+def _accept(par, t, px, py, dx, dy, fs, st, h):
+    """The rule (module docstring) for one segment's frame: True = accepted (state updated),
+    False = rejected (counted in st[3] and st[4..6] = length, speed, flip).  A frame with a
+    non-finite endpoint is unseen: True, nothing changed.  The segment's state is its row of
+    each state array (``_screen_rows``): fs (2 h + 5,) = [fifo (h) | sorted (h) | last (t, px,
+    py, dx, dy)], st (7,) = [head, count, has_last, rejected, 3 reasons] (contiguous rows:
+    plain offsets, no strided views).
 
     The speed and flip tests first try a cheap sufficient condition for a pass (squared
     distances against the squared reach; the turn bounded by (pi/2) |sin| when the directions
@@ -65,25 +68,26 @@ def _accept(par, i, t, px, py, dx, dy, fifo, head, cnt, srt, last, has_last, rej
     vy = dy - py
     L = math.sqrt(vx * vx + vy * vy)
     bad = 0
-    n = cnt[i]
+    n = st[1]
+    q0 = 2 * h                          # the last accepted frame's slots
     if n >= par[_Q_MINH]:
         m = n >> 1                      # shifts and compares here, no integer division (slow)
-        ref = srt[i, m] if n & 1 else (srt[i, m - 1] + srt[i, m]) / 2        # median
+        ref = fs[h + m] if n & 1 else (fs[h + m - 1] + fs[h + m]) / 2        # median
         tol = par[_Q_FRAC] * ref
         if abs(L - ref) > (par[_Q_TOLM] if par[_Q_TOLM] >= tol else tol):
             bad = 1
-    if bad == 0 and has_last[i]:
-        dt = t - last[i, 0]
+    if bad == 0 and st[2]:
+        dt = t - fs[q0]
         reach = par[_Q_SPEED] * dt
         r2 = reach * reach * (1.0 - _SURE)
-        ex, ey = px - last[i, 1], py - last[i, 2]
-        fx, fy = dx - last[i, 3], dy - last[i, 4]
+        ex, ey = px - fs[q0 + 1], py - fs[q0 + 2]
+        fx, fy = dx - fs[q0 + 3], dy - fs[q0 + 4]
         if not (ex * ex + ey * ey < r2 and fx * fx + fy * fy < r2):
             if math.hypot(ex, ey) > reach or math.hypot(fx, fy) > reach:
                 bad = 2
         if bad == 0:
             lim = par[_Q_OMEGA] * dt
-            wx, wy = last[i, 3] - last[i, 1], last[i, 4] - last[i, 2]    # last direction
+            wx, wy = fs[q0 + 3] - fs[q0 + 1], fs[q0 + 4] - fs[q0 + 2]    # last direction
             dot = wx * vx + wy * vy
             cross = wx * vy - wy * vx
             ll = math.sqrt(wx * wx + wy * wy) * L
@@ -94,46 +98,46 @@ def _accept(par, i, t, px, py, dx, dy, fifo, head, cnt, srt, last, has_last, rej
                 if abs((th - th0 + math.pi) % _TWO_PI - math.pi) > lim:
                     bad = 3
     if bad != 0:
-        rej[i] += 1
-        reasons[i, bad - 1] += 1
+        st[3] += 1
+        st[3 + bad] += 1
         return False
-    h = fifo.shape[1]
+    hd = st[0]
     if n == h:                      # the oldest length leaves, L enters: one sorted move
-        old = fifo[i, head[i]]
-        lo, hi = 0, n               # bisect_left: the (first) slot holding ``old``
-        while lo < hi:
-            mid = (lo + hi) >> 1
-            if srt[i, mid] < old:
-                lo = mid + 1
-            else:
-                hi = mid
-        j = lo
-        if L >= old:                # insort right of equal values
-            while j + 1 < n and srt[i, j + 1] <= L:
-                srt[i, j] = srt[i, j + 1]
-                j += 1
-        else:
-            while j > 0 and srt[i, j - 1] > L:
-                srt[i, j] = srt[i, j - 1]
-                j -= 1
-        srt[i, j] = L
-        fifo[i, head[i]] = L
-        head[i] = head[i] + 1 if head[i] + 1 < h else 0
+        old = fs[hd]
+        jo = 0                      # the (first) slot holding ``old`` (bisect_left) and the
+        c = 0                       # count of lengths <= L, by counting (no unpredictable
+        for j in range(n):          # branches; the sorted contents are the same either way)
+            v = fs[h + j]
+            if v < old:
+                jo += 1
+            if v <= L:
+                c += 1
+        if L >= old:                # insort right of equal values: slots jo+1..c-1 move down
+            for j in range(jo, c - 1):
+                fs[h + j] = fs[h + j + 1]
+            j = c - 1
+        else:                       # slots c..jo-1 move up
+            for j in range(jo, c, -1):
+                fs[h + j] = fs[h + j - 1]
+            j = c
+        fs[h + j] = L
+        fs[hd] = L
+        st[0] = hd + 1 if hd + 1 < h else 0
     else:
-        q = head[i] + n
-        fifo[i, q if q < h else q - h] = L
+        q = hd + n
+        fs[q if q < h else q - h] = L
         j = n
-        while j > 0 and srt[i, j - 1] > L:      # insort (right of equal values)
-            srt[i, j] = srt[i, j - 1]
+        while j > 0 and fs[h + j - 1] > L:      # insort (right of equal values)
+            fs[h + j] = fs[h + j - 1]
             j -= 1
-        srt[i, j] = L
-        cnt[i] = n + 1
-    last[i, 0] = t
-    last[i, 1] = px
-    last[i, 2] = py
-    last[i, 3] = dx
-    last[i, 4] = dy
-    has_last[i] = 1
+        fs[h + j] = L
+        st[1] = n + 1
+    fs[q0] = t
+    fs[q0 + 1] = px
+    fs[q0 + 2] = py
+    fs[q0 + 3] = dx
+    fs[q0 + 4] = dy
+    st[2] = 1
     return True
 
 
@@ -141,18 +145,15 @@ def _accept(par, i, t, px, py, dx, dy, fifo, head, cnt, srt, last, has_last, rej
 def _screen_rows(par, t, prox, dist, fstate, istate):
     """Screen frames t[k], prox[k], dist[k] (N, S, 2) in order, every segment; rejected
     segment-frames set to NaN in place.  One row (N = 1) is the streaming step.  The state of
-    the S segments is two arrays (few arguments: each costs at the call):
-    fstate (S, 2 h + 5) = [fifo (h) | sorted (h) | last (t, px, py, dx, dy)] and
+    the S segments is two arrays (few arguments: each costs at the call), segment i's row of
+    each: fstate (S, 2 h + 5) = [fifo (h) | sorted (h) | last (t, px, py, dx, dy)] and
     istate (S, 7) = [head, count, has_last, rejected, 3 reasons]."""
     h = (fstate.shape[1] - 5) >> 1
-    fifo, srt, last = fstate[:, :h], fstate[:, h:2 * h], fstate[:, 2 * h:]
-    head, cnt, has_last, rej = istate[:, 0], istate[:, 1], istate[:, 2], istate[:, 3]
-    reasons = istate[:, 4:]
     S = prox.shape[1]
     for k in range(t.shape[0]):          # frame by frame: the S segments' state stays in cache
         for i in range(S):
-            if not _accept(par, i, t[k], prox[k, i, 0], prox[k, i, 1], dist[k, i, 0],
-                           dist[k, i, 1], fifo, head, cnt, srt, last, has_last, rej, reasons):
+            if not _accept(par, t[k], prox[k, i, 0], prox[k, i, 1], dist[k, i, 0],
+                           dist[k, i, 1], fstate[i], istate[i], h):
                 prox[k, i, 0] = prox[k, i, 1] = math.nan
                 dist[k, i, 0] = dist[k, i, 1] = math.nan
 
