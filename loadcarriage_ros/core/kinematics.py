@@ -1636,8 +1636,12 @@ def _frames_to_grid(frames: SegmentFrames, rate_hz: float, max_gap: int, time_to
     gidx = np.cumsum(steps) - 1
     ng = int(gidx[-1]) + 1 if n else 0
     s = len(frames.names)
-    # no frame dropped: every grid row is written below (no NaN fill first)
-    x = np.empty((ng, 4 * s)) if ng == n else np.full((ng, 4 * s), np.nan)
+    if ng == n:       # no frame dropped: grid row = frame row (no NaN fill, no scatter)
+        x = np.empty((ng, 4 * s))
+        x[:, :2 * s] = frames.proximal.reshape(n, -1)
+        x[:, 2 * s:] = frames.distal.reshape(n, -1)
+        return gidx, x
+    x = np.full((ng, 4 * s), np.nan)
     x[gidx, :2 * s] = frames.proximal.reshape(n, -1)
     x[gidx, 2 * s:] = frames.distal.reshape(n, -1)
     return gidx, x
