@@ -68,11 +68,16 @@ def batch_throughput(frames, cfg, n_frames: int, repeats: int, warmup_frames: in
 
 
 def batch_profile(frames, cfg, n_frames: int) -> dict:
+    """cProfile of one ``run_batch`` per flavour on the trial looped to n_frames, each after an
+    untimed run of the same call (kernels loaded, allocator warm: the steady state the
+    throughput figure measures)."""
     from loadcarriage_ros.core.pipeline import run_batch
     lf = U.looped(frames, cfg, n_frames)
-    return {"frames": len(lf),
-            "zero_phase": U.profile_top(lambda: run_batch(lf, cfg.with_lag(None))),
-            "fixed_lag": U.profile_top(lambda: run_batch(lf, cfg))}
+    out = {"frames": len(lf)}
+    for key, c in (("zero_phase", cfg.with_lag(None)), ("fixed_lag", cfg)):
+        run_batch(lf, c)
+        out[key] = U.profile_top(lambda: run_batch(lf, c), n=16)
+    return out
 
 
 # ----------------------------------------------------------------------------- Pinocchio
@@ -450,6 +455,9 @@ def main(argv=None) -> int:
     ap.add_argument("--estimators", default="butterworth,butterworth:end_pad_factor=2,kalman",
                     help="comma-separated kinematics estimators timed alone (ESTIMATOR_SPECS; "
                          "predictive is slow: not by default)")
+    ap.add_argument("--profile-batch", action="store_true",
+                    help="profile the batch even when it meets its targets (--profile-frames "
+                         "frames)")
     ap.add_argument("--no-profile", action="store_true",
                     help="skip the cProfile runs (for side-by-side runs, bench/compare_ref.py)")
     ap.add_argument("--only", default="id,streaming,batch",
@@ -499,9 +507,16 @@ def main(argv=None) -> int:
                                         args.batch_warmup_frames)
         print(f"batch: zero-phase {doc['batch']['zero_phase_fps_median']:.0f} frames/s, fixed "
               f"lag {doc['batch']['fixed_lag_fps_median']:.0f} frames/s", flush=True)
-        if not args.no_profile and (doc["batch"]["zero_phase_fps_median"] < 100_000
+        if not args.no_profile and (args.profile_batch
+                                    or doc["batch"]["zero_phase_fps_median"] < 100_000
                                     or doc["batch"]["fixed_lag_fps_median"] < 50_000):
             prof["batch"] = batch_profile(frames, cfg, args.profile_frames)
+            for key in ("zero_phase", "fixed_lag"):
+                bp = prof["batch"][key]
+                print(f"  profile {key} ({prof['batch']['frames']} frames, "
+                      f"{bp['total_s']:.3f} s): " + ", ".join(
+                          f"{r['function'].split('/')[-1]} {r['cumtime_s'] * 1e3:.0f} ms"
+                          for r in bp["project"]), flush=True)
     doc["profile"] = prof
     doc["elapsed_s"] = time.monotonic() - t0
     U.write_json(args.out, doc)
