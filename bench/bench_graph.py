@@ -102,8 +102,11 @@ def floor_variants(data: dict) -> dict[str, dict]:
     out["floor, every topic as CDR bytes"] = dict(data, **raw)
     if data.get("viz"):
         out["floor without TF / markers, CDR bytes"] = dict(data, viz=False, **raw)
+    # what the floor was before the graph received its small messages as bytes (s4-graph)
+    out["floor, receiving only SegmentKinematics raw"] = dict(data, sub_raw_topics=F.RAW_TOPICS)
     # what the floor was before the graph published its small messages as bytes
-    out["floor, only SegmentKinematics as bytes"] = dict(data, pub_raw_topics=F.RAW_TOPICS)
+    out["floor, only SegmentKinematics as bytes"] = dict(data, pub_raw_topics=F.RAW_TOPICS,
+                                                         sub_raw_topics=F.RAW_TOPICS)
     return out
 
 

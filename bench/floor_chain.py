@@ -15,7 +15,8 @@ process each, like the graph):
 
 Every message is one the real graph published (the raw CDR of a graph recording, deserialized
 once before the run; what the graph's nodes publish as CDR bytes, PUB_RAW_TOPICS, published as
-those bytes, and the SegmentKinematics topics, which they also read as bytes, received raw),
+those bytes, and what they receive as bytes, SUB_RAW_TOPICS, received raw: a floor node reads
+only the stamp of such a message, where the graph's node reads every field into a view),
 so sizes are identical; each node publishes frame k's messages when its
 inputs of frame k have arrived. Same executor (ros.executor.make_executor, spun with a timeout),
 same QoS (ros.common.DATA_QOS), the same source flow control as ros/source_node.py (a 1 ms timer,
@@ -137,9 +138,16 @@ def _key(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
-#: topics the graph's nodes receive as CDR bytes (SegmentKinematics: ros/common.py
-#: GraphNode.input reads it raw, ros/convert.py reads its CDR)
+#: the SegmentKinematics topics (received raw by the graph since s3-graph)
 RAW_TOPICS = (f"{T}/segments", f"{T}/kinematics")
+#: topics the graph's nodes receive as CDR bytes: ros/common.py GraphNode.input subscribes raw
+#: to SegmentKinematics and to every message type of convert.FLAT_SCHEMAS (GaitPhase, PackState,
+#: StrapForces, GroundReaction, JointLoads, WrenchStamped) and reads them into views
+#: (convert.kinematics_from_cdr, convert.FlatReader); the sources' acknowledgement of the joint
+#: loads is raw too (ros/source_node.py). Gait events and energetics stay rclpy messages.
+SUB_RAW_TOPICS = RAW_TOPICS + (f"{T}/gait_phase", f"{T}/pack/state", f"{T}/pack/wrench",
+                               f"{T}/pack/straps", f"{T}/ground/right", f"{T}/ground/left",
+                               f"{T}/joint_loads")
 #: topics the graph's nodes publish as CDR bytes (ros/convert.py: kinematics_cdr and the flat
 #: writers contact_to_cdr, pack_to_cdr, id_to_cdr, tf_message_cdr, wrench_stamped_cdr,
 #: marker_array_cdr); their
@@ -181,7 +189,7 @@ def build(name: str, data: dict, window: int = 48):
     raw = data["raw"]
     n = data["n"]
     raw_topics = tuple(data.get("pub_raw_topics", PUB_RAW_TOPICS))    # published as bytes
-    sub_raw = tuple(data.get("sub_raw_topics", RAW_TOPICS))           # received as bytes
+    sub_raw = tuple(data.get("sub_raw_topics", SUB_RAW_TOPICS))       # received as bytes
 
     def msgs(t):
         if t in raw_topics:            # published as the CDR bytes, as the graph does
@@ -231,8 +239,11 @@ def build(name: str, data: dict, window: int = 48):
         state = {"next": 0, "acked": -1, "t0": None}
 
         def on_ack(m):
-            state["acked"] = max(state["acked"], m.frame)
-        node.create_subscription(msg_type(f"{T}/joint_loads"), f"{T}/joint_loads", on_ack, 10)
+            frame = stamp_frame[_cdr_key(m)] if isinstance(m, bytes) else m.frame
+            state["acked"] = max(state["acked"], frame)
+        # raw when the graph's source reads its acknowledgement raw (as the graph's nodes)
+        node.create_subscription(msg_type(f"{T}/joint_loads"), f"{T}/joint_loads", on_ack, 10,
+                                 raw=f"{T}/joint_loads" in sub_raw)
 
         def tick():
             if node.done:

@@ -27,7 +27,7 @@ from collections import defaultdict
 
 from rclpy.node import Node
 
-from ..core.errors import ConfigError
+from ..core.errors import ConfigError, DataError, LoadCarriageError
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 # topic names and the data topics: one place, rclpy-free (io/topics.py)
@@ -245,20 +245,38 @@ class GraphNode(Node):
         self._inputs[resolved] = upstream
         self.received.setdefault(resolved, 0)
         gap_counted = topic != T_GAIT_EVENTS      # events are sparse: no frame-gap counting
-        # SegmentKinematics arrives as its CDR bytes and is read into a read-only view
-        # (convert.kinematics_from_cdr: same fields, bit-exact, without rclpy's message objects)
-        view = not raw and _is_segment_kinematics(msg_type)
-        if view:
-            from .convert import kinematics_from_cdr
+        # SegmentKinematics and the small per-frame messages (convert.FLAT_SCHEMAS: GaitPhase,
+        # PackState, StrapForces, GroundReaction, JointLoads, WrenchStamped) arrive as their CDR
+        # bytes and are read into read-only views with the message's field names
+        # (convert.kinematics_from_cdr, convert.FlatReader: bit-exact, without rclpy's message
+        # objects); bytes that cannot be read are counted as rejected, never used
+        read = None
+        if not raw:
+            from . import convert
+            if _is_segment_kinematics(msg_type):
+                def read(data, _t=msg_type):
+                    try:
+                        return convert.kinematics_from_cdr(data, _t)
+                    except Exception as exc:        # noqa: BLE001 - rclpy's reader refused it
+                        raise DataError(f"SegmentKinematics: malformed CDR ({len(data)} "
+                                        f"bytes): {exc}") from None
+            else:
+                reader = convert.flat_reader(msg_type)
+                read = reader.read if reader is not None else None
+        view = read is not None
         received = self.received
 
         def _cb(msg, _topic=resolved):
             if self.finished:
                 self.late[_topic] += 1          # after our end of stream: counted, not used
                 return
-            if view:
-                msg = kinematics_from_cdr(msg, msg_type)
             dict.__setitem__(received, _topic, dict.__getitem__(received, _topic) + 1)
+            if view:
+                try:
+                    msg = read(msg)
+                except LoadCarriageError as exc:
+                    self.reject(f"{_topic}: a message that could not be read", exc)
+                    return
             self._last_input = time.monotonic()
             self._stalled = False
             frame = None if raw else getattr(msg, "frame", None)

@@ -744,3 +744,237 @@ def marker_array_cdr(markers) -> bytes | None:
             out += _marker_items(k)
         return out
     return _layout(("MarkerArray", key), items).pack(values)
+
+
+# ----------------------------------------------------------------------------- flat messages read
+# The same messages received as their CDR bytes (a raw subscription) and read into a light
+# read-only view with the message's field names, instead of rclpy building a message object
+# (a constructor and ~12 property calls a message, a Header and a Time each). A stream's strings
+# (frame_id, foot, joint names) are constant, so the first message of a stream compiles its
+# layout (``_FlatLayout``: where each run of numbers sits, which bytes are constant) and the
+# next are read with one ``struct.unpack_from`` per run after a comparison of the constant
+# bytes; anything else (other strings, lengths, padding) is parsed field by field with bounds
+# checks. test/test_convert_cdr.py reads rclpy's serialisation of every message this way and
+# compares each field, bit for bit, with rclpy's own deserialisation, and refuses truncated
+# bytes (DataError, never a number read past the end).
+#: per message type: its fields in message order, (name, code); codes: "stamp" (the header's
+#: builtin_interfaces/Time), "str" (string), "strseq" (string[]), "f64seq" (float64[]), or a
+#: struct code of one primitive. ``header.frame_id`` is the string after the stamp.
+FLAT_SCHEMAS = {
+    "GaitPhase": (("stamp", "stamp"), ("frame_id", "str"), ("frame", "I"),
+                  ("stance_right", "?"), ("stance_left", "?"), ("ds_progress", "d"),
+                  ("leading", "b"), ("ds_duration", "d")),
+    "PackState": (("stamp", "stamp"), ("frame_id", "str"), ("frame", "I"), ("u", "d"),
+                  ("u_rel", "d"), ("sag", "d"), ("position", "d"), ("travel_flags", "B"),
+                  ("u_dot", "d"), ("u_ddot", "d"), ("force_normal", "d"),
+                  ("force_tangential", "d"), ("moment", "d"), ("pack_com_x", "d"),
+                  ("pack_com_y", "d")),
+    "StrapForces": (("stamp", "stamp"), ("frame_id", "str"), ("frame", "I"),
+                    ("shoulder_normal", "d"), ("shoulder_tangential", "d"), ("hip_normal", "d"),
+                    ("hip_tangential", "d"), ("resultant_x", "d"), ("resultant_y", "d"),
+                    ("resultant_moment", "d")),
+    "GroundReaction": (("stamp", "stamp"), ("frame_id", "str"), ("frame", "I"), ("foot", "str"),
+                       ("in_contact", "?"), ("force_x", "d"), ("force_y", "d"), ("cop_x", "d"),
+                       ("cop_y", "d"), ("moment_ankle", "d"), ("ds_progress", "d")),
+    "JointLoads": (("stamp", "stamp"), ("frame_id", "str"), ("frame", "I"), ("names", "strseq"),
+                   ("force_x", "f64seq"), ("force_y", "f64seq"), ("moment", "f64seq"),
+                   ("power", "f64seq"), ("residual_force_x", "d"), ("residual_force_y", "d"),
+                   ("residual_moment", "d")),
+    # geometry_msgs/WrenchStamped: wrench.force.{x,y,z}, wrench.torque.{x,y,z}
+    "WrenchStamped": (("stamp", "stamp"), ("frame_id", "str"), ("force_x", "d"),
+                      ("force_y", "d"), ("force_z", "d"), ("torque_x", "d"), ("torque_y", "d"),
+                      ("torque_z", "d")),
+}
+#: the message module each flat type comes from (a raw subscription of another package's type
+#: of the same name is not read this way)
+_FLAT_PACKAGES = {"WrenchStamped": "geometry_msgs"}
+
+
+class _Vector3:
+    __slots__ = ("x", "y", "z")
+
+    def __init__(self, x: float, y: float, z: float):
+        self.x, self.y, self.z = x, y, z
+
+
+class _Wrench:
+    __slots__ = ("force", "torque")
+
+    def __init__(self, force, torque):
+        self.force, self.torque = force, torque
+
+
+def _view_class(type_name: str, schema):
+    names = ["header", "sec", "nanosec"] + [n for n, c in schema if n != "stamp"]
+    if type_name == "WrenchStamped":
+        names.append("wrench")
+    return type(f"{type_name}View", (), {"__slots__": tuple(names), "__doc__":
+                f"A received {type_name} read from its CDR (convert.FlatReader): the message's "
+                "field names, float64[] fields as read-only float64 arrays, string[] as a list."})
+
+
+class _FlatLayout:
+    """Where the fields of one message of a stream sit: ``consts`` (offset, bytes) that must
+    match (encapsulation, string lengths and texts, sequence lengths), ``runs`` (offset,
+    Struct, field names) of numbers, ``arrays`` (offset, count, field) of float64[], the
+    strings' values, and the length the message needs (``end``)."""
+
+    __slots__ = ("consts", "runs", "arrays", "strings", "end")
+
+
+class FlatReader:
+    """Reads one FLAT_SCHEMAS message type from its CDR (little-endian plain CDR, XCDR1 as
+    rmw writes it) into a view (``read``). The layout compiled from the last stream's first
+    message is reused while its constant bytes match and the buffer is long enough; otherwise
+    the message is parsed field by field (and its layout kept for the next). Bytes in another
+    encapsulation are deserialised by rclpy and returned as its message (same field names).
+    Malformed or truncated bytes raise DataError."""
+
+    def __init__(self, type_name: str, msg_type=None):
+        self.type_name = type_name
+        self.schema = FLAT_SCHEMAS[type_name]
+        self.msg_type = msg_type
+        self.view_class = _view_class(type_name, self.schema)
+        self.layout: _FlatLayout | None = None
+
+    def _error(self, data, why: str):
+        from ..core.errors import DataError
+        return DataError(f"{self.type_name}: malformed CDR ({len(data)} bytes): {why}")
+
+    def _compile(self, data) -> _FlatLayout:
+        """Parse ``data`` field by field (bounds checked) into a layout."""
+        n = len(data)
+        if n < 4 or bytes(data[:2]) != _CDR_LE[:2]:
+            raise self._error(data, "not little-endian plain CDR")
+        lay = _FlatLayout()
+        consts, runs, arrays, strings = [(0, bytes(data[:2]))], [], [], {}
+        o = 4
+        run_at, fmt, run_names = None, "", []
+
+        def end_run():
+            nonlocal run_at, fmt, run_names
+            if fmt:
+                runs.append((run_at, struct.Struct("<" + fmt), tuple(run_names)))
+            run_at, fmt, run_names = None, "", []
+
+        def need(k: int, what: str):
+            if o + k > n:
+                raise self._error(data, f"{what} at byte {o} runs past the end")
+
+        def u32(what: str) -> int:
+            nonlocal o
+            o += -(o - 4) % 4
+            need(4, what)
+            v = _U32.unpack_from(data, o)[0]
+            o += 4
+            return v
+
+        def text(what: str) -> str:
+            nonlocal o
+            start = o
+            k = u32(what)
+            if k == 0:
+                raise self._error(data, f"{what}: string length 0 at byte {o - 4}")
+            need(k, what)
+            if data[o + k - 1] != 0:
+                raise self._error(data, f"{what}: string not NUL-terminated")
+            try:
+                s = bytes(data[o:o + k - 1]).decode()
+            except UnicodeDecodeError as exc:
+                raise self._error(data, f"{what}: {exc}") from None
+            o += k
+            consts.append((start, bytes(data[start:o])))
+            return s
+
+        for name, code in self.schema:
+            if code == "stamp":
+                code_fmt, names_ = "iI", ("sec", "nanosec")
+                size, align = 8, 4
+            elif code in ("str", "strseq", "f64seq"):
+                end_run()
+                if code == "str":
+                    strings[name] = text(name)
+                elif code == "strseq":
+                    start = o
+                    count = u32(name)
+                    if count > n:
+                        raise self._error(data, f"{name}: {count} strings")
+                    consts.append((start, bytes(data[start:o])))
+                    strings[name] = tuple(text(f"{name}[{i}]") for i in range(count))
+                else:
+                    start = o
+                    count = u32(name)
+                    consts.append((start, bytes(data[start:o])))
+                    if count:
+                        o += -(o - 4) % 8
+                    need(8 * count, name)
+                    arrays.append((o, count, name))
+                    o += 8 * count
+                continue
+            else:
+                code_fmt, names_ = code, (name,)
+                size = align = _SIZE[code]
+            p = -(o - 4) % align
+            if run_at is None:
+                o += p
+                run_at = o
+            elif p:
+                fmt += f"{p}x"
+                o += p
+            need(size, name)
+            fmt += code_fmt
+            run_names += names_
+            o += size
+        end_run()
+        # the constant bytes of adjacent strings and lengths as one run each (their alignment
+        # padding included: our writers zero it; bytes with other padding are parsed again)
+        merged: list = []
+        for at, b in consts:
+            if merged and merged[-1][0] + len(merged[-1][1]) == at:
+                merged[-1] = (merged[-1][0], merged[-1][1] + b)
+            else:
+                merged.append((at, b))
+        lay.consts, lay.runs, lay.arrays, lay.end = tuple(merged), tuple(runs), tuple(arrays), o
+        lay.strings = tuple(strings.items())
+        return lay
+
+    def _matches(self, lay: _FlatLayout, data) -> bool:
+        if len(data) < lay.end:
+            return False
+        for at, b in lay.consts:
+            if data[at:at + len(b)] != b:
+                return False
+        return True
+
+    def read(self, data):
+        lay = self.layout
+        if lay is None or not self._matches(lay, data):
+            if bytes(data[:2]) != _CDR_LE[:2] and len(data) >= 4 and self.msg_type is not None:
+                from rclpy.serialization import deserialize_message
+                try:
+                    return deserialize_message(bytes(data), self.msg_type)
+                except Exception as exc:         # noqa: BLE001 - rclpy's own error types
+                    raise self._error(data, str(exc)) from None
+            lay = self.layout = self._compile(data)
+        v = self.view_class()
+        for k, x in lay.strings:
+            setattr(v, k, list(x) if isinstance(x, tuple) else x)   # string[]: a list
+        for at, st, names in lay.runs:
+            for k, x in zip(names, st.unpack_from(data, at)):
+                setattr(v, k, x)
+        for at, count, name in lay.arrays:
+            setattr(v, name, np.frombuffer(data, "<f8", count=count, offset=at))
+        v.header = _Header(_Stamp(v.sec, v.nanosec), v.frame_id)
+        if self.type_name == "WrenchStamped":
+            v.wrench = _Wrench(_Vector3(v.force_x, v.force_y, v.force_z),
+                               _Vector3(v.torque_x, v.torque_y, v.torque_z))
+        return v
+
+
+def flat_reader(msg_type) -> FlatReader | None:
+    """A FlatReader for a message class of FLAT_SCHEMAS (None for any other type)."""
+    name = getattr(msg_type, "__name__", "")
+    pkg = _FLAT_PACKAGES.get(name, "loadcarriage_ros")
+    if name in FLAT_SCHEMAS and getattr(msg_type, "__module__", "").startswith(pkg + ".msg"):
+        return FlatReader(name, msg_type)
+    return None

@@ -19,6 +19,7 @@ from __future__ import annotations
 import sys
 import time
 
+from ..core.errors import LoadCarriageError
 from ..core.types import SegmentFrames
 from . import convert
 from .common import T_CLOCK, T_JOINT_LOADS, T_SEGMENTS, GraphNode
@@ -61,7 +62,10 @@ class ReplaySource(GraphNode):
         self._last_progress = time.monotonic()
         self.stalls = 0
         if ack_topic:
-            self.create_subscription(JointLoads, ack_topic, self._on_ack, 10)
+            # the acknowledgement's frame read from the bytes (convert.FlatReader), not a
+            # deserialised JointLoads
+            self._ack_reader = convert.flat_reader(JointLoads)
+            self.create_subscription(JointLoads, ack_topic, self._on_ack, 10, raw=True)
         self.progress = sys.stderr.isatty() if progress is None else bool(progress)
         self._t_wall0: float | None = None
         self._start_at = time.monotonic() + float(start_delay)
@@ -90,7 +94,12 @@ class ReplaySource(GraphNode):
             return True
         return False
 
-    def _on_ack(self, msg) -> None:
+    def _on_ack(self, data) -> None:
+        try:
+            msg = self._ack_reader.read(data)
+        except LoadCarriageError as exc:
+            self.reject("an acknowledgement that could not be read", exc)
+            return
         if msg.frame > self.acked:
             self.acked = msg.frame
             self._last_progress = time.monotonic()
