@@ -716,27 +716,50 @@ def _marker_items(k):
 
 def marker_array_cdr(markers) -> bytes | None:
     """A visualization_msgs/MarkerArray of filled Marker messages as CDR bytes, read from
-    their fields (the TF node re-fills kept Markers each frame); None when a marker uses
-    what this writer leaves out (per-point colors, uv coordinates, texture or mesh data), so
-    the caller publishes the message instead."""
-    keys, values = [], []
+    their fields; None when a marker uses what this writer leaves out (per-point colors, uv
+    coordinates, texture or mesh data), so the caller publishes the message instead."""
+    rows = []
     for m in markers:
         if m.colors or m.uv_coordinates or m.texture.data or m.mesh_file.data:
             return None
         tex = m.texture
         pts = m.points
-        keys.append((m.header.frame_id, m.ns, len(pts), m.texture_resource, tex.header.frame_id,
-                     tex.format, m.text, m.mesh_resource, m.mesh_file.filename))
+        key = (m.header.frame_id, m.ns, len(pts), m.texture_resource, tex.header.frame_id,
+               tex.format, m.text, m.mesh_resource, m.mesh_file.filename)
         st, p, o, sc, c, lt = (m.header.stamp, m.pose.position, m.pose.orientation, m.scale,
                                m.color, m.lifetime)
-        values += (st.sec, st.nanosec, m.id, m.type, m.action, p.x, p.y, p.z, o.x, o.y, o.z,
-                   o.w, sc.x, sc.y, sc.z, c.r, c.g, c.b, c.a, lt.sec, lt.nanosec,
-                   m.frame_locked)
+        values = [st.sec, st.nanosec, m.id, m.type, m.action, p.x, p.y, p.z, o.x, o.y, o.z,
+                  o.w, sc.x, sc.y, sc.z, c.r, c.g, c.b, c.a, lt.sec, lt.nanosec,
+                  m.frame_locked]
         for q in pts:
             values += (q.x, q.y, q.z)
         values += (tex.header.stamp.sec, tex.header.stamp.nanosec,
                    m.mesh_use_embedded_materials)
-    key = tuple(keys)
+        rows.append((key, values))
+    return marker_rows_cdr(rows)
+
+
+def marker_row(frame_id: str, ns: str, sec: int, nsec: int, mid: int, mtype: int, action: int,
+               position, orientation, scale, color, points=()) -> tuple:
+    """One Marker of ``marker_rows_cdr`` from plain values (no texture, mesh, text, per-point
+    colors; lifetime 0, not frame-locked): what a visualization_msgs/Marker with these fields
+    and the others at their defaults serialises to. ``points``: (x, y, z) tuples."""
+    values = [sec, nsec, mid, mtype, action, *position, *orientation, *scale, *color, 0, 0,
+              False]
+    for q in points:
+        values += q
+    values += (0, 0, False)
+    return (frame_id, ns, len(points), "", "", "", "", "", ""), values
+
+
+def marker_rows_cdr(rows) -> bytes:
+    """A MarkerArray as CDR bytes from (constant key, values) rows (``marker_row``, or read
+    from Marker messages by ``marker_array_cdr``); the layout is compiled once per list of
+    keys (a stream has a few: the markers drawn and their point counts)."""
+    key = tuple(k for k, _ in rows)
+    values = []
+    for _, v in rows:
+        values += v
 
     def items():
         out = [("count", len(key))]

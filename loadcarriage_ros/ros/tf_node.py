@@ -61,6 +61,15 @@ def _finite(*v) -> bool:
     return all(math.isfinite(float(x)) for x in v)
 
 
+def _floats(a) -> list:
+    """A float64[] field (numpy array of a view, or array.array of a message) as floats."""
+    return a.tolist()
+
+
+#: visualization_msgs/Marker type and action codes used here
+_ARROW, _CUBE, _LINE_LIST, _DELETE = 0, 1, 5, 2
+
+
 class TfNode(GraphNode):
     """Publishes /tf, the MarkerArray and the per-foot ground wrenches of every frame once its
     kinematics, both ground reactions and (with a pack) its pack state and strap forces have
@@ -150,22 +159,18 @@ class TfNode(GraphNode):
         self.notes["tf_messages"] = self.tf_messages
 
     # -- output ------------------------------------------------------------------------------
-    # /tf and the foot wrenches are written as CDR bytes (convert.tf_message_cdr,
-    # wrench_stamped_cdr; test_convert_cdr checks them against rclpy). The markers are built
-    # from objects kept between frames (one Marker per (ns, id) and action, the points of the
-    # stick figure) and written as bytes from their fields (convert.marker_array_cdr):
-    # rclpy serialises a message when it is published, so re-filling the same objects gives the
-    # same bytes as building new ones, without constructing ~60 message objects a frame (the
-    # constructors were most of this node's time, docs/benchmarks.md).
+    # Everything this node publishes per frame is written as CDR bytes from plain numbers:
+    # /tf (convert.tf_message_cdr), the foot wrenches (convert.wrench_stamped_cdr) and the
+    # MarkerArray (convert.marker_row / marker_rows_cdr: the bytes of the visualization_msgs
+    # Markers the node used to fill, every other field at its default; test_convert_cdr checks
+    # the writers against rclpy, test_tf_views the published views). The inputs are read as
+    # Python floats once (``tolist``) instead of numpy scalars element by element.
     def _transform(self, stamp, child: str, x: float, y: float, z: float, q=(0.0, 0.0, 0.0, 1.0),
                    parent: str | None = None):
-        cache = self.__dict__.setdefault("_tf_cache", {})
-        t = cache.get((child, parent))
-        if t is None:
-            from geometry_msgs.msg import TransformStamped
-            t = cache[(child, parent)] = TransformStamped()
-            t.header.frame_id = parent or self.lab_frame
-            t.child_frame_id = child
+        from geometry_msgs.msg import TransformStamped
+        t = TransformStamped()
+        t.header.frame_id = parent or self.lab_frame
+        t.child_frame_id = child
         t.header.stamp = stamp
         tr, r = t.transform.translation, t.transform.rotation
         tr.x, tr.y, tr.z = float(x), float(y), float(z)
@@ -173,75 +178,79 @@ class TfNode(GraphNode):
         return t
 
     def _send_static(self, stamp) -> None:
+        from builtin_interfaces.msg import Time
         from tf2_msgs.msg import TFMessage
         msg = TFMessage()
-        msg.transforms = [self._transform(stamp, self.lab_frame, 0.0, 0.0, 0.0,
-                                          parent=self.world_frame)]
+        msg.transforms = [self._transform(Time(sec=stamp.sec, nanosec=stamp.nanosec),
+                                          self.lab_frame, 0.0, 0.0, 0.0, parent=self.world_frame)]
         self.pub_static.publish(msg)
         self._static_sent = True
+
+    def _names(self, p: str, names) -> tuple:
+        """(segment names, their tf child frames, the trunk's index or None) of a stream,
+        cached (a stream has one list of names)."""
+        key = tuple(names)
+        hit = self.__dict__.get("_names_hit")
+        if hit is None or hit[0] != key:
+            hit = self._names_hit = (key, tuple(f"{p}/{n}" for n in key),
+                                     key.index("trunk") if "trunk" in key else None)
+        return hit
 
     def _publish(self, parts: dict) -> None:
         kin = parts["kin"]
         stamp = kin.header.stamp
+        sec, nsec = stamp.sec, stamp.nanosec
         if not self._static_sent:
             self._send_static(stamp)
         p = self.prefix
-        tfs = []           # (parent, child, x, y, z, qx, qy, qz, qw): /tf as CDR bytes
         lab = self.lab_frame
-
-        def tf(child, x, y, z, q=(0.0, 0.0, 0.0, 1.0)):
-            tfs.append((lab, child, float(x), float(y), float(z), float(q[0]), float(q[1]),
-                        float(q[2]), float(q[3])))
-        lines = []
-        names = list(kin.names)
-        prox_x, prox_y, dist_x, dist_y = kin.proximal_x, kin.proximal_y, kin.distal_x, kin.distal_y
-        seg_frames = self.__dict__.setdefault("_seg_frames", {})
-        for i, name in enumerate(names):
-            px, py = prox_x[i], prox_y[i]
-            dx, dy = dist_x[i], dist_y[i]
-            if not _finite(px, py, dx, dy):
+        isfinite, atan2, sin, cos = math.isfinite, math.atan2, math.sin, math.cos
+        tfs = []           # (parent, child, x, y, z, qx, qy, qz, qw): /tf as CDR bytes
+        pts = []           # the stick figure's LINE_LIST: (x, 0, z) pairs of segment ends
+        _key, children, trunk = self._names(p, kin.names)
+        prox_x, prox_y = _floats(kin.proximal_x), _floats(kin.proximal_y)
+        dist_x, dist_y = _floats(kin.distal_x), _floats(kin.distal_y)
+        for i, child in enumerate(children):
+            px, py, dx, dy = prox_x[i], prox_y[i], dist_x[i], dist_y[i]
+            if not (isfinite(px) and isfinite(py) and isfinite(dx) and isfinite(dy)):
                 continue
-            theta = math.atan2(dy - py, dx - px)
-            child = seg_frames.get(name)
-            if child is None:
-                child = seg_frames[name] = f"{p}/{name}"
-            tf(child, px, 0.0, py, sagittal_angle_to_lab_rotation(theta))
-            lines += [(px, py), (dx, dy)]
-        markers = [self._stick(stamp, lines)]
-        trunk = names.index("trunk") if "trunk" in names else None
-        if trunk is not None and _finite(kin.com_x[trunk], kin.com_y[trunk]):
-            tf(f"{p}/trunk_com", kin.com_x[trunk], 0.0, kin.com_y[trunk])
+            half = -atan2(dy - py, dx - px) / 2.0     # sagittal_angle_to_lab_rotation
+            tfs.append((lab, child, px, 0.0, py, 0.0, sin(half), 0.0, cos(half)))
+            pts += ((px, 0.0, py), (dx, 0.0, dy))
+        ns = self.__dict__.get("_ns")
+        if ns is None:
+            ns = self._ns = {k: f"{p}/{k}" for k in ("stick_figure", "pack", "ground_reaction",
+                                                      "strap_force")}
+        markers = [convert.marker_row(lab, ns["stick_figure"], sec, nsec, 0, _LINE_LIST, 0,
+                                      (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), (0.02, 0.0, 0.0),
+                                      (0.9, 0.9, 0.9, 1.0), pts)]
+        if trunk is not None:
+            cx, cy = float(kin.com_x[trunk]), float(kin.com_y[trunk])
+            if isfinite(cx) and isfinite(cy):
+                tfs.append((lab, f"{p}/trunk_com", cx, 0.0, cy, 0.0, 0.0, 0.0, 1.0))
         if self.with_pack and "state" in parts and trunk is not None:
             st, sf = parts["state"], parts["straps"]
-            theta = math.atan2(dist_y[trunk] - prox_y[trunk], dist_x[trunk] - prox_x[trunk])
-            if _finite(st.pack_com_x, st.pack_com_y, theta):
-                q = sagittal_angle_to_lab_rotation(theta)
-                tf(f"{p}/pack", st.pack_com_x, 0.0, st.pack_com_y, q)
-                markers.append(self._pack_marker(stamp, st.pack_com_x, st.pack_com_y, q))
-            markers += self._strap_markers(stamp, kin, trunk, theta, sf)
+            theta = atan2(dist_y[trunk] - prox_y[trunk], dist_x[trunk] - prox_x[trunk])
+            qx, qy, qz, qw = sagittal_angle_to_lab_rotation(theta)
+            pcx, pcy = float(st.pack_com_x), float(st.pack_com_y)
+            if _finite(pcx, pcy, theta):
+                tfs.append((lab, f"{p}/pack", pcx, 0.0, pcy, qx, qy, qz, qw))
+                markers.append(convert.marker_row(
+                    lab, ns["pack"], sec, nsec, 0, _CUBE, 0, (pcx, 0.0, pcy), (qx, qy, qz, qw),
+                    self.pack_size, (0.8, 0.4, 0.1, 0.8)))
+            markers += self._strap_markers(ns["strap_force"], sec, nsec, cx, cy, theta, sf)
         for k, foot in enumerate(("right", "left")):
             g = parts[foot]
-            ok = _finite(g.cop_x, g.cop_y, g.force_x, g.force_y) and g.in_contact
-            if _finite(g.cop_x, g.cop_y):
-                tf(f"{p}/cop_{foot}", g.cop_x, 0.0, g.cop_y)
-            markers.append(self._arrow(stamp, "ground_reaction", k, (g.cop_x, g.cop_y),
-                                       (g.force_x, g.force_y), ok, (0.1, 0.8, 0.2)))
+            gx, gy, fx, fy = float(g.cop_x), float(g.cop_y), float(g.force_x), float(g.force_y)
+            ok = _finite(gx, gy, fx, fy) and g.in_contact
+            if isfinite(gx) and isfinite(gy):
+                tfs.append((lab, f"{p}/cop_{foot}", gx, 0.0, gy, 0.0, 0.0, 0.0, 1.0))
+            markers.append(self._arrow(ns["ground_reaction"], sec, nsec, k, (gx, gy), (fx, fy),
+                                       ok, (0.1, 0.8, 0.2)))
             self.send(self.pub_wrench[foot], self._foot_wrench(g, foot))
-        self.pub_tf.publish(convert.tf_message_cdr(stamp.sec, stamp.nanosec, tfs))
+        self.pub_tf.publish(convert.tf_message_cdr(sec, nsec, tfs))
         self.tf_messages += 1
-        data = convert.marker_array_cdr(markers)      # None: a field the writer leaves out
-        if data is None:
-            data = self._marker_array()
-            data.markers = markers
-        self.send(self.pub_markers, data)
-
-    def _marker_array(self):
-        """The MarkerArray re-filled every frame."""
-        msg = self.__dict__.get("_marker_array_msg")
-        if msg is None:
-            from visualization_msgs.msg import MarkerArray
-            msg = self._marker_array_msg = MarkerArray()
-        return msg
+        self.send(self.pub_markers, convert.marker_rows_cdr(markers))
 
     def _foot_wrench(self, g, foot: str):
         """The foot's ground reaction in the frame where it acts (<p>/cop_<foot>, lab axes):
@@ -253,81 +262,35 @@ class TfNode(GraphNode):
                                           convert.sagittal_to_lab_vector(fx, fy), (0.0, 0.0, 0.0))
 
     # -- markers -----------------------------------------------------------------------------
-    def _marker(self, stamp, ns: str, mid: int, mtype: int, color, action: int = 0):
-        """The kept Marker of (ns, id, action) with this frame's stamp (``action`` 0 = ADD,
-        2 = DELETE: kept apart, so a DELETE never carries an ADD's points or scale)."""
-        cache = self.__dict__.setdefault("_marker_cache", {})
-        m = cache.get((ns, mid, mtype, action))
-        if m is None:
-            from visualization_msgs.msg import Marker
-            m = cache[(ns, mid, mtype, action)] = Marker()
-            m.header.frame_id = self.lab_frame
-            m.ns = f"{self.prefix}/{ns}"
-            m.id = int(mid)
-            m.type = mtype
-            m.action = int(action)
-            m.pose.orientation.w = 1.0
-            m.color.r, m.color.g, m.color.b = color
-            m.color.a = 1.0
-        m.header.stamp = stamp
-        return m
-
-    def _points(self, key, xy):
-        """Kept Point objects for ``key``, set to the sagittal points ``xy`` (lab x = X, z = Y)."""
-        cache = self.__dict__.setdefault("_point_cache", {})
-        pool = cache.get(key)
-        if pool is None or len(pool) < len(xy):
-            from geometry_msgs.msg import Point
-            pool = cache[key] = [Point() for _ in range(max(len(xy), 2 * len(pool or ())))]
-        out = pool[:len(xy)]
-        for pt, (x, y) in zip(out, xy):
-            pt.x, pt.z = float(x), float(y)
-        return out
-
-    def _stick(self, stamp, lines):
-        from visualization_msgs.msg import Marker
-        m = self._marker(stamp, "stick_figure", 0, Marker.LINE_LIST, (0.9, 0.9, 0.9))
-        m.scale.x = 0.02
-        m.points = self._points("stick_figure", lines)
-        return m
-
-    def _pack_marker(self, stamp, x: float, y: float, q):
-        from visualization_msgs.msg import Marker
-        m = self._marker(stamp, "pack", 0, Marker.CUBE, (0.8, 0.4, 0.1))
-        pos = m.pose.position
-        pos.x, pos.y, pos.z = float(x), 0.0, float(y)
-        (m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z,
-         m.pose.orientation.w) = q
-        m.scale.x, m.scale.y, m.scale.z = self.pack_size
-        m.color.a = 0.8
-        return m
-
-    def _arrow(self, stamp, ns: str, mid: int, at, force, ok: bool, color):
-        """An ARROW from ``at`` along ``force`` (sagittal, N) scaled by ``force_scale``; DELETE
+    def _arrow(self, ns: str, sec: int, nsec: int, mid: int, at, force, ok: bool, color):
+        """An ARROW Marker from ``at`` along ``force`` (sagittal, N) scaled by ``force_scale``,
+        shaft and head diameter 0.02 / 0.04 m, head 0.06 m; a DELETE (no points, scale 0)
         when there is nothing to draw (foot in the air, or non-finite values)."""
-        from visualization_msgs.msg import Marker
+        rgba = (*color, 1.0)
         if not ok:
-            return self._marker(stamp, ns, mid, Marker.ARROW, color, Marker.DELETE)
-        m = self._marker(stamp, ns, mid, Marker.ARROW, color)
+            return convert.marker_row(self.lab_frame, ns, sec, nsec, mid, _ARROW, _DELETE,
+                                      (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0),
+                                      rgba)
         s = self.force_scale
-        m.points = self._points((ns, mid), (at, (at[0] + s * force[0], at[1] + s * force[1])))
-        m.scale.x, m.scale.y, m.scale.z = 0.02, 0.04, 0.06   # shaft and head diameter, head
-        return m
+        x, y = float(at[0]), float(at[1])
+        tip = (float(x + s * force[0]), 0.0, float(y + s * force[1]))
+        return convert.marker_row(self.lab_frame, ns, sec, nsec, mid, _ARROW, 0,
+                                  (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), (0.02, 0.04, 0.06),
+                                  rgba, ((x, 0.0, y), tip))
 
-    def _strap_markers(self, stamp, kin, trunk: int, theta: float, sf):
+    def _strap_markers(self, ns: str, sec: int, nsec: int, cx: float, cy: float, theta: float,
+                       sf):
         """Shoulder-strap and hip-belt forces on the trunk (core.pack.strap_forces): arrows at
         the supports, trunk COM + s y_p, of N x_p + T y_p (y_p along the trunk, x_p = (sin th,
         -cos th))."""
         c, s = math.cos(theta), math.sin(theta)
-        cx, cy = kin.com_x[trunk], kin.com_y[trunk]
         out = []
         for k, (pos, n, t) in enumerate(((self.straps.shoulder_y, sf.shoulder_normal,
                                           sf.shoulder_tangential),
                                          (self.straps.hip_y, sf.hip_normal, sf.hip_tangential))):
             at = (cx + pos * c, cy + pos * s)
             f = (n * s + t * c, -n * c + t * s)
-            out.append(self._arrow(stamp, "strap_force", k, at, f,
-                                   _finite(*at, *f), (0.2, 0.5, 1.0)))
+            out.append(self._arrow(ns, sec, nsec, k, at, f, _finite(*at, *f), (0.2, 0.5, 1.0)))
         return out
 
     def status_values(self):
