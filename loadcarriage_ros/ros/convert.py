@@ -116,6 +116,11 @@ def _check_lengths(msg, fields) -> int:
 def raw_from_msg(msg) -> tuple[float, tuple[str, ...], np.ndarray, np.ndarray, float]:
     """(t, names, proximal (S,2), distal (S,2), floor_y) of a raw SegmentKinematics message.
     DataError when the arrays do not have one value per name."""
+    b = getattr(msg, "block", None)
+    if b is not None and b.shape[0] >= 4 and b.shape[1] == len(msg.names):
+        # a view whose endpoints are rows of one block (kinematics_from_cdr): one copy each
+        return (from_time(msg.header.stamp), tuple(msg.names), b[0:2].T.copy(),
+                b[2:4].T.copy(), float(msg.floor_y))
     _check_lengths(msg, ("proximal_x", "proximal_y", "distal_x", "distal_y"))
     prox = np.stack([_np(msg.proximal_x), _np(msg.proximal_y)], axis=-1)
     dist = np.stack([_np(msg.distal_x), _np(msg.distal_y)], axis=-1)
@@ -147,10 +152,21 @@ def states_to_msg(states: SegmentStates, i: int, frame_index: int):
 def states_from_msg(msg) -> SegmentStates:
     """A filtered SegmentKinematics message as SegmentStates with N = 1 (bit-exact floats).
     DataError when an array does not have one value per name."""
+    n = len(msg.names)
+    b = getattr(msg, "block", None)
+    if b is not None and b.shape == (len(KIN_ARRAYS), n):
+        # a view whose 13 arrays are rows of one block (kinematics_from_cdr): the five (x, y)
+        # pairs in one gather, the three angles in another; each field a contiguous slice
+        xy = b[_XY_ROWS].reshape(5, 2, n).transpose(0, 2, 1).copy()
+        ang = b[_ANGLE_ROWS]
+        return SegmentStates(
+            t=np.array([from_time(msg.header.stamp)]), names=tuple(msg.names),
+            proximal=xy[0:1], distal=xy[1:2], com=xy[2:3], com_vel=xy[3:4], com_acc=xy[4:5],
+            angle=ang[0:1], omega=ang[1:2], alpha=ang[2:3],
+            valid=np.array([bool(msg.valid)]), filled=np.array([int(msg.filled)]),
+            floor_y=float(msg.floor_y))
     _check_lengths(msg, ("proximal_x", "proximal_y", "distal_x", "distal_y", "com_x", "com_y",
                          "angle", "com_vx", "com_vy", "omega", "com_ax", "com_ay", "alpha"))
-
-    n = len(msg.names)
 
     def xy(a, b):
         out = np.empty((1, n, 2))
@@ -166,6 +182,12 @@ def states_from_msg(msg) -> SegmentStates:
         omega=_np(msg.omega)[None].copy(), alpha=_np(msg.alpha)[None].copy(),
         valid=np.array([bool(msg.valid)]), filled=np.array([int(msg.filled)]),
         floor_y=float(msg.floor_y))
+
+
+#: rows of a KinematicsView's block (KIN_ARRAYS order) of the (x, y) pairs proximal, distal,
+#: com, com_vel, com_acc, and of angle, omega, alpha
+_XY_ROWS = np.array([0, 1, 2, 3, 4, 5, 7, 8, 10, 11])
+_ANGLE_ROWS = np.array([6, 9, 12])
 
 
 # ----------------------------------------------------------------------------- segments as CDR
@@ -238,6 +260,42 @@ def kinematics_cdr(ns: int, frame: int, names, arrays, floor_y: float, filtered:
     return bytes(out)
 
 
+def kin_rows(m: int, n: int) -> np.ndarray:
+    """An (m, n + 1) float64 block for ``kinematics_rows_cdr``: row j holds the j-th
+    KIN_ARRAYS field (n values from column 1); column 0 holds n as the CDR length (uint32) and
+    its 4 bytes of alignment padding (zero), so a row is its sequence's bytes."""
+    rows = np.empty((m, n + 1), "<f8")
+    rows.view("<u8")[:, 0] = n
+    return rows
+
+
+def kinematics_rows_cdr(ns: int, frame: int, names, rows: np.ndarray, floor_y: float,
+                        filtered: bool, valid: bool, filled: int,
+                        frame_id: str = SAGITTAL_FRAME) -> bytes:
+    """``kinematics_cdr`` of the first m KIN_ARRAYS fields, all of n > 0 values, given as a
+    ``kin_rows`` block (the other fields empty): the same bytes, written as the block's bytes
+    instead of field by field."""
+    m, n = rows.shape[0], rows.shape[1] - 1
+    prefix, at = _kin_prefix(frame_id, names)
+    out = bytearray(prefix)
+    _STAMP.pack_into(out, 4, ns // 1_000_000_000, ns % 1_000_000_000)
+    _U32.pack_into(out, at, int(frame))
+    out += _PAD[:-(len(out) - 4) % 4]
+    if (len(out) - 4) % 8:
+        # the first length ends on an 8-byte boundary: its values follow without padding
+        out += _U32.pack(n)
+        out += rows[0, 1:].tobytes()
+        out += rows[1:].tobytes()
+    else:
+        out += rows.tobytes()
+    out += b"\x00" * (4 * (len(KIN_ARRAYS) - m))        # the empty fields' lengths
+    out += _PAD[:-(len(out) - 4) % 8]
+    out += struct.pack("<d??", float(floor_y), bool(filtered), bool(valid))
+    out += _PAD[:-(len(out) - 4) % 4]
+    out += _U32.pack(int(filled))
+    return bytes(out)
+
+
 class _Stamp:
     __slots__ = ("sec", "nanosec")
 
@@ -257,7 +315,7 @@ class KinematicsView:
     fields as read-only float64 numpy arrays (bit-exact), ``names`` a list of str."""
 
     __slots__ = ("header", "frame", "names", *KIN_ARRAYS, "floor_y", "filtered", "valid",
-                 "filled")
+                 "filled", "block")
 
 
 def _cdr_str_at(data, o: int) -> tuple[str, int]:
@@ -272,7 +330,12 @@ def kinematics_from_cdr(data, msg_type=None):
     """A SegmentKinematics CDR (as a raw subscription receives it) -> KinematicsView. Bytes in
     another encapsulation than little-endian plain CDR, or too short for the fields they
     declare, are deserialised by rclpy (``msg_type``) instead, which raises on a malformed
-    buffer. (Fast-CDR's buffers may be longer than their fields: its size is an upper bound.)"""
+    buffer. (Fast-CDR's buffers may be longer than their fields: its size is an upper bound.)
+
+    The arrays' layout of a stream (their lengths and offsets) is kept after its first message
+    (``_arrays_read``) and checked on every message with one unpack of the 13 lengths; the
+    float64[] fields are then views of one strided block (``KinematicsView.block``: rows in
+    KIN_ARRAYS order, the leading rows of equal length) or of the buffer."""
     if bytes(data[:2]) != _CDR_LE[:2]:
         from rclpy.serialization import deserialize_message
         if msg_type is None:
@@ -303,15 +366,20 @@ def kinematics_from_cdr(data, msg_type=None):
                                       frame_id, tuple(names))
         v.header = _Header(_Stamp(sec, nsec), frame_id)
         v.names = list(names)
-        for f in KIN_ARRAYS:
-            o += -(o - 4) % 4
-            n = _U32.unpack_from(data, o)[0]
-            o += 4
-            if n:
-                o += -(o - 4) % 8
-            setattr(v, f, np.frombuffer(data, "<f8", count=n, offset=o))
-            o += 8 * n
-        o += -(o - 4) % 8
+        lay = _arrays_read.get((len(data), o))
+        if lay is None or lay[0].unpack_from(data, lay[1]) != lay[2]:
+            lay = _arrays_layout(data, o)
+        _cs, _co, _counts, specs, block, tail = lay
+        if block is not None:
+            rows, n, off, stride = block
+            b = v.block = np.ndarray((rows, n), "<f8", data, off, (stride, 8))
+            for i in range(rows):
+                setattr(v, KIN_ARRAYS[i], b[i])
+        else:
+            v.block = None
+        for f, off, n in specs:
+            setattr(v, f, np.frombuffer(data, "<f8", count=n, offset=off) if n else _EMPTY)
+        o = tail
         v.floor_y, v.filtered, v.valid = struct.unpack_from("<d??", data, o)
         o += 10
         o += -(o - 4) % 4
@@ -327,30 +395,93 @@ def kinematics_from_cdr(data, msg_type=None):
     return v
 
 
+_arrays_read: dict = {}     #: (buffer length, offset after the names) -> the arrays' layout
+_EMPTY = np.empty(0)        #: the value of an empty float64[] of a view (read-only)
+_EMPTY.flags.writeable = False
+
+
+def _arrays_layout(data, o: int) -> tuple:
+    """The layout of the 13 float64[] of a SegmentKinematics CDR from offset ``o`` (after the
+    names): a Struct unpacking their lengths from the first one's offset, those lengths, the
+    (field, offset, count) of the arrays outside the block, the block (rows, count, offset,
+    stride) of the leading arrays of one nonzero length at a constant stride (or None), and the
+    offset of floor_y. Raises ValueError when the arrays run past the end of ``data``."""
+    key = (len(data), o)
+    fmt, first, cur = "", None, None
+    counts, offs = [], []
+    for _f in KIN_ARRAYS:
+        o += -(o - 4) % 4
+        if first is None:
+            first = cur = o
+        if o > cur:
+            fmt += f"{o - cur}x"
+        fmt += "I"
+        cur = o + 4                      # where the Struct stands after this length
+        n = _U32.unpack_from(data, o)[0]
+        o += 4
+        if n:
+            o += -(o - 4) % 8
+        if o + 8 * n > len(data):
+            raise ValueError(f"float64[{n}] at byte {o} runs past the end")
+        counts.append(n)
+        offs.append(o)
+        o += 8 * n
+    o += -(o - 4) % 8
+    rows = 0
+    n0 = counts[0]
+    if n0:
+        rows = 1
+        stride = offs[1] - offs[0] if len(offs) > 1 else 0
+        while rows < len(KIN_ARRAYS) and counts[rows] == n0 and \
+                offs[rows] - offs[rows - 1] == stride:
+            rows += 1
+        if rows == 1:
+            stride = 8 * n0
+    block = (rows, n0, offs[0], stride) if rows else None
+    specs = tuple((KIN_ARRAYS[i], offs[i], counts[i]) for i in range(rows, len(KIN_ARRAYS)))
+    lay = (struct.Struct("<" + fmt), first, tuple(counts), specs, block, o)
+    if len(_arrays_read) > 16:
+        _arrays_read.clear()
+    _arrays_read[key] = lay
+    return lay
+
+
 def frame_to_cdr(frames: SegmentFrames, k: int, frame_index: int | None = None,
                  ns: int | None = None) -> bytes:
     """frame_to_msg as CDR bytes (``ns``: the stamp in integer ns, default the frame's time)."""
     prox, dist = frames.proximal[k], frames.distal[k]
-    return kinematics_cdr(stamp_ns(frames.t[k]) if ns is None else int(ns),
-                          int(k if frame_index is None else frame_index), frames.names,
-                          {"proximal_x": prox[:, 0], "proximal_y": prox[:, 1],
-                           "distal_x": dist[:, 0], "distal_y": dist[:, 1]},
-                          frames.floor_y, False,
-                          bool(np.isfinite(prox).all() and np.isfinite(dist).all()), 0)
+    n = prox.shape[0]
+    ns = stamp_ns(frames.t[k]) if ns is None else int(ns)
+    k_out = int(k if frame_index is None else frame_index)
+    valid = bool(np.isfinite(prox).all() and np.isfinite(dist).all())
+    if not n:
+        return kinematics_cdr(ns, k_out, frames.names, {}, frames.floor_y, False, valid, 0)
+    rows = kin_rows(4, n)
+    rows[0:2, 1:] = prox.T
+    rows[2:4, 1:] = dist.T
+    return kinematics_rows_cdr(ns, k_out, frames.names, rows, frames.floor_y, False, valid, 0)
 
 
 def states_to_cdr(states: SegmentStates, i: int, frame_index: int) -> bytes:
     """states_to_msg as CDR bytes."""
-    return kinematics_cdr(
-        stamp_ns(float(states.t[i])), int(frame_index), states.names,
-        {"proximal_x": states.proximal[i, :, 0], "proximal_y": states.proximal[i, :, 1],
-         "distal_x": states.distal[i, :, 0], "distal_y": states.distal[i, :, 1],
-         "com_x": states.com[i, :, 0], "com_y": states.com[i, :, 1], "angle": states.angle[i],
-         "com_vx": states.com_vel[i, :, 0], "com_vy": states.com_vel[i, :, 1],
-         "omega": states.omega[i], "com_ax": states.com_acc[i, :, 0],
-         "com_ay": states.com_acc[i, :, 1], "alpha": states.alpha[i]},
-        states.floor_y, True, bool(np.asarray(states.valid)[i]),
-        int(np.asarray(states.filled)[i]))
+    n = len(states.names)
+    ns = stamp_ns(float(states.t[i]))
+    valid, filled = bool(np.asarray(states.valid)[i]), int(np.asarray(states.filled)[i])
+    if not n:
+        return kinematics_cdr(ns, int(frame_index), states.names, {}, states.floor_y, True,
+                              valid, filled)
+    rows = kin_rows(len(KIN_ARRAYS), n)
+    v = rows[:, 1:]
+    v[0:2] = states.proximal[i].T
+    v[2:4] = states.distal[i].T
+    v[4:6] = states.com[i].T
+    v[6] = states.angle[i]
+    v[7:9] = states.com_vel[i].T
+    v[9] = states.omega[i]
+    v[10:12] = states.com_acc[i].T
+    v[12] = states.alpha[i]
+    return kinematics_rows_cdr(ns, int(frame_index), states.names, rows, states.floor_y, True,
+                               valid, filled)
 
 
 # ----------------------------------------------------------------------------- gait
