@@ -254,3 +254,183 @@ def test_marker_array_writer_is_rclpys():
         _is_rclpys(C.marker_array_cdr(ms[:n]), MarkerArray(markers=ms[:n]))
     ms[2].colors = [ColorRGBA(r=1.0), ColorRGBA(g=1.0)]
     assert C.marker_array_cdr(ms) is None
+
+
+# ----------------------------------------------------------------------------- flat messages read
+def _flat_messages(results, idx=(0, 1, 40, 100, -1)):
+    """rclpy messages of every FLAT_SCHEMAS type, as the graph's writers fill them."""
+    from loadcarriage_ros.ros import convert as C
+    out = []
+    for i in idx:
+        r = results[i]
+        k = 2000 + (i % 5)
+        out.append(C.contact_to_msg(r.t, r.contact, k))
+        st, w, sf = C.pack_to_msgs(r.pack, r.straps, k)
+        w.header.frame_id = "loadcarriage/trunk_com"
+        out += [st, w, sf]
+        out += list(C.id_to_msgs(r.id, r.t, k, r.contact))
+    return out
+
+
+def _same_as_rclpys(view, ref, where):
+    """Every field rclpy deserialises, equal in the view; floats bit for bit (NaN included)."""
+    import array
+    import struct
+    for f in ref.get_fields_and_field_types():
+        a, b = getattr(view, f), getattr(ref, f)
+        w = f"{where}.{f}"
+        if hasattr(b, "get_fields_and_field_types"):
+            _same_as_rclpys(a, b, w)
+        elif isinstance(b, float):
+            assert isinstance(a, float) and struct.pack("<d", a) == struct.pack("<d", b), w
+        elif isinstance(b, (array.array, np.ndarray)):
+            assert isinstance(a, np.ndarray) and a.dtype == np.float64, w
+            assert a.tobytes() == np.asarray(b, np.float64).tobytes(), w
+        else:
+            assert type(a) is type(b) and a == b, (w, a, b)
+
+
+def test_flat_reader_reads_what_rclpy_reads(results):
+    """GaitPhase, PackState, WrenchStamped, StrapForces, GroundReaction, JointLoads read from
+    rclpy's serialisation by convert.FlatReader: every field as rclpy deserialises it, bit for
+    bit, through the compiled layout (second read) as through the first parse."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from loadcarriage_ros.ros import convert as C
+    readers = {}
+    for m in _flat_messages(results):
+        t = type(m)
+        rd = readers.setdefault(t, C.flat_reader(t))
+        assert rd is not None, t.__name__
+        b = serialize_message(m)
+        ref = deserialize_message(b, t)
+        for _ in range(2):
+            _same_as_rclpys(rd.read(b), ref, t.__name__)
+        assert rd.layout is not None
+    assert len(readers) == 6
+    # our own writers' bytes read back to the same fields
+    r = results[40]
+    rd = C.flat_reader(type(C.contact_to_msg(r.t, r.contact, 1)))
+    _same_as_rclpys(rd.read(C.contact_to_cdr(r.t, r.contact, 1)),
+                    C.contact_to_msg(r.t, r.contact, 1), "GaitPhase")
+
+
+def test_flat_reader_follows_changed_strings_and_nan():
+    """A stream whose strings change (frame ids of every length mod 8, another foot, other
+    joint names) and NaN values: each message read as rclpy reads it (the compiled layout is
+    only used while its constant bytes match)."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from loadcarriage_ros.msg import GroundReaction, JointLoads
+    from loadcarriage_ros.ros import convert as C
+    rg, rj = C.flat_reader(GroundReaction), C.flat_reader(JointLoads)
+    for j, fid in enumerate(("", "a", "ab", "abc", "abcd", "abcde", "abcdef", "abcdefg",
+                             "abcdefgh", "a")):
+        g = GroundReaction()
+        g.header.frame_id, g.frame, g.foot = fid, j, ("right", "left", "l")[j % 3]
+        g.header.stamp.sec, g.header.stamp.nanosec = 1_700_000_000 + j, 999_999_999
+        g.in_contact, g.force_x, g.cop_y, g.ds_progress = bool(j % 2), -1.5 * j, 0.25, np.nan
+        b = serialize_message(g)
+        _same_as_rclpys(rg.read(b), deserialize_message(b, GroundReaction), f"GR {fid!r}")
+        jl = JointLoads()
+        jl.header.frame_id, jl.frame = fid, j
+        jl.names = [f"joint{i}" + "x" * (j % 4) for i in range(j % 4)]
+        n = len(jl.names)
+        jl.force_x = [float(i) for i in range(n)]
+        jl.force_y = [np.nan] * n
+        jl.moment = [-0.0] * n
+        jl.power = [1e300] * n
+        jl.residual_moment = np.nan
+        b = serialize_message(jl)
+        _same_as_rclpys(rj.read(b), deserialize_message(b, JointLoads), f"JL {fid!r}")
+
+
+def test_flat_reader_refuses_truncated_and_malformed_bytes(results):
+    """Bytes cut anywhere, or with a string length that runs past the end: DataError, never a
+    view with numbers read from the wrong bytes; the reader then still reads good bytes."""
+    from rclpy.serialization import serialize_message
+    from loadcarriage_ros.core.errors import DataError
+    from loadcarriage_ros.ros import convert as C
+    for m in _flat_messages(results, idx=(40,)):
+        rd = C.flat_reader(type(m))
+        b = serialize_message(m)
+        full = rd._compile(b).end               # the bytes the fields need
+        rd.read(b)
+        for cut in range(0, full):
+            with pytest.raises(DataError):
+                rd.read(b[:cut])
+        bad = bytearray(b)
+        bad[12:16] = (10_000).to_bytes(4, "little")    # frame_id's length past the end
+        with pytest.raises(DataError, match="past the end"):
+            rd.read(bytes(bad))
+        assert rd.read(b).header.stamp.sec == m.header.stamp.sec
+    assert C.flat_reader(type(results[0].contact)) is None      # not a message type
+
+
+def test_graph_node_counts_an_unreadable_message_as_rejected(ros):
+    """A GraphNode input of a flat type takes its bytes raw; bytes it cannot read are counted
+    (received and rejected), the callback never sees them; good bytes reach it as a view."""
+    import os
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.serialization import serialize_message
+    from loadcarriage_ros.msg import GaitPhase
+    from loadcarriage_ros.ros.common import GraphNode
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "71")))
+    try:
+        node = GraphNode("flat_reader_probe", context=ctx)
+        got = []
+        sub = node.input("gait_phase", GaitPhase, got.append, "kinematics")
+        m = GaitPhase()
+        m.frame, m.stance_left, m.ds_progress = 7, True, 0.5
+        b = serialize_message(m)
+        sub.callback(b[:10])
+        assert node.rejected == 1 and got == []
+        sub.callback(b)
+        assert len(got) == 1 and (got[0].frame, got[0].stance_left, got[0].ds_progress) == \
+            (7, True, 0.5)
+        assert node.received["gait_phase"] == 2
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+
+
+def test_kinematics_view_block_and_row_writer(data):
+    """The view's arrays as rows of one block: states_from_msg / raw_from_msg of the view equal
+    those of rclpy's message (bit for bit, C-contiguous), for segment names of every length mod
+    8 (both alignments of the first array); kinematics_rows_cdr writes kinematics_cdr's bytes."""
+    from rclpy.serialization import deserialize_message
+    from types import SimpleNamespace
+    from loadcarriage_ros.core.types import SegmentStates
+    from loadcarriage_ros.msg import SegmentKinematics
+    from loadcarriage_ros.ros import convert as C
+    frames, st = data
+    fields = ("t", "proximal", "distal", "com", "com_vel", "com_acc", "angle", "omega", "alpha",
+              "valid", "filled")
+    for extra in range(8):
+        names = tuple(n + "q" * extra for n in st.names)
+        s2 = SegmentStates(**{f: getattr(st, f) for f in fields}, names=names,
+                           floor_y=st.floor_y)
+        # frame_to_cdr reads these fields (SegmentFrames refuses unknown segment names)
+        f2 = SimpleNamespace(t=frames.t, names=names, proximal=frames.proximal,
+                             distal=frames.distal, floor_y=frames.floor_y)
+        for k in (0, 33):
+            b = C.states_to_cdr(s2, k, k)
+            arrays = {f: getattr(C.states_to_msg(s2, k, k), f) for f in C.KIN_ARRAYS}
+            assert b == C.kinematics_cdr(C.stamp_ns(float(s2.t[k])), k, names, arrays,
+                                         s2.floor_y, True, bool(s2.valid[k]),
+                                         int(s2.filled[k]))
+            view, msg = C.kinematics_from_cdr(b), deserialize_message(b, SegmentKinematics)
+            assert view.block is not None and view.block.shape == (13, len(names))
+            a, r = C.states_from_msg(view), C.states_from_msg(msg)
+            for f in fields:
+                x, y = np.asarray(getattr(a, f)), np.asarray(getattr(r, f))
+                assert x.shape == y.shape and x.dtype == y.dtype and x.tobytes() == y.tobytes()
+                assert x.flags.c_contiguous, f
+            rb = C.frame_to_cdr(f2, k, k)
+            rv, rm = C.kinematics_from_cdr(rb), deserialize_message(rb, SegmentKinematics)
+            assert rv.block is not None and rv.block.shape == (4, len(names))
+            for x, y in zip(C.raw_from_msg(rv), C.raw_from_msg(rm)):
+                if isinstance(x, np.ndarray):
+                    assert x.tobytes() == y.tobytes() and x.flags.c_contiguous
+                else:
+                    assert x == y
