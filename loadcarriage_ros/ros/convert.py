@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import array
 import math
+import operator
 import struct
 
 import numpy as np
@@ -269,6 +270,19 @@ def kin_rows(m: int, n: int) -> np.ndarray:
     return rows
 
 
+def _append_rows(out: bytearray, rows: np.ndarray) -> None:
+    """Append consecutive float64[] sequences of equal length n > 0 held as a ``kin_rows``
+    block (CDR: each a uint32 length aligned to 4, its values aligned to 8)."""
+    out += _PAD[:-(len(out) - 4) % 4]
+    if (len(out) - 4) % 8:
+        # the first length ends on an 8-byte boundary: its values follow without padding
+        out += _U32.pack(rows.shape[1] - 1)
+        out += rows[0, 1:].tobytes()
+        out += rows[1:].tobytes()
+    else:
+        out += rows.tobytes()
+
+
 def kinematics_rows_cdr(ns: int, frame: int, names, rows: np.ndarray, floor_y: float,
                         filtered: bool, valid: bool, filled: int,
                         frame_id: str = SAGITTAL_FRAME) -> bytes:
@@ -280,14 +294,7 @@ def kinematics_rows_cdr(ns: int, frame: int, names, rows: np.ndarray, floor_y: f
     out = bytearray(prefix)
     _STAMP.pack_into(out, 4, ns // 1_000_000_000, ns % 1_000_000_000)
     _U32.pack_into(out, at, int(frame))
-    out += _PAD[:-(len(out) - 4) % 4]
-    if (len(out) - 4) % 8:
-        # the first length ends on an 8-byte boundary: its values follow without padding
-        out += _U32.pack(n)
-        out += rows[0, 1:].tobytes()
-        out += rows[1:].tobytes()
-    else:
-        out += rows.tobytes()
+    _append_rows(out, rows)
     out += b"\x00" * (4 * (len(KIN_ARRAYS) - m))        # the empty fields' lengths
     out += _PAD[:-(len(out) - 4) % 8]
     out += struct.pack("<d??", float(floor_y), bool(filtered), bool(valid))
@@ -637,7 +644,7 @@ class CdrLayout:
     ``"B"``). ``pack(values)`` takes the values of the non-constant items in order (a stamp
     is two values, an ``f64seq`` n) and returns the message's bytes."""
 
-    __slots__ = ("parts", "counts", "total")
+    __slots__ = ("parts", "counts", "total", "consts", "one", "order")
 
     def __init__(self, items):
         parts: list = []            # bytes (constant) or struct.Struct (values)
@@ -713,22 +720,31 @@ class CdrLayout:
         flush_const()
         self.parts, self.counts = tuple(parts), tuple(counts)
         self.total = sum(counts)
+        # the whole message as ONE Struct: each constant run a "<n>s" field, its bytes taken
+        # from ``consts`` appended after the values; ``order`` picks the Struct's arguments
+        # from values + consts (operator.itemgetter: one C call, no loop over the parts)
+        fmt, order, consts = "<", [], []
+        i = 0
+        for part, n in zip(self.parts, self.counts):
+            if n:
+                fmt += part.format[1:]
+                order += range(i, i + n)
+                i += n
+            else:
+                fmt += f"{len(part)}s"
+                order.append(-1 - len(consts))
+                consts.append(part)
+        self.consts = tuple(consts)
+        order = [j if j >= 0 else self.total + (-1 - j) for j in order]
+        self.one = struct.Struct(fmt)
+        self.order = operator.itemgetter(*order) if len(order) > 1 else \
+            (lambda src, _j=order[0]: (src[_j],))
 
     def pack(self, values) -> bytes:
         if len(values) != self.total:
             raise ValueError(f"CdrLayout.pack: {len(values)} values, the layout takes "
                              f"{self.total}")
-        if len(self.parts) == 2 and not self.counts[0]:      # constants, then one run
-            return self.parts[0] + self.parts[1].pack(*values)
-        out = []
-        i = 0
-        for part, n in zip(self.parts, self.counts):
-            if n:
-                out.append(part.pack(*values[i:i + n]))
-                i += n
-            else:
-                out.append(part)
-        return b"".join(out)
+        return self.one.pack(*self.order(tuple(values) + self.consts))
 
 
 def _sec_nsec(t: float) -> tuple[int, int]:

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from ..core.errors import LoadCarriageError
 from ..core.inverse_dynamics import IDOptions
-from ..core.pipeline import DynamicsParams, FrameDynamics, FramePart, JoinParams, PipelineConfig
+from ..core.pipeline import DynamicsParams, FrameDynamics, JoinParams, PipelineConfig
 from . import convert
 from .common import (T_GAIT_PHASE, T_GROUND_LEFT, T_GROUND_RIGHT, T_JOINT_LOADS, T_KINEMATICS,
                      T_PACK_WRENCH, GraphNode, declare_pipeline_params)
@@ -55,10 +55,10 @@ class InverseDynamicsNode(GraphNode):
     def _part(self, msg, kind: str) -> None:
         key = convert.time_key(msg.header.stamp)
         kin = kind == "kin"
-        try:
-            done = self.stage.step(FramePart(key, kind, self._FROM_MSG[kind](msg),
-                                             bool(msg.valid) if kin else True,
-                                             int(msg.frame) if kin else None))
+        try:     # FrameDynamics.put: step(FramePart(...)) without building the FramePart
+            done = self.stage.put(key, kind, self._FROM_MSG[kind](msg),
+                                  bool(msg.valid) if kin else True,
+                                  int(msg.frame) if kin else None)
         except LoadCarriageError as exc:
             self.reject(f"{kind} at stamp {key} ns", exc)
             done = []

@@ -11,7 +11,7 @@ out: /loadcarriage/kinematics   SegmentKinematics (filtered, with derivatives; f
 from __future__ import annotations
 
 from ..core.errors import LoadCarriageError
-from ..core.pipeline import KinematicsContact, KinematicsContactParams, MocapFrame, PipelineConfig
+from ..core.pipeline import KinematicsContact, KinematicsContactParams, PipelineConfig
 from . import convert
 from .common import (T_GAIT_EVENTS, T_GAIT_PHASE, T_KINEMATICS, T_SEGMENTS, GraphNode,
                      declare_pipeline_params)
@@ -40,7 +40,8 @@ class KinematicsNode(GraphNode):
     def on_frame(self, msg) -> None:
         try:
             t, names, prox, dist, floor_y = convert.raw_from_msg(msg)
-            rows = self.stage.step(MocapFrame(t, prox, dist, names, floor_y))
+            # KinematicsContact.put: step(MocapFrame(...)) without building the MocapFrame
+            rows = self.stage.put(t, prox, dist, names, floor_y)
         except LoadCarriageError as exc:
             self.reject(f"frame {msg.frame}", exc)
             return
