@@ -214,6 +214,9 @@ def _build_node(name: str, spec: GraphSpec, cfg: PipelineConfig, frames: Segment
                             publish_clock=publishes_clock(spec), **kw)
     if name == "kinematics":
         from .kinematics_node import KinematicsNode
+        if frames is not None and not spec.live:
+            # a replay's names and floor are known: the stage is set up before the stream
+            kw.update(names=frames.names, floor_y=float(frames.floor_y))
         return KinematicsNode(cfg, rate_hz, **kw)
     if name == "pack":
         from .pack_node import PackNode

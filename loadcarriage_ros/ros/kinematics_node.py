@@ -23,13 +23,18 @@ class KinematicsNode(GraphNode):
     it."""
 
     def __init__(self, cfg: PipelineConfig, rate_hz: float, *, upstream: str = "source",
-                 name: str = "kinematics", **kw):
+                 name: str = "kinematics", names=None, floor_y: float = 0.0, **kw):
         super().__init__(name, role="kinematics", **kw)
         from loadcarriage_ros.msg import GaitEvent, GaitPhase, SegmentKinematics
         cfg = declare_pipeline_params(self, cfg)   # kinematics.*, gait.*, screening.*
         self.cfg = cfg
         self.rate_hz = float(rate_hz)
-        self.stage = KinematicsContact(KinematicsContactParams(cfg, self.rate_hz))
+        # ``names`` (and ``floor_y``) known before the stream (a replay): the stage is set up
+        # now (the fixed-lag estimator's calibration, ~0.1 s) instead of on the first frame;
+        # a first frame with other names or another floor sets it up again from that frame
+        self._params = KinematicsContactParams(cfg, self.rate_hz)
+        self._prebound = None if names is None else (tuple(names), float(floor_y))
+        self.stage = KinematicsContact(self._params, *(self._prebound or ()))
         self.pub_kin = self.output(T_KINEMATICS, SegmentKinematics)
         self.pub_events = self.output(T_GAIT_EVENTS, GaitEvent)
         self.pub_phase = self.output(T_GAIT_PHASE, GaitPhase)
@@ -40,6 +45,11 @@ class KinematicsNode(GraphNode):
     def on_frame(self, msg) -> None:
         try:
             t, names, prox, dist, floor_y = convert.raw_from_msg(msg)
+            if self._prebound is not None:
+                if self._prebound != (names, floor_y):
+                    self.stage = KinematicsContact(self._params)    # bound by this frame
+                    self.notes["stage_set_up_again"] = True
+                self._prebound = None
             # KinematicsContact.put: step(MocapFrame(...)) without building the MocapFrame
             rows = self.stage.put(t, prox, dist, names, floor_y)
         except LoadCarriageError as exc:

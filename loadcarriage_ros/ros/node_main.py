@@ -123,7 +123,7 @@ def main(argv=None) -> int:
         frames, info = source_frames(spec, cfg)
         if spec_path is not None:
             init_ros(spec, spec.domain_id, signal_handler_options=SignalHandlerOptions.NO)
-        node = build_node(name, spec, cfg, frames if name == "source" else None,
+        node = build_node(name, spec, cfg, frames if name in ("source", "kinematics") else None,
                           _rate_of(frames, info))
     except LoadCarriageError as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)
