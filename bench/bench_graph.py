@@ -11,9 +11,11 @@ same run and alternating with it, the transport floor (floor_chain.py): the same
 message types and sizes, executor and QoS with pass-through nodes, publishing as bytes what the
 graph publishes as bytes (the per-frame messages: SegmentKinematics, GaitPhase, pack and
 inverse-dynamics outputs, /tf, the MarkerArray and the foot wrenches) and as rclpy messages
-the rest (gait events, energetics, /clock). Then what the floor is made of
-(``floor_breakdown``): the one-process floor without the TF / markers node, and with every
-topic published as CDR bytes.
+the rest (gait events, energetics, /clock), and receiving raw what the graph's nodes receive
+raw (floor_chain.SUB_RAW_TOPICS: SegmentKinematics and the per-frame flat messages; gait events
+and energetics as rclpy messages). Then what the floor is made of (``floor_breakdown``): the
+one-process floor without the TF / markers node, with every topic published as CDR bytes, and
+receiving only SegmentKinematics raw (the floor before the graph read its small inputs raw).
 
 Throughput = frames / streaming time, the streaming time running from the source's first
 /segments publish to the inverse-dynamics node's last /joint_loads publish (timing_shim.py wraps
