@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import array
 import math
+import operator
 import struct
 
 import numpy as np
@@ -116,6 +117,11 @@ def _check_lengths(msg, fields) -> int:
 def raw_from_msg(msg) -> tuple[float, tuple[str, ...], np.ndarray, np.ndarray, float]:
     """(t, names, proximal (S,2), distal (S,2), floor_y) of a raw SegmentKinematics message.
     DataError when the arrays do not have one value per name."""
+    b = getattr(msg, "block", None)
+    if b is not None and b.shape[0] >= 4 and b.shape[1] == len(msg.names):
+        # a view whose endpoints are rows of one block (kinematics_from_cdr): one copy each
+        return (from_time(msg.header.stamp), tuple(msg.names), b[0:2].T.copy(),
+                b[2:4].T.copy(), float(msg.floor_y))
     _check_lengths(msg, ("proximal_x", "proximal_y", "distal_x", "distal_y"))
     prox = np.stack([_np(msg.proximal_x), _np(msg.proximal_y)], axis=-1)
     dist = np.stack([_np(msg.distal_x), _np(msg.distal_y)], axis=-1)
@@ -147,10 +153,21 @@ def states_to_msg(states: SegmentStates, i: int, frame_index: int):
 def states_from_msg(msg) -> SegmentStates:
     """A filtered SegmentKinematics message as SegmentStates with N = 1 (bit-exact floats).
     DataError when an array does not have one value per name."""
+    n = len(msg.names)
+    b = getattr(msg, "block", None)
+    if b is not None and b.shape == (len(KIN_ARRAYS), n):
+        # a view whose 13 arrays are rows of one block (kinematics_from_cdr): the five (x, y)
+        # pairs in one gather, the three angles in another; each field a contiguous slice
+        xy = b[_XY_ROWS].reshape(5, 2, n).transpose(0, 2, 1).copy()
+        ang = b[_ANGLE_ROWS]
+        return SegmentStates(
+            t=np.array([from_time(msg.header.stamp)]), names=tuple(msg.names),
+            proximal=xy[0:1], distal=xy[1:2], com=xy[2:3], com_vel=xy[3:4], com_acc=xy[4:5],
+            angle=ang[0:1], omega=ang[1:2], alpha=ang[2:3],
+            valid=np.array([bool(msg.valid)]), filled=np.array([int(msg.filled)]),
+            floor_y=float(msg.floor_y))
     _check_lengths(msg, ("proximal_x", "proximal_y", "distal_x", "distal_y", "com_x", "com_y",
                          "angle", "com_vx", "com_vy", "omega", "com_ax", "com_ay", "alpha"))
-
-    n = len(msg.names)
 
     def xy(a, b):
         out = np.empty((1, n, 2))
@@ -166,6 +183,12 @@ def states_from_msg(msg) -> SegmentStates:
         omega=_np(msg.omega)[None].copy(), alpha=_np(msg.alpha)[None].copy(),
         valid=np.array([bool(msg.valid)]), filled=np.array([int(msg.filled)]),
         floor_y=float(msg.floor_y))
+
+
+#: rows of a KinematicsView's block (KIN_ARRAYS order) of the (x, y) pairs proximal, distal,
+#: com, com_vel, com_acc, and of angle, omega, alpha
+_XY_ROWS = np.array([0, 1, 2, 3, 4, 5, 7, 8, 10, 11])
+_ANGLE_ROWS = np.array([6, 9, 12])
 
 
 # ----------------------------------------------------------------------------- segments as CDR
@@ -238,6 +261,48 @@ def kinematics_cdr(ns: int, frame: int, names, arrays, floor_y: float, filtered:
     return bytes(out)
 
 
+def kin_rows(m: int, n: int) -> np.ndarray:
+    """An (m, n + 1) float64 block for ``kinematics_rows_cdr``: row j holds the j-th
+    KIN_ARRAYS field (n values from column 1); column 0 holds n as the CDR length (uint32) and
+    its 4 bytes of alignment padding (zero), so a row is its sequence's bytes."""
+    rows = np.empty((m, n + 1), "<f8")
+    rows.view("<u8")[:, 0] = n
+    return rows
+
+
+def _append_rows(out: bytearray, rows: np.ndarray) -> None:
+    """Append consecutive float64[] sequences of equal length n > 0 held as a ``kin_rows``
+    block (CDR: each a uint32 length aligned to 4, its values aligned to 8)."""
+    out += _PAD[:-(len(out) - 4) % 4]
+    if (len(out) - 4) % 8:
+        # the first length ends on an 8-byte boundary: its values follow without padding
+        out += _U32.pack(rows.shape[1] - 1)
+        out += rows[0, 1:].tobytes()
+        out += rows[1:].tobytes()
+    else:
+        out += rows.tobytes()
+
+
+def kinematics_rows_cdr(ns: int, frame: int, names, rows: np.ndarray, floor_y: float,
+                        filtered: bool, valid: bool, filled: int,
+                        frame_id: str = SAGITTAL_FRAME) -> bytes:
+    """``kinematics_cdr`` of the first m KIN_ARRAYS fields, all of n > 0 values, given as a
+    ``kin_rows`` block (the other fields empty): the same bytes, written as the block's bytes
+    instead of field by field."""
+    m, n = rows.shape[0], rows.shape[1] - 1
+    prefix, at = _kin_prefix(frame_id, names)
+    out = bytearray(prefix)
+    _STAMP.pack_into(out, 4, ns // 1_000_000_000, ns % 1_000_000_000)
+    _U32.pack_into(out, at, int(frame))
+    _append_rows(out, rows)
+    out += b"\x00" * (4 * (len(KIN_ARRAYS) - m))        # the empty fields' lengths
+    out += _PAD[:-(len(out) - 4) % 8]
+    out += struct.pack("<d??", float(floor_y), bool(filtered), bool(valid))
+    out += _PAD[:-(len(out) - 4) % 4]
+    out += _U32.pack(int(filled))
+    return bytes(out)
+
+
 class _Stamp:
     __slots__ = ("sec", "nanosec")
 
@@ -257,7 +322,7 @@ class KinematicsView:
     fields as read-only float64 numpy arrays (bit-exact), ``names`` a list of str."""
 
     __slots__ = ("header", "frame", "names", *KIN_ARRAYS, "floor_y", "filtered", "valid",
-                 "filled")
+                 "filled", "block")
 
 
 def _cdr_str_at(data, o: int) -> tuple[str, int]:
@@ -272,7 +337,12 @@ def kinematics_from_cdr(data, msg_type=None):
     """A SegmentKinematics CDR (as a raw subscription receives it) -> KinematicsView. Bytes in
     another encapsulation than little-endian plain CDR, or too short for the fields they
     declare, are deserialised by rclpy (``msg_type``) instead, which raises on a malformed
-    buffer. (Fast-CDR's buffers may be longer than their fields: its size is an upper bound.)"""
+    buffer. (Fast-CDR's buffers may be longer than their fields: its size is an upper bound.)
+
+    The arrays' layout of a stream (their lengths and offsets) is kept after its first message
+    (``_arrays_read``) and checked on every message with one unpack of the 13 lengths; the
+    float64[] fields are then views of one strided block (``KinematicsView.block``: rows in
+    KIN_ARRAYS order, the leading rows of equal length) or of the buffer."""
     if bytes(data[:2]) != _CDR_LE[:2]:
         from rclpy.serialization import deserialize_message
         if msg_type is None:
@@ -303,15 +373,20 @@ def kinematics_from_cdr(data, msg_type=None):
                                       frame_id, tuple(names))
         v.header = _Header(_Stamp(sec, nsec), frame_id)
         v.names = list(names)
-        for f in KIN_ARRAYS:
-            o += -(o - 4) % 4
-            n = _U32.unpack_from(data, o)[0]
-            o += 4
-            if n:
-                o += -(o - 4) % 8
-            setattr(v, f, np.frombuffer(data, "<f8", count=n, offset=o))
-            o += 8 * n
-        o += -(o - 4) % 8
+        lay = _arrays_read.get((len(data), o))
+        if lay is None or lay[0].unpack_from(data, lay[1]) != lay[2]:
+            lay = _arrays_layout(data, o)
+        _cs, _co, _counts, specs, block, tail = lay
+        if block is not None:
+            rows, n, off, stride = block
+            b = v.block = np.ndarray((rows, n), "<f8", data, off, (stride, 8))
+            for i in range(rows):
+                setattr(v, KIN_ARRAYS[i], b[i])
+        else:
+            v.block = None
+        for f, off, n in specs:
+            setattr(v, f, np.frombuffer(data, "<f8", count=n, offset=off) if n else _EMPTY)
+        o = tail
         v.floor_y, v.filtered, v.valid = struct.unpack_from("<d??", data, o)
         o += 10
         o += -(o - 4) % 4
@@ -327,30 +402,93 @@ def kinematics_from_cdr(data, msg_type=None):
     return v
 
 
+_arrays_read: dict = {}     #: (buffer length, offset after the names) -> the arrays' layout
+_EMPTY = np.empty(0)        #: the value of an empty float64[] of a view (read-only)
+_EMPTY.flags.writeable = False
+
+
+def _arrays_layout(data, o: int) -> tuple:
+    """The layout of the 13 float64[] of a SegmentKinematics CDR from offset ``o`` (after the
+    names): a Struct unpacking their lengths from the first one's offset, those lengths, the
+    (field, offset, count) of the arrays outside the block, the block (rows, count, offset,
+    stride) of the leading arrays of one nonzero length at a constant stride (or None), and the
+    offset of floor_y. Raises ValueError when the arrays run past the end of ``data``."""
+    key = (len(data), o)
+    fmt, first, cur = "", None, None
+    counts, offs = [], []
+    for _f in KIN_ARRAYS:
+        o += -(o - 4) % 4
+        if first is None:
+            first = cur = o
+        if o > cur:
+            fmt += f"{o - cur}x"
+        fmt += "I"
+        cur = o + 4                      # where the Struct stands after this length
+        n = _U32.unpack_from(data, o)[0]
+        o += 4
+        if n:
+            o += -(o - 4) % 8
+        if o + 8 * n > len(data):
+            raise ValueError(f"float64[{n}] at byte {o} runs past the end")
+        counts.append(n)
+        offs.append(o)
+        o += 8 * n
+    o += -(o - 4) % 8
+    rows = 0
+    n0 = counts[0]
+    if n0:
+        rows = 1
+        stride = offs[1] - offs[0] if len(offs) > 1 else 0
+        while rows < len(KIN_ARRAYS) and counts[rows] == n0 and \
+                offs[rows] - offs[rows - 1] == stride:
+            rows += 1
+        if rows == 1:
+            stride = 8 * n0
+    block = (rows, n0, offs[0], stride) if rows else None
+    specs = tuple((KIN_ARRAYS[i], offs[i], counts[i]) for i in range(rows, len(KIN_ARRAYS)))
+    lay = (struct.Struct("<" + fmt), first, tuple(counts), specs, block, o)
+    if len(_arrays_read) > 16:
+        _arrays_read.clear()
+    _arrays_read[key] = lay
+    return lay
+
+
 def frame_to_cdr(frames: SegmentFrames, k: int, frame_index: int | None = None,
                  ns: int | None = None) -> bytes:
     """frame_to_msg as CDR bytes (``ns``: the stamp in integer ns, default the frame's time)."""
     prox, dist = frames.proximal[k], frames.distal[k]
-    return kinematics_cdr(stamp_ns(frames.t[k]) if ns is None else int(ns),
-                          int(k if frame_index is None else frame_index), frames.names,
-                          {"proximal_x": prox[:, 0], "proximal_y": prox[:, 1],
-                           "distal_x": dist[:, 0], "distal_y": dist[:, 1]},
-                          frames.floor_y, False,
-                          bool(np.isfinite(prox).all() and np.isfinite(dist).all()), 0)
+    n = prox.shape[0]
+    ns = stamp_ns(frames.t[k]) if ns is None else int(ns)
+    k_out = int(k if frame_index is None else frame_index)
+    valid = bool(np.isfinite(prox).all() and np.isfinite(dist).all())
+    if not n:
+        return kinematics_cdr(ns, k_out, frames.names, {}, frames.floor_y, False, valid, 0)
+    rows = kin_rows(4, n)
+    rows[0:2, 1:] = prox.T
+    rows[2:4, 1:] = dist.T
+    return kinematics_rows_cdr(ns, k_out, frames.names, rows, frames.floor_y, False, valid, 0)
 
 
 def states_to_cdr(states: SegmentStates, i: int, frame_index: int) -> bytes:
     """states_to_msg as CDR bytes."""
-    return kinematics_cdr(
-        stamp_ns(float(states.t[i])), int(frame_index), states.names,
-        {"proximal_x": states.proximal[i, :, 0], "proximal_y": states.proximal[i, :, 1],
-         "distal_x": states.distal[i, :, 0], "distal_y": states.distal[i, :, 1],
-         "com_x": states.com[i, :, 0], "com_y": states.com[i, :, 1], "angle": states.angle[i],
-         "com_vx": states.com_vel[i, :, 0], "com_vy": states.com_vel[i, :, 1],
-         "omega": states.omega[i], "com_ax": states.com_acc[i, :, 0],
-         "com_ay": states.com_acc[i, :, 1], "alpha": states.alpha[i]},
-        states.floor_y, True, bool(np.asarray(states.valid)[i]),
-        int(np.asarray(states.filled)[i]))
+    n = len(states.names)
+    ns = stamp_ns(float(states.t[i]))
+    valid, filled = bool(np.asarray(states.valid)[i]), int(np.asarray(states.filled)[i])
+    if not n:
+        return kinematics_cdr(ns, int(frame_index), states.names, {}, states.floor_y, True,
+                              valid, filled)
+    rows = kin_rows(len(KIN_ARRAYS), n)
+    v = rows[:, 1:]
+    v[0:2] = states.proximal[i].T
+    v[2:4] = states.distal[i].T
+    v[4:6] = states.com[i].T
+    v[6] = states.angle[i]
+    v[7:9] = states.com_vel[i].T
+    v[9] = states.omega[i]
+    v[10:12] = states.com_acc[i].T
+    v[12] = states.alpha[i]
+    return kinematics_rows_cdr(ns, int(frame_index), states.names, rows, states.floor_y, True,
+                               valid, filled)
 
 
 # ----------------------------------------------------------------------------- gait
@@ -506,7 +644,7 @@ class CdrLayout:
     ``"B"``). ``pack(values)`` takes the values of the non-constant items in order (a stamp
     is two values, an ``f64seq`` n) and returns the message's bytes."""
 
-    __slots__ = ("parts", "counts", "total")
+    __slots__ = ("parts", "counts", "total", "consts", "one", "order")
 
     def __init__(self, items):
         parts: list = []            # bytes (constant) or struct.Struct (values)
@@ -582,22 +720,31 @@ class CdrLayout:
         flush_const()
         self.parts, self.counts = tuple(parts), tuple(counts)
         self.total = sum(counts)
+        # the whole message as ONE Struct: each constant run a "<n>s" field, its bytes taken
+        # from ``consts`` appended after the values; ``order`` picks the Struct's arguments
+        # from values + consts (operator.itemgetter: one C call, no loop over the parts)
+        fmt, order, consts = "<", [], []
+        i = 0
+        for part, n in zip(self.parts, self.counts):
+            if n:
+                fmt += part.format[1:]
+                order += range(i, i + n)
+                i += n
+            else:
+                fmt += f"{len(part)}s"
+                order.append(-1 - len(consts))
+                consts.append(part)
+        self.consts = tuple(consts)
+        order = [j if j >= 0 else self.total + (-1 - j) for j in order]
+        self.one = struct.Struct(fmt)
+        self.order = operator.itemgetter(*order) if len(order) > 1 else \
+            (lambda src, _j=order[0]: (src[_j],))
 
     def pack(self, values) -> bytes:
         if len(values) != self.total:
             raise ValueError(f"CdrLayout.pack: {len(values)} values, the layout takes "
                              f"{self.total}")
-        if len(self.parts) == 2 and not self.counts[0]:      # constants, then one run
-            return self.parts[0] + self.parts[1].pack(*values)
-        out = []
-        i = 0
-        for part, n in zip(self.parts, self.counts):
-            if n:
-                out.append(part.pack(*values[i:i + n]))
-                i += n
-            else:
-                out.append(part)
-        return b"".join(out)
+        return self.one.pack(*self.order(tuple(values) + self.consts))
 
 
 def _sec_nsec(t: float) -> tuple[int, int]:
@@ -716,27 +863,50 @@ def _marker_items(k):
 
 def marker_array_cdr(markers) -> bytes | None:
     """A visualization_msgs/MarkerArray of filled Marker messages as CDR bytes, read from
-    their fields (the TF node re-fills kept Markers each frame); None when a marker uses
-    what this writer leaves out (per-point colors, uv coordinates, texture or mesh data), so
-    the caller publishes the message instead."""
-    keys, values = [], []
+    their fields; None when a marker uses what this writer leaves out (per-point colors, uv
+    coordinates, texture or mesh data), so the caller publishes the message instead."""
+    rows = []
     for m in markers:
         if m.colors or m.uv_coordinates or m.texture.data or m.mesh_file.data:
             return None
         tex = m.texture
         pts = m.points
-        keys.append((m.header.frame_id, m.ns, len(pts), m.texture_resource, tex.header.frame_id,
-                     tex.format, m.text, m.mesh_resource, m.mesh_file.filename))
+        key = (m.header.frame_id, m.ns, len(pts), m.texture_resource, tex.header.frame_id,
+               tex.format, m.text, m.mesh_resource, m.mesh_file.filename)
         st, p, o, sc, c, lt = (m.header.stamp, m.pose.position, m.pose.orientation, m.scale,
                                m.color, m.lifetime)
-        values += (st.sec, st.nanosec, m.id, m.type, m.action, p.x, p.y, p.z, o.x, o.y, o.z,
-                   o.w, sc.x, sc.y, sc.z, c.r, c.g, c.b, c.a, lt.sec, lt.nanosec,
-                   m.frame_locked)
+        values = [st.sec, st.nanosec, m.id, m.type, m.action, p.x, p.y, p.z, o.x, o.y, o.z,
+                  o.w, sc.x, sc.y, sc.z, c.r, c.g, c.b, c.a, lt.sec, lt.nanosec,
+                  m.frame_locked]
         for q in pts:
             values += (q.x, q.y, q.z)
         values += (tex.header.stamp.sec, tex.header.stamp.nanosec,
                    m.mesh_use_embedded_materials)
-    key = tuple(keys)
+        rows.append((key, values))
+    return marker_rows_cdr(rows)
+
+
+def marker_row(frame_id: str, ns: str, sec: int, nsec: int, mid: int, mtype: int, action: int,
+               position, orientation, scale, color, points=()) -> tuple:
+    """One Marker of ``marker_rows_cdr`` from plain values (no texture, mesh, text, per-point
+    colors; lifetime 0, not frame-locked): what a visualization_msgs/Marker with these fields
+    and the others at their defaults serialises to. ``points``: (x, y, z) tuples."""
+    values = [sec, nsec, mid, mtype, action, *position, *orientation, *scale, *color, 0, 0,
+              False]
+    for q in points:
+        values += q
+    values += (0, 0, False)
+    return (frame_id, ns, len(points), "", "", "", "", "", ""), values
+
+
+def marker_rows_cdr(rows) -> bytes:
+    """A MarkerArray as CDR bytes from (constant key, values) rows (``marker_row``, or read
+    from Marker messages by ``marker_array_cdr``); the layout is compiled once per list of
+    keys (a stream has a few: the markers drawn and their point counts)."""
+    key = tuple(k for k, _ in rows)
+    values = []
+    for _, v in rows:
+        values += v
 
     def items():
         out = [("count", len(key))]
@@ -744,3 +914,237 @@ def marker_array_cdr(markers) -> bytes | None:
             out += _marker_items(k)
         return out
     return _layout(("MarkerArray", key), items).pack(values)
+
+
+# ----------------------------------------------------------------------------- flat messages read
+# The same messages received as their CDR bytes (a raw subscription) and read into a light
+# read-only view with the message's field names, instead of rclpy building a message object
+# (a constructor and ~12 property calls a message, a Header and a Time each). A stream's strings
+# (frame_id, foot, joint names) are constant, so the first message of a stream compiles its
+# layout (``_FlatLayout``: where each run of numbers sits, which bytes are constant) and the
+# next are read with one ``struct.unpack_from`` per run after a comparison of the constant
+# bytes; anything else (other strings, lengths, padding) is parsed field by field with bounds
+# checks. test/test_convert_cdr.py reads rclpy's serialisation of every message this way and
+# compares each field, bit for bit, with rclpy's own deserialisation, and refuses truncated
+# bytes (DataError, never a number read past the end).
+#: per message type: its fields in message order, (name, code); codes: "stamp" (the header's
+#: builtin_interfaces/Time), "str" (string), "strseq" (string[]), "f64seq" (float64[]), or a
+#: struct code of one primitive. ``header.frame_id`` is the string after the stamp.
+FLAT_SCHEMAS = {
+    "GaitPhase": (("stamp", "stamp"), ("frame_id", "str"), ("frame", "I"),
+                  ("stance_right", "?"), ("stance_left", "?"), ("ds_progress", "d"),
+                  ("leading", "b"), ("ds_duration", "d")),
+    "PackState": (("stamp", "stamp"), ("frame_id", "str"), ("frame", "I"), ("u", "d"),
+                  ("u_rel", "d"), ("sag", "d"), ("position", "d"), ("travel_flags", "B"),
+                  ("u_dot", "d"), ("u_ddot", "d"), ("force_normal", "d"),
+                  ("force_tangential", "d"), ("moment", "d"), ("pack_com_x", "d"),
+                  ("pack_com_y", "d")),
+    "StrapForces": (("stamp", "stamp"), ("frame_id", "str"), ("frame", "I"),
+                    ("shoulder_normal", "d"), ("shoulder_tangential", "d"), ("hip_normal", "d"),
+                    ("hip_tangential", "d"), ("resultant_x", "d"), ("resultant_y", "d"),
+                    ("resultant_moment", "d")),
+    "GroundReaction": (("stamp", "stamp"), ("frame_id", "str"), ("frame", "I"), ("foot", "str"),
+                       ("in_contact", "?"), ("force_x", "d"), ("force_y", "d"), ("cop_x", "d"),
+                       ("cop_y", "d"), ("moment_ankle", "d"), ("ds_progress", "d")),
+    "JointLoads": (("stamp", "stamp"), ("frame_id", "str"), ("frame", "I"), ("names", "strseq"),
+                   ("force_x", "f64seq"), ("force_y", "f64seq"), ("moment", "f64seq"),
+                   ("power", "f64seq"), ("residual_force_x", "d"), ("residual_force_y", "d"),
+                   ("residual_moment", "d")),
+    # geometry_msgs/WrenchStamped: wrench.force.{x,y,z}, wrench.torque.{x,y,z}
+    "WrenchStamped": (("stamp", "stamp"), ("frame_id", "str"), ("force_x", "d"),
+                      ("force_y", "d"), ("force_z", "d"), ("torque_x", "d"), ("torque_y", "d"),
+                      ("torque_z", "d")),
+}
+#: the message module each flat type comes from (a raw subscription of another package's type
+#: of the same name is not read this way)
+_FLAT_PACKAGES = {"WrenchStamped": "geometry_msgs"}
+
+
+class _Vector3:
+    __slots__ = ("x", "y", "z")
+
+    def __init__(self, x: float, y: float, z: float):
+        self.x, self.y, self.z = x, y, z
+
+
+class _Wrench:
+    __slots__ = ("force", "torque")
+
+    def __init__(self, force, torque):
+        self.force, self.torque = force, torque
+
+
+def _view_class(type_name: str, schema):
+    names = ["header", "sec", "nanosec"] + [n for n, c in schema if n != "stamp"]
+    if type_name == "WrenchStamped":
+        names.append("wrench")
+    return type(f"{type_name}View", (), {"__slots__": tuple(names), "__doc__":
+                f"A received {type_name} read from its CDR (convert.FlatReader): the message's "
+                "field names, float64[] fields as read-only float64 arrays, string[] as a list."})
+
+
+class _FlatLayout:
+    """Where the fields of one message of a stream sit: ``consts`` (offset, bytes) that must
+    match (encapsulation, string lengths and texts, sequence lengths), ``runs`` (offset,
+    Struct, field names) of numbers, ``arrays`` (offset, count, field) of float64[], the
+    strings' values, and the length the message needs (``end``)."""
+
+    __slots__ = ("consts", "runs", "arrays", "strings", "end")
+
+
+class FlatReader:
+    """Reads one FLAT_SCHEMAS message type from its CDR (little-endian plain CDR, XCDR1 as
+    rmw writes it) into a view (``read``). The layout compiled from the last stream's first
+    message is reused while its constant bytes match and the buffer is long enough; otherwise
+    the message is parsed field by field (and its layout kept for the next). Bytes in another
+    encapsulation are deserialised by rclpy and returned as its message (same field names).
+    Malformed or truncated bytes raise DataError."""
+
+    def __init__(self, type_name: str, msg_type=None):
+        self.type_name = type_name
+        self.schema = FLAT_SCHEMAS[type_name]
+        self.msg_type = msg_type
+        self.view_class = _view_class(type_name, self.schema)
+        self.layout: _FlatLayout | None = None
+
+    def _error(self, data, why: str):
+        from ..core.errors import DataError
+        return DataError(f"{self.type_name}: malformed CDR ({len(data)} bytes): {why}")
+
+    def _compile(self, data) -> _FlatLayout:
+        """Parse ``data`` field by field (bounds checked) into a layout."""
+        n = len(data)
+        if n < 4 or bytes(data[:2]) != _CDR_LE[:2]:
+            raise self._error(data, "not little-endian plain CDR")
+        lay = _FlatLayout()
+        consts, runs, arrays, strings = [(0, bytes(data[:2]))], [], [], {}
+        o = 4
+        run_at, fmt, run_names = None, "", []
+
+        def end_run():
+            nonlocal run_at, fmt, run_names
+            if fmt:
+                runs.append((run_at, struct.Struct("<" + fmt), tuple(run_names)))
+            run_at, fmt, run_names = None, "", []
+
+        def need(k: int, what: str):
+            if o + k > n:
+                raise self._error(data, f"{what} at byte {o} runs past the end")
+
+        def u32(what: str) -> int:
+            nonlocal o
+            o += -(o - 4) % 4
+            need(4, what)
+            v = _U32.unpack_from(data, o)[0]
+            o += 4
+            return v
+
+        def text(what: str) -> str:
+            nonlocal o
+            start = o
+            k = u32(what)
+            if k == 0:
+                raise self._error(data, f"{what}: string length 0 at byte {o - 4}")
+            need(k, what)
+            if data[o + k - 1] != 0:
+                raise self._error(data, f"{what}: string not NUL-terminated")
+            try:
+                s = bytes(data[o:o + k - 1]).decode()
+            except UnicodeDecodeError as exc:
+                raise self._error(data, f"{what}: {exc}") from None
+            o += k
+            consts.append((start, bytes(data[start:o])))
+            return s
+
+        for name, code in self.schema:
+            if code == "stamp":
+                code_fmt, names_ = "iI", ("sec", "nanosec")
+                size, align = 8, 4
+            elif code in ("str", "strseq", "f64seq"):
+                end_run()
+                if code == "str":
+                    strings[name] = text(name)
+                elif code == "strseq":
+                    start = o
+                    count = u32(name)
+                    if count > n:
+                        raise self._error(data, f"{name}: {count} strings")
+                    consts.append((start, bytes(data[start:o])))
+                    strings[name] = tuple(text(f"{name}[{i}]") for i in range(count))
+                else:
+                    start = o
+                    count = u32(name)
+                    consts.append((start, bytes(data[start:o])))
+                    if count:
+                        o += -(o - 4) % 8
+                    need(8 * count, name)
+                    arrays.append((o, count, name))
+                    o += 8 * count
+                continue
+            else:
+                code_fmt, names_ = code, (name,)
+                size = align = _SIZE[code]
+            p = -(o - 4) % align
+            if run_at is None:
+                o += p
+                run_at = o
+            elif p:
+                fmt += f"{p}x"
+                o += p
+            need(size, name)
+            fmt += code_fmt
+            run_names += names_
+            o += size
+        end_run()
+        # the constant bytes of adjacent strings and lengths as one run each (their alignment
+        # padding included: our writers zero it; bytes with other padding are parsed again)
+        merged: list = []
+        for at, b in consts:
+            if merged and merged[-1][0] + len(merged[-1][1]) == at:
+                merged[-1] = (merged[-1][0], merged[-1][1] + b)
+            else:
+                merged.append((at, b))
+        lay.consts, lay.runs, lay.arrays, lay.end = tuple(merged), tuple(runs), tuple(arrays), o
+        lay.strings = tuple(strings.items())
+        return lay
+
+    def _matches(self, lay: _FlatLayout, data) -> bool:
+        if len(data) < lay.end:
+            return False
+        for at, b in lay.consts:
+            if data[at:at + len(b)] != b:
+                return False
+        return True
+
+    def read(self, data):
+        lay = self.layout
+        if lay is None or not self._matches(lay, data):
+            if bytes(data[:2]) != _CDR_LE[:2] and len(data) >= 4 and self.msg_type is not None:
+                from rclpy.serialization import deserialize_message
+                try:
+                    return deserialize_message(bytes(data), self.msg_type)
+                except Exception as exc:         # noqa: BLE001 - rclpy's own error types
+                    raise self._error(data, str(exc)) from None
+            lay = self.layout = self._compile(data)
+        v = self.view_class()
+        for k, x in lay.strings:
+            setattr(v, k, list(x) if isinstance(x, tuple) else x)   # string[]: a list
+        for at, st, names in lay.runs:
+            for k, x in zip(names, st.unpack_from(data, at)):
+                setattr(v, k, x)
+        for at, count, name in lay.arrays:
+            setattr(v, name, np.frombuffer(data, "<f8", count=count, offset=at))
+        v.header = _Header(_Stamp(v.sec, v.nanosec), v.frame_id)
+        if self.type_name == "WrenchStamped":
+            v.wrench = _Wrench(_Vector3(v.force_x, v.force_y, v.force_z),
+                               _Vector3(v.torque_x, v.torque_y, v.torque_z))
+        return v
+
+
+def flat_reader(msg_type) -> FlatReader | None:
+    """A FlatReader for a message class of FLAT_SCHEMAS (None for any other type)."""
+    name = getattr(msg_type, "__name__", "")
+    pkg = _FLAT_PACKAGES.get(name, "loadcarriage_ros")
+    if name in FLAT_SCHEMAS and getattr(msg_type, "__module__", "").startswith(pkg + ".msg"):
+        return FlatReader(name, msg_type)
+    return None
