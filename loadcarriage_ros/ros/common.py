@@ -20,6 +20,8 @@ input stream is counted as dropped as it happens.
 
 from __future__ import annotations
 
+import inspect
+import itertools
 import json
 import math
 import time
@@ -46,6 +48,9 @@ CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+_DIAG_NODES = itertools.count()     # nodes built in this process (diagnostics phases)
+
+
 class GraphNode(Node):
     """Base of the graph's nodes: counted publishing and receiving, diagnostics, end of stream,
     ROS parameters.
@@ -64,6 +69,12 @@ class GraphNode(Node):
                  role: str | None = None, **kwargs):
         super().__init__(name, namespace=namespace, **kwargs)
         self.role = role or name
+        # rclpy's logger finds its caller with inspect.getframeinfo, whose first call in a
+        # process maps every loaded module to its file (inspect.getmodule: a realpath of each of
+        # ~1 600 modules): 50-600 ms of CPU inside the first callback that logged a warning
+        # mid-stream (found with cProfile around the energetics node's callback of a live
+        # run). Done here, at construction, the first log call finds the map built.
+        inspect.getframeinfo(inspect.currentframe())
         self.hardware_id = "none"     # diagnostic_updater: "none" for a device-less task
         self._param_specs: dict[str, dict] = {}
         self._runtime_handlers: dict[str, object] = {}
@@ -108,8 +119,28 @@ class GraphNode(Node):
         self._stalled = False
         self.foreign: dict[str, list[str]] = {}   # input topic -> foreign publishers seen
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.create_timer(period, self.publish_diagnostics)
+        # the nodes of one process publish their status at staggered phases of the period (the
+        # k-th node built in the process at k x 0.618 periods, modulo the period): built within
+        # milliseconds of each other, their 1 Hz timers fired in one executor turn, ~1-2 ms each,
+        # a 6-10 ms burst a second on the graph's thread that the frames arriving then waited
+        # behind (bench/latency_tail.py: part of the live latency's p99)
+        self._diag_period = period
+        phase = (next(_DIAG_NODES) * 0.6180339887) % 1.0 * period
+        if phase > 0.01 * period:
+            self._diag_start = self.create_timer(phase, self._start_diagnostics)
+        else:
+            self.create_timer(period, self.publish_diagnostics)
         self.create_timer(0.1, self._check_end)
+
+    def _start_diagnostics(self) -> None:
+        """The one-shot timer at a node's diagnostics phase: publish, then every period."""
+        start, self._diag_start = self._diag_start, None
+        if start is None:             # (a second firing before the cancel took effect)
+            return
+        start.cancel()
+        self.destroy_timer(start)
+        self.create_timer(self._diag_period, self.publish_diagnostics)
+        self.publish_diagnostics()
 
     # -- ROS parameters -------------------------------------------------------------------------
     def param(self, name: str, default, description: str, *, lo: float | None = None,

@@ -301,7 +301,9 @@ def run_in_process(spec: GraphSpec, *, timeout: float | None = None) -> dict:
         # downstream first, so every subscription exists before the source starts publishing
         try:
             for name in reversed(node_names(cfg, spec)):
-                nodes[name] = build_node(name, spec, cfg, frames, rate)
+                # a live source warms the stages of this process's nodes (mocap_node.warm_stages)
+                warm = {"pipeline": cfg} if name == "source" and spec.live else {}
+                nodes[name] = build_node(name, spec, cfg, frames, rate, **warm)
                 executor.add_node(nodes[name])
         except BaseException:
             # the graph never started (e.g. a bad ROS parameter): leave no empty recording

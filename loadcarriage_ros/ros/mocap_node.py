@@ -71,7 +71,7 @@ import numpy as np
 from ..core.types import SegmentFrames
 from ..io import timebase
 from ..io.frame_assembly import FrameAssembler
-from ..io.mocap import LiveConfig, endpoints_from_poses
+from ..io.mocap import LiveConfig, endpoint_geometry, endpoints_from_poses, warm_kernels
 from ..io.mocap4r2 import body_name, body_valid, bodies_of, marker_arrays, package_name
 from . import convert
 from .common import T_JOINT_LOADS, T_SEGMENTS, GraphNode
@@ -225,10 +225,32 @@ def sensor_qos(depth: int = 100):
                       durability=DurabilityPolicy.VOLATILE)
 
 
+def warm_stages(pipeline, names, rate_hz: float, floor_y: float) -> float | None:
+    """Build the streaming analysis stages of ``pipeline`` (a PipelineConfig) once, as
+    core.pipeline.StreamingPipeline, and drop them; returns the seconds it took (None for a
+    zero-phase config, which has no stream).
+
+    Every stage compiles, or loads from numba's cache, the kernels it steps with when it is
+    constructed (test_jit: a whole stream adds no signature), but the graph's analysis nodes
+    construct their stages at their first message (the segment names and floor come with it):
+    in a live graph that is the stream's first frame, and loading ~20 kernels there (~0.25 s
+    on the 2-core bench machine) stalled the first outputs, which then queued behind it
+    (bench/latency_tail.py: the first 9-27 outputs 50-110 ms over the lag). Building the same
+    stages here, when the live source is built and before any camera frame, loads them into
+    this process: the nodes of a one-process graph find them loaded. (Nodes in their own
+    processes load them in theirs.)"""
+    if getattr(pipeline, "lag_frames", None) is None:
+        return None
+    from ..core.pipeline import StreamingPipeline
+    t0 = time.monotonic()
+    StreamingPipeline(pipeline, names, float(rate_hz), float(floor_y))
+    return time.monotonic() - t0
+
+
 class MocapSource(GraphNode):
     def __init__(self, cfg: LiveConfig, *, max_pending: int = 32, name: str = "source",
                  decimate: int = 1, max_backlog_s: float | None = None,
-                 release_frames: int = 0, max_shed_run: int = 14, **kw):
+                 release_frames: int = 0, max_shed_run: int = 14, pipeline=None, **kw):
         super().__init__(name, **kw)
         if not (isinstance(decimate, int) and decimate >= 1):
             from ..core.errors import ConfigError
@@ -288,6 +310,13 @@ class MocapSource(GraphNode):
             np.asarray(cfg.segments[self._trunk].distal, float)
             - np.asarray(cfg.segments[self._trunk].proximal, float))) \
             if self._trunk < len(cfg.segments) else 0.0
+        # the bodies' local endpoints and the lab axes, once; the endpoints kernel compiled
+        # (or loaded from numba's cache) now, not at the first frame
+        self._geometry = endpoint_geometry(cfg) if not self.markers else None
+        warm_kernels()
+        # the analysis stages of this process (one-process graph), warmed before the stream
+        self.notes["warm_stages_s"] = None if pipeline is None else warm_stages(
+            pipeline, self.names, cfg.rate_hz / self.decimate, self.floor_y)
         qos = sensor_qos()
         if cfg.type == "markers":
             from ..io.mocap4r2 import markers_type
@@ -493,7 +522,7 @@ class MocapSource(GraphNode):
             pos[i], quat[i] = vals[:3], vals[3:]
         if not f.complete:
             self.notes["incomplete_frames"] += 1
-        prox, dist = endpoints_from_poses(self.cfg, pos, quat)
+        prox, dist = endpoints_from_poses(self.cfg, pos, quat, self._geometry)
         self._check_axes(f, prox, dist)
         self._send_frame(f, index, t, prox, dist)
 
