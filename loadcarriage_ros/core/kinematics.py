@@ -247,17 +247,20 @@ def _odd_pad_end(x: np.ndarray, p: int) -> np.ndarray:
 
 
 def zero_phase_filter(x: np.ndarray, b: np.ndarray, a: np.ndarray, padlen: int,
-                      keep_pad: bool = False) -> np.ndarray:
+                      keep_pad: bool = False, zi: np.ndarray | None = None) -> np.ndarray:
     """Forward-backward filtering of ``x`` (n, C) along axis 0, odd-reflection padding.
 
     Same result as ``scipy.signal.filtfilt(b, a, x, axis=0, padtype='odd', padlen=P)`` with
     ``P = min(padlen, n - 1)``; with ``keep_pad`` the (n + 2P, C) padded output is returned (the
-    derivative stencil reaches into it at the run ends).
+    derivative stencil reaches into it at the run ends). ``zi``: ``lfilter_zi(b, a)`` when the
+    caller holds it (a stream calls this once a frame until its run is committed; solving it
+    again each call was ~0.25 ms a frame of a Butterworth stream's first frames).
     """
     x = np.asarray(x, float)
     n = x.shape[0]
     p = min(int(padlen), n - 1)
-    zi = lfilter_zi(b, a)
+    if zi is None:
+        zi = lfilter_zi(b, a)
     if p > 0:
         ext = np.concatenate([_odd_pad_start(x, p), x, _odd_pad_end(x, p)], axis=0)
     else:
@@ -1223,7 +1226,7 @@ class _Run:
         j0-2 .. j1+2, for start <= j0 <= j1 <= newest frame."""
         if not self.committed:
             xa = np.asarray(self.x)
-            y = zero_phase_filter(xa, self.b, self.a, self.padlen, keep_pad=True)
+            y = zero_phase_filter(xa, self.b, self.a, self.padlen, keep_pad=True, zi=self.zi)
             p = min(self.padlen, self.n - 1)
             lo = p + (j0 - self.start) - 2
             return y[lo:p + (j1 - self.start) + 3]
