@@ -55,7 +55,14 @@ def backlog(probe: dict, rate: float, release: int, decimate: int = 1) -> dict:
     n = len(pub)
     # outputs are placed on camera frames by their stamp (the segments' stamp -> frame; the
     # downstream stamps are the same time to within the ns rounding of the core's seconds)
-    seg = sorted((int(s), int(k)) for s, k in probe.get("segment_frames", {}).items())
+    # the camera frame of each published frame: the simulator frame whose poses made it
+    # (live_probe.match_sim_frames) when the probe matched them; otherwise the source's grid
+    # index x decimate, which runs ahead by `decimate` camera frames at every grid index the
+    # assembler skipped (at the stream's end it pointed past the last camera frame, and the
+    # answers of those frames were left out of the count)
+    sim = probe.get("segment_sim_frames") or {}
+    seg = sorted((int(s), int(sim[s][1]) if s in sim else int(k) * decimate)
+                 for s, k in probe.get("segment_frames", {}).items())
     seg_ns = np.array([s for s, _ in seg], dtype=np.int64)
     t_rel, ct, arrived = [], [], []
     for key, w in probe["recv"]["joint_loads"].items():
@@ -64,10 +71,10 @@ def backlog(probe: dict, rate: float, release: int, decimate: int = 1) -> dict:
         j = min(cand, key=lambda j: abs(int(seg_ns[j]) - int(key))) if cand else None
         if j is None or abs(int(seg_ns[j]) - int(key)) > 1000:
             continue
-        k = seg[j][1] * decimate                   # the camera frame
+        arrived.append(w)                          # an answer to a published frame
+        k = seg[j][1]                              # its camera frame
         if not 0 <= k < n:
             continue
-        arrived.append(w)
         kr = k + release * decimate                # the camera frame that releases it
         if kr < n:
             t_rel.append(pub[kr] - pub[0])
