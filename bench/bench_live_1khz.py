@@ -53,16 +53,15 @@ def backlog(probe: dict, rate: float, release: int, decimate: int = 1) -> dict:
     ``release``: frames at the processing rate (camera rate / ``decimate``)."""
     pub = np.array([np.nan if w is None else w for w in probe["publish_wall"]])
     n = len(pub)
-    # outputs are placed on camera frames by their stamp (the segments' stamp -> frame; the
-    # downstream stamps are the same time to within the ns rounding of the core's seconds)
-    # the camera frame of each published frame: the simulator frame whose poses made it
-    # (live_probe.match_sim_frames) when the probe matched them; otherwise the source's grid
+    # outputs are placed on camera frames by their stamp (downstream stamps are the segments'
+    # to within the ns rounding of the core's seconds): the simulator frame whose poses made
+    # the frame (bench_latency.frame_map, live_probe.match_sim_frames), not the source's grid
     # index x decimate, which runs ahead by `decimate` camera frames at every grid index the
-    # assembler skipped (at the stream's end it pointed past the last camera frame, and the
-    # answers of those frames were left out of the count)
-    sim = probe.get("segment_sim_frames") or {}
-    seg = sorted((int(s), int(sim[s][1]) if s in sim else int(k) * decimate)
-                 for s, k in probe.get("segment_frames", {}).items())
+    # assembler skipped (older probe files without the match: grid index x decimate)
+    grid, g_sorted, k_of = BL.frame_map(probe)
+    if "segment_sim_frames" not in probe:
+        k_of = k_of * decimate
+    seg = sorted((s, int(k_of[np.searchsorted(g_sorted, g)])) for s, g in grid.items())
     seg_ns = np.array([s for s, _ in seg], dtype=np.int64)
     t_rel, ct, arrived = [], [], []
     for key, w in probe["recv"]["joint_loads"].items():
