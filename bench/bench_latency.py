@@ -109,6 +109,19 @@ def frame_map(probe: dict) -> tuple[dict, np.ndarray, np.ndarray]:
             np.array([k for _, k in pairs], dtype=np.int64))
 
 
+def match_stamp(seg_ns: np.ndarray, key) -> int | None:
+    """Index in ``seg_ns`` (sorted raw segments stamps, ns) of the frame an output with stamp
+    ``key`` belongs to: the nearest stamp, within 1 us (downstream stamps are the segments'
+    to within the ns rounding of the core's seconds); None when there is none."""
+    key = int(key)
+    i = int(np.searchsorted(seg_ns, key))
+    cand = [j for j in (i - 1, i) if 0 <= j < len(seg_ns)]
+    if not cand:
+        return None
+    j = min(cand, key=lambda j: abs(int(seg_ns[j]) - key))
+    return j if abs(int(seg_ns[j]) - key) <= 1000 else None
+
+
 def latencies(probe: dict, rate: float, L: int, c: int,
               source_frames: int | None = None) -> dict:
     """Total and compute + transport latency of every output (module docstring). An output's
@@ -130,10 +143,8 @@ def latencies(probe: dict, rate: float, L: int, c: int,
     for kind, release in (("joint_loads", L + c), ("pack_wrench", L)):
         total, ct, seen, unmapped = [], [], 0, 0
         for key, w in probe["recv"][kind].items():
-            i = int(np.searchsorted(seg_ns, int(key)))
-            cand = [j for j in (i - 1, i) if 0 <= j < len(seg_ns)]
-            j = min(cand, key=lambda j: abs(int(seg_ns[j]) - int(key))) if cand else None
-            if j is None or abs(int(seg_ns[j]) - int(key)) > 1000:
+            j = match_stamp(seg_ns, key)
+            if j is None:
                 unmapped += 1
                 continue
             g = grid[int(seg_ns[j])]

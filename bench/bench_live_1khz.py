@@ -65,10 +65,8 @@ def backlog(probe: dict, rate: float, release: int, decimate: int = 1) -> dict:
     seg_ns = np.array([s for s, _ in seg], dtype=np.int64)
     t_rel, ct, arrived = [], [], []
     for key, w in probe["recv"]["joint_loads"].items():
-        i = int(np.searchsorted(seg_ns, int(key)))
-        cand = [j for j in (i - 1, i) if 0 <= j < len(seg)]
-        j = min(cand, key=lambda j: abs(int(seg_ns[j]) - int(key))) if cand else None
-        if j is None or abs(int(seg_ns[j]) - int(key)) > 1000:
+        j = BL.match_stamp(seg_ns, key)
+        if j is None:
             continue
         arrived.append(w)                          # an answer to a published frame
         k = seg[j][1]                              # its camera frame

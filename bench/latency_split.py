@@ -60,12 +60,8 @@ def split(probe: dict, mcap_path: Path, release: int, ns: str = "/loadcarriage")
     jl_probe = {int(k): w for k, w in probe["recv"]["joint_loads"].items()}
     src, chain, rx = [], [], []
     for key, t in jl_rec:
-        i = int(np.searchsorted(seg_ns, key))
-        cand = [j for j in (i - 1, i) if 0 <= j < len(seg_ns)]
-        if not cand:
-            continue
-        j = min(cand, key=lambda j: abs(int(seg_ns[j]) - key))
-        if abs(int(seg_ns[j]) - key) > 1000 or (grid[int(seg_ns[j])] + release) not in t_of:
+        j = BL.match_stamp(seg_ns, key)
+        if j is None or (grid[int(seg_ns[j])] + release) not in t_of:
             continue
         gr = grid[int(seg_ns[j])] + release
         src.append(t_of[gr] - pub[k_at[gr]])
