@@ -193,6 +193,9 @@ def main(argv=None) -> int:
     ap.add_argument("--late-every", type=int, default=0,
                     help="make every N-th tick of the simulator's timer late (live_probe.py)")
     ap.add_argument("--late-ms", type=float, default=0.0, help="how late, ms")
+    ap.add_argument("--trace", action="store_true",
+                    help="the probe records the simulator's ticks and its process's gc passes "
+                         "(live_probe.py --trace; for latency_split.py)")
     ap.add_argument("--modes", default="one process,processes",
                     help="comma-separated: 'one process', 'processes' (domain +1)")
     args = ap.parse_args(argv)
@@ -214,7 +217,8 @@ def main(argv=None) -> int:
             r = one_run(mode, work, live, args.domain + (0 if mode == "one process" else 1), tag,
                         start_delay=5.0 if mode == "one process" else 9.0,
                         overrides=overrides, tf=not args.no_tf,
-                        probe_args=("--late-every", args.late_every, "--late-ms", args.late_ms))
+                        probe_args=("--late-every", args.late_every, "--late-ms", args.late_ms,
+                                    *(("--trace",) if args.trace else ())))
             src = r["source"]
             lat = latencies(r["probe"], args.rate, L, c, src.get("frames"))
             info = {"mode": mode, "frames": len(lf), "source_frames": src.get("frames"),

@@ -99,6 +99,8 @@ def main() -> int:
     ap.add_argument("--late-every", type=int, default=0,
                     help="make every N-th tick of the simulator's timer late (0: never)")
     ap.add_argument("--late-ms", type=float, default=0.0, help="how late, ms")
+    ap.add_argument("--trace", action="store_true",
+                    help="record the simulator's ticks and this process's gc passes")
     args = ap.parse_args()
     import rclpy
     from rclpy.node import Node
@@ -138,6 +140,30 @@ def main() -> int:
         first_stamp.append(sec * 1_000_000_000 + nsec)
         orig_publish(msg)
     pub0.publish = publish_first
+    # trace: every pose's publish time (frame of the simulator's current tick) and the
+    # garbage collector's passes in this process
+    import gc
+    trace = {"tick": [], "gc": [], "last_pose": {}}
+    if args.trace:
+        gc_t0 = {}
+
+        def on_gc(phase, info):
+            if phase == "start":
+                gc_t0["t"] = time.monotonic()
+            else:
+                trace["gc"].append((gc_t0.get("t", 0.0), time.monotonic() - gc_t0.get("t", 0.0),
+                                    info["generation"]))
+        gc.callbacks.append(on_gc)
+        orig_tick = sim._tick
+
+        def traced_tick():
+            t0 = time.monotonic()
+            before = sim.frames_sent
+            orig_tick()
+            if sim.frames_sent != before:
+                trace["tick"].append((t0, time.monotonic(), before, sim.frames_sent))
+        for tm in sim.timers:
+            tm.callback = traced_tick
     late = {"ticks": 0, "late": 0}
     if args.late_every > 0 and args.late_ms > 0:
         # the simulator's timer made late on purpose: every N-th tick sleeps before it polls
@@ -219,7 +245,7 @@ def main() -> int:
            "segment_frames": {str(s): k for s, k in seg_frame.items()},
            "segment_sim_frames": {str(s): v for s, v in m["frames"].items()},
            "segment_unmatched": m["unmatched"], "segment_ambiguous": m["ambiguous"],
-           "late_ticks": late["late"]}
+           "late_ticks": late["late"], "trace": trace}
     with open(args.out, "w") as f:
         json.dump(doc, f)
     return 0
