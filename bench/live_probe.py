@@ -212,6 +212,10 @@ def main() -> int:
     ex = make_executor()
     ex.add_node(sim)
     ex.add_node(probe)
+    # the driver being simulated is C++, with no collector to pause it: this process's heap is
+    # kept out of the collector's full passes (~80 ms each here), as the graph's is
+    from loadcarriage_ros.ros.heap import freeze_heap
+    freeze_heap()
     n = len(frames)
     try:
         while not sim.done:

@@ -152,6 +152,16 @@ def test_summary_reports_cycles_and_peaks(graph_run):
         assert 1.0 < s["ground"][foot]["peak_vertical_n"] / (82.6 * 9.81) < 1.6
 
 
+def test_graph_spins_with_its_heap_frozen_and_gives_it_back(graph_run):
+    """The built graph's objects are out of the collector's full passes while it spins (a full
+    pass walks all of them: ~150 ms, bench/gc_pause.py), and back in it once the graph is done,
+    for the rest of the process (here: the test session)."""
+    import gc
+    _out, _spec, res, _summary = graph_run
+    assert res["info"]["gc_frozen"] > 10_000
+    assert gc.get_freeze_count() == 0
+
+
 def test_graph_in_separate_processes_equals_batch(tmp_path, ros):
     from loadcarriage_ros.ros.graph import GraphSpec, run_processes
     spec = GraphSpec(output=str(tmp_path), bag=str(BAG), loop=3, pack_mass=10.0,
@@ -159,6 +169,8 @@ def test_graph_in_separate_processes_equals_batch(tmp_path, ros):
     res = run_processes(spec, timeout=300)
     assert not res["info"]["interrupted"]
     assert all(r.get("exit_code") == 0 for r in res["nodes"].values()), res["nodes"]
+    # each node process froze its built heap before spinning (ros/heap.py)
+    assert all(r.get("gc_frozen", 0) > 10_000 for r in res["nodes"].values()), res["nodes"]
     _check_against_batch(tmp_path, spec)
 
 

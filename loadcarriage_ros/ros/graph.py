@@ -280,6 +280,8 @@ def run_in_process(spec: GraphSpec, *, timeout: float | None = None) -> dict:
     """Run the whole graph in this process; returns the node reports and timings."""
     import rclpy
     from .executor import make_executor
+    import gc
+    from .heap import freeze_heap, thaw_heap
 
     cfg = pipeline_config(spec)
     frames, info = source_frames(spec, cfg)
@@ -297,6 +299,7 @@ def run_in_process(spec: GraphSpec, *, timeout: float | None = None) -> dict:
     nodes = {}
     executor = make_executor()
     t0 = time.monotonic()
+    frozen_before = gc.get_freeze_count()
     try:
         # downstream first, so every subscription exists before the source starts publishing
         try:
@@ -311,6 +314,8 @@ def run_in_process(spec: GraphSpec, *, timeout: float | None = None) -> dict:
             if "recorder" in nodes:
                 nodes["recorder"].discard()
             raise
+        # the built graph's heap out of the collector's full passes (ros/heap.py)
+        info["gc_frozen"] = freeze_heap()
         recorder = nodes["recorder"]
         deadline = None if timeout is None else t0 + timeout
         stopping_since = None
@@ -343,6 +348,7 @@ def run_in_process(spec: GraphSpec, *, timeout: float | None = None) -> dict:
             rclpy.try_shutdown()
         for s, h in old.items():
             signal.signal(s, h)
+        thaw_heap(frozen_before)
     info.update({"mode": "one process", "wall_s": wall, "interrupted": interrupted,
                  "signal": stop.signal, "rate_hz": rate})
     return {"info": info, "nodes": reports}

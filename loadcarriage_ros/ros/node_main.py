@@ -181,6 +181,8 @@ def main(argv=None) -> int:
     node.create_subscription(String, CONTROL_TOPIC, on_control, CONTROL_QOS)
     ex = make_executor()
     ex.add_node(node)
+    from .heap import freeze_heap
+    node.notes["gc_frozen"] = freeze_heap()      # the built node's heap (ros/heap.py)
     next_check = _time.monotonic() + 0.5
     try:
         while True:
