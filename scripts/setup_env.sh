@@ -239,4 +239,16 @@ EOF
 KEY_PACKAGE="$(hash_of "$KEY_MESSAGES" "$KEY_INTERFACES" setup.py "$ROOT")"
 run_step package "$KEY_PACKAGE" step_package
 
+# ---------------------------------------------------------------------------------------------
+# Step 6: the numba kernels compiled into numba's on-disk cache (beside the source), so the
+# first run does not compile them (~35 s on 2 cores: a first `make run` at 0.3x real time, a
+# first live graph deaf for its first ~25 s). numba checks each cached kernel against its
+# source file and recompiles a changed one at its first call, so a stale stamp costs only speed.
+step_kernels() {
+  cd /  # as step 5: the installed package
+  "$VPY" -m loadcarriage_ros.commands.precompile
+}
+KEY_KERNELS="$(hash_of "$KEY_PACKAGE" $(find loadcarriage_ros/core loadcarriage_ros/io -name '*.py' | LC_ALL=C sort))"
+run_step kernels "$KEY_KERNELS" step_kernels
+
 say "environment ready in $(( $(date +%s) - T0 )) s: $VENV"
