@@ -237,7 +237,13 @@ def main(argv=None) -> int:
                               "compute_transport_ms": stats(lat[kind]["ct_ms"]),
                               "total_ms": stats(lat[kind]["total_ms"])}
             runs.append(info)
+            # a run that missed outputs (e.g. a graph still compiling when the stream started)
+            # is kept in the pooled figures only for what it answered, and said
+            info["answered_all"] = info["joint_loads"]["received"] == len(lf)
             jl = info["joint_loads"]["compute_transport_ms"]
+            if not info["answered_all"]:
+                print(f"{mode:12s}: run {tag} answered only {info['joint_loads']['received']} "
+                      f"of {len(lf)} frames", flush=True)
             print(f"{mode:12s}: joint loads compute+transport p50 {jl.get('p50', np.nan):.2f} ms "
                   f"p99 {jl.get('p99', np.nan):.2f} ms max {jl.get('max', np.nan):.2f} ms; "
                   f"received {info['joint_loads']['received']}/{len(lf)}", flush=True)
@@ -253,6 +259,7 @@ def main(argv=None) -> int:
     doc = {"machine": U.machine(), "rate_hz": args.rate, "lag_frames": L, "confirm_frames": c,
            "estimator": cfg.estimator, "overrides": overrides,
            "frames_per_run": len(lf), "repeats": args.repeats, "summary": summary,
+           "runs_incomplete": sum(1 for r in runs if not r["answered_all"]),
            "runs": runs, "peers_ms": {"OpenSimRT inverse dynamics": 30.0, "RTOSIM": 31.5,
                                       "biofeedback total budget": 75.0}}
     return U.finish(args.out, doc, t_all)

@@ -412,21 +412,12 @@ def test_streaming_pipeline_adds_no_kernel_signature_on_the_bundled_trial():
     loaded from numba's cache when the pipeline was built: the stream adds no signature. A
     kernel first loaded mid-stream stalls that frame for milliseconds (bench/latency_tail.py
     found such stalls at the first gait events of a live stream)."""
-    import importlib
-    import pkgutil
-
-    from numba.core.registry import CPUDispatcher
-
-    import loadcarriage_ros
+    from loadcarriage_ros.commands.precompile import kernels as package_kernels
     from loadcarriage_ros.core.pipeline import StreamingPipeline, load_config, loop_frames
     from loadcarriage_ros.io.bag import read_segment_bag
     from loadcarriage_ros.io.segments import resample_frames
 
-    mods = [importlib.import_module(m.name) for m in pkgutil.walk_packages(
-        loadcarriage_ros.__path__, "loadcarriage_ros.")
-        if m.name.split(".")[1] in ("core", "io")]
-    kernels = {f"{mod.__name__}.{k}": v for mod in mods for k, v in vars(mod).items()
-               if isinstance(v, CPUDispatcher)}
+    kernels = package_kernels()
     assert len(kernels) > 10
     fr = resample_frames(read_segment_bag(REPO / "bags" / "gait2354_walk1"), 120.0)
     for kin in ({"estimator": "butterworth", "lag_frames": 6, "end_pad_factor": 2},
