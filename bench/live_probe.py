@@ -133,7 +133,7 @@ def main() -> int:
 
     def publish_first(msg):
         first_pose.append(time.monotonic())
-        if isinstance(msg, bytes):      # the array simulator publishes CDR bytes (ArrayWriter)
+        if isinstance(msg, bytes):      # the simulators publish CDR bytes (Pose/ArrayWriter)
             sec, nsec = struct.unpack_from("<iI", msg, 4)
         else:
             sec, nsec = msg.header.stamp.sec, msg.header.stamp.nanosec

@@ -357,6 +357,35 @@ def test_simulator_array_bytes_are_rclpys_serialisation_of_the_driver_message(fr
     assert w.fallbacks == 0 and len(w._templates) == 3
 
 
+def test_simulator_pose_bytes_are_rclpys_serialisation_of_the_driver_message(frames, ros):
+    """vrpn / natnet simulators: the PoseStamped bytes written into a template (PoseWriter) are
+    the message the driver publishes (deserialised field for field, rclpy's length), for stamps
+    across a second boundary, either frame_id and random poses (the live source receives them
+    as rclpy messages, deserialised from these bytes; test_live's graph runs use them)."""
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.serialization import deserialize_message, serialize_message
+    from loadcarriage_ros.ros.mocap_sim import PoseWriter
+    rng = np.random.default_rng(5)
+    cfg = LiveConfig.from_dict(config_for_bag(frames, rate_hz=120, body_mass=72.6))
+    for frame_id in ("world", "mocap_lab_frame_with_a_longer_name"):
+        w = PoseWriter(PoseStamped, frame_id)
+        for n in range(12):
+            pos, q = poses_from_frames(frames, 7 * n, cfg)
+            i = n % len(cfg.segments)
+            p = pos[i] + rng.normal(0, 1e-3, 3)
+            stamp = 1_765_000_000_999_999_000 + n * 700 + int(rng.integers(0, 999))
+            data = w(stamp, p, q[i])
+            assert isinstance(data, bytes)
+            want = w.message(stamp, p, q[i])
+            assert deserialize_message(data, PoseStamped) == want
+            assert len(serialize_message(want)) == len(data)
+            got = deserialize_message(data, PoseStamped)
+            assert got.header.stamp.sec * 1_000_000_000 + got.header.stamp.nanosec == stamp
+            assert got.header.frame_id == frame_id
+            assert [got.pose.position.x, got.pose.position.y, got.pose.position.z] == list(p)
+        assert w.fallbacks == 0
+
+
 def test_endpoints_kernel_equals_quaternion_rotation_and_projection(frames):
     """endpoints_from_poses (the compiled _rotate_project) against the numpy reference it
     replaced (quat_rotate of the local endpoints, + position, @ [forward, up]): random bodies

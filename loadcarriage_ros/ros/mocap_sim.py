@@ -135,6 +135,59 @@ class ArrayWriter:
                 return self.message(bodies, stamp_ns, fn, pos, quat)
         return data
 
+class PoseWriter:
+    """PoseStamped as CDR bytes for ``Publisher.publish``, written into one template serialised
+    by rclpy (sentinel stamp and pose located in it, as :class:`ArrayWriter`): the driver's C++
+    handler fills and publishes a body in tens of microseconds (:data:`HANDLER_S`), where
+    building 13 rclpy messages a frame took the simulator ~1.3 ms a tick (bench_latency
+    --trace), all of it added to the frame's last body and so to the measured latency. A
+    template whose written bytes do not deserialise to the message (checked at the first pose)
+    is dropped and messages are published instead (``fallbacks``)."""
+
+    def __init__(self, msg_type, frame_id: str):
+        self.Pose, self.frame_id = msg_type, frame_id
+        self.fallbacks = 0
+        self._tpl = self._template()
+        self._checked = False
+
+    def message(self, stamp_ns: int, p, q):
+        from builtin_interfaces.msg import Time
+        m = self.Pose()
+        m.header.frame_id = self.frame_id
+        m.header.stamp = Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
+        MocapSimulator._fill(m.pose, p, q)
+        return m
+
+    def _template(self):
+        from rclpy.serialization import serialize_message
+        vals = np.array([1e7 + 0.125, 2e7 + 0.25, 3e7 + 0.5, 4e7, 5e7, 6e7, 7e7])
+        data = serialize_message(self.message(_SENTINEL_NS, vals[:3], vals[3:]))
+        stamp = struct.pack("<iI", *divmod(_SENTINEL_NS, 1_000_000_000))
+        o_pose = data.find(struct.pack("<7d", *vals))
+        if data.count(stamp) != 1 or o_pose < 0:
+            return None
+        return bytearray(data), data.find(stamp), o_pose
+
+    def __call__(self, stamp_ns: int, p, q):
+        """Bytes (or, with no usable template, the message)."""
+        if self._tpl is None:
+            self.fallbacks += 1
+            return self.message(stamp_ns, p, q)
+        buf, o_st, o_pose = self._tpl
+        out = bytearray(buf)
+        struct.pack_into("<iI", out, o_st, *divmod(int(stamp_ns), 1_000_000_000))
+        struct.pack_into("<7d", out, o_pose, *(float(v) for v in p), *(float(v) for v in q))
+        data = bytes(out)
+        if not self._checked:
+            from rclpy.serialization import deserialize_message
+            self._checked = True
+            if deserialize_message(data, self.Pose) != self.message(stamp_ns, p, q):
+                self._tpl = None
+                self.fallbacks += 1
+                return self.message(stamp_ns, p, q)
+        return data
+
+
 def _stream_time(sim) -> float | None:
     """Seconds of the recording a simulator should have played by now (wall time since its
     first tick after ``start_delay``, times ``speed``); None while done or still waiting."""
@@ -170,9 +223,9 @@ class MocapSimulator(Node):
             self._writer = ArrayWriter(self._Arr, self.frame_id, [s.body for s in cfg.segments])
         else:
             from geometry_msgs.msg import PoseStamped
-            self._Pose = PoseStamped
             qos = SENSOR_DATA_QOS if driver == "vrpn" else NATNET_QOS
             self.pubs = [self.create_publisher(PoseStamped, s.topic, qos) for s in cfg.segments]
+            self._pose_writer = PoseWriter(PoseStamped, self.frame_id)
         self.published = 0
         self.frames_sent = 0
         self.publish_wall: dict[int, float] = {}     # frame -> wall time of its first sample
@@ -182,12 +235,6 @@ class MocapSimulator(Node):
         # vrpn_mocap polls on a wall timer; natnet / mocap4r2 publish from the frame callback
         period = 1.0 / float(update_freq) if driver == "vrpn" else 0.001
         self.create_timer(period, self._tick)
-
-    def _stamp(self, offset_s: float, base_ns: int | None = None):
-        t = (self.get_clock().now().nanoseconds if base_ns is None else base_ns) + \
-            int(round(offset_s * 1e9))
-        from builtin_interfaces.msg import Time
-        return Time(sec=t // 1_000_000_000, nanosec=t % 1_000_000_000)
 
     @staticmethod
     def _fill(pose, p, q) -> None:
@@ -213,12 +260,9 @@ class MocapSimulator(Node):
                 # loaded machine, which must not leak into the stamps
                 base = self.get_clock().now().nanoseconds
                 for j, i in enumerate(bodies):
-                    m = self._Pose()
-                    m.header.frame_id = self.frame_id
-                    m.header.stamp = self._stamp(self.schedule.stamp_offset(k, i) +
-                                                 HANDLER_S * j, base)
-                    self._fill(m.pose, pos[i], q[i])
-                    self.pubs[i].publish(m)
+                    off = self.schedule.stamp_offset(k, i) + HANDLER_S * j
+                    self.pubs[i].publish(self._pose_writer(base + int(round(off * 1e9)),
+                                                           pos[i], q[i]))
                     self.published += 1
             self.frames_sent += 1
         if self.schedule.done:
