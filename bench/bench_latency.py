@@ -73,10 +73,13 @@ def one_run(mode: str, work: Path, live: Path, domain: int, tag: str, start_dela
             with_rerun: bool = False, overrides: dict | None = None, tf: bool = True,
             probe_args: tuple = (), timeout: float = 300, spec_kw: dict | None = None) -> dict:
     from loadcarriage_ros.ros.graph import GraphSpec, run_in_process, run_processes
+    from loadcarriage_ros.io.topics import graph_roles
     out = work / f"probe_{tag}.json"
+    # the stream starts once every node that announces readiness has (all but the source)
+    roles = [r for r in graph_roles(True, tf=tf, rerun=with_rerun) if r not in ("source", "rerun")]
     probe = subprocess.Popen([sys.executable, str(PROBE), str(work / "frames.npz"), str(live),
                               str(domain), str(out), "--start-delay", str(start_delay),
-                              *map(str, probe_args)],
+                              "--wait-ready", ",".join(roles), *map(str, probe_args)],
                              stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True)
     try:
@@ -91,7 +94,8 @@ def one_run(mode: str, work: Path, live: Path, domain: int, tag: str, start_dela
             probe.kill()
     if probe.returncode != 0:
         raise RuntimeError(f"live probe failed: {err[-2000:]}")
-    return {"probe": json.loads(out.read_text()), "source": res["nodes"]["source"]}
+    return {"probe": json.loads(out.read_text()), "source": res["nodes"]["source"],
+            "nodes": res["nodes"]}
 
 
 def frame_map(probe: dict) -> tuple[dict, np.ndarray, np.ndarray]:

@@ -90,7 +90,14 @@ def main() -> int:
     ap.add_argument("live")
     ap.add_argument("domain", type=int)
     ap.add_argument("out")
-    ap.add_argument("--start-delay", type=float, default=5.0)
+    ap.add_argument("--start-delay", type=float, default=5.0,
+                    help="s after launch before the first frame, at least (see --wait-ready)")
+    ap.add_argument("--wait-ready", default="",
+                    help="comma-separated graph roles: the first frame waits until each has "
+                         "announced ready on the control topic and every pose topic has a "
+                         "matched subscription, then --settle s (at most --ready-timeout s)")
+    ap.add_argument("--settle", type=float, default=1.0)
+    ap.add_argument("--ready-timeout", type=float, default=90.0)
     ap.add_argument("--tail", type=float, default=4.0, help="s to listen after the last pose")
     ap.add_argument("--driver", default="vrpn", help="simulated driver: vrpn (one PoseStamped "
                     "per body) or mocap4r2 (one RigidBodies array per camera frame)")
@@ -178,6 +185,29 @@ def main() -> int:
         for tm in sim.timers:
             tm.callback = late_tick(tm.callback)
     probe = Node("latency_probe", namespace="/loadcarriage")   # the graph's topics are relative
+    # the graph's readiness (a node announces ``ready`` on the control topic once its outputs
+    # have their subscriptions, after it is built: ros/common.py expect_subscribers): the stream
+    # starts when the whole graph is up, so what is measured is the running graph, not its start
+    # (node processes that import and load their kernels side by side on 2 cores take longer
+    # than any fixed delay that suits one process)
+    want_ready = {r for r in args.wait_ready.split(",") if r}
+    ready: dict[str, float] = {}
+    start_info = {"waited_for": sorted(want_ready), "ready_s": None, "timed_out": False}
+    if want_ready:
+        from std_msgs.msg import String
+        from loadcarriage_ros.ros.common import CONTROL_QOS, CONTROL_TOPIC
+
+        def on_control(msg):
+            try:
+                doc = json.loads(msg.data)
+            except ValueError:
+                return
+            if doc.get("event") == "ready":
+                ready.setdefault(str(doc.get("node")), time.monotonic())
+        probe.create_subscription(String, CONTROL_TOPIC, on_control, CONTROL_QOS)
+        earliest = sim._start
+        sim._start = float("inf")            # held until the graph is ready (below)
+        t_launch = time.monotonic()
     recv = {"joint_loads": {}, "pack_wrench": {}}
 
     def cb(kind):
@@ -217,7 +247,17 @@ def main() -> int:
     from loadcarriage_ros.ros.heap import freeze_heap
     freeze_heap()
     n = len(frames)
+    pubs = [sim.pub_array] if args.driver == "mocap4r2" else list(sim.pubs)
     try:
+        while want_ready and sim._start == float("inf"):
+            ex.spin_once(timeout_sec=0.01)
+            now = time.monotonic()
+            up = want_ready <= set(ready) and all(p.get_subscription_count() > 0 for p in pubs)
+            overdue = now - t_launch > args.ready_timeout
+            if up or overdue:
+                start_info.update(ready_s=now - t_launch, timed_out=not up,
+                                  not_ready=sorted(want_ready - set(ready)))
+                sim._start = max(earliest, now + args.settle)
         while not sim.done:
             ex.spin_once(timeout_sec=0.001)
         # listen until every frame's joint loads arrived, or nothing new for --tail s (60 s max)
@@ -249,7 +289,7 @@ def main() -> int:
            "segment_frames": {str(s): k for s, k in seg_frame.items()},
            "segment_sim_frames": {str(s): v for s, v in m["frames"].items()},
            "segment_unmatched": m["unmatched"], "segment_ambiguous": m["ambiguous"],
-           "late_ticks": late["late"], "trace": trace}
+           "late_ticks": late["late"], "trace": trace, "start": start_info}
     with open(args.out, "w") as f:
         json.dump(doc, f)
     return 0

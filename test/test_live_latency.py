@@ -96,6 +96,13 @@ def test_live_run_with_a_late_simulator_timer_never_gives_negative_compute_trans
                                "--hard-end", 30), timeout=150)
     probe = r["probe"]
     assert probe["late_ticks"] >= 5
+    # the stream started once the whole graph had announced ready (live_probe --wait-ready),
+    # and each analysis node in its own process had loaded its stages' kernels before that
+    # (node_main._warm_live_stages)
+    assert probe["start"]["ready_s"] is not None and not probe["start"]["timed_out"], \
+        probe["start"]
+    from loadcarriage_ros.ros.node_main import ANALYSIS_ROLES
+    assert all(r["nodes"][n].get("warm_stages_s") for n in ANALYSIS_ROLES), r["nodes"]
     sim = {int(s): v for s, v in probe["segment_sim_frames"].items()}
     assert sim and probe["segment_ambiguous"] == 0
     matched = [(g, k) for g, k in sim.values() if k >= 0]

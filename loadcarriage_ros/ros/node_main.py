@@ -78,6 +78,26 @@ def spec_from_parameters(name: str, ros_args: list[str]):
                      private=False, ros_args=list(ros_args), **opt)
 
 
+#: the nodes whose streaming stages load compiled kernels when they are built
+ANALYSIS_ROLES = ("kinematics", "pack", "inverse_dynamics", "energetics")
+
+
+def _warm_live_stages(spec, cfg) -> float | None:
+    """A live analysis node in its own process loads its stages' kernels before it spins (and
+    so before it announces ready), as the one-process live source does for its whole process
+    (mocap_node.warm_stages): its stage is built at the stream's first frame (the segment names
+    come with it), where loading the kernels made the first outputs up to 0.55 s late on the
+    2-core machine, the lateness draining over the first ~65 frames (bench_latency --modes
+    processes, biofeedback recipe: total p99 0.51-0.52 s over 1 176 frames without, 64 ms
+    with)."""
+    from ..io.mocap import LiveConfig
+    from .graph import live_decimation
+    from .mocap_node import warm_stages
+    live = LiveConfig.from_yaml(spec.live)
+    rate = live.rate_hz / live_decimation(live.rate_hz, spec.max_rate_hz)
+    return warm_stages(cfg, live.names, rate, live.floor_y)
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     own_ros_args = []
@@ -125,6 +145,8 @@ def main(argv=None) -> int:
             init_ros(spec, spec.domain_id, signal_handler_options=SignalHandlerOptions.NO)
         node = build_node(name, spec, cfg, frames if name in ("source", "kinematics") else None,
                           _rate_of(frames, info))
+        if spec.live and name in ANALYSIS_ROLES:
+            node.notes["warm_stages_s"] = _warm_live_stages(spec, cfg)
     except LoadCarriageError as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
