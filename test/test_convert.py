@@ -1,7 +1,8 @@
 """`loadcarriage convert` and the bundled bag bags/gait2354_walk1.
 
-* the committed bag equals a fresh conversion of ../shared/data (every message's CDR bytes and
-  decoded values, the provenance in metadata.yaml);
+* the committed bag equals a fresh conversion of ../shared/data (every message's topic, type,
+  stamp, CDR length and every field but the float64 endpoints exactly; the endpoints to 1e-12 m,
+  see FLOAT_ATOL; the provenance in metadata.yaml);
 * the bag is readable by rosbags' AnyReader and by the `mcap` reader, which decodes the package's
   own message from the schema stored in the file (no typestore of ours involved);
 * bad inputs (truncated, malformed, mislabelled files, bad mass, existing output) give a one-line
@@ -23,6 +24,16 @@ DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 G2354 = DATA / "gait2354"
 BAG = REPO / "bags" / "gait2354_walk1"
 MAP = REPO / "config" / "markers_gait2354.yaml"
+
+# The endpoints pass through LAPACK's SVD and BLAS products (io/segments.py, the cluster fits),
+# and numpy's OpenBLAS is a DYNAMIC_ARCH build that picks its kernels by CPU: the bag, converted
+# on an Intel Xeon (SkylakeX kernels), and a conversion on an AMD EPYC (Haswell kernels) differ
+# in 1 022 of 7 852 endpoint values by at most 3.9e-16 m (1-2 ulp); forcing
+# OPENBLAS_CORETYPE=SkylakeX there gives the committed bytes again. OpenBLAS's maintainers say the
+# same of Intel against AMD (OpenMathLib/OpenBLAS#4510). So the floats are compared to 1 pm,
+# ~2 500 times that rounding and nine orders below a marker's noise: a change to the io code or
+# the marker map moves them by micrometres or more and still fails here.
+FLOAT_ATOL = 1e-12
 
 
 def need_data():
@@ -78,17 +89,44 @@ def test_bundled_bag_matches_fresh_conversion(tmp_path):
     c_new, m_new = _raw_messages(fresh)
     assert len(m_old) == len(m_new) == 151
     assert [m[:3] for m in m_old] == [m[:3] for m in m_new]
-    assert all(a[3] == b[3] for a, b in zip(m_old, m_new)), "CDR bytes differ"
+    assert [len(a[3]) for a in m_old] == [len(b[3]) for b in m_new], "CDR lengths differ"
+    from loadcarriage_ros.io.bag import typestore
+    store = typestore()
+    for k, (a, b) in enumerate(zip(m_old, m_new)):
+        _same_message(store.deserialize_cdr(a[3], a[1]), store.deserialize_cdr(b[3], b[1]),
+                      f"message {k}")
     fa, fb = read_segment_bag(BAG), read_segment_bag(fresh)
     assert fa.names == fb.names
     np.testing.assert_array_equal(fa.t, fb.t)
-    np.testing.assert_array_equal(fa.proximal, fb.proximal)
-    np.testing.assert_array_equal(fa.distal, fb.distal)
+    np.testing.assert_allclose(fa.proximal, fb.proximal, rtol=0, atol=FLOAT_ATOL)
+    np.testing.assert_allclose(fa.distal, fb.distal, rtol=0, atol=FLOAT_ATOL)
     assert fa.floor_y == fb.floor_y
 
 
+def _same_message(a, b, where):
+    """Field by field: equal, float64 arrays and floats to FLOAT_ATOL (NaN where NaN)."""
+    if hasattr(a, "__dataclass_fields__"):
+        assert type(a).__name__ == type(b).__name__, where
+        for name in a.__dataclass_fields__:
+            _same_message(getattr(a, name), getattr(b, name), f"{where}.{name}")
+    elif isinstance(a, np.ndarray) and a.dtype.kind == "f":
+        assert a.dtype == b.dtype and a.shape == b.shape, where
+        np.testing.assert_allclose(a, b, rtol=0, atol=FLOAT_ATOL, err_msg=where)
+    elif isinstance(a, float):
+        np.testing.assert_allclose(a, b, rtol=0, atol=FLOAT_ATOL, err_msg=where)
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b)):
+            _same_message(x, y, f"{where}[{i}]")
+    elif isinstance(a, np.ndarray):
+        np.testing.assert_array_equal(a, b, err_msg=where)
+    else:
+        assert a == b, where
+
+
 def test_bundled_bag_equals_the_markers_pipeline():
-    """The bag's endpoints are the io pipeline's segments of the trial (to float64 rounding)."""
+    """The bag's endpoints are the io pipeline's segments of the trial (to float64 rounding of the
+    BLAS kernels, FLOAT_ATOL)."""
     need_data()
     from loadcarriage_ros.io.bag import read_segment_bag
     from loadcarriage_ros.io.trial import load_trial
@@ -97,8 +135,8 @@ def test_bundled_bag_equals_the_markers_pipeline():
     f = read_segment_bag(BAG)
     assert f.names == tr.frames.names
     np.testing.assert_allclose(f.t, tr.frames.t, atol=1e-9)   # ns stamps
-    np.testing.assert_array_equal(f.proximal, tr.frames.proximal)
-    np.testing.assert_array_equal(f.distal, tr.frames.distal)
+    np.testing.assert_allclose(f.proximal, tr.frames.proximal, rtol=0, atol=FLOAT_ATOL)
+    np.testing.assert_allclose(f.distal, tr.frames.distal, rtol=0, atol=FLOAT_ATOL)
 
 
 def test_bundled_bag_readable_by_rosbags_and_mcap():
