@@ -46,8 +46,8 @@ def main(argv=None) -> int:
     t_all = time.monotonic()
     import rclpy
     from rclpy.signals import SignalHandlerOptions
-    from loadcarriage_ros.ros.graph import (GraphSpec, build_node, init_ros, node_names,
-                                            pipeline_config, source_frames, _rate_of)
+    from loadcarriage_ros.ros.graph import (GraphSpec, build_nodes, init_ros, pipeline_config,
+                                            source_frames, _rate_of)
     from loadcarriage_ros.ros.heap import freeze_heap
     work = Path(tempfile.mkdtemp(prefix="lc_gc_pause_"))
     _lf, live, _cfg = BL.prepare(work, 1, U.REALTIME_HZ, RECIPE)
@@ -59,9 +59,7 @@ def main(argv=None) -> int:
     init_ros(spec, args.domain, signal_handler_options=SignalHandlerOptions.NO)
     nodes = {}
     try:
-        for name in reversed(node_names(cfg, spec)):
-            warm = {"pipeline": cfg} if name == "source" else {}
-            nodes[name] = build_node(name, spec, cfg, frames, rate, **warm)
+        build_nodes(spec, cfg, frames, rate, nodes)
         gc.collect()
         tracked = len(gc.get_objects())
         before = timed_collections(args.repeats)

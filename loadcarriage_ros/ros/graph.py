@@ -276,6 +276,24 @@ class _Stop:
         self.signal = signum
 
 
+def build_nodes(spec: GraphSpec, cfg, frames, rate: float, nodes: dict) -> dict:
+    """Every node of the one-process graph into ``nodes`` (name -> node), downstream first so
+    every subscription exists before the source starts publishing; a live source warms the
+    stages of this process's nodes (mocap_node.warm_stages). If one fails to build (e.g. a bad
+    ROS parameter) the recorder discards its empty recording, which would make the corrected
+    re-run refuse the output folder, and the error propagates (the nodes built so far stay in
+    ``nodes`` for the caller to destroy)."""
+    try:
+        for name in reversed(node_names(cfg, spec)):
+            warm = {"pipeline": cfg} if name == "source" and spec.live else {}
+            nodes[name] = build_node(name, spec, cfg, frames, rate, **warm)
+    except BaseException:
+        if "recorder" in nodes:
+            nodes["recorder"].discard()
+        raise
+    return nodes
+
+
 def run_in_process(spec: GraphSpec, *, timeout: float | None = None) -> dict:
     """Run the whole graph in this process; returns the node reports and timings."""
     import rclpy
@@ -301,19 +319,9 @@ def run_in_process(spec: GraphSpec, *, timeout: float | None = None) -> dict:
     t0 = time.monotonic()
     frozen_before = gc.get_freeze_count()
     try:
-        # downstream first, so every subscription exists before the source starts publishing
-        try:
-            for name in reversed(node_names(cfg, spec)):
-                # a live source warms the stages of this process's nodes (mocap_node.warm_stages)
-                warm = {"pipeline": cfg} if name == "source" and spec.live else {}
-                nodes[name] = build_node(name, spec, cfg, frames, rate, **warm)
-                executor.add_node(nodes[name])
-        except BaseException:
-            # the graph never started (e.g. a bad ROS parameter): leave no empty recording
-            # behind, which would make the corrected re-run refuse the output folder
-            if "recorder" in nodes:
-                nodes["recorder"].discard()
-            raise
+        build_nodes(spec, cfg, frames, rate, nodes)
+        for node in nodes.values():
+            executor.add_node(node)
         # the built graph's heap out of the collector's full passes (ros/heap.py)
         info["gc_frozen"] = freeze_heap()
         recorder = nodes["recorder"]

@@ -59,28 +59,83 @@ _SENTINEL_NS = 1_234_567_890_987_654_321     # stamp / frame number values found
 _SENTINEL_FN = 0x0FEDCBA987654321
 
 
-class ArrayWriter:
-    """RigidBodies arrays as CDR bytes for ``Publisher.publish`` (rclpy publishes bytes raw),
-    without building the message objects per frame: one template per set of bodies,
-    serialised by rclpy once, then the stamp, frame number and poses written into a copy at
-    their offsets (found in the template by sentinel values). A template whose written bytes
-    do not deserialise to the same message (checked on its first frame; the bytes themselves
-    are not compared: rclpy leaves CDR's alignment padding uninitialised) is dropped and that
-    body set published as messages (test_live.py checks the bytes against the messages). The simulator in Python otherwise spends ~0.3 ms of CPU
-    per 13-body array (1 kHz: a third of a core the 2-core machine then lacks for the graph,
-    where the real driver is C++)."""
+class _TemplateWriter:
+    """Messages as CDR bytes for ``Publisher.publish`` (rclpy publishes bytes raw) without
+    building message objects per publish: one template per key (a set of bodies), serialised by
+    rclpy once, then the stamp and the fields written into a copy at their offsets (found in the
+    template by sentinel values). A template whose written bytes do not deserialise to the same
+    message (checked at its first use; the bytes themselves are not compared: rclpy leaves CDR's
+    alignment padding uninitialised) is dropped and that key published as messages
+    (``fallbacks`` counts them; test_live.py checks the bytes against the messages).
 
-    def __init__(self, msg_type, frame_id: str, names: list[str]):
-        self.Arr, self.frame_id, self.names = msg_type, frame_id, list(names)
+    A writer says what its message is (``message``), where the sentinels lie in a template
+    (``_locate``: offsets or None) and how its fields go in (``_fill_bytes``)."""
+
+    def __init__(self, msg_type, frame_id: str):
+        self.Msg, self.frame_id = msg_type, frame_id
         self._templates: dict[tuple, tuple | None] = {}
         self.fallbacks = 0
 
-    def message(self, bodies, stamp_ns: int, fn: int, pos, quat):
-        """The message the driver publishes (the reference the bytes are checked against)."""
+    def _header(self, msg, stamp_ns: int):
         from builtin_interfaces.msg import Time
-        msg = self.Arr()
         msg.header.frame_id = self.frame_id
         msg.header.stamp = Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
+        return msg
+
+    def _template(self, key: tuple, sentinel_msg):
+        """(bytes, stamp offset, the writer's offsets) of ``sentinel_msg``, or None."""
+        from rclpy.serialization import serialize_message
+        try:
+            data = serialize_message(sentinel_msg)
+        except (AssertionError, ValueError, TypeError, OverflowError):
+            return None          # e.g. a uint32 frame_number (older packages): messages
+        stamp = struct.pack("<iI", *divmod(_SENTINEL_NS, 1_000_000_000))
+        offs = self._locate(key, data)
+        if data.count(stamp) != 1 or offs is None:
+            return None
+        return bytearray(data), data.find(stamp), offs
+
+    def _bytes(self, key: tuple, stamp_ns: int, args: tuple):
+        """The bytes of ``self.message(*args)`` (stamped ``stamp_ns``), or the message itself
+        for a key whose template failed."""
+        fresh = key not in self._templates
+        if fresh:
+            self._templates[key] = self._template(key, self._sentinel_message(key))
+        tpl = self._templates[key]
+        if tpl is None:
+            self.fallbacks += 1
+            return self.message(*args)
+        buf, o_st, offs = tpl
+        out = bytearray(buf)
+        struct.pack_into("<iI", out, o_st, *divmod(int(stamp_ns), 1_000_000_000))
+        self._fill_bytes(out, offs, *args)
+        data = bytes(out)
+        if fresh:
+            from rclpy.serialization import deserialize_message
+            if deserialize_message(data, self.Msg) != self.message(*args):
+                self._templates[key] = None
+                self.fallbacks += 1
+                return self.message(*args)
+        return data
+
+
+def _pack_pose(out: bytearray, offset: int, p, q) -> None:
+    """geometry_msgs/Pose's 7 float64 (position x y z, orientation x y z w) at ``offset``."""
+    struct.pack_into("<7d", out, offset, *(float(v) for v in p), *(float(v) for v in q))
+
+
+class ArrayWriter(_TemplateWriter):
+    """mocap4r2 RigidBodies arrays as CDR bytes, one template per set of bodies in a frame. The
+    simulator in Python otherwise spends ~0.3 ms of CPU per 13-body array (1 kHz: a third of a
+    core the 2-core machine then lacks for the graph, where the real driver is C++)."""
+
+    def __init__(self, msg_type, frame_id: str, names: list[str]):
+        super().__init__(msg_type, frame_id)
+        self.names = list(names)
+
+    def message(self, bodies, stamp_ns: int, fn: int, pos, quat):
+        """The message the driver publishes (the reference the bytes are checked against)."""
+        msg = self._header(self.Msg(), stamp_ns)
         msg.frame_number = fn
         rbs = []
         for i in bodies:
@@ -90,102 +145,62 @@ class ArrayWriter:
         set_bodies(msg, rbs)
         return msg
 
-    def _template(self, bodies: tuple):
-        from rclpy.serialization import serialize_message
+    def _sentinel_pos(self):
         S = len(self.names)
         pos = np.array([[1e7 + 17.0 * i + 0.125, 2e7 + i, 3e7 + i] for i in range(S)])
         quat = np.array([[4e7 + i, 5e7 + i, 6e7 + i, 7e7 + i] for i in range(S)])
-        try:
-            data = serialize_message(self.message(bodies, _SENTINEL_NS, _SENTINEL_FN, pos, quat))
-        except (AssertionError, ValueError, TypeError, OverflowError):
-            return None          # e.g. a uint32 frame_number (older packages): messages
-        stamp = struct.pack("<iI", *divmod(_SENTINEL_NS, 1_000_000_000))
+        return pos, quat
+
+    def _sentinel_message(self, bodies):
+        pos, quat = self._sentinel_pos()
+        return self.message(bodies, _SENTINEL_NS, _SENTINEL_FN, pos, quat)
+
+    def _locate(self, bodies, data):
+        pos, _ = self._sentinel_pos()
         fn_b = struct.pack("<Q", _SENTINEL_FN)
         offs = [data.find(struct.pack("<d", pos[i, 0])) for i in bodies]
-        if data.count(stamp) != 1 or data.count(fn_b) != 1 or min(offs, default=0) < 0:
+        if data.count(fn_b) != 1 or min(offs, default=0) < 0:
             return None
-        return bytearray(data), data.find(stamp), data.find(fn_b), offs
+        return data.find(fn_b), offs
+
+    def _fill_bytes(self, out, offs, bodies, stamp_ns, fn, pos, quat):
+        o_fn, o_bodies = offs
+        struct.pack_into("<Q", out, o_fn, int(fn))
+        for i, o in zip(bodies, o_bodies):
+            _pack_pose(out, o, pos[i], quat[i])
 
     def __call__(self, bodies, stamp_ns: int, fn: int, pos, quat):
         """Bytes (or, for a body set whose template failed its check, the message)."""
-        key = tuple(bodies)
-        if key not in self._templates:
-            self._templates[key] = self._template(key)
-            fresh = True
-        else:
-            fresh = False
-        tpl = self._templates[key]
-        if tpl is None:
-            self.fallbacks += 1
-            return self.message(bodies, stamp_ns, fn, pos, quat)
-        buf, o_st, o_fn, offs = tpl
-        out = bytearray(buf)
-        struct.pack_into("<iI", out, o_st, *divmod(int(stamp_ns), 1_000_000_000))
-        struct.pack_into("<Q", out, o_fn, int(fn))
-        for i, o in zip(bodies, offs):
-            struct.pack_into("<7d", out, o, *(float(v) for v in pos[i]),
-                             *(float(v) for v in quat[i]))
-        data = bytes(out)
-        if fresh:
-            from rclpy.serialization import deserialize_message
-            if deserialize_message(data, self.Arr) != self.message(bodies, stamp_ns, fn, pos,
-                                                                    quat):
-                self._templates[key] = None
-                self.fallbacks += 1
-                return self.message(bodies, stamp_ns, fn, pos, quat)
-        return data
+        return self._bytes(tuple(bodies), stamp_ns, (bodies, stamp_ns, fn, pos, quat))
 
-class PoseWriter:
-    """PoseStamped as CDR bytes for ``Publisher.publish``, written into one template serialised
-    by rclpy (sentinel stamp and pose located in it, as :class:`ArrayWriter`): the driver's C++
-    handler fills and publishes a body in tens of microseconds (:data:`HANDLER_S`), where
-    building 13 rclpy messages a frame took the simulator ~1.3 ms a tick (bench_latency
-    --trace), all of it added to the frame's last body and so to the measured latency. A
-    template whose written bytes do not deserialise to the message (checked at the first pose)
-    is dropped and messages are published instead (``fallbacks``)."""
 
-    def __init__(self, msg_type, frame_id: str):
-        self.Pose, self.frame_id = msg_type, frame_id
-        self.fallbacks = 0
-        self._tpl = self._template()
-        self._checked = False
+class PoseWriter(_TemplateWriter):
+    """PoseStamped as CDR bytes, one template: the driver's C++ handler fills and publishes a
+    body in tens of microseconds (:data:`HANDLER_S`), where building 13 rclpy messages a frame
+    took the simulator ~1.3 ms a tick (bench_latency --trace), all of it added to the frame's
+    last body and so to the measured latency."""
+
+    _SENTINEL_POSE = (1e7 + 0.125, 2e7 + 0.25, 3e7 + 0.5, 4e7, 5e7, 6e7, 7e7)
 
     def message(self, stamp_ns: int, p, q):
-        from builtin_interfaces.msg import Time
-        m = self.Pose()
-        m.header.frame_id = self.frame_id
-        m.header.stamp = Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
+        m = self._header(self.Msg(), stamp_ns)
         MocapSimulator._fill(m.pose, p, q)
         return m
 
-    def _template(self):
-        from rclpy.serialization import serialize_message
-        vals = np.array([1e7 + 0.125, 2e7 + 0.25, 3e7 + 0.5, 4e7, 5e7, 6e7, 7e7])
-        data = serialize_message(self.message(_SENTINEL_NS, vals[:3], vals[3:]))
-        stamp = struct.pack("<iI", *divmod(_SENTINEL_NS, 1_000_000_000))
-        o_pose = data.find(struct.pack("<7d", *vals))
-        if data.count(stamp) != 1 or o_pose < 0:
-            return None
-        return bytearray(data), data.find(stamp), o_pose
+    def _sentinel_message(self, _key):
+        v = self._SENTINEL_POSE
+        return self.message(_SENTINEL_NS, v[:3], v[3:])
+
+    def _locate(self, _key, data):
+        o_pose = data.find(struct.pack("<7d", *self._SENTINEL_POSE))
+        return None if o_pose < 0 else o_pose
+
+    def _fill_bytes(self, out, o_pose, stamp_ns, p, q):
+        _pack_pose(out, o_pose, p, q)
 
     def __call__(self, stamp_ns: int, p, q):
         """Bytes (or, with no usable template, the message)."""
-        if self._tpl is None:
-            self.fallbacks += 1
-            return self.message(stamp_ns, p, q)
-        buf, o_st, o_pose = self._tpl
-        out = bytearray(buf)
-        struct.pack_into("<iI", out, o_st, *divmod(int(stamp_ns), 1_000_000_000))
-        struct.pack_into("<7d", out, o_pose, *(float(v) for v in p), *(float(v) for v in q))
-        data = bytes(out)
-        if not self._checked:
-            from rclpy.serialization import deserialize_message
-            self._checked = True
-            if deserialize_message(data, self.Pose) != self.message(stamp_ns, p, q):
-                self._tpl = None
-                self.fallbacks += 1
-                return self.message(stamp_ns, p, q)
-        return data
+        return self._bytes((), stamp_ns, (stamp_ns, p, q))
 
 
 def _stream_time(sim) -> float | None:

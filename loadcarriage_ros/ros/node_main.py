@@ -82,7 +82,7 @@ def spec_from_parameters(name: str, ros_args: list[str]):
 ANALYSIS_ROLES = ("kinematics", "pack", "inverse_dynamics", "energetics")
 
 
-def _warm_live_stages(spec, cfg) -> float | None:
+def _warm_live_stages(spec, cfg, rate_hz: float) -> float | None:
     """A live analysis node in its own process loads its stages' kernels before it spins (and
     so before it announces ready), as the one-process live source does for its whole process
     (mocap_node.warm_stages): its stage is built at the stream's first frame (the segment names
@@ -91,11 +91,9 @@ def _warm_live_stages(spec, cfg) -> float | None:
     processes, biofeedback recipe: total p99 0.51-0.52 s over 1 176 frames without, 64 ms
     with)."""
     from ..io.mocap import LiveConfig
-    from .graph import live_decimation
     from .mocap_node import warm_stages
     live = LiveConfig.from_yaml(spec.live)
-    rate = live.rate_hz / live_decimation(live.rate_hz, spec.max_rate_hz)
-    return warm_stages(cfg, live.names, rate, live.floor_y)
+    return warm_stages(cfg, live.names, rate_hz, live.floor_y)
 
 
 def main(argv=None) -> int:
@@ -143,10 +141,11 @@ def main(argv=None) -> int:
         frames, info = source_frames(spec, cfg)
         if spec_path is not None:
             init_ros(spec, spec.domain_id, signal_handler_options=SignalHandlerOptions.NO)
+        rate = _rate_of(frames, info)      # a live source: the stream's rate after decimation
         node = build_node(name, spec, cfg, frames if name in ("source", "kinematics") else None,
-                          _rate_of(frames, info))
+                          rate)
         if spec.live and name in ANALYSIS_ROLES:
-            node.notes["warm_stages_s"] = _warm_live_stages(spec, cfg)
+            node.notes["warm_stages_s"] = _warm_live_stages(spec, cfg, rate)
     except LoadCarriageError as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
